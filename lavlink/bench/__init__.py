@@ -1,0 +1,28 @@
+"""Benchmarks behind ``lavlink bench EXPERIMENT``.
+
+Each experiment is a module of this package exposing ``run(options: BenchOptions) -> list[dict]``.
+It writes its own figures into ``options.out``; the caller writes ``results.json`` and ``results.md``
+from the rows it returns (see :mod:`lavlink.bench.report`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+# experiment name -> module under lavlink.bench; "all" runs the planning experiments in this order.
+EXPERIMENTS: dict[str, str] = {
+    "planner": "planner",
+    "mission": "mission",
+}
+ALL: tuple[str, ...] = ("planner",)
+
+
+@dataclass(frozen=True)
+class BenchOptions:
+    """What every experiment is told: how much to run, and where to write."""
+
+    quick: bool = False
+    seeds: int | None = None
+    out: Path = Path("bench-out")
+    minutes: float | None = None

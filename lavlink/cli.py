@@ -1,0 +1,117 @@
+"""The ``lavlink`` command line: parses arguments and calls the library functions the tests call."""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+import logging
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+from lavlink.scenario import ScenarioError, load_scenario
+
+log = logging.getLogger("lavlink")
+
+EXIT_USAGE = 2
+
+
+def _cmd_plan(args: argparse.Namespace) -> int:
+    from lavlink.plan import plan
+    from lavlink.report import plan_to_json, plan_table
+
+    scenario = load_scenario(args.scenario)
+    result = plan(
+        scenario,
+        n=args.n,
+        method=args.method,
+        evaluations=args.evals,
+        seed=args.seed,
+    )
+    if args.plot:
+        from lavlink.plot import plot_plan
+
+        plot_plan(scenario, result, args.plot)
+    if args.wpl:
+        from lavlink.wpl import write_wpl
+
+        write_wpl(args.wpl, scenario, result.waypoints)
+    if args.json:
+        print(json.dumps(plan_to_json(result)))
+    else:
+        print(plan_table(scenario, [result]))
+        if args.plot:
+            print(f"plot: {args.plot}")
+        if args.wpl:
+            print(f"mission: {args.wpl}")
+    return 0
+
+
+def _cmd_bench(args: argparse.Namespace) -> int:
+    from lavlink.bench import ALL, EXPERIMENTS, BenchOptions
+
+    options = BenchOptions(quick=args.quick, seeds=args.seeds, out=Path(args.out), minutes=args.minutes)
+    names = ALL if args.experiment == "all" else (args.experiment,)
+    for name in names:
+        module = importlib.import_module(f"lavlink.bench.{EXPERIMENTS[name]}")
+        module.run(options)
+    return 0
+
+
+def _cmd_demo(args: argparse.Namespace) -> int:
+    from lavlink.demo import run_demo
+
+    return run_demo(Path(args.out))
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from lavlink.bench import EXPERIMENTS
+    from lavlink.plan import METHODS
+
+    parser = argparse.ArgumentParser(prog="lavlink", description=__doc__)
+    parser.add_argument("-v", "--verbose", action="store_true", help="debug logging")
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    p = sub.add_parser("plan", help="plan a threat-avoiding path for a scenario file")
+    p.add_argument("scenario", type=Path, help="scenario TOML (see configs/)")
+    p.add_argument("--n", type=int, default=None, help="path dimensions (default: the scenario's)")
+    p.add_argument("--method", choices=METHODS, default=None)
+    p.add_argument("--evals", type=int, default=None, help="evaluation budget")
+    p.add_argument("--seed", type=int, default=None)
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--plot", type=Path, default=None, metavar="OUT.png")
+    p.add_argument("--wpl", type=Path, default=None, metavar="OUT.waypoints", help="QGC WPL 110 mission")
+    p.set_defaults(func=_cmd_plan)
+
+    b = sub.add_parser("bench", help="run a benchmark experiment")
+    b.add_argument("experiment", choices=[*EXPERIMENTS, "all"])
+    b.add_argument("--quick", action="store_true", help="a short run (minutes, not hours)")
+    b.add_argument("--seeds", type=int, default=None)
+    b.add_argument("--out", default="bench-out")
+    b.add_argument("--minutes", type=float, default=None, help="duration, for soak-type experiments")
+    b.set_defaults(func=_cmd_bench)
+
+    d = sub.add_parser("demo", help="the main job, end to end")
+    d.add_argument("--out", default="demo-out")
+    d.set_defaults(func=_cmd_demo)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    logging.basicConfig(
+        level=logging.DEBUG if args.verbose else logging.INFO,
+        format="%(asctime)s %(levelname)s %(name)s: %(message)s",
+        stream=sys.stderr,
+    )
+    logging.getLogger("matplotlib").setLevel(logging.WARNING)
+    try:
+        return int(args.func(args))
+    except ScenarioError as exc:
+        print(f"lavlink: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+
+
+if __name__ == "__main__":
+    sys.exit(main())

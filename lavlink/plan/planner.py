@@ -1,0 +1,107 @@
+"""The planning facade: ``plan(scenario, …)`` runs one method end to end and returns a PlanResult."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, replace
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from lavlink.plan.efwa import EFWAOptions, efwa
+from lavlink.plan.geometry import Array
+from lavlink.plan.objective import PathObjective
+from lavlink.plan.optimize import OptimizeResult
+from lavlink.plan.prior import SearchSpace, ThreatInFrame, prior_space
+from lavlink.scenario import Scenario
+
+METHODS: tuple[str, ...] = ("efwa-pk", "efwa")
+
+#: Evaluation budget when neither the caller nor the scenario names one (see the README's bench table).
+DEFAULT_EVALUATIONS: dict[str, int] = {"efwa-pk": 10_000, "efwa": 10_000}
+
+
+@dataclass(frozen=True, eq=False)
+class PlanResult:
+    """A planned path and how it was found. Waypoints are in map units, start and target included."""
+
+    method: str
+    n: int
+    seed: int
+    k: float
+    waypoints: Array
+    ordinates: Array
+    cost: float
+    threat_cost: float
+    fuel_cost: float
+    feasible: bool
+    bounds: Array
+    nfev: int
+    nit: int
+    seconds: float
+    history: Array
+    history_nfev: Array
+    reason: str
+    space: SearchSpace | None = None
+
+
+def threats_in_frame(objective: PathObjective) -> list[ThreatInFrame]:
+    """The scenario's threats as seen from the line the objective is coded on."""
+    return [ThreatInFrame(float(x), float(d), float(r), float(t)) for x, d, r, t in
+            zip(objective.centres_along, objective.centres_cross, objective.radii, objective.degrees)]
+
+
+def naive_bounds(length: float, n: int) -> Array:
+    """The ablation's box ``[-L/2, L/2]^n``: what the search looks like without prior knowledge."""
+    return np.tile([-length / 2, length / 2], (n, 1))
+
+
+def _result(method: str, seed: int, objective: PathObjective, opt: OptimizeResult, bounds: Array,
+            started: float, space: SearchSpace | None, extra_nfev: int = 0) -> PlanResult:
+    parts = objective.parts(opt.x[None, :])
+    return PlanResult(
+        method=method, n=objective.n, seed=seed, k=objective.k,
+        waypoints=objective.frame.decode(opt.x), ordinates=opt.x.copy(),
+        cost=float(parts.cost[0]), threat_cost=float(parts.threat_cost[0]),
+        fuel_cost=float(parts.fuel_cost[0]), feasible=bool(parts.feasible[0]),
+        bounds=bounds, nfev=opt.nfev + extra_nfev, nit=opt.nit, seconds=time.perf_counter() - started,
+        history=opt.history, history_nfev=opt.history_nfev + extra_nfev, reason=opt.reason, space=space)
+
+
+def plan(scenario: Scenario, n: int | None = None, method: str | None = None,
+         evaluations: int | None = None, seed: int | None = None, k: float | None = None,
+         options: EFWAOptions | None = None, x0: ArrayLike | None = None) -> PlanResult:
+    """Plan a path from ``scenario.start`` to ``scenario.target`` around its threats.
+
+    Unset arguments come from the scenario's ``[planner]`` table. ``method`` is one of
+    :data:`METHODS`: ``"efwa-pk"`` searches the prior-knowledge space (SPEC §4) seeded with its
+    mid-seed; ``"efwa"`` searches the naive box. ``x0`` adds warm-start fireworks (ordinates).
+    """
+    settings = scenario.planner
+    n = settings.n if n is None else n
+    method = settings.method if method is None else method
+    seed = settings.seed if seed is None else seed
+    k = settings.k if k is None else k
+    if method not in METHODS:
+        raise ValueError(f"unknown method {method!r}; expected one of {', '.join(METHODS)}")
+    if n < 1:
+        raise ValueError(f"n must be >= 1, got {n}")
+    budget = evaluations or settings.evaluations or DEFAULT_EVALUATIONS[method]
+    rng = np.random.default_rng(seed)
+    started = time.perf_counter()
+    objective = PathObjective.build(scenario.start, scenario.target, scenario.threats, n, k)
+
+    space = None
+    seeds: list[Array] = [] if x0 is None else list(np.atleast_2d(np.asarray(x0, dtype=float)))
+    extra = 0
+    if method == "efwa-pk":
+        space, candidates, _ = prior_space(threats_in_frame(objective), objective.frame.length, n, objective)
+        extra = len(candidates)
+        bounds = space.bounds
+        seeds.insert(0, space.mid_seed)
+    else:
+        bounds = naive_bounds(objective.frame.length, n)
+    # The candidate spaces' mid-seeds count against the budget: ``evaluations`` is the total.
+    opts = replace(options or EFWAOptions(), max_evaluations=max(1, budget - extra))
+    opt = efwa(objective, bounds, opts, rng, x0=np.array(seeds) if seeds else None)
+    return _result(method, seed, objective, opt, bounds, started, space, extra)

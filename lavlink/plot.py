@@ -1,0 +1,73 @@
+"""Figures of plans: threat circles, the straight line, the prior-knowledge band and the path.
+
+What the paper's Figs. 4, 8 and 10 show, in map units. matplotlib runs headless (Agg).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from matplotlib.axes import Axes  # noqa: E402
+from matplotlib.patches import Circle, Polygon  # noqa: E402
+
+from lavlink.plan import PlanResult  # noqa: E402
+from lavlink.plan.geometry import LineFrame  # noqa: E402
+from lavlink.scenario import Scenario, Threat  # noqa: E402
+
+
+def draw_threats(ax: Axes, threats: Sequence[Threat], *, alpha: float = 0.25, label: bool = True) -> None:
+    for t in threats:
+        ax.add_patch(Circle(t.position, t.radius, facecolor="tab:red", edgecolor="darkred",
+                            alpha=alpha, lw=1))
+        if label:
+            ax.annotate(str(t.id), t.position, ha="center", va="center", fontsize=8, color="darkred")
+
+
+def draw_plan(ax: Axes, scenario: Scenario, result: PlanResult, *, band: bool = True,
+              color: str = "tab:blue", label: str | None = None) -> None:
+    """The straight line, the search band (when the result has bounds) and the path."""
+    frame = LineFrame.between(scenario.start, scenario.target)
+    ps, pf = np.array(scenario.start), np.array(scenario.target)
+    ax.plot(*np.c_[ps, pf], ls="--", color="grey", lw=1)
+    if band:
+        lo = frame.decode(result.bounds[:, 0])
+        hi = frame.decode(result.bounds[:, 1])
+        ax.add_patch(Polygon(np.vstack([lo, hi[::-1]]), closed=True, facecolor="tab:green", alpha=0.18,
+                             edgecolor="tab:green", lw=0.8, label="search space"))
+    wp = result.waypoints
+    ax.plot(wp[:, 0], wp[:, 1], "-o", color=color, ms=3, lw=1.6,
+            label=label or f"{result.method} n={result.n}: J={result.cost:.3f}"
+                           f"{'' if result.feasible else ' (infeasible)'}")
+
+
+def finish_axes(ax: Axes, scenario: Scenario, title: str) -> None:
+    ax.plot(*scenario.start, "k^", ms=8)
+    ax.plot(*scenario.target, "k*", ms=11)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (map units)")
+    ax.set_ylabel("y (map units)")
+    ax.set_title(title, fontsize=10)
+    ax.grid(alpha=0.3)
+    ax.legend(loc="upper left", fontsize=8)
+
+
+def plot_plan(scenario: Scenario, result: PlanResult | Sequence[PlanResult], out: str | Path) -> Path:
+    """Write a PNG of one or several plans on the scenario; returns the path."""
+    results = [result] if isinstance(result, PlanResult) else list(result)
+    fig, ax = plt.subplots(figsize=(7, 7))
+    draw_threats(ax, scenario.threats)
+    colors = ["tab:blue", "tab:orange", "tab:purple", "tab:brown"]
+    for i, r in enumerate(results):
+        draw_plan(ax, scenario, r, band=(i == 0), color=colors[i % len(colors)])
+    finish_axes(ax, scenario, f"{scenario.name}: planned path{'s' if len(results) > 1 else ''}")
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=110, bbox_inches="tight")
+    plt.close(fig)
+    return out

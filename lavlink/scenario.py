@@ -1,0 +1,263 @@
+"""Scenarios: the planning problem as frozen dataclasses, and their TOML files.
+
+A scenario is a start, a target and a set of circular threats in a plane measured in *map units*
+(``units_m`` metres each), plus the planner settings to use on it. ``load_scenario`` refuses a bad file
+with one :class:`ScenarioError` that names the file, the field and what was expected.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+Point = tuple[float, float]
+
+DEFAULT_N = 20
+DEFAULT_METHOD = "efwa-pk"
+DEFAULT_K = 0.5
+
+
+class ScenarioError(ValueError):
+    """A scenario file or value is malformed; the message names the source, the field and the rule."""
+
+    def __init__(self, source: str, field_name: str, expected: str, got: Any = None) -> None:
+        self.source = source
+        self.field_name = field_name
+        self.expected = expected
+        detail = f"{source}: {field_name}: expected {expected}"
+        if got is not None:
+            detail += f", got {got!r}"
+        super().__init__(detail)
+
+
+@dataclass(frozen=True)
+class Threat:
+    """A circular threat: detection range ``radius`` and threat degree, moving ``velocity`` per step."""
+
+    id: int
+    position: Point
+    radius: float
+    degree: float = 1.0
+    velocity: Point = (0.0, 0.0)
+
+    def moved(self, steps: float = 1.0) -> Threat:
+        """This threat after ``steps`` steps at its constant velocity."""
+        x, y = self.position
+        vx, vy = self.velocity
+        return replace(self, position=(x + vx * steps, y + vy * steps))
+
+    def contains(self, point: Point) -> bool:
+        """True when ``point`` lies strictly inside the circle."""
+        return math.dist(point, self.position) < self.radius
+
+
+@dataclass(frozen=True)
+class Origin:
+    """The geodetic point that map coordinate (0, 0) stands for (WGS-84, altitude in metres AMSL)."""
+
+    lat_deg: float
+    lon_deg: float
+    alt_m: float = 0.0
+
+
+@dataclass(frozen=True)
+class PlannerSettings:
+    """The planner's knobs as a scenario file gives them; ``None`` means the method's default."""
+
+    n: int = DEFAULT_N
+    method: str = DEFAULT_METHOD
+    evaluations: int | None = None
+    seed: int = 0
+    k: float = DEFAULT_K
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """Start, target and threats in map units; ``units_m`` metres per map unit."""
+
+    name: str
+    start: Point
+    target: Point
+    threats: tuple[Threat, ...] = ()
+    units_m: float = 1.0
+    origin: Origin | None = None
+    altitude_m: float = 100.0
+    planner: PlannerSettings = field(default_factory=PlannerSettings)
+
+    @property
+    def length(self) -> float:
+        """Straight-line distance from start to target, in map units."""
+        return math.dist(self.start, self.target)
+
+    def moved(self, steps: float = 1.0) -> Scenario:
+        """The scenario with every threat advanced by ``steps`` steps."""
+        return replace(self, threats=tuple(t.moved(steps) for t in self.threats))
+
+    def with_start(self, start: Point) -> Scenario:
+        return replace(self, start=start)
+
+    def check(self, source: str = "<scenario>") -> Scenario:
+        """Raise :class:`ScenarioError` if start or target is unusable; return self otherwise."""
+        if self.length <= 0:
+            raise ScenarioError(source, "scenario.target", "a point different from scenario.start",
+                                list(self.target))
+        for i, t in enumerate(self.threats):
+            if t.contains(self.start):
+                raise ScenarioError(source, f"threats[{i}]",
+                                    f"a threat that does not contain scenario.start {list(self.start)}",
+                                    f"id {t.id} at {list(t.position)} radius {t.radius}")
+        return self
+
+
+# --- TOML loading -----------------------------------------------------------------------------------
+
+
+REQUIRED = object()  # sentinel: the field has no default
+
+
+class TableReader:
+    """Typed access to one TOML table, raising ScenarioError with the dotted field name."""
+
+    def __init__(self, source: str, prefix: str, table: Any) -> None:
+        if not isinstance(table, Mapping):
+            raise ScenarioError(source, prefix, "a table", type(table).__name__)
+        self.source, self.prefix, self.table = source, prefix, table
+
+    def name(self, key: str) -> str:
+        return f"{self.prefix}.{key}" if self.prefix else key
+
+    def value(self, key: str, default: Any) -> Any:
+        if key in self.table:
+            return self.table[key]
+        if default is REQUIRED:
+            raise ScenarioError(self.source, self.name(key), "a value (the field is missing)")
+        return default
+
+    def number(self, key: str, default: Any = None, *, positive: bool = False,
+               minimum: float | None = None, maximum: float | None = None) -> float:
+        value = self.value(key, default)
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ScenarioError(self.source, self.name(key), "a number", value)
+        value = float(value)
+        if not math.isfinite(value):
+            raise ScenarioError(self.source, self.name(key), "a finite number", value)
+        if positive and value <= 0:
+            raise ScenarioError(self.source, self.name(key), "a number > 0", value)
+        if minimum is not None and value < minimum:
+            raise ScenarioError(self.source, self.name(key), f"a number >= {minimum}", value)
+        if maximum is not None and value > maximum:
+            raise ScenarioError(self.source, self.name(key), f"a number <= {maximum}", value)
+        return value
+
+    def integer(self, key: str, default: Any = None, *, minimum: int | None = None) -> int:
+        value = self.value(key, default)
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ScenarioError(self.source, self.name(key), "an integer", value)
+        if minimum is not None and value < minimum:
+            raise ScenarioError(self.source, self.name(key), f"an integer >= {minimum}", value)
+        return value
+
+    def optional_integer(self, key: str, *, minimum: int) -> int | None:
+        return None if key not in self.table else self.integer(key, minimum=minimum)
+
+    def string(self, key: str, default: Any = None, choices: Sequence[str] | None = None) -> str:
+        value = self.value(key, default)
+        if not isinstance(value, str):
+            raise ScenarioError(self.source, self.name(key), "a string", value)
+        if choices is not None and value not in choices:
+            raise ScenarioError(self.source, self.name(key), f"one of {', '.join(choices)}", value)
+        return value
+
+    def point(self, key: str, default: Any = None) -> Point:
+        value = self.value(key, default)
+        if (not isinstance(value, list) or len(value) != 2
+                or any(isinstance(v, bool) or not isinstance(v, (int, float)) for v in value)):
+            raise ScenarioError(self.source, self.name(key), "a pair of numbers [x, y]", value)
+        if not all(math.isfinite(v) for v in value):
+            raise ScenarioError(self.source, self.name(key), "finite numbers", value)
+        return (float(value[0]), float(value[1]))
+
+    def table_or_none(self, key: str) -> TableReader | None:
+        if key not in self.table:
+            return None
+        return TableReader(self.source, self.name(key), self.table[key])
+
+
+
+def _threat(source: str, index: int, table: Any) -> Threat:
+    f = TableReader(source, f"threats[{index}]", table)
+    return Threat(
+        id=f.integer("id", index + 1, minimum=0),
+        position=f.point("position", REQUIRED),
+        radius=f.number("radius", REQUIRED, positive=True),
+        degree=f.number("degree", 1.0, positive=True),
+        velocity=f.point("velocity", [0.0, 0.0]),
+    )
+
+
+def parse_planner(pl: TableReader) -> PlannerSettings:
+    """The ``[planner]`` table."""
+    from lavlink.plan import METHODS  # the planner owns its list of method names
+
+    return PlannerSettings(
+        n=pl.integer("n", DEFAULT_N, minimum=1),
+        method=pl.string("method", DEFAULT_METHOD, choices=METHODS),
+        evaluations=pl.optional_integer("evaluations", minimum=1),
+        seed=pl.integer("seed", 0, minimum=0),
+        k=pl.number("k", DEFAULT_K, minimum=0.0, maximum=1.0),
+    )
+
+
+def parse_scenario(data: Mapping[str, Any], source: str = "<scenario>") -> Scenario:
+    """Build a :class:`Scenario` from parsed TOML, validating every field."""
+    top = TableReader(source, "", data)
+    sc = TableReader(source, "scenario", top.value("scenario", REQUIRED))
+    origin = None
+    if (o := sc.table_or_none("origin")) is not None:
+        origin = Origin(lat_deg=o.number("lat", REQUIRED, minimum=-90, maximum=90),
+                        lon_deg=o.number("lon", REQUIRED, minimum=-180, maximum=180),
+                        alt_m=o.number("alt", 0.0))
+    threats_raw = data.get("threats", [])
+    if not isinstance(threats_raw, list):
+        raise ScenarioError(source, "threats", "an array of tables [[threats]]", type(threats_raw).__name__)
+    threats = tuple(_threat(source, i, t) for i, t in enumerate(threats_raw))
+    ids = [t.id for t in threats]
+    if len(set(ids)) != len(ids):
+        raise ScenarioError(source, "threats[].id", "unique ids", ids)
+
+    planner = parse_planner(TableReader(source, "planner", data.get("planner", {})))
+    scenario = Scenario(
+        name=sc.string("name", REQUIRED),
+        start=sc.point("start", REQUIRED),
+        target=sc.point("target", REQUIRED),
+        threats=threats,
+        units_m=sc.number("units_m", 1.0, positive=True),
+        origin=origin,
+        altitude_m=sc.number("altitude_m", 100.0, positive=True),
+        planner=planner,
+    )
+    return scenario.check(source)
+
+
+def read_toml(path: str | Path) -> dict[str, Any]:
+    """Parse a TOML file, turning every failure into a :class:`ScenarioError` naming the file."""
+    source = str(path)
+    try:
+        text = Path(path).read_bytes().decode("utf-8")
+    except OSError as exc:
+        raise ScenarioError(source, "<file>", "a readable file", exc.strerror) from exc
+    except UnicodeDecodeError as exc:
+        raise ScenarioError(source, "<file>", "UTF-8 text", str(exc)) from exc
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(source, "<toml>", "valid TOML", str(exc)) from exc
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """Read and validate a scenario TOML file."""
+    return parse_scenario(read_toml(path), str(path))

@@ -1,0 +1,99 @@
+"""Random static scenarios (paper §4.2, SPEC §6), drawn from ``configs/random-static.toml``.
+
+Every draw takes a seed. A draw whose start or target lies inside a threat is redrawn, and the number
+of redraws is kept so that reports can say so.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from lavlink.scenario import (
+    REQUIRED,
+    PlannerSettings,
+    Point,
+    Scenario,
+    ScenarioError,
+    TableReader,
+    Threat,
+    parse_planner,
+    read_toml,
+)
+
+MAX_REDRAWS = 1000
+
+
+@dataclass(frozen=True)
+class GeneratorSettings:
+    """How random scenarios are drawn: threat count, centre and radius ranges, start and target."""
+
+    name: str = "random-static"
+    threats: int = 8
+    centre_range: Point = (10.0, 80.0)
+    radius_range: Point = (10.0, 15.0)
+    degree: float = 1.0
+    start: Point = (0.0, 0.0)
+    target: Point = (100.0, 100.0)
+    units_m: float = 1000.0
+    scenarios: int = 200
+    planner: PlannerSettings = PlannerSettings(n=30)
+
+
+@dataclass(frozen=True)
+class DrawnScenario:
+    scenario: Scenario
+    seed: int
+    redraws: int
+
+
+def _ordered_range(f: TableReader, key: str, default: Point, positive: bool = False) -> Point:
+    lo, hi = f.point(key, list(default))
+    if lo > hi or (positive and lo <= 0):
+        raise ScenarioError(f.source, f.name(key), "[lo, hi] with lo <= hi" + (" and lo > 0" if positive
+                                                                              else ""), [lo, hi])
+    return (lo, hi)
+
+
+def load_generator(path: str | Path) -> GeneratorSettings:
+    """Read and validate a generator file (``[generator]`` and ``[planner]`` tables)."""
+    source = str(path)
+    data = read_toml(path)
+    g = TableReader(source, "generator", TableReader(source, "", data).value("generator", REQUIRED))
+    d = GeneratorSettings()
+    return GeneratorSettings(
+        name=g.string("name", d.name),
+        threats=g.integer("threats", d.threats, minimum=0),
+        centre_range=_ordered_range(g, "centre_range", d.centre_range),
+        radius_range=_ordered_range(g, "radius_range", d.radius_range, positive=True),
+        degree=g.number("degree", d.degree, positive=True),
+        start=g.point("start", list(d.start)),
+        target=g.point("target", list(d.target)),
+        units_m=g.number("units_m", d.units_m, positive=True),
+        scenarios=g.integer("scenarios", d.scenarios, minimum=1),
+        planner=parse_planner(TableReader(source, "planner", data.get("planner", {}))),
+    )
+
+
+def draw_scenario(settings: GeneratorSettings, seed: int) -> DrawnScenario:
+    """One random scenario; the same seed gives the same scenario."""
+    rng = np.random.default_rng(seed)
+    for redraws in range(MAX_REDRAWS):
+        centres = rng.uniform(*settings.centre_range, size=(settings.threats, 2))
+        radii = rng.uniform(*settings.radius_range, size=settings.threats)
+        threats = tuple(Threat(id=i + 1, position=(float(c[0]), float(c[1])), radius=float(r),
+                               degree=settings.degree) for i, (c, r) in enumerate(zip(centres, radii)))
+        if not any(t.contains(settings.start) or t.contains(settings.target) for t in threats):
+            scenario = Scenario(name=f"{settings.name}-{seed}", start=settings.start,
+                                target=settings.target, threats=threats, units_m=settings.units_m,
+                                planner=settings.planner)
+            return DrawnScenario(scenario=scenario, seed=seed, redraws=redraws)
+    raise ScenarioError(settings.name, "generator", "ranges that leave start and target outside threats")
+
+
+def draw_scenarios(settings: GeneratorSettings, count: int | None = None, first_seed: int = 0
+                   ) -> list[DrawnScenario]:
+    """``count`` scenarios (default: the settings' ``scenarios``) with seeds first_seed, first_seed+1…"""
+    return [draw_scenario(settings, first_seed + i) for i in range(count or settings.scenarios)]
