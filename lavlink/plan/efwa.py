@@ -122,7 +122,7 @@ def efwa(objective: Objective, bounds: ArrayLike, options: EFWAOptions | None = 
     nfev = len(fireworks)
     best_i = int(np.argmin(fit))
     best_x, best_f = fireworks[best_i].copy(), float(fit[best_i])
-    history, history_nfev = [best_f], [nfev]
+    history, history_nfev, history_seconds = [best_f], [nfev], [time.perf_counter() - started]
     nit, reason, stall = 0, "evaluations", 0
 
     while nfev < budget:
@@ -144,11 +144,13 @@ def efwa(objective: Objective, bounds: ArrayLike, options: EFWAOptions | None = 
             best_x, best_f = fireworks[0].copy(), float(fit[0])
         history.append(best_f)
         history_nfev.append(nfev)
+        history_seconds.append(time.perf_counter() - started)
         stall = 0 if improved > opts.stall_tol else stall + 1
         if opts.stall_generations is not None and stall >= opts.stall_generations:
             reason = "stall"
             break
 
     return OptimizeResult(x=best_x, fun=best_f, nfev=nfev, nit=nit, history=np.array(history),
-                          history_nfev=np.array(history_nfev), reason=reason,
+                          history_nfev=np.array(history_nfev), history_seconds=np.array(history_seconds),
+                          reason=reason,
                           seconds=time.perf_counter() - started)

@@ -18,8 +18,9 @@ Objective = Callable[[Array], Array]
 class OptimizeResult:
     """The best point found and how the search got there.
 
-    ``history`` holds the best cost after each generation (index 0 = the initial population) and
-    ``history_nfev`` the evaluations spent by then; ``reason`` says why the search stopped.
+    ``history`` holds the best cost after each generation (index 0 = the initial population),
+    ``history_nfev`` the evaluations and ``history_seconds`` the time spent by then; ``reason`` says
+    why the search stopped.
     """
 
     x: Array
@@ -28,6 +29,7 @@ class OptimizeResult:
     nit: int
     history: Array
     history_nfev: Array
+    history_seconds: Array
     reason: str
     seconds: float
 

@@ -5,13 +5,29 @@ runs and builds per-dimension bounds ``[lo_j, hi_j]`` that hug the threats' edge
 refinement of §4.5 (paper Fig. 9) splits the line at threat-free gaps so that the path may change
 sides between clusters, and keeps the candidate space whose mid-seed costs least.
 
-Decisions beyond the SPEC, each kept small: only *interior* gaps (between two threat projections)
-are split points — a gap touching Ps or Pf separates nothing; split points are placed on the nearest
-coded abscissa so that the sub-lines share the main line's ΔL and frame.
+Decisions beyond the SPEC, each with its reason:
+
+- **Chord rows** (``rule="chord"``, the default). SPEC §4.3 gives each threat one row at its own
+  along-track position ``x_i``; a circle spans several coded abscissae, and on paper-table1 the
+  SPEC's space puts the mid-seed's waypoint 9 (n = 20) 13.5 units from threat 5's centre, inside its
+  15-unit radius: the mid-seed is infeasible for every n. lavlink applies the same Fig. 3 rule at
+  every coded abscissa ``x_j`` the circle spans, with the half-chord ``sqrt(R² - (x_j - x_i)²)`` in
+  place of ``R`` (at ``x_j = x_i`` it is the SPEC's row), and where several threats bound one
+  dimension it intersects their constraints instead of taking the hull (which straddles the inner
+  circle again): a crossing threat's near edge is a bound the path must pass beyond, an on-side
+  threat's near edge one it must stay inside of; the band runs from the outermost of the first to the
+  innermost of the second (width ΔL from the one that exists when only one kind does; the crossing
+  bound wins a conflict). ``rule="spec"`` keeps the SPEC's rows and hull for comparison.
+- The side of a (sub-)line is judged on the threats alongside it (``0 < x < L``), the same threats
+  that can impose rows; a threat behind a sub-line's start says nothing about which side it needs.
+- Only *interior* gaps (between two threat projections) are split points — a gap touching Ps or Pf
+  separates nothing; split points are placed on the nearest coded abscissa so that the sub-lines
+  share the main line's ΔL and frame.
 """
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -41,6 +57,7 @@ class LimitRow:
     lo: float
     hi: float
     x: float
+    crossing: bool = True   # True: pass beyond the near edge; False: stay between it and the line
 
 
 @dataclass(frozen=True, eq=False)
@@ -89,9 +106,21 @@ def side_of_path(threats: Sequence[ThreatInFrame]) -> int:
     SPEC §4.2: the less threatened side, ``sign(T_down - T_up)`` with sign(0) = +1 — the paper's
     printed ``sign(T_up - T_down)`` sends the path to the more threatened side.
     """
-    t_up = sum(effective_degree(t)[0] for t in threats)
-    t_down = sum(effective_degree(t)[1] for t in threats)
+    degrees = [effective_degree(t) for t in threats]
+    t_up = sum(up for up, _ in degrees)
+    t_down = sum(down for _, down in degrees)
     return UPPER if t_down - t_up >= 0 else LOWER
+
+
+def _limit(t: ThreatInFrame, half_chord: float, delta: float, side: int) -> tuple[float, float] | None:
+    """(near, far) ordinates the path should take beside ``t`` where its half-chord is ``half_chord``."""
+    if abs(t.d) < t.radius:                       # crosses the line: pass round its far edge
+        near = t.d + side * half_chord
+        return near, near + side * delta
+    if abs(t.d) <= INFLUENCE_RADII * t.radius and t.d * side > 0:  # on our side: pass inside it
+        near = t.d - side * half_chord
+        return near, near - side * delta
+    return None
 
 
 def initial_limits(threats: Sequence[ThreatInFrame], length: float, delta: float,
@@ -99,43 +128,89 @@ def initial_limits(threats: Sequence[ThreatInFrame], length: float, delta: float
     """B^I (paper Fig. 3 with its typos fixed, SPEC §4.3): one row per threat that shapes the path."""
     rows = []
     for t in threats:
-        if not 0 < t.x < length:
-            continue
-        if abs(t.d) < t.radius:                     # crosses the line: pass round its far edge
-            near = t.d + side * t.radius
-            far = near + side * delta
-        elif abs(t.d) <= INFLUENCE_RADII * t.radius and t.d * side > 0:  # on our side: pass inside it
-            near = t.d - side * t.radius
-            far = near - side * delta
-        else:
-            continue
-        rows.append(LimitRow(lo=min(near, far), hi=max(near, far), x=t.x))
+        if 0 < t.x < length and (limit := _limit(t, t.radius, delta, side)) is not None:
+            rows.append(LimitRow(lo=min(limit), hi=max(limit), x=t.x))
     return rows
 
 
-def dimension_limits(rows: Sequence[LimitRow], n: int, length: float) -> tuple[Array, Array]:
-    """B (paper Fig. 6, SPEC §4.4): rows on their nearest dimension, hulls, anchored interpolation."""
+def chord_limits(threats: Sequence[ThreatInFrame], length: float, n: int, side: int) -> list[LimitRow]:
+    """The Fig. 3 rule at every coded abscissa a threat's circle spans (see the module docstring)."""
+    delta = length / (n + 1)
+    xs = np.arange(1, n + 1) * delta
+    rows = []
+    for t in threats:
+        if not 0 < t.x < length:
+            continue
+        spanned = [x for x in xs if abs(x - t.x) < t.radius] or [xs[int(np.clip(round(t.x / delta), 1, n)) - 1]]
+        for x in spanned:
+            half_chord = math.sqrt(max(t.radius**2 - (x - t.x) ** 2, 0.0))
+            if (limit := _limit(t, half_chord, delta, side)) is not None:
+                rows.append(LimitRow(lo=min(limit), hi=max(limit), x=float(x),
+                                     crossing=abs(t.d) < t.radius))
+    return rows
+
+
+def _merge_hull(rows: Sequence[LimitRow], side: int, delta: float) -> tuple[float, float]:
+    return min(r.lo for r in rows), max(r.hi for r in rows)
+
+
+def _merge_constraints(rows: Sequence[LimitRow], side: int, delta: float) -> tuple[float, float]:
+    """Intersect the rows of one dimension as constraints along ``side`` (see the module docstring)."""
+    def near(r: LimitRow) -> float:   # the circle's edge: the row's end nearest the circle
+        return r.hi if (side == LOWER) == r.crossing else r.lo
+
+    beyond = [side * near(r) for r in rows if r.crossing]
+    inside = [side * near(r) for r in rows if not r.crossing]
+    if beyond and inside and max(beyond) < min(inside):   # room between the two kinds
+        a, b = max(beyond), min(inside)
+    elif beyond:                                           # only crossing bounds, or a conflict
+        a = max(beyond)
+        b = a + delta
+    else:
+        b = min(inside)
+        a = b - delta
+    return min(side * a, side * b), max(side * a, side * b)
+
+
+def dimension_limits(rows: Sequence[LimitRow], n: int, length: float,
+                     constraint_side: int | None = None) -> tuple[Array, Array]:
+    """B (paper Fig. 6, SPEC §4.4): rows on their nearest dimension, merged, anchored interpolation.
+
+    Rows that land on one dimension merge into their hull (SPEC), or, with ``constraint_side``, into
+    the intersection of their constraints (the chord rule's merge).
+    """
     delta = length / (n + 1)
     if not rows:
         return np.full(n, -delta), np.full(n, delta)
-    at: dict[int, tuple[float, float]] = {}
-    for row in sorted(rows, key=lambda r: r.x):
-        j = int(np.clip(round(row.x / delta), 1, n))
-        lo, hi = at.get(j, (row.lo, row.hi))
-        at[j] = (min(lo, row.lo), max(hi, row.hi))
-    js = np.array([0, *sorted(at), n + 1], dtype=float)
-    los = np.array([0.0, *(at[j][0] for j in sorted(at)), 0.0])
-    his = np.array([0.0, *(at[j][1] for j in sorted(at)), 0.0])
+    by_dim: dict[int, list[LimitRow]] = {}
+    for row in rows:
+        by_dim.setdefault(int(np.clip(round(row.x / delta), 1, n)), []).append(row)
+    merge = _merge_hull if constraint_side is None else _merge_constraints
+    js = sorted(by_dim)
+    limits = [merge(by_dim[j], constraint_side or UPPER, delta) for j in js]
     grid = np.arange(1, n + 1, dtype=float)
-    return np.interp(grid, js, los), np.interp(grid, js, his)
+    anchors = np.array([0, *js, n + 1], dtype=float)
+    lo = np.interp(grid, anchors, [0.0, *(a for a, _ in limits), 0.0])
+    hi = np.interp(grid, anchors, [0.0, *(b for _, b in limits), 0.0])
+    return lo, hi
 
 
-def line_space(threats: Sequence[ThreatInFrame], length: float, n: int) -> tuple[Array, Array, int,
-                                                                                  list[LimitRow]]:
-    """The space of one (sub-)line from its own start: bounds, chosen side and B^I rows."""
-    side = side_of_path(threats)
-    rows = initial_limits(threats, length, length / (n + 1), side)
-    lo, hi = dimension_limits(rows, n, length)
+RULES = ("chord", "spec")
+
+
+def line_space(threats: Sequence[ThreatInFrame], length: float, n: int, rule: str = "chord",
+               side: int | None = None) -> tuple[Array, Array, int, list[LimitRow]]:
+    """The space of one (sub-)line from its own start: bounds, side (eq. 7 unless given), rows."""
+    alongside = [t for t in threats if 0 < t.x < length]
+    side = side_of_path(alongside) if side is None else side
+    if rule == "spec":
+        rows = initial_limits(alongside, length, length / (n + 1), side)
+        lo, hi = dimension_limits(rows, n, length)
+    elif rule == "chord":
+        rows = chord_limits(alongside, length, n, side)
+        lo, hi = dimension_limits(rows, n, length, constraint_side=side)
+    else:
+        raise ValueError(f"unknown rule {rule!r}; expected one of {', '.join(RULES)}")
     return lo, hi, side, rows
 
 
@@ -158,28 +233,41 @@ def threat_free_gaps(threats: Sequence[ThreatInFrame], length: float) -> list[tu
 
 
 def split_space(threats: Sequence[ThreatInFrame], length: float, n: int,
-                splits: Sequence[int]) -> SearchSpace:
-    """The space with the given dimensions pinned to the line, each sub-line built on its own."""
+                splits: Sequence[int], rule: str = "chord",
+                sides: Sequence[int] | None = None) -> SearchSpace:
+    """The space with the given dimensions pinned to the line, each sub-line built on its own.
+
+    ``sides`` forces the side of each non-empty sub-line; by default eq. 7 chooses it.
+    """
     delta = length / (n + 1)
     lo, hi = np.zeros(n), np.zeros(n)
-    sides, rows = [], []
-    edges = [0, *sorted(splits), n + 1]
-    for j_a, j_b in zip(edges, edges[1:]):
+    chosen, rows = [], []
+    for i, (j_a, j_b) in enumerate(sub_lines(n, splits)):
         sub_n = j_b - j_a - 1
-        if sub_n <= 0:
-            continue
         x_a = j_a * delta
         local = [ThreatInFrame(t.x - x_a, t.d, t.radius, t.degree) for t in threats]
-        sub_lo, sub_hi, side, sub_rows = line_space(local, (j_b - j_a) * delta, sub_n)
+        sub_lo, sub_hi, side, sub_rows = line_space(local, (j_b - j_a) * delta, sub_n, rule,
+                                                    None if sides is None else sides[i])
         lo[j_a:j_b - 1], hi[j_a:j_b - 1] = sub_lo, sub_hi
-        sides.append(side)
-        rows.extend(LimitRow(r.lo, r.hi, r.x + x_a) for r in sub_rows)
-    return SearchSpace(lo=lo, hi=hi, sides=tuple(sides), splits=tuple(sorted(splits)), rows=tuple(rows))
+        chosen.append(side)
+        rows.extend(LimitRow(r.lo, r.hi, r.x + x_a, r.crossing) for r in sub_rows)
+    return SearchSpace(lo=lo, hi=hi, sides=tuple(chosen), splits=tuple(sorted(splits)), rows=tuple(rows))
+
+
+def sub_lines(n: int, splits: Sequence[int]) -> list[tuple[int, int]]:
+    """(first, last) dimension indices bounding each non-empty sub-line; 0 and n+1 are Ps and Pf."""
+    edges = [0, *sorted(splits), n + 1]
+    return [(a, b) for a, b in zip(edges, edges[1:]) if b - a > 1]
 
 
 def candidate_spaces(threats: Sequence[ThreatInFrame], length: float, n: int,
-                     max_splits: Sequence[int] = (0, 1, 2)) -> list[SearchSpace]:
-    """B⁰ and the spaces split at the midpoints of the m longest interior gaps, m in ``max_splits``."""
+                     max_splits: Sequence[int] = (0, 1, 2), rule: str = "chord",
+                     both_sides: bool = True) -> list[SearchSpace]:
+    """B⁰ and the spaces split at the midpoints of the m longest interior gaps, m in ``max_splits``.
+
+    With ``both_sides`` every assignment of sides to the sub-lines is a candidate too (SPEC §4.2's
+    "more robust equivalent": eq. 7 is a heuristic, the mid-seed cost is a measurement).
+    """
     delta = length / (n + 1)
     gaps = sorted(threat_free_gaps(threats, length), key=lambda g: g[1] - g[0], reverse=True)
     spaces, seen = [], set()
@@ -190,17 +278,23 @@ def candidate_spaces(threats: Sequence[ThreatInFrame], length: float, n: int,
         if splits in seen:
             continue
         seen.add(splits)
-        spaces.append(split_space(threats, length, n, splits))
+        by_rule = split_space(threats, length, n, splits, rule)
+        spaces.append(by_rule)
+        if both_sides:
+            for sides in itertools.product((UPPER, LOWER), repeat=len(sub_lines(n, splits))):
+                if sides != by_rule.sides:
+                    spaces.append(split_space(threats, length, n, splits, rule, sides))
     return spaces
 
 
 def prior_space(threats: Sequence[ThreatInFrame], length: float, n: int,
                 cost: Callable[[Array], Array],
-                max_splits: Sequence[int] = (0, 1, 2)) -> tuple[SearchSpace, list[SearchSpace], Array]:
+                max_splits: Sequence[int] = (0, 1, 2), rule: str = "chord", both_sides: bool = True
+                ) -> tuple[SearchSpace, list[SearchSpace], Array]:
     """The refined space of §4.5: the candidate whose mid-seed ``cost`` is lowest.
 
     Returns the chosen space, every candidate, and the candidates' mid-seed costs (one vectorised call).
     """
-    spaces = candidate_spaces(threats, length, n, max_splits)
+    spaces = candidate_spaces(threats, length, n, max_splits, rule, both_sides)
     costs = np.asarray(cost(np.array([s.mid_seed for s in spaces])), dtype=float)
     return spaces[int(np.argmin(costs))], spaces, costs

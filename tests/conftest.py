@@ -1,0 +1,19 @@
+"""Shared fixtures for lavlink's tests."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from lavlink.scenario import Scenario, load_scenario
+
+CONFIGS = Path(__file__).resolve().parent.parent / "configs"
+
+#: SPEC §6 reference optimum of paper-table1 (exact DP over an ordinate grid, polished).
+J_STAR = {10: 73.610, 15: 73.544, 20: 73.540, 30: 73.484}
+
+
+@pytest.fixture(scope="session")
+def paper() -> Scenario:
+    return load_scenario(CONFIGS / "paper-table1.toml")
