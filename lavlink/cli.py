@@ -51,7 +51,8 @@ def _cmd_plan(args: argparse.Namespace) -> int:
 def _cmd_bench(args: argparse.Namespace) -> int:
     from lavlink.bench import ALL, EXPERIMENTS, BenchOptions
 
-    options = BenchOptions(quick=args.quick, seeds=args.seeds, out=Path(args.out), minutes=args.minutes)
+    options = BenchOptions(quick=args.quick, seeds=args.seeds, out=Path(args.out), minutes=args.minutes,
+                           evaluations=args.evals, steps=args.steps)
     names = ALL if args.experiment == "all" else (args.experiment,)
     for name in names:
         module = importlib.import_module(f"lavlink.bench.{EXPERIMENTS[name]}")
@@ -67,6 +68,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     from lavlink.bench import EXPERIMENTS
+    from lavlink.mavlink.commands import add_mission_parser
     from lavlink.plan import METHODS
 
     parser = argparse.ArgumentParser(prog="lavlink", description=__doc__)
@@ -90,7 +92,11 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--seeds", type=int, default=None)
     b.add_argument("--out", default="bench-out")
     b.add_argument("--minutes", type=float, default=None, help="duration, for soak-type experiments")
+    b.add_argument("--evals", type=int, default=None, help="planner evaluation budget (default: each method's)")
+    b.add_argument("--steps", type=int, default=None, help="replanning steps (dynamic; default 20)")
     b.set_defaults(func=_cmd_bench)
+
+    add_mission_parser(sub)
 
     d = sub.add_parser("demo", help="the main job, end to end")
     d.add_argument("--out", default="demo-out")

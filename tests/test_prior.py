@@ -18,6 +18,7 @@ from lavlink.plan.prior import (
     effective_degree,
     initial_limits,
     prior_space,
+    side_assignment_spaces,
     side_of_path,
     split_space,
     threat_free_gaps,
@@ -96,7 +97,8 @@ def test_no_influencing_threat_gives_the_band_around_the_line() -> None:
 def test_the_chosen_space_mid_seed_is_feasible(paper: Scenario, n: int) -> None:
     obj = PathObjective.build(paper.start, paper.target, paper.threats, n)
     space, candidates, costs = prior_space(frame_threats(paper, n), obj.frame.length, n, obj)
-    assert space.sides == (LOWER,) and space.splits == ()
+    # the lower side (eq. 7's B⁰, or a side assignment equivalent to it)
+    assert np.all(space.mid_seed <= 1e-9) and space.splits == ()
     assert obj.parts(space.mid_seed[None, :]).feasible[0]
     assert costs.min() == pytest.approx(obj(space.mid_seed[None, :])[0])
 
@@ -144,3 +146,21 @@ def test_gaps_and_splits_let_the_path_change_sides() -> None:
     assert [(s.splits, s.sides) for s in every] == [
         ((), (UPPER,)), ((), (LOWER,)),
         ((10,), (UPPER, LOWER)), ((10,), (UPPER, UPPER)), ((10,), (LOWER, UPPER)), ((10,), (LOWER, LOWER))]
+
+
+def test_side_assignments_pass_each_threat_on_its_own_side() -> None:
+    # one threat just above the line early, one just below it late: passing the first below and the
+    # second above needs no threat-free gap, which B⁰ and its splits would need
+    threats = [ThreatInFrame(30, 3, 8, 1), ThreatInFrame(70, -3, 8, 1)]
+    spaces = side_assignment_spaces(threats, 100.0, 19)
+    by_sides = {s.sides: s for s in spaces}
+    assert set(by_sides) == {(UPPER, UPPER), (UPPER, LOWER), (LOWER, UPPER), (LOWER, LOWER)}
+    weave = by_sides[(LOWER, UPPER)]
+    x = np.arange(1, 20) * 5.0
+    j30, j70 = 5, 13                                   # x = 30 and x = 70
+    assert weave.hi[j30] == pytest.approx(3 - 8) and weave.lo[j30] == pytest.approx(3 - 8 - 10)
+    assert weave.lo[j70] == pytest.approx(-3 + 8) and weave.hi[j70] == pytest.approx(-3 + 8 + 10)
+    assert x[j30] == 30 and x[j70] == 70
+    # overlapping circles on opposite sides cannot be passed between: that assignment is dropped
+    blocked = side_assignment_spaces([ThreatInFrame(50, 6, 8, 1), ThreatInFrame(52, -6, 8, 1)], 100.0, 19)
+    assert (LOWER, UPPER) not in {s.sides for s in blocked}

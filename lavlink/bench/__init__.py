@@ -12,10 +12,12 @@ from pathlib import Path
 
 # experiment name -> module under lavlink.bench; "all" runs the planning experiments in this order.
 EXPERIMENTS: dict[str, str] = {
-    "planner": "planner",
+    "table2": "table2",
+    "static": "static",
+    "dynamic": "dynamic",
     "mission": "mission",
 }
-ALL: tuple[str, ...] = ("planner",)
+ALL: tuple[str, ...] = ("table2", "static", "dynamic")
 
 
 @dataclass(frozen=True)
@@ -26,3 +28,5 @@ class BenchOptions:
     seeds: int | None = None
     out: Path = Path("bench-out")
     minutes: float | None = None
+    evaluations: int | None = None   # planner budget override (smoke runs)
+    steps: int | None = None         # replanning steps override (dynamic)

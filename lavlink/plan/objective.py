@@ -61,15 +61,22 @@ class PathObjective:
     def _xs(self) -> Array:
         return np.concatenate([[0.0], self.frame.abscissae(self.n), [self.frame.length]])
 
-    @cached_property
-    def _pairs(self) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
-        """(segment, threat) pairs that can touch: the abscissae are fixed, so a threat whose
-        along-track extent [x - R, x + R] misses a segment's [x_i, x_i+1] can never gate it."""
+    def _pairs_of(self, segments: NDArray[np.intp]) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
+        """(column, threat) pairs that can touch, for segments given by index.
+
+        The abscissae are fixed, so a threat whose along-track extent [x - R, x + R] misses a
+        segment's [x_i, x_i+1] can never gate it, whatever the ordinates.
+        """
         xs = self._xs
-        near = ((self.centres_along[None, :] + self.radii[None, :] > xs[:-1, None])
-                & (self.centres_along[None, :] - self.radii[None, :] < xs[1:, None]))
-        seg, threat = np.nonzero(near)
-        return seg, threat
+        a, b = xs[segments][:, None], xs[segments + 1][:, None]
+        near = (self.centres_along + self.radii > a) & (self.centres_along - self.radii < b)
+        column, threat = np.nonzero(near)
+        return column, threat
+
+    @cached_property
+    def _all_segments(self) -> tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.intp]]:
+        segments = np.arange(self.n + 1)
+        return (segments, *self._pairs_of(segments))
 
     def __call__(self, ordinates: ArrayLike) -> Array:
         return self.parts(ordinates).cost
@@ -78,23 +85,44 @@ class PathObjective:
         y = np.atleast_2d(np.asarray(ordinates, dtype=float))
         if y.shape[-1] != self.n:
             raise ValueError(f"expected ordinates of length {self.n}, got shape {y.shape}")
-        p = y.shape[0]
-        xs = self._xs
-        ys = np.zeros((p, self.n + 2))
+        ys = np.zeros((y.shape[0], self.n + 2))
         ys[:, 1:-1] = y
-        dx = np.diff(xs)                               # (S,)
-        dy = ys[:, 1:] - ys[:, :-1]                    # (P, S)
-        seg_len = np.sqrt(dx**2 + dy**2)               # (P, S)
-        fuel = seg_len.sum(axis=1)
-        seg, threat = self._pairs
-        if seg.size == 0:
-            return CostParts(cost=(1 - self.k) * fuel, threat_cost=np.zeros(p), fuel_cost=fuel,
-                             feasible=np.ones(p, dtype=bool))
+        segments, column, threat = self._all_segments
+        threat_cost, length, gated = self._segments(segments, column, threat, ys[:, :-1], ys[:, 1:])
+        fuel = length.sum(axis=1)
+        threat_total = threat_cost.sum(axis=1)
+        return CostParts(cost=self.k * threat_total + (1 - self.k) * fuel, threat_cost=threat_total,
+                         fuel_cost=fuel, feasible=~gated.any(axis=1))
+
+    def segment_parts(self, segments: ArrayLike, y_from: ArrayLike, y_to: ArrayLike
+                      ) -> tuple[Array, Array, NDArray[np.bool_]]:
+        """Threat cost, length and gate of segments ``i`` from ordinate ``y_from`` at ``x_i`` to
+        ``y_to`` at ``x_i+1`` (0 and n+1 are start and target, whose ordinate is 0).
+
+        ``y_from`` and ``y_to`` are (P, len(segments)); the objective is the sum over segments of
+        ``k threat + (1 - k) length``, which is what the exact dynamic programme exploits.
+        """
+        seg = np.asarray(segments, dtype=np.intp)
+        column, threat = self._pairs_of(seg)
+        return self._segments(seg, column, threat, np.asarray(y_from, dtype=float),
+                              np.asarray(y_to, dtype=float))
+
+    def _segments(self, seg: NDArray[np.intp], column: NDArray[np.intp], threat: NDArray[np.intp],
+                  ya: Array, yb: Array) -> tuple[Array, Array, NDArray[np.bool_]]:
+        xs = self._xs
+        p, s_count = ya.shape
+        dx = xs[seg + 1] - xs[seg]                      # (S,)
+        dy = yb - ya                                    # (P, S)
+        seg_len = np.sqrt(dx**2 + dy**2)
+        threat_cost = np.zeros((p, s_count))
+        gated = np.zeros((p, s_count), dtype=bool)
+        if column.size == 0:
+            return threat_cost, seg_len, gated
         # Segment start -> threat centre for every candidate pair: (P, M).
-        cx = self.centres_along[threat] - xs[seg]      # (M,), fixed abscissae
-        cy = self.centres_cross[threat] - ys[:, seg]   # (P, M)
-        ddx, ddy = dx[seg], dy[:, seg]
-        len2 = np.maximum(seg_len[:, seg] ** 2, DISTANCE_EPS)
+        cx = self.centres_along[threat] - xs[seg[column]]   # (M,): the abscissae are fixed
+        cy = self.centres_cross[threat] - ya[:, column]     # (P, M)
+        ddx, ddy = dx[column], dy[:, column]
+        len2 = np.maximum(seg_len[:, column] ** 2, DISTANCE_EPS)
         t = np.clip((cx * ddx + cy * ddy) / len2, 0.0, 1.0)
         gate = (cx - t * ddx) ** 2 + (cy - t * ddy) ** 2 < self.radii[threat] ** 2
         # The quadrature only where a segment enters a circle.
@@ -103,7 +131,10 @@ class PathObjective:
         sx = cx[im][:, None] - s * ddx[im][:, None]
         sy = cy[ip, im][:, None] - s * ddy[ip, im][:, None]
         ratio2 = self.radii[threat[im]][:, None] ** 2 / np.maximum(sx**2 + sy**2, DISTANCE_EPS**2)
-        exposure = (ratio2 * ratio2).sum(axis=1) * self.degrees[threat[im]] * seg_len[ip, seg[im]]
-        threat_cost = np.bincount(ip, weights=exposure, minlength=p) / len(SAMPLE_FRACTIONS)
-        return CostParts(cost=self.k * threat_cost + (1 - self.k) * fuel, threat_cost=threat_cost,
-                         fuel_cost=fuel, feasible=~gate.any(axis=1))
+        col = column[im]
+        exposure = (ratio2 * ratio2).sum(axis=1) * self.degrees[threat[im]] * seg_len[ip, col]
+        flat = ip * s_count + col
+        threat_cost = (np.bincount(flat, weights=exposure, minlength=p * s_count)
+                       .reshape(p, s_count) / len(SAMPLE_FRACTIONS))
+        gated.reshape(-1)[flat] = True
+        return threat_cost, seg_len, gated

@@ -8,17 +8,19 @@ from dataclasses import dataclass, replace
 import numpy as np
 from numpy.typing import ArrayLike
 
+from lavlink.plan.dp import DPOptions, dp
 from lavlink.plan.efwa import EFWAOptions, efwa
+from lavlink.plan.facpso import FACPSOOptions, facpso
 from lavlink.plan.geometry import Array
 from lavlink.plan.objective import PathObjective
 from lavlink.plan.optimize import OptimizeResult
 from lavlink.plan.prior import SearchSpace, ThreatInFrame, prior_space
 from lavlink.scenario import Scenario
 
-METHODS: tuple[str, ...] = ("efwa-pk", "efwa")
+METHODS: tuple[str, ...] = ("efwa-pk", "efwa", "facpso", "dp")
 
 #: Evaluation budget when neither the caller nor the scenario names one (see the README's bench table).
-DEFAULT_EVALUATIONS: dict[str, int] = {"efwa-pk": 10_000, "efwa": 10_000}
+DEFAULT_EVALUATIONS: dict[str, int] = {"efwa-pk": 10_000, "efwa": 10_000, "facpso": 10_000, "dp": 0}
 
 #: EFWA as the planner runs it: SPEC §3's defaults but 3 fireworks instead of 5. Measured on
 #: paper-table1, n = 20, 10 000 evaluations, 16 seeds: median gap to J* 0.059 % (worst 0.130 %)
@@ -80,13 +82,15 @@ def _result(method: str, seed: int, objective: PathObjective, opt: OptimizeResul
 def plan(scenario: Scenario, n: int | None = None, method: str | None = None,
          evaluations: int | None = None, seed: int | None = None, k: float | None = None,
          options: EFWAOptions | None = None, x0: ArrayLike | None = None,
-         prior_rule: str = "chord") -> PlanResult:
+         prior_rule: str = "chord", dp_options: DPOptions | None = None) -> PlanResult:
     """Plan a path from ``scenario.start`` to ``scenario.target`` around its threats.
 
     Unset arguments come from the scenario's ``[planner]`` table. ``method`` is one of
     :data:`METHODS`: ``"efwa-pk"`` searches the prior-knowledge space (SPEC §4) seeded with its
-    mid-seed (``prior_rule`` "chord", or "spec" for SPEC §4.3's rows as printed); ``"efwa"`` searches
-    the naive box. ``x0`` adds warm-start fireworks (ordinates).
+    mid-seed (``prior_rule`` "chord", or "spec" for SPEC §4.3's rows as printed); ``"efwa"`` and
+    ``"facpso"`` (the SPEC §5 reconstruction) search the naive box; ``"dp"`` is the exact grid
+    solver over the naive box (deterministic; it ignores ``seed`` and ``evaluations``).
+    ``x0`` adds warm-start fireworks or particles (ordinates).
     """
     settings = scenario.planner
     n = settings.n if n is None else n
@@ -101,20 +105,26 @@ def plan(scenario: Scenario, n: int | None = None, method: str | None = None,
     rng = np.random.default_rng(seed)
     started = time.perf_counter()
     objective = PathObjective.build(scenario.start, scenario.target, scenario.threats, n, k)
+    warm = None if x0 is None else np.atleast_2d(np.asarray(x0, dtype=float))
 
     space = None
-    seeds: list[Array] = [] if x0 is None else list(np.atleast_2d(np.asarray(x0, dtype=float)))
     extra = 0
     if method == "efwa-pk":
         space, candidates, _ = prior_space(threats_in_frame(objective), objective.frame.length, n, objective,
-                                              rule=prior_rule)
+                                           rule=prior_rule)
         extra = len(candidates)
         bounds = space.bounds
-        seeds.insert(0, space.mid_seed)
+        seeds = space.mid_seed[None, :] if warm is None else np.vstack([space.mid_seed, warm])
     else:
         bounds = naive_bounds(objective.frame.length, n)
-    # The candidate spaces' mid-seeds count against the budget: ``evaluations`` is the total.
-    opts = replace(options or PATH_EFWA, max_evaluations=max(1, budget - extra))
+        seeds = warm
     opt_started = time.perf_counter()
-    opt = efwa(objective, bounds, opts, rng, x0=np.array(seeds) if seeds else None)
+    if method == "dp":
+        opt = dp(objective, bounds, dp_options)
+    elif method == "facpso":
+        opt = facpso(objective, bounds, FACPSOOptions(max_evaluations=budget), rng, x0=seeds)
+    else:
+        # The candidate spaces' mid-seeds count against the budget: ``evaluations`` is the total.
+        opts = replace(options or PATH_EFWA, max_evaluations=max(1, budget - extra))
+        opt = efwa(objective, bounds, opts, rng, x0=seeds)
     return _result(method, seed, objective, opt, bounds, started, opt_started, space, extra)
