@@ -1,36 +1,254 @@
-"""``lavlink demo``: the main job, end to end.
+"""``lavlink demo`` (and ``make demo``): the main job, end to end on this machine.
 
-Until the bridge exists this plans the paper's scenario with EFWA on prior knowledge and with plain
-EFWA for n = 10, 15, 20, prints the result table, and writes the plot and a mission file.
+It starts the SITL vehicle (simulated time sped up), the bridge, and a scripted threat feed. The feed
+places the paper's scenario around the vehicle's home (map units as kilometres), then pops up a
+threat on the current route and moves another one; the bridge replans and the vehicle flies round
+them to the target loiter. ``OUT`` receives the bridge's tlog, a figure of the flown track over the
+threat circles, and a JSON summary. It ends by itself.
 """
 
 from __future__ import annotations
 
 import json
 import logging
+import math
+import sys
+import time
+from dataclasses import dataclass, field, replace
 from pathlib import Path
+from typing import Any
 
-from lavlink.plan import plan
-from lavlink.plot import plot_plan
-from lavlink.report import plan_table, plan_to_json
-from lavlink.scenario import load_scenario
-from lavlink.wpl import write_wpl
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from matplotlib.patches import Circle  # noqa: E402
+
+from lavlink.bridge.bridge import Bridge, PlanState  # noqa: E402
+from lavlink.bridge.config import BridgeConfig, TargetConfig  # noqa: E402
+from lavlink.bridge.problem import route_en_m  # noqa: E402
+from lavlink.geo import LocalFrame  # noqa: E402
+from lavlink.scenario import load_scenario  # noqa: E402
+from sim.feed import ThreatFeed  # noqa: E402
+from sim.vehicle import SitlVehicle, VehicleOptions  # noqa: E402
 
 log = logging.getLogger(__name__)
 
 PAPER_SCENARIO = Path(__file__).resolve().parent.parent / "configs" / "paper-table1.toml"
 
 
-def run_demo(out: Path, scenario_path: Path = PAPER_SCENARIO) -> int:
-    scenario = load_scenario(scenario_path)
+@dataclass(frozen=True)
+class DemoOptions:
+    speedup: float = 60.0
+    speed_mps: float = 30.0
+    wall_timeout_s: float = 150.0
+    popup_at_s: float = 900.0          # simulated seconds after the first plan
+    move_at_s: float = 1800.0
+    seed: int = 0
+
+
+@dataclass
+class _Timeline:
+    """What happened, in simulated seconds: threat states as the feed set them, and the track."""
+
+    threats: dict[int, list[tuple[float, float, float, float]]] = field(default_factory=dict)  # id -> (t, e, n, r)
+    track: list[tuple[float, float, float]] = field(default_factory=list)                      # (t, e, n)
+    events: list[tuple[float, str]] = field(default_factory=list)
+
+
+def run_demo(out: Path, options: DemoOptions | None = None) -> int:
+    opts = options or DemoOptions()
     out.mkdir(parents=True, exist_ok=True)
-    results = [plan(scenario, n=n, method=m, seed=scenario.planner.seed)
-               for n in (10, 15, 20) for m in ("efwa-pk", "efwa")]
-    print(plan_table(scenario, results))
-    best20 = next(r for r in results if r.n == 20 and r.method == "efwa-pk")
-    naive20 = next(r for r in results if r.n == 20 and r.method == "efwa")
-    plot = plot_plan(scenario, [best20, naive20], out / "plan.png")
-    wpl = write_wpl(out / "plan.waypoints", scenario, best20.waypoints)
-    (out / "plans.json").write_text(json.dumps([plan_to_json(r, scenario) for r in results], indent=1))
-    print(f"\nplot: {plot}\nmission: {wpl}\nresults: {out / 'plans.json'}")
-    return 0
+    scenario = load_scenario(PAPER_SCENARIO)
+    assert scenario.origin is not None
+    o = scenario.origin
+    home = LocalFrame(o.lat_deg, o.lon_deg, o.alt_m)
+    km = scenario.units_m
+    config = replace(BridgeConfig(), planner=replace(BridgeConfig().planner, seed=opts.seed))
+    tlog = out / "bridge.tlog"
+    tlog.unlink(missing_ok=True)
+    timeline = _Timeline()
+
+    def geo(x: float, y: float) -> tuple[float, float]:
+        lat, lon = home.to_geodetic(x * km, y * km)
+        return float(lat), float(lon)
+
+    vehicle = SitlVehicle(VehicleOptions(home=(o.lat_deg, o.lon_deg, o.alt_m), speed_mps=opts.speed_mps,
+                                         speedup=opts.speedup, start_alt_m=scenario.altitude_m)).start()
+    target_lat, target_lon = geo(*scenario.target)
+    target = TargetConfig(target_lat, target_lon, scenario.altitude_m, 1500.0)
+    bridge = Bridge(config, vehicle.url, "udpin:127.0.0.1:0", target=target, tlog=tlog).start()
+    host, port = bridge.listen_link.local_address
+    feed = ThreatFeed(f"udpout:{host}:{port}").start()
+    started = time.monotonic()
+    try:
+        def put(threat_id: int, x: float, y: float, r: float) -> None:
+            lat, lon = geo(x, y)
+            feed.threat(threat_id, lat, lon, r * km)
+            timeline.threats.setdefault(threat_id, []).append((vehicle.sim_time_s, x * km, y * km, r * km))
+
+        for t in scenario.threats:
+            put(t.id, *t.position, t.radius)
+        if not _wait(lambda: bridge.snapshot().uploads_accepted >= 1, 30.0):
+            print("demo: the bridge accepted no plan within 30 s", file=sys.stderr)
+            return 1
+        t0 = vehicle.sim_time_s
+        timeline.events.append((t0, "first plan accepted"))
+        popped = moved = False
+        last_line = 0.0
+        while time.monotonic() - started < opts.wall_timeout_s:
+            now_sim = vehicle.sim_time_s
+            lat, lon, _ = vehicle.position()
+            e, n = (float(v) for v in home.to_enu(lat, lon))
+            timeline.track.append((now_sim, e, n))
+            if not popped and now_sim - t0 >= opts.popup_at_s:
+                popped = True
+                x, y = _ahead_on_route(bridge, 25_000.0)
+                put(9, x / km, y / km, 6.0)
+                timeline.events.append((now_sim, "threat 9 pops up on the route"))
+            if not moved and now_sim - t0 >= opts.move_at_s:
+                moved = True
+                put(8, 74.0, 48.0, 12.0)
+                timeline.events.append((now_sim, "threat 8 moves to (74, 48) km"))
+            snap = bridge.snapshot()
+            if time.monotonic() - last_line >= 0.5:
+                last_line = time.monotonic()
+                _progress(now_sim, e, n, len(bridge.world.threats), snap)
+            if _arrived(vehicle, bridge, home, target_lat, target_lon):
+                timeline.events.append((now_sim, "loitering at the target"))
+                break
+            time.sleep(0.1)  # the demo's own pace: sampling the track, not synchronisation
+        print(file=sys.stderr)
+        summary = _summary(bridge, timeline, opts, time.monotonic() - started)
+    finally:
+        feed.stop()
+        bridge.stop()
+        vehicle.stop()
+    (out / "summary.json").write_text(json.dumps(summary, indent=1))
+    _figure(bridge, timeline, scenario.target, km, out / "track.png")
+    print(json.dumps({k: summary[k] for k in ("arrived", "replans", "uploads_accepted", "planning_ms",
+                                               "upload_ms", "min_clearance_m")}, indent=1))
+    print(f"demo-out: {tlog}, {out / 'track.png'}, {out / 'summary.json'}")
+    return 0 if summary["arrived"] and summary["min_clearance_m"] >= 0 else 1
+
+
+def _wait(predicate: Any, timeout_s: float) -> bool:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if predicate():
+            return True
+        time.sleep(0.05)
+    return False
+
+
+def _ahead_on_route(bridge: Bridge, distance_m: float) -> tuple[float, float]:
+    """The point ``distance_m`` along the plan in force from the vehicle's position."""
+    good = bridge.last_good
+    assert good is not None and good.problem is not None and good.result is not None
+    world = bridge.world
+    assert world.home is not None and world.vehicle is not None
+    here = np.array([float(c) for c in world.home.to_enu(world.vehicle.lat_deg, world.vehicle.lon_deg)])
+    route = np.vstack([here, route_en_m(good.problem, good.result)])
+    seg = np.diff(route, axis=0)
+    lengths = np.hypot(*seg.T)
+    along = np.concatenate([[0.0], np.cumsum(lengths)])
+    d = min(distance_m, along[-1] * 0.5)
+    i = int(np.searchsorted(along, d) - 1)
+    p = route[i] + seg[i] * (d - along[i]) / max(lengths[i], 1e-9)
+    return float(p[0]), float(p[1])
+
+
+def _arrived(vehicle: SitlVehicle, bridge: Bridge, home: LocalFrame, lat: float, lon: float) -> bool:
+    good = bridge.last_good
+    if good is None or good.mission is None:
+        return False
+    if vehicle.current_seq() != good.mission.items[-1].seq:
+        return False
+    vlat, vlon, _ = vehicle.position()
+    e, n = home.to_enu(vlat, vlon)
+    te, tn = home.to_enu(lat, lon)
+    return math.hypot(float(e - te), float(n - tn)) < 3000.0
+
+
+def _progress(t: float, e: float, n: float, threats: int, snap: Any) -> None:
+    line = (f"\r[demo] sim {t:7.0f} s  vehicle ({e / 1000:6.1f}, {n / 1000:6.1f}) km  threats {threats:2d}  "
+            f"replans {snap.cycles:3d}  accepted {snap.uploads_accepted:3d}  {PlanState.NAMES[snap.state]:10s}")
+    sys.stderr.write(line)
+    sys.stderr.flush()
+
+
+def _clearance(timeline: _Timeline) -> dict[str, float]:
+    """Per threat, the smallest distance from the flown track to its edge while it was in force."""
+    out = {}
+    track = np.array(timeline.track)
+    for tid, states in timeline.threats.items():
+        best = math.inf
+        for i, (t_from, e, n, r) in enumerate(states):
+            t_to = states[i + 1][0] if i + 1 < len(states) else math.inf
+            pts = track[(track[:, 0] >= t_from) & (track[:, 0] < t_to)]
+            if len(pts):
+                best = min(best, float(np.min(np.hypot(pts[:, 1] - e, pts[:, 2] - n)) - r))
+        out[str(tid)] = best
+    return out
+
+
+def _summary(bridge: Bridge, timeline: _Timeline, opts: DemoOptions, wall_s: float) -> dict[str, Any]:
+    snap = bridge.snapshot()
+    accepted = [o for o in snap.outcomes if o.state == PlanState.ACTIVE]
+    planning = [o.planning_ms for o in snap.outcomes if math.isfinite(o.planning_ms)]
+    upload = [o.upload_ms for o in accepted]
+    clearance = _clearance(timeline)
+
+    def stats(values: list[float]) -> dict[str, float]:
+        return {"median": float(np.median(values)), "max": float(np.max(values))} if values else {}
+
+    return {
+        "arrived": any(text == "loitering at the target" for _, text in timeline.events),
+        "wall_s": wall_s, "sim_s": timeline.track[-1][0] if timeline.track else 0.0,
+        "speedup": opts.speedup,
+        "replans": snap.cycles, "uploads_accepted": snap.uploads_accepted,
+        "infeasible": snap.infeasible, "errors": snap.errors, "superseded": snap.superseded,
+        "planning_ms": stats(planning), "upload_ms": stats(upload),
+        "cycles": [{"cycle": o.job.cycle, "reasons": list(o.job.reasons), "state": PlanState.NAMES[o.state]
+                    if o.state >= 0 else "superseded", "cost": o.result.cost if o.result else None,
+                    "planning_ms": o.planning_ms, "upload_ms": o.upload_ms} for o in snap.outcomes],
+        "events": [{"sim_s": t, "event": text} for t, text in timeline.events],
+        "clearance_m": clearance,
+        "min_clearance_m": min(clearance.values()) if clearance else math.inf,
+        "rejected": snap.rejected,
+    }
+
+
+def _figure(bridge: Bridge, timeline: _Timeline, target: tuple[float, float], km: float, out: Path) -> None:
+    fig, ax = plt.subplots(figsize=(8, 8))
+    for tid, states in timeline.threats.items():
+        for i, (_, e, n, r) in enumerate(states):
+            last = i == len(states) - 1
+            ax.add_patch(Circle((e / km, n / km), r / km, facecolor="tab:red" if last else "none",
+                                alpha=0.25 if last else 0.6, edgecolor="darkred", ls="-" if last else "--"))
+            if last:
+                ax.annotate(str(tid), (e / km, n / km), ha="center", va="center", fontsize=8, color="darkred")
+    for o in bridge.snapshot().outcomes:
+        if o.state == PlanState.ACTIVE and o.problem is not None and o.result is not None:
+            wp = o.result.waypoints
+            ax.plot(wp[:, 0], wp[:, 1], color="tab:blue", alpha=0.25, lw=0.8)
+    track = np.array(timeline.track)
+    if len(track):
+        ax.plot(track[:, 1] / km, track[:, 2] / km, color="k", lw=2, label="flown track")
+    for t, text in timeline.events:
+        i = int(np.searchsorted(track[:, 0], t)) if len(track) else 0
+        if len(track) and i < len(track):
+            ax.plot(track[i, 1] / km, track[i, 2] / km, "o", color="tab:orange", ms=6)
+            ax.annotate(text, (track[i, 1] / km, track[i, 2] / km), fontsize=7, xytext=(5, -10),
+                        textcoords="offset points")
+    ax.plot(0, 0, "k^", ms=8)
+    ax.plot(*target, "k*", ms=12)
+    ax.set_aspect("equal")
+    ax.set_xlabel("east of home (km)")
+    ax.set_ylabel("north of home (km)")
+    ax.set_title("lavlink demo: flown track (black), accepted plans (blue), threats (red)")
+    ax.grid(alpha=0.3)
+    ax.legend(loc="upper left")
+    fig.savefig(out, dpi=100, bbox_inches="tight")
+    plt.close(fig)

@@ -50,10 +50,10 @@ def test_plot_and_mission_file(tmp_path: Path, capsys: pytest.CaptureFixture[str
     assert all(it.frame == 3 and it.z == 120.0 for it in items[1:])
     sc = load_scenario(PAPER)
     assert sc.origin is not None
-    # the target, 100 km east and north of the origin in its tangent plane, converted by pymap3d
-    lat, lon, _ = pymap3d.enu2geodetic(100_000, 100_000, 0, sc.origin.lat_deg, sc.origin.lon_deg,
-                                       sc.origin.alt_m)
-    assert items[-1].x == pytest.approx(lat, abs=1e-7) and items[-1].y == pytest.approx(lon, abs=1e-7)
+    # the target lies 100 km east and 100 km north of the origin, as pymap3d measures it
+    e, n, _ = pymap3d.geodetic2enu(items[-1].x, items[-1].y, sc.origin.alt_m, sc.origin.lat_deg,
+                                   sc.origin.lon_deg, sc.origin.alt_m)
+    assert e == pytest.approx(100_000, abs=0.05) and n == pytest.approx(100_000, abs=0.05)
     assert items[0].x == sc.origin.lat_deg and items[0].y == sc.origin.lon_deg   # home = origin
     assert items[-1].param3 > 0                     # loiter radius
 

@@ -89,9 +89,9 @@ def gaussian_sparks(fireworks: Array, best: Array, count: int, rng: np.random.Ge
 def select(candidates: Array, fitness: Array, keep: int, rng: np.random.Generator) -> tuple[Array, Array]:
     """Elitism-random selection: the best candidate, then ``keep - 1`` others drawn uniformly."""
     best = int(np.argmin(fitness))
-    others = np.delete(np.arange(len(fitness)), best)
-    chosen = rng.choice(others, size=min(keep - 1, len(others)), replace=False)
-    idx = np.concatenate([[best], chosen]).astype(int)
+    chosen = rng.choice(len(fitness) - 1, size=min(keep - 1, len(fitness) - 1), replace=False)
+    chosen[chosen >= best] += 1           # draw among the others: skip over the best's index
+    idx = np.concatenate([[best], chosen])
     return candidates[idx], fitness[idx]
 
 
@@ -131,9 +131,9 @@ def efwa(objective: Objective, bounds: ArrayLike, options: EFWAOptions | None = 
             break
         counts = spark_counts(fit, opts.sparks, opts.a, opts.b)
         amps = np.maximum(amplitudes(fit, a_hat), minimal_amplitude(nfev, budget, a_init, a_final))
-        sparks = map_to_bounds(explosion_sparks(fireworks, counts, amps, gen), lo, hi, gen)
-        gauss = map_to_bounds(gaussian_sparks(fireworks, best_x, opts.gaussian_sparks, gen), lo, hi, gen)
-        new = np.vstack([sparks, gauss])[: budget - nfev]
+        sparks = explosion_sparks(fireworks, counts, amps, gen)
+        gauss = gaussian_sparks(fireworks, best_x, opts.gaussian_sparks, gen)
+        new = map_to_bounds(np.vstack([sparks, gauss])[: budget - nfev], lo, hi, gen)
         new_fit = np.asarray(objective(new), dtype=float)
         nfev += len(new)
         nit += 1

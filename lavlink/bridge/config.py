@@ -1,0 +1,156 @@
+"""Bridge settings (``configs/bridge.toml``) as frozen dataclasses, validated field by field."""
+
+from __future__ import annotations
+
+from dataclasses import MISSING, dataclass, field, fields
+from pathlib import Path
+from typing import Any
+
+from lavlink.plan import METHODS
+from lavlink.scenario import REQUIRED, ScenarioError, TableReader, read_toml
+
+
+@dataclass(frozen=True)
+class Ids:
+    system: int = 1
+    component: int = 195
+    vehicle_system: int = 1
+    vehicle_component: int = 1
+
+
+@dataclass(frozen=True)
+class PlannerConfig:
+    method: str = "efwa-pk"
+    n: int = 20
+    evaluations: int = 4000
+    seed: int = 0
+    k: float = 0.5
+    unit_m: float = 1000.0
+    timeout_s: float = 2.0
+
+
+@dataclass(frozen=True)
+class MissionConfig:
+    autopilot: str = "ardupilot"
+    altitude_m: float = 120.0
+    acceptance_radius_m: float = 0.0
+    loiter_radius_m: float = 300.0
+    upload_retries: int = 3
+    retry_backoff_s: float = 0.5
+
+
+@dataclass(frozen=True)
+class ReplanConfig:
+    debounce_s: float = 0.05
+    moved_m: float = 200.0
+    off_route_m: float = 1500.0
+    horizon_s: float = 600.0
+    speed_mps: float = 30.0
+
+
+@dataclass(frozen=True)
+class ThreatLimits:
+    max_count: int = 64
+    max_radius_m: float = 50_000.0
+    max_degree: float = 100.0
+    max_speed_mps: float = 400.0
+
+
+@dataclass(frozen=True)
+class AdsbConfig:
+    enabled: bool = True
+    radius_m: float = 1500.0
+    degree: float = 1.0
+    stale_s: float = 10.0
+
+
+@dataclass(frozen=True)
+class FenceConfig:
+    enabled: bool = True
+
+
+@dataclass(frozen=True)
+class TargetConfig:
+    lat: float
+    lon: float
+    alt_m: float = 120.0
+    loiter_radius_m: float = 300.0
+
+
+@dataclass(frozen=True)
+class BridgeConfig:
+    ids: Ids = field(default_factory=Ids)
+    planner: PlannerConfig = field(default_factory=PlannerConfig)
+    mission: MissionConfig = field(default_factory=MissionConfig)
+    replan: ReplanConfig = field(default_factory=ReplanConfig)
+    threats: ThreatLimits = field(default_factory=ThreatLimits)
+    adsb: AdsbConfig = field(default_factory=AdsbConfig)
+    fence: FenceConfig = field(default_factory=FenceConfig)
+    target: TargetConfig | None = None
+
+
+_CHOICES = {("planner", "method"): METHODS, ("mission", "autopilot"): ("ardupilot", "px4")}
+_POSITIVE = {("planner", "n"), ("planner", "evaluations"), ("planner", "unit_m"), ("planner", "timeout_s"),
+             ("mission", "altitude_m"), ("mission", "loiter_radius_m"), ("replan", "moved_m"),
+             ("replan", "off_route_m"), ("replan", "horizon_s"), ("replan", "speed_mps"),
+             ("threats", "max_count"), ("threats", "max_radius_m"), ("threats", "max_degree"),
+             ("threats", "max_speed_mps"), ("adsb", "radius_m"), ("adsb", "degree"), ("adsb", "stale_s"),
+             ("ids", "system"), ("ids", "component"), ("ids", "vehicle_system")}
+_RANGES = {("planner", "k"): (0.0, 1.0), ("target", "lat"): (-90.0, 90.0), ("target", "lon"): (-180.0, 180.0),
+           ("ids", "system"): (1, 255), ("ids", "component"): (0, 255), ("ids", "vehicle_system"): (1, 255),
+           ("ids", "vehicle_component"): (0, 255)}
+
+
+def _section(source: str, name: str, cls: type, table: Any) -> Any:
+    """Build dataclass ``cls`` from one TOML table, each field checked against its default's type."""
+    reader = TableReader(source, name, table)
+    known = {f.name for f in fields(cls)}
+    for key in table:
+        if key not in known:
+            raise ScenarioError(source, f"{name}.{key}", f"one of the keys {', '.join(sorted(known))}")
+    values: dict[str, Any] = {}
+    for f in fields(cls):
+        default = REQUIRED if f.default is MISSING else f.default
+        if f.name not in table and default is not REQUIRED:
+            continue
+        key = (name, f.name)
+        kind = f.type if isinstance(f.type, str) else f.type.__name__
+        lo_hi = _RANGES.get(key, (None, None))
+        if kind == "bool":
+            value = reader.value(f.name, default)
+            if not isinstance(value, bool):
+                raise ScenarioError(source, reader.name(f.name), "true or false", value)
+        elif kind == "int":
+            value = reader.integer(f.name, default, minimum=lo_hi[0] if lo_hi[0] is not None else
+                                   (1 if key in _POSITIVE else 0))
+            if lo_hi[1] is not None and value > lo_hi[1]:
+                raise ScenarioError(source, reader.name(f.name), f"an integer <= {lo_hi[1]}", value)
+        elif kind == "float":
+            value = reader.number(f.name, default, positive=key in _POSITIVE, minimum=lo_hi[0],
+                                  maximum=lo_hi[1])
+            if key not in _POSITIVE and lo_hi[0] is None and value < 0:
+                raise ScenarioError(source, reader.name(f.name), "a number >= 0", value)
+        else:
+            value = reader.string(f.name, default, choices=_CHOICES.get(key))
+        values[f.name] = value
+    return cls(**values)
+
+
+_SECTIONS = {"ids": Ids, "planner": PlannerConfig, "mission": MissionConfig, "replan": ReplanConfig,
+             "threats": ThreatLimits, "adsb": AdsbConfig, "fence": FenceConfig}
+
+
+def parse_bridge_config(data: dict[str, Any], source: str = "<bridge config>") -> BridgeConfig:
+    for key in data:
+        if key not in (*_SECTIONS, "target"):
+            raise ScenarioError(source, key, f"one of the tables {', '.join([*_SECTIONS, 'target'])}")
+    parts = {name: _section(source, name, cls, data.get(name, {})) for name, cls in _SECTIONS.items()}
+    target = _section(source, "target", TargetConfig, data["target"]) if "target" in data else None
+    return BridgeConfig(**parts, target=target)
+
+
+def load_bridge_config(path: str | Path | None) -> BridgeConfig:
+    """The settings in ``path``, or the defaults when ``path`` is None."""
+    if path is None:
+        return BridgeConfig()
+    return parse_bridge_config(read_toml(path), str(path))

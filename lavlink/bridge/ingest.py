@@ -1,0 +1,206 @@
+"""Ingestion: MAVLink messages in, validated world updates out — or a rejection with its reason.
+
+Pure functions of (message, world, settings, time): no sockets, no threads. Every field the bridge
+acts on is checked (finite, in range, known enum value); a bad message changes nothing, and the
+:class:`Ingestor` counts it by reason so that operators and tests can see what was dropped.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections import Counter
+from dataclasses import dataclass
+from typing import Any
+
+from lavlink.bridge.config import BridgeConfig
+from lavlink.bridge.world import (
+    FenceSet,
+    HeartbeatSeen,
+    HomeSet,
+    MissionCurrentSet,
+    Target,
+    TargetSet,
+    ThreatRemove,
+    ThreatsClear,
+    ThreatTrack,
+    ThreatUpsert,
+    Update,
+    VehicleFix,
+    VehicleState,
+    World,
+)
+from lavlink.geo import LocalFrame
+
+log = logging.getLogger(__name__)
+
+ADD_OR_UPDATE, REMOVE, CLEAR_ALL = 0, 1, 2
+ADSB_FLAGS_VALID_COORDS, ADSB_FLAGS_VALID_HEADING, ADSB_FLAGS_VALID_VELOCITY = 1, 4, 8
+MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION = 5004
+MAX_ALTITUDE_M = 20_000.0
+
+
+@dataclass(frozen=True)
+class Rejected:
+    """Why a message was dropped."""
+
+    reason: str
+    msg_type: str
+
+
+Outcome = Update | Rejected | None      # None: a message the bridge has no use for
+
+
+def _latlon(lat_e7: Any, lon_e7: Any) -> tuple[float, float] | str:
+    if not isinstance(lat_e7, int) or not isinstance(lon_e7, int):
+        return "position not integer degE7"
+    lat, lon = lat_e7 / 1e7, lon_e7 / 1e7
+    if not -90.0 <= lat <= 90.0:
+        return "latitude out of range"
+    if not -180.0 <= lon <= 180.0:
+        return "longitude out of range"
+    return lat, lon
+
+
+def _finite(*values: Any) -> bool:
+    return all(isinstance(v, (int, float)) and math.isfinite(v) for v in values)
+
+
+class Ingestor:
+    """Turns messages into updates for one bridge; counts what it accepts and rejects."""
+
+    def __init__(self, config: BridgeConfig) -> None:
+        self.config = config
+        self.accepted: Counter[str] = Counter()
+        self.rejected: Counter[str] = Counter()
+
+    def ingest(self, msg: Any, world: World, now_s: float) -> Outcome:
+        kind = msg.get_type()
+        handler = getattr(self, f"_on_{kind.lower()}", None)
+        if handler is None:
+            return None
+        outcome = handler(msg, world, now_s)
+        if isinstance(outcome, Rejected):
+            self.rejected[outcome.reason] += 1
+            log.warning("dropped %s from %d/%d: %s", kind, msg.get_srcSystem(), msg.get_srcComponent(),
+                        outcome.reason)
+        elif outcome is not None:
+            self.accepted[kind] += 1
+        return outcome
+
+    def _from_vehicle(self, msg: Any) -> bool:
+        ids = self.config.ids
+        return msg.get_srcSystem() == ids.vehicle_system and msg.get_srcComponent() == ids.vehicle_component
+
+    # --- the vehicle ---------------------------------------------------------------------------------
+
+    def _on_heartbeat(self, msg: Any, world: World, now_s: float) -> Outcome:
+        return HeartbeatSeen(now_s) if self._from_vehicle(msg) else None
+
+    def _on_global_position_int(self, msg: Any, world: World, now_s: float) -> Outcome:
+        if not self._from_vehicle(msg):
+            return None
+        pos = _latlon(msg.lat, msg.lon)
+        if isinstance(pos, str):
+            return Rejected(pos, "GLOBAL_POSITION_INT")
+        if not _finite(msg.relative_alt, msg.vx, msg.vy):
+            return Rejected("non-finite field", "GLOBAL_POSITION_INT")
+        return VehicleFix(VehicleState(lat_deg=pos[0], lon_deg=pos[1], rel_alt_m=msg.relative_alt / 1000.0,
+                                       vel_north_mps=msg.vx / 100.0, vel_east_mps=msg.vy / 100.0,
+                                       stamp_s=now_s))
+
+    def _on_home_position(self, msg: Any, world: World, now_s: float) -> Outcome:
+        if not self._from_vehicle(msg):
+            return None
+        pos = _latlon(msg.latitude, msg.longitude)
+        if isinstance(pos, str):
+            return Rejected(pos, "HOME_POSITION")
+        alt = msg.altitude / 1000.0
+        if not _finite(alt) or abs(alt) > MAX_ALTITUDE_M:
+            return Rejected("altitude out of range", "HOME_POSITION")
+        return HomeSet(LocalFrame(pos[0], pos[1], alt))
+
+    def _on_mission_current(self, msg: Any, world: World, now_s: float) -> Outcome:
+        return MissionCurrentSet(int(msg.seq)) if self._from_vehicle(msg) else None
+
+    # --- threats and the target ----------------------------------------------------------------------
+
+    def _on_lav_threat(self, msg: Any, world: World, now_s: float) -> Outcome:
+        limits = self.config.threats
+        key = f"lav:{msg.get_srcSystem()}:{msg.threat_id}"
+        if msg.action == CLEAR_ALL:
+            return ThreatsClear("lav")
+        if msg.action == REMOVE:
+            return ThreatRemove(key)
+        if msg.action != ADD_OR_UPDATE:
+            return Rejected("unknown action", "LAV_THREAT")
+        pos = _latlon(msg.lat, msg.lon)
+        if isinstance(pos, str):
+            return Rejected(pos, "LAV_THREAT")
+        if not _finite(msg.radius, msg.degree, msg.vel_north, msg.vel_east):
+            return Rejected("non-finite field", "LAV_THREAT")
+        if not 0.0 < msg.radius <= limits.max_radius_m:
+            return Rejected("radius out of range", "LAV_THREAT")
+        if not 0.0 < msg.degree <= limits.max_degree:
+            return Rejected("degree out of range", "LAV_THREAT")
+        if math.hypot(msg.vel_north, msg.vel_east) > limits.max_speed_mps:
+            return Rejected("speed out of range", "LAV_THREAT")
+        if world.threat(key) is None and len(world.threats) >= limits.max_count:
+            return Rejected("too many threats", "LAV_THREAT")
+        return ThreatUpsert(ThreatTrack(key=key, source="lav", lat_deg=pos[0], lon_deg=pos[1],
+                                        radius_m=float(msg.radius), degree=float(msg.degree),
+                                        vel_north_mps=float(msg.vel_north), vel_east_mps=float(msg.vel_east),
+                                        stamp_s=now_s))
+
+    def _on_lav_target(self, msg: Any, world: World, now_s: float) -> Outcome:
+        pos = _latlon(msg.lat, msg.lon)
+        if isinstance(pos, str):
+            return Rejected(pos, "LAV_TARGET")
+        if not _finite(msg.alt, msg.loiter_radius):
+            return Rejected("non-finite field", "LAV_TARGET")
+        if not 0.0 < msg.alt <= MAX_ALTITUDE_M:
+            return Rejected("altitude out of range", "LAV_TARGET")
+        if not 0.0 <= msg.loiter_radius <= self.config.threats.max_radius_m:
+            return Rejected("loiter radius out of range", "LAV_TARGET")
+        radius = float(msg.loiter_radius) or self.config.mission.loiter_radius_m
+        return TargetSet(Target(pos[0], pos[1], float(msg.alt), radius))
+
+    def _on_adsb_vehicle(self, msg: Any, world: World, now_s: float) -> Outcome:
+        cfg = self.config.adsb
+        if not cfg.enabled:
+            return None
+        if not msg.flags & ADSB_FLAGS_VALID_COORDS:
+            return Rejected("adsb coordinates not valid", "ADSB_VEHICLE")
+        pos = _latlon(msg.lat, msg.lon)
+        if isinstance(pos, str):
+            return Rejected(pos, "ADSB_VEHICLE")
+        if msg.tslc > cfg.stale_s:
+            return Rejected("adsb track stale", "ADSB_VEHICLE")
+        key = f"adsb:{msg.ICAO_address:06X}"
+        vn = ve = 0.0
+        valid_motion = ADSB_FLAGS_VALID_HEADING | ADSB_FLAGS_VALID_VELOCITY
+        if msg.flags & valid_motion == valid_motion:
+            speed, heading = msg.hor_velocity / 100.0, math.radians(msg.heading / 100.0)
+            if speed > self.config.threats.max_speed_mps:
+                return Rejected("speed out of range", "ADSB_VEHICLE")
+            vn, ve = speed * math.cos(heading), speed * math.sin(heading)
+        if world.threat(key) is None and len(world.threats) >= self.config.threats.max_count:
+            return Rejected("too many threats", "ADSB_VEHICLE")
+        return ThreatUpsert(ThreatTrack(key=key, source="adsb", lat_deg=pos[0], lon_deg=pos[1],
+                                        radius_m=cfg.radius_m, degree=cfg.degree, vel_north_mps=vn,
+                                        vel_east_mps=ve, stamp_s=now_s - float(msg.tslc)))
+
+
+def fence_threats(items: Any, now_s: float, max_radius_m: float) -> FenceSet:
+    """The exclusion circles of a downloaded geofence as threats (other fence items are kept out)."""
+    tracks = []
+    for item in items:
+        if item.command != MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION:
+            continue
+        pos = _latlon(item.lat_e7, item.lon_e7)
+        if isinstance(pos, str) or not _finite(item.param1) or not 0 < item.param1 <= max_radius_m:
+            log.warning("fence item %d ignored: not a valid exclusion circle", item.seq)
+            continue
+        tracks.append(ThreatTrack(key=f"fence:{item.seq}", source="fence", lat_deg=pos[0], lon_deg=pos[1],
+                                  radius_m=float(item.param1), stamp_s=now_s))
+    return FenceSet(tuple(tracks))

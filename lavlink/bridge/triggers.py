@@ -1,0 +1,95 @@
+"""When to replan: the changes of the world that matter to the plan in force.
+
+A change matters when it could change the best route: the target or home moved; a threat appeared,
+vanished, moved or grew by more than a threshold within its influence distance (3 R, as the prior
+space uses) of the route or of the straight line to the target; a moving threat is now predicted
+to cross the route; or the vehicle has left its route.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from lavlink.bridge.config import BridgeConfig
+from lavlink.bridge.problem import ground_speed, predicted_en
+from lavlink.bridge.world import Target, ThreatTrack, World
+from lavlink.geo import LocalFrame
+
+INFLUENCE_RADII = 3.0
+
+
+@dataclass(frozen=True, eq=False)
+class PlanBasis:
+    """The plan in force and what it was made from."""
+
+    home: LocalFrame
+    target: Target
+    threats: tuple[ThreatTrack, ...]
+    route_en_m: np.ndarray        # (k, 2): the vehicle's position when planned, then the route
+
+
+def distance_to_polyline(point: np.ndarray, polyline: np.ndarray) -> float:
+    a, b = polyline[:-1], polyline[1:]
+    ab = b - a
+    t = np.clip(np.einsum("ij,ij->i", point - a, ab) / np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-12), 0, 1)
+    return float(np.min(np.hypot(*(a + t[:, None] * ab - point).T)))
+
+
+def _en(home: LocalFrame, lat: float, lon: float) -> np.ndarray:
+    e, n = home.to_enu(lat, lon)
+    return np.array([float(e), float(n)])
+
+
+def replan_reasons(basis: PlanBasis | None, world: World, config: BridgeConfig, now_s: float) -> list[str]:
+    """Why the plan in force should be replaced (empty: it should not)."""
+    if world.home is None or world.vehicle is None or world.target is None:
+        return []
+    if basis is None:
+        return ["initial"]
+    if world.home != basis.home:
+        return ["home moved"]
+    reasons: list[str] = []
+    home, moved_m = world.home, config.replan.moved_m
+    target_en = _en(home, world.target.lat_deg, world.target.lon_deg)
+    if (float(np.hypot(*(target_en - _en(home, basis.target.lat_deg, basis.target.lon_deg)))) > moved_m
+            or abs(world.target.loiter_radius_m - basis.target.loiter_radius_m) > moved_m):
+        reasons.append("target moved")
+    vehicle_en = _en(home, world.vehicle.lat_deg, world.vehicle.lon_deg)
+    straight = np.vstack([vehicle_en, target_en])
+
+    def near(track: ThreatTrack) -> bool:
+        centre = _en(home, track.lat_deg, track.lon_deg)
+        reach = INFLUENCE_RADII * track.radius_m
+        return (distance_to_polyline(centre, basis.route_en_m) < reach
+                or distance_to_polyline(centre, straight) < reach)
+
+    old = {t.key: t for t in basis.threats}
+    new = {t.key: t for t in world.threats}
+    if any(near(new[k]) for k in new.keys() - old.keys()):
+        reasons.append("threat added")
+    if any(near(old[k]) for k in old.keys() - new.keys()):
+        reasons.append("threat removed")
+    for key in new.keys() & old.keys():
+        a, b = old[key], new[key]
+        shift = float(np.hypot(*(_en(home, b.lat_deg, b.lon_deg) - _en(home, a.lat_deg, a.lon_deg))))
+        if (shift > moved_m or abs(b.radius_m - a.radius_m) > moved_m) and (near(a) or near(b)):
+            reasons.append("threat moved")
+            break
+    speed = ground_speed(world, config.replan.speed_mps)
+    for track in world.threats:
+        if track.moving:
+            at = predicted_en(track, home, vehicle_en, target_en, speed, now_s, config.replan.horizon_s)
+            if distance_to_polyline(at, basis.route_en_m) < track.radius_m:
+                reasons.append("threat crosses route")
+                break
+    if distance_to_polyline(vehicle_en, basis.route_en_m) > config.replan.off_route_m:
+        reasons.append("off route")
+    return reasons
+
+
+def route_clear(route_en_m: np.ndarray, threats: list[tuple[np.ndarray, float]]) -> bool:
+    """True when no segment of the route enters any (centre, radius) disc."""
+    return all(distance_to_polyline(c, route_en_m) >= r for c, r in threats) if len(route_en_m) > 1 else True
+

@@ -1,0 +1,152 @@
+"""The bridge's world model: what it knows of home, the vehicle, the threats and the target.
+
+A :class:`World` is an immutable snapshot; :func:`apply` returns the world after one update. The
+bridge thread owns the current world; readers never mutate it. Positions stay geodetic (they may
+arrive before HOME_POSITION does) and become local east/north metres only when a plan is made.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+from lavlink.geo import LocalFrame
+
+
+@dataclass(frozen=True)
+class ThreatTrack:
+    """A threat disc: ``key`` is "lav:<sysid>:<threat_id>", "adsb:<icao>" or "fence:<seq>"."""
+
+    key: str
+    source: str
+    lat_deg: float
+    lon_deg: float
+    radius_m: float
+    degree: float = 1.0
+    vel_north_mps: float = 0.0
+    vel_east_mps: float = 0.0
+    stamp_s: float = 0.0          # when it was observed, on the bridge's clock
+
+    @property
+    def moving(self) -> bool:
+        return self.vel_north_mps != 0.0 or self.vel_east_mps != 0.0
+
+
+@dataclass(frozen=True)
+class VehicleState:
+    lat_deg: float
+    lon_deg: float
+    rel_alt_m: float
+    vel_north_mps: float
+    vel_east_mps: float
+    stamp_s: float
+
+
+@dataclass(frozen=True)
+class Target:
+    lat_deg: float
+    lon_deg: float
+    alt_m: float
+    loiter_radius_m: float
+
+
+@dataclass(frozen=True)
+class World:
+    home: LocalFrame | None = None
+    vehicle: VehicleState | None = None
+    threats: tuple[ThreatTrack, ...] = ()        # sorted by key: deterministic planning input
+    target: Target | None = None
+    mission_current: int | None = None
+    heartbeat_s: float | None = None
+    version: int = 0                              # bumps on every change the planner could care about
+
+    def threat(self, key: str) -> ThreatTrack | None:
+        return next((t for t in self.threats if t.key == key), None)
+
+
+# --- updates ---------------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class HomeSet:
+    home: LocalFrame
+
+
+@dataclass(frozen=True)
+class VehicleFix:
+    vehicle: VehicleState
+
+
+@dataclass(frozen=True)
+class HeartbeatSeen:
+    stamp_s: float
+
+
+@dataclass(frozen=True)
+class MissionCurrentSet:
+    seq: int
+
+
+@dataclass(frozen=True)
+class ThreatUpsert:
+    track: ThreatTrack
+
+
+@dataclass(frozen=True)
+class ThreatRemove:
+    key: str
+
+
+@dataclass(frozen=True)
+class ThreatsClear:
+    source: str                   # every threat of this source ("lav", "adsb", "fence")
+
+
+@dataclass(frozen=True)
+class FenceSet:
+    tracks: tuple[ThreatTrack, ...]
+
+
+@dataclass(frozen=True)
+class TargetSet:
+    target: Target
+
+
+Update = (HomeSet | VehicleFix | HeartbeatSeen | MissionCurrentSet | ThreatUpsert | ThreatRemove
+          | ThreatsClear | FenceSet | TargetSet)
+
+
+def _with_threats(world: World, threats: list[ThreatTrack]) -> World:
+    ordered = tuple(sorted(threats, key=lambda t: t.key))
+    if ordered == world.threats:
+        return world
+    return replace(world, threats=ordered, version=world.version + 1)
+
+
+def apply(world: World, update: Update) -> World:
+    """The world after ``update``; ``version`` bumps when home, threats or target changed."""
+    match update:
+        case VehicleFix(vehicle):
+            return replace(world, vehicle=vehicle)
+        case HeartbeatSeen(stamp):
+            return replace(world, heartbeat_s=stamp)
+        case MissionCurrentSet(seq):
+            return replace(world, mission_current=seq)
+        case HomeSet(home):
+            return world if home == world.home else replace(world, home=home, version=world.version + 1)
+        case TargetSet(target):
+            return world if target == world.target else replace(world, target=target,
+                                                                 version=world.version + 1)
+        case ThreatUpsert(track):
+            return _with_threats(world, [t for t in world.threats if t.key != track.key] + [track])
+        case ThreatRemove(key):
+            return _with_threats(world, [t for t in world.threats if t.key != key])
+        case ThreatsClear(source):
+            return _with_threats(world, [t for t in world.threats if t.source != source])
+        case FenceSet(tracks):
+            return _with_threats(world, [t for t in world.threats if t.source != "fence"] + list(tracks))
+    raise TypeError(f"not a world update: {update!r}")
+
+
+def expire(world: World, now_s: float, stale_s: float, source: str = "adsb") -> World:
+    """Drop the tracks of ``source`` not heard from for ``stale_s`` seconds."""
+    kept = [t for t in world.threats if t.source != source or now_s - t.stamp_s <= stale_s]
+    return world if len(kept) == len(world.threats) else _with_threats(world, kept)

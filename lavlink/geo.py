@@ -1,0 +1,43 @@
+"""The local east/north frame around a fixed origin (home), with pymap3d's ENU conversions.
+
+Planning happens in this flat frame; pymap3d keeps the conversion within metres over a 100 km box,
+where a flat-earth projection with a fixed cos(latitude) would be off by hundreds.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pymap3d
+from numpy.typing import ArrayLike
+
+
+@dataclass(frozen=True)
+class LocalFrame:
+    """East/north metres in the tangent plane at ``lat_deg, lon_deg, alt_m`` (WGS-84)."""
+
+    lat_deg: float
+    lon_deg: float
+    alt_m: float = 0.0
+
+    def to_enu(self, lat_deg: ArrayLike, lon_deg: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
+        """(east_m, north_m): points at the origin's altitude, projected onto the tangent plane."""
+        e, n, _ = pymap3d.geodetic2enu(lat_deg, lon_deg, self.alt_m, self.lat_deg, self.lon_deg, self.alt_m)
+        return np.asarray(e, dtype=float), np.asarray(n, dtype=float)
+
+    def to_geodetic(self, east_m: ArrayLike, north_m: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
+        """(lat_deg, lon_deg) whose :meth:`to_enu` is (east_m, north_m).
+
+        ``enu2geodetic`` of a tangent-plane point lands above the surface (785 m at 100 km), whose
+        projection back is 12 m short; two fixed-point corrections make the pair exact to a millimetre.
+        """
+        e_goal = np.asarray(east_m, dtype=float)
+        n_goal = np.asarray(north_m, dtype=float)
+        e, n = e_goal, n_goal
+        for _ in range(3):
+            lat, lon, _ = pymap3d.enu2geodetic(e, n, 0.0, self.lat_deg, self.lon_deg, self.alt_m)
+            e_got, n_got = self.to_enu(lat, lon)
+            e, n = e + (e_goal - e_got), n + (n_goal - n_got)
+        lat, lon, _ = pymap3d.enu2geodetic(e, n, 0.0, self.lat_deg, self.lon_deg, self.alt_m)
+        return np.asarray(lat, dtype=float), np.asarray(lon, dtype=float)
