@@ -1,6 +1,7 @@
 """``lavlink demo`` (and ``make demo``): the main job, end to end on this machine.
 
-It starts the SITL vehicle (simulated time sped up), the bridge, and a scripted threat feed. The feed
+It first plans the paper's scenario offline (the result table and ``plan.png``), then starts the
+SITL vehicle (simulated time sped up), the bridge, and a scripted threat feed. The feed
 places the paper's scenario around the vehicle's home (map units as kilometres), then pops up a
 threat on the current route and moves another one; the bridge replans and the vehicle flies round
 them to the target loiter. ``OUT`` receives the bridge's tlog, a figure of the flown track over the
@@ -29,6 +30,9 @@ from lavlink.bridge.bridge import Bridge, PlanState  # noqa: E402
 from lavlink.bridge.config import BridgeConfig, TargetConfig  # noqa: E402
 from lavlink.bridge.problem import route_en_m  # noqa: E402
 from lavlink.geo import LocalFrame  # noqa: E402
+from lavlink.plan import plan  # noqa: E402
+from lavlink.plot import plot_plan  # noqa: E402
+from lavlink.report import plan_table  # noqa: E402
 from lavlink.scenario import load_scenario  # noqa: E402
 from sim.feed import ThreatFeed  # noqa: E402
 from sim.vehicle import SitlVehicle, VehicleOptions  # noqa: E402
@@ -57,9 +61,21 @@ class _Timeline:
     events: list[tuple[float, str]] = field(default_factory=list)
 
 
+def plan_table_demo(out: Path) -> None:
+    """The planner on the paper's scenario: the result table and the figure of its paths."""
+    scenario = load_scenario(PAPER_SCENARIO)
+    results = [plan(scenario, n=n, method=m, seed=scenario.planner.seed)
+               for n in (10, 15, 20) for m in ("efwa-pk", "efwa")]
+    print(plan_table(scenario, results))
+    best = next(r for r in results if r.n == 20 and r.method == "efwa-pk")
+    naive = next(r for r in results if r.n == 20 and r.method == "efwa")
+    print(f"plot: {plot_plan(scenario, [best, naive], out / 'plan.png')}\n")
+
+
 def run_demo(out: Path, options: DemoOptions | None = None) -> int:
     opts = options or DemoOptions()
     out.mkdir(parents=True, exist_ok=True)
+    plan_table_demo(out)
     scenario = load_scenario(PAPER_SCENARIO)
     assert scenario.origin is not None
     o = scenario.origin

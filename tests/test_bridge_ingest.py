@@ -152,7 +152,7 @@ def test_planning_problem_in_map_units_with_moving_threats_predicted() -> None:
     assert not isinstance(p, str)
     sc = p.scenario
     assert sc.start == pytest.approx((0.0, 0.0), abs=1e-6) and sc.target == pytest.approx((100.0, 0.0), abs=1e-3)
-    assert sc.threats[0].position == pytest.approx((50.0, 0.0), abs=1e-3) and sc.threats[0].radius == 5.0
+    assert sc.threats[0].position == pytest.approx((50.0, 0.0), abs=1e-3) and sc.threats[0].radius == 5.25   # 250 m margin
     # flying east at 30 m/s the vehicle passes x = 30 km after 1000 s; prediction stops at the 600 s
     # horizon, by when the threat has come 6 km north
     assert sc.threats[1].position == pytest.approx((30.0, -14.0), abs=1e-3)

@@ -31,7 +31,7 @@ from lavlink.bridge.config import BridgeConfig, TargetConfig
 from lavlink.bridge.ingest import Ingestor, Rejected, fence_threats
 from lavlink.bridge.problem import PlanningProblem, build_problem, route_en_m
 from lavlink.bridge.triggers import PlanBasis, replan_reasons
-from lavlink.bridge.world import TargetSet, Target, World, apply, expire
+from lavlink.bridge.world import HeartbeatSeen, Target, TargetSet, World, apply, expire
 from lavlink.mavlink.items import MissionType
 from lavlink.mavlink.link import Heartbeat, MavLink, MissionLink
 from lavlink.mavlink.result import MissionResult
@@ -51,6 +51,7 @@ MSG_ID_HOME_POSITION = 242
 STATUSTEXT_CHUNK = 50
 TICK_S = 0.05
 HOUSEKEEPING_S = 1.0
+LINK_TIMEOUT_S = 5.0            # about five missed 1 Hz heartbeats
 
 
 class PlanState:
@@ -64,6 +65,7 @@ class Job:
     world: World
     reasons: tuple[str, ...]
     queued_s: float
+    resync: bool = False        # the vehicle link came back: check the vehicle's mission first
 
 
 @dataclass(frozen=True, eq=False)
@@ -79,6 +81,7 @@ class CycleOutcome:
     planning_ms: float = float("nan")
     upload_ms: float = float("nan")
     accepted_s: float | None = None
+    uploaded: bool = False       # this cycle sent a mission (a resync that found it intact did not)
     note: str = ""
 
 
@@ -92,6 +95,9 @@ class BridgeStats:
     infeasible: int = 0
     errors: int = 0
     superseded: int = 0
+    link_losses: int = 0
+    resyncs: int = 0
+    vehicle_lost: bool = False
     outcomes: list[CycleOutcome] = field(default_factory=list)
     rejected: dict[str, int] = field(default_factory=dict)
     state: int = PlanState.IDLE
@@ -127,9 +133,11 @@ class _Mailbox:
 def statustext_chunks(mav: Any, severity: int, text: str, ident: int) -> list[Any]:
     """STATUSTEXT messages carrying ``text``, chunked at 50 characters as MAVLink 2 allows."""
     data = text.encode("ascii", "replace")
-    chunks = [data[i:i + STATUSTEXT_CHUNK] for i in range(0, max(len(data), 1), STATUSTEXT_CHUNK)]
-    if len(chunks) == 1:
-        return [mav.MAVLink_statustext_message(severity, chunks[0], 0, 0)]
+    if len(data) <= STATUSTEXT_CHUNK:
+        return [mav.MAVLink_statustext_message(severity, data, 0, 0)]
+    chunks = [data[i:i + STATUSTEXT_CHUNK] for i in range(0, len(data), STATUSTEXT_CHUNK)]
+    if len(chunks[-1]) == STATUSTEXT_CHUNK:
+        chunks.append(b"")      # the receiver knows a text is complete by a chunk shorter than 50
     return [mav.MAVLink_statustext_message(severity, c, ident, i) for i, c in enumerate(chunks)]
 
 
@@ -167,6 +175,7 @@ class Bridge:
         self._mission_worker = Worker(self._mission_loop, "bridge-mission")
         self._subs: list[Any] = []
         self._pending_reasons: tuple[str, ...] = ()
+        self._in_flight: Job | None = None       # submitted, no outcome yet (world thread only)
 
     # --- lifetime ------------------------------------------------------------------------------------
 
@@ -216,7 +225,7 @@ class Bridge:
         self._fetch_fence_async()
         pending_since: float | None = None
         last_change = next_housekeeping = self.clock()
-        checked_version, checked_fix = -1, None
+        checked_version, checked_fix, checked_at = -1, None, 0.0
         while not stopping.is_set():
             try:
                 tag, item = self._inbox.get(timeout=TICK_S)
@@ -234,12 +243,16 @@ class Bridge:
                 self._set_world(expire(self.world, now, self.config.adsb.stale_s))
                 if self.world.home is None:
                     self._request_home()
+                self._check_link(now)
             world = self.world
             fix = world.vehicle.stamp_s if world.vehicle else None
-            if world.version != checked_version or (fix != checked_fix and self._basis is not None
-                                                    and now - last_change > HOUSEKEEPING_S):
-                checked_version, checked_fix = world.version, fix
-                reasons = replan_reasons(self._basis, world, self.config, now)
+            # threats, target and home bump the version; a new vehicle fix matters at once while
+            # nothing is planned yet, and about once a second after that (has it left its route?)
+            if world.version != checked_version or (fix != checked_fix and (
+                    self._basis is None or now - checked_at >= HOUSEKEEPING_S)):
+                checked_version, checked_fix, checked_at = world.version, fix, now
+                busy = self._in_flight is not None and self._in_flight.world.version == world.version
+                reasons = [] if busy else replan_reasons(self._basis, world, self.config, now)
                 if reasons:
                     pending_since = pending_since or now
                     last_change = now
@@ -247,8 +260,31 @@ class Bridge:
             if pending_since is not None and (now - last_change >= self.config.replan.debounce_s
                                               or now - pending_since >= 10 * self.config.replan.debounce_s):
                 job = Job(next(self._cycle), self.world, self._pending_reasons, now)
+                self._in_flight = job
                 self._mailbox.put(job)
                 pending_since = None
+
+    def _check_link(self, now: float) -> None:
+        seen = self.world.heartbeat_s
+        with self._lock:
+            lost = self.stats.vehicle_lost
+        if not lost and seen is not None and now - seen > LINK_TIMEOUT_S:
+            with self._lock:
+                self.stats.vehicle_lost = True
+                self.stats.link_losses += 1
+            log.warning("vehicle link lost: no heartbeat for %.1f s", now - seen)
+            self.listen_link.send_all(statustext_chunks(self.listen_link.mav, MAV_SEVERITY_WARNING,
+                                                        "lavlink: vehicle link lost", 0))
+
+    def _link_restored(self, now: float) -> None:
+        with self._lock:
+            self.stats.vehicle_lost = False
+            self.stats.resyncs += 1
+        log.warning("vehicle link restored: checking the vehicle's mission")
+        self._request_home()
+        job = Job(next(self._cycle), self.world, ("link restored",), now, resync=True)
+        self._in_flight = job
+        self._mailbox.put(job)
 
     def _set_world(self, world: World) -> None:
         with self._lock:
@@ -259,8 +295,12 @@ class Bridge:
         if outcome is None or isinstance(outcome, Rejected):
             return
         self._set_world(apply(self.world, outcome))
+        if isinstance(outcome, HeartbeatSeen) and self.stats.vehicle_lost:
+            self._link_restored(now)
 
     def _on_outcome(self, outcome: CycleOutcome) -> None:
+        if self._in_flight is not None and outcome.job.cycle >= self._in_flight.cycle:
+            self._in_flight = None
         if outcome.state == PlanState.ACTIVE and outcome.problem is not None and outcome.result is not None:
             w = outcome.job.world
             start = np.array(outcome.problem.scenario.start) * outcome.problem.unit_m
@@ -313,6 +353,16 @@ class Bridge:
             self._record(outcome)
 
     def _cycle_once(self, job: Job, stopping: threading.Event) -> CycleOutcome:
+        if job.resync:
+            good = self.last_good
+            done = self.missions.download(MissionType.MISSION)
+            if (good is not None and good.mission is not None and done.result == MissionResult.ACCEPTED
+                    and done.items == good.mission.items):
+                return CycleOutcome(job=job, state=PlanState.ACTIVE, problem=good.problem, result=good.result,
+                                    mission=good.mission, upload=MissionResult.ACCEPTED,
+                                    note="resynchronised: the vehicle still flies the last plan")
+            log.warning("resync: the vehicle's mission (%s, %d items) is not the last plan: replanning",
+                        done.result.name, len(done.items))
         self._status(PlanState.PLANNING, job.cycle)
         problem = build_problem(job.world, self.config, self.clock())
         if isinstance(problem, str):
@@ -352,7 +402,7 @@ class Bridge:
         state = PlanState.ACTIVE if upload == MissionResult.ACCEPTED else PlanState.ERROR
         return CycleOutcome(job=job, state=state, problem=problem, result=result, mission=mission,
                             upload=upload, planning_ms=planning_ms, upload_ms=upload_ms,
-                            accepted_s=self.clock() if state == PlanState.ACTIVE else None)
+                            accepted_s=self.clock() if state == PlanState.ACTIVE else None, uploaded=True)
 
     def _record(self, outcome: CycleOutcome) -> None:
         with self._lock:
@@ -361,7 +411,7 @@ class Bridge:
             if outcome.state == -1:
                 s.superseded += 1
             elif outcome.state == PlanState.ACTIVE:
-                s.uploads_accepted += 1
+                s.uploads_accepted += int(outcome.uploaded)
                 self._last_good = outcome
             elif outcome.state == PlanState.INFEASIBLE:
                 s.infeasible += 1

@@ -27,6 +27,7 @@ class PlannerConfig:
     k: float = 0.5
     unit_m: float = 1000.0
     timeout_s: float = 2.0
+    margin_m: float = 250.0
 
 
 @dataclass(frozen=True)

@@ -4,7 +4,7 @@ The planner works in map units (``unit_m`` metres each, kilometres by default) i
 around home. Moving threats are predicted to where they will be when the vehicle passes them: the
 time to reach a threat's along-track position at the vehicle's ground speed, plus the age of the
 observation, capped at the horizon (two fixed-point passes, since the encounter point moves with
-the threat).
+the threat). Every threat is planned ``margin_m`` larger than reported, for the turns.
 """
 
 from __future__ import annotations
@@ -76,8 +76,8 @@ def build_problem(world: World, config: BridgeConfig, now_s: float) -> PlanningP
     threats = []
     for i, track in enumerate(world.threats):
         at = predicted_en(track, home, start, target, speed, now_s, config.replan.horizon_s) / unit
-        threats.append(Threat(id=i + 1, position=(float(at[0]), float(at[1])), radius=track.radius_m / unit,
-                              degree=track.degree))
+        threats.append(Threat(id=i + 1, position=(float(at[0]), float(at[1])),
+                              radius=(track.radius_m + config.planner.margin_m) / unit, degree=track.degree))
     p = config.planner
     scenario = Scenario(name="bridge", start=(start[0] / unit, start[1] / unit),
                         target=(target[0] / unit, target[1] / unit), threats=tuple(threats), units_m=unit,

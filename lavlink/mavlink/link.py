@@ -1,0 +1,405 @@
+"""The link layer: the one place that owns a MAVLink socket and the thread that reads it.
+
+:class:`MavLink` wraps ``pymavlink.mavutil`` thinly: MAVLink 2 forced, explicit system and
+component ids, one reader thread (pymavlink's ``recv_match`` discards what it does not match, so
+nobody else may read), one lock around sending (sequence numbers are not thread-safe), messages
+addressed to another system/component dropped, optional heartbeat, optional tlog of both
+directions. Consumers take a :class:`Subscription` (a queue fed by the reader thread) and do their
+work on their own thread, so the reader never blocks.
+
+:class:`MissionLink` drives the sans-IO :class:`~lavlink.mavlink.transfer.MissionClient` over a
+link for one target vehicle: blocking ``upload``, ``download``, ``clear``, ``set_current``, one
+at a time (transfers to one vehicle must never interleave).
+"""
+
+from __future__ import annotations
+
+import logging
+import queue
+import select
+import socket
+import threading
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from lavlink.mavlink.dialect import DIALECT, load, mavutil
+from lavlink.mavlink.items import MissionItem, MissionType
+from lavlink.mavlink.result import MissionResult
+from lavlink.mavlink.tlog import TlogWriter
+from lavlink.mavlink.transfer import MissionClient, Progress, Step, TransferConfig, TransferDone
+from lavlink.mavlink.worker import Worker
+
+log = logging.getLogger(__name__)
+
+MAV_TYPE_GCS = 6
+MAV_AUTOPILOT_INVALID = 8
+MAV_COMP_ID_MISSIONPLANNER = 190
+_READ_WAIT_S = 0.05  # reader select() timeout: bounds how long close() waits for the thread
+
+
+def normalise_url(url: str) -> str:
+    """Accept MAVSDK-style ``udpin://host:port`` as well as pymavlink's ``udpin:host:port``."""
+    for scheme in ("udpin", "udpout", "udp", "tcpin", "tcp"):
+        if url.startswith(scheme + "://"):
+            return scheme + ":" + url[len(scheme) + 3 :]
+    return url
+
+
+@dataclass(frozen=True)
+class Heartbeat:
+    """What the link's own 1 Hz heartbeat says (default: a ground station)."""
+
+    type: int = MAV_TYPE_GCS
+    autopilot: int = MAV_AUTOPILOT_INVALID
+    base_mode: int = 0
+    custom_mode: int = 0
+    system_status: int = 4
+    interval_s: float = 1.0
+
+
+class Subscription:
+    """Messages the link received since :meth:`MavLink.subscribe`, in order.
+
+    With ``into``, they go into that queue instead (several links can feed one consumer), as
+    ``(tag, msg)`` pairs when a ``tag`` is given. A full queue drops (and counts) the message
+    rather than block the reader thread.
+    """
+
+    def __init__(self, link: MavLink, maxsize: int, into: queue.Queue[Any] | None = None, tag: str | None = None) -> None:
+        self._link = link
+        self._queue: queue.Queue[Any] = into if into is not None else queue.Queue(maxsize)
+        self._tag = tag
+        self.dropped = 0
+
+    def _put(self, msg: Any) -> None:
+        try:
+            self._queue.put_nowait(msg if self._tag is None else (self._tag, msg))
+        except queue.Full:
+            self.dropped += 1
+
+    def get(self, timeout_s: float | None) -> Any | None:
+        """The next message, or None after ``timeout_s`` (0: don't wait)."""
+        try:
+            if timeout_s is not None and timeout_s <= 0:
+                return self._queue.get_nowait()
+            return self._queue.get(timeout=timeout_s)
+        except queue.Empty:
+            return None
+
+    def wait(self, predicate: Callable[[Any], bool], timeout_s: float) -> Any | None:
+        """The first message (from now on) for which ``predicate`` holds, or None after ``timeout_s``."""
+        deadline = time.monotonic() + timeout_s
+        while (left := deadline - time.monotonic()) > 0:
+            msg = self.get(left)
+            if msg is not None and predicate(msg):
+                return msg
+        return None
+
+    def drain(self) -> list[Any]:
+        """Everything queued now, without waiting."""
+        out = []
+        for _ in range(self._queue.maxsize or 1_000_000):
+            msg = self.get(0)
+            if msg is None:
+                break
+            out.append(msg)
+        return out
+
+    def close(self) -> None:
+        self._link._unsubscribe(self)
+
+    def __enter__(self) -> Subscription:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+class MavLink:
+    """One MAVLink connection with its reader thread. Use as a context manager or start()/close()."""
+
+    def __init__(
+        self,
+        url: str,
+        *,
+        source_system: int = 255,
+        source_component: int = MAV_COMP_ID_MISSIONPLANNER,
+        heartbeat: Heartbeat | None = Heartbeat(),
+        tlog: Path | str | None = None,
+        name: str = "mavlink",
+    ) -> None:
+        if not (1 <= source_system <= 255 and 1 <= source_component <= 255):
+            raise ValueError("source_system and source_component must be 1..255 (0 means broadcast)")
+        self.url = normalise_url(url)
+        self.source_system = source_system
+        self.source_component = source_component
+        self.heartbeat = heartbeat
+        self.name = name
+        self.mav = load()  # the dialect module: message classes and enums
+        self._tlog_path = Path(tlog) if tlog else None
+        self._tlog: TlogWriter | None = None
+        self._conn: Any = None
+        self._send_lock = threading.Lock()
+        self._subs_lock = threading.Lock()
+        self._subs: list[Subscription] = []
+        self._worker = Worker(self._run, f"{name}-reader")
+        self._peers = threading.Condition()
+        self._heartbeats: dict[tuple[int, int], Any] = {}
+        self.received = 0
+        self.bad = 0
+
+    # -- lifetime --
+    def start(self) -> MavLink:
+        mu = mavutil()
+        self._conn = mu.mavlink_connection(
+            self.url, source_system=self.source_system, source_component=self.source_component, dialect=DIALECT, autoreconnect=False
+        )
+        # never let a stray MAVLink 1 byte switch the link to MAVLink 1 (mission_type would be lost)
+        self._conn.first_byte = False
+        if isinstance(self._conn, mu.mavudp) and self._conn.udp_server and self.url.endswith(":0"):
+            _exclusive_port(self._conn)
+        if self._tlog_path is not None:
+            self._tlog = TlogWriter(self._tlog_path)
+        self._worker.start()
+        return self
+
+    def close(self) -> None:
+        self._worker.stop()
+        if self._conn is not None:
+            try:
+                self._conn.close()
+            except OSError:
+                pass
+        if self._tlog is not None:
+            self._tlog.close()
+
+    def __enter__(self) -> MavLink:
+        return self.start() if self._conn is None else self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    @property
+    def local_address(self) -> tuple[str, int]:
+        """The bound (host, port) of a UDP link (for ``udpin:…:0``: the port the OS chose)."""
+        return tuple(self._conn.port.getsockname()[:2])  # type: ignore[return-value]
+
+    # -- sending --
+    def send(self, msg: Any) -> None:
+        """Pack with our ids and send; recorded in the tlog. Socket errors are logged, not raised."""
+        with self._send_lock:
+            try:
+                self._conn.mav.send(msg)
+            except OSError as exc:
+                log.debug("%s: send %s failed: %s", self.name, msg.get_type(), exc)
+                return
+            if self._tlog is not None:
+                self._tlog.write_message(msg)
+
+    def send_all(self, msgs: Sequence[Any]) -> None:
+        for msg in msgs:
+            self.send(msg)
+
+    # -- receiving --
+    def subscribe(self, maxsize: int = 10_000, *, into: queue.Queue[Any] | None = None, tag: str | None = None) -> Subscription:
+        """Every accepted message from now on, until the subscription is closed (see :class:`Subscription`)."""
+        sub = Subscription(self, maxsize, into, tag)
+        with self._subs_lock:
+            self._subs.append(sub)
+        return sub
+
+    def _unsubscribe(self, sub: Subscription) -> None:
+        with self._subs_lock:
+            if sub in self._subs:
+                self._subs.remove(sub)
+
+    def wait_heartbeat(self, timeout_s: float, *, system: int | None = None, autopilot: bool = True) -> tuple[int, int] | None:
+        """(system, component) of a peer that sent a heartbeat (an autopilot unless told otherwise)."""
+
+        def found() -> tuple[int, int] | None:
+            for (sysid, compid), hb in self._heartbeats.items():
+                if system is not None and sysid != system:
+                    continue
+                if autopilot and hb.autopilot == MAV_AUTOPILOT_INVALID:
+                    continue
+                return sysid, compid
+            return None
+
+        deadline = time.monotonic() + timeout_s
+        with self._peers:
+            while (peer := found()) is None:
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    return None
+                self._peers.wait(left)
+            return peer
+
+    def _accept(self, msg: Any) -> bool:
+        # drop what is addressed to someone else (0 = broadcast)
+        target_system = getattr(msg, "target_system", 0)
+        if target_system not in (0, self.source_system):
+            return False
+        target_component = getattr(msg, "target_component", 0)
+        return target_component in (0, self.source_component)
+
+    def _run(self, stopping: threading.Event) -> None:
+        conn = self._conn
+        udp = isinstance(conn, mavutil().mavudp)
+        next_heartbeat = time.monotonic()
+        while not stopping.is_set():
+            if self.heartbeat is not None and time.monotonic() >= next_heartbeat:
+                hb = self.heartbeat
+                self.send(self.mav.MAVLink_heartbeat_message(hb.type, hb.autopilot, hb.base_mode, hb.custom_mode, hb.system_status, 3))
+                next_heartbeat = time.monotonic() + hb.interval_s
+            try:
+                ready, _, _ = select.select([conn.fd], [], [], _READ_WAIT_S)
+            except (OSError, ValueError):
+                if stopping.is_set():
+                    break
+                raise
+            if not ready:
+                continue
+            # drain what is there, bounded so heartbeats and stop requests are not starved
+            for _ in range(1000):
+                try:
+                    msgs = self._read_datagram(conn) if udp else _one(conn.recv_msg())
+                except Exception as exc:  # pymavlink raises assorted errors on garbage
+                    log.debug("%s: unparseable input dropped: %s", self.name, exc)
+                    self.bad += 1
+                    continue
+                if msgs is None:
+                    break
+                for msg in msgs:
+                    self._dispatch(msg)
+
+    def _read_datagram(self, conn: Any) -> list[Any] | None:
+        """All frames of one UDP datagram (None when none is waiting)."""
+        data = conn.recv()
+        if not data:
+            return None
+        mav = conn.mav
+        try:
+            msgs = mav.parse_buffer(data) or []
+        finally:
+            # A datagram carries whole frames: bytes left over are a broken frame, not the start
+            # of the next datagram's. Dropping them keeps garbage from swallowing the next frame.
+            if mav.buf_len():
+                mav.buf, mav.buf_index = bytearray(), 0
+                mav.expected_length = self.mav.HEADER_LEN_V1 + 2
+        for msg in msgs:
+            conn.post_message(msg)
+        return msgs
+
+    def _dispatch(self, msg: Any) -> None:
+        if msg.get_type() == "BAD_DATA":
+            self.bad += 1
+            log.debug("%s: bad data: %s", self.name, getattr(msg, "reason", ""))
+            return
+        self.received += 1
+        if self._tlog is not None:
+            self._tlog.write_message(msg)
+        if not self._accept(msg):
+            return
+        if msg.get_type() == "HEARTBEAT":
+            with self._peers:
+                self._heartbeats[(msg.get_srcSystem(), msg.get_srcComponent())] = msg
+                self._peers.notify_all()
+        with self._subs_lock:
+            subs = list(self._subs)
+        for sub in subs:
+            sub._put(msg)
+
+
+def _exclusive_port(conn: Any) -> None:
+    """Rebind a ``udpin:HOST:0`` link to a port nobody else holds.
+
+    pymavlink sets SO_REUSEADDR before binding, and Linux may then hand out for port 0 a port that
+    another SO_REUSEADDR socket already holds (two SITLs of parallel test runs would share a port
+    and steal each other's datagrams). A socket bound without it gets a port of its own.
+    """
+    host = conn.port.getsockname()[0]
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.bind((host, 0))
+    sock.setblocking(False)
+    conn.port.close()
+    conn.port = sock
+    conn.fd = sock.fileno()
+
+
+def _one(msg: Any) -> list[Any] | None:
+    return None if msg is None else [msg]
+
+
+class MissionLink:
+    """Mission operations on one target vehicle over a :class:`MavLink` (blocking, one at a time)."""
+
+    def __init__(self, link: MavLink, target_system: int = 1, target_component: int = 1, config: TransferConfig | None = None) -> None:
+        self.link = link
+        self.target_system = target_system
+        self.target_component = target_component
+        self.config = config or TransferConfig()
+        self._op_lock = threading.Lock()
+
+    def upload(
+        self,
+        items: Sequence[MissionItem],
+        mission_type: MissionType | None = None,
+        *,
+        on_progress: Callable[[Progress], None] | None = None,
+        cancel: threading.Event | None = None,
+    ) -> TransferDone:
+        items = tuple(items)
+        budget = len(items)
+        return self._run(lambda c, now: c.upload(items, now, mission_type), budget, on_progress, cancel)
+
+    def download(self, mission_type: MissionType = MissionType.MISSION, *, on_progress: Callable[[Progress], None] | None = None, cancel: threading.Event | None = None) -> TransferDone:
+        return self._run(lambda c, now: c.download(mission_type, now), 1000, on_progress, cancel)
+
+    def clear(self, mission_type: MissionType = MissionType.MISSION) -> TransferDone:
+        return self._run(lambda c, now: c.clear(mission_type, now), 0, None, None)
+
+    def set_current(self, seq: int) -> TransferDone:
+        return self._run(lambda c, now: c.set_current(seq, now), 0, None, None)
+
+    def _run(
+        self,
+        start: Callable[[MissionClient, float], Step],
+        items: int,
+        on_progress: Callable[[Progress], None] | None,
+        cancel: threading.Event | None,
+    ) -> TransferDone:
+        cfg = self.config
+        # Hard bound on one operation, whatever the peer does (a peer could keep re-requesting).
+        limit_s = (cfg.retries + 2) * (2 * cfg.timeout_s + (items + 1) * cfg.item_timeout_s)
+        with self._op_lock, self.link.subscribe() as sub:
+            client = MissionClient(self.target_system, self.target_component, config=cfg, mav=self.link.mav)
+            now = time.monotonic()
+            hard_stop = now + limit_s
+            step = start(client, now)
+            for _ in range(10_000_000):  # bounded by hard_stop in practice
+                self.link.send_all(step.send)
+                for event in step.events:
+                    if isinstance(event, Progress) and on_progress is not None:
+                        on_progress(event)
+                    elif isinstance(event, TransferDone):
+                        return event
+                now = time.monotonic()
+                if (cancel is not None and cancel.is_set()) or now >= hard_stop:
+                    step = client.cancel(now)
+                    if now >= hard_stop:
+                        self.link.send_all(step.send)
+                        done = next(e for e in step.events if isinstance(e, TransferDone))
+                        return TransferDone(done.operation, done.mission_type, MissionResult.TIMEOUT)
+                    continue
+                deadline = client.deadline if client.deadline is not None else now
+                wait = min(deadline, hard_stop) - now
+                if cancel is not None:
+                    wait = min(wait, 0.05)  # notice a cancel request promptly
+                msg = sub.get(wait)
+                now = time.monotonic()
+                step = client.receive(msg, now) if msg is not None else Step()
+                step = step + client.poll(now)
+            raise RuntimeError("unreachable: transfer loop exceeded its bound")

@@ -1,0 +1,82 @@
+"""Telemetry logs in the standard ``.tlog`` format, both directions.
+
+A tlog is a sequence of ``[uint64 big-endian microseconds since the epoch][raw MAVLink frame]``;
+pymavlink (``mavlink_connection("x.tlog")``) and MAVProxy read it back, each message carrying its
+recorded time as ``_timestamp``. pymavlink's own ``setup_logfile`` writes nothing on UDP links and
+never logs sent frames, hence this recorder, which the link feeds with every frame it sends and
+receives.
+"""
+
+from __future__ import annotations
+
+import logging
+import struct
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+log = logging.getLogger(__name__)
+
+_STAMP = struct.Struct(">Q")
+
+
+class TlogWriter:
+    """Appends frames with timestamps; safe to call from several threads (one lock)."""
+
+    def __init__(self, path: Path | str) -> None:
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._fh = self.path.open("wb")
+        self._lock = threading.Lock()
+        self.frames = 0
+
+    def write(self, frame: bytes, timestamp_s: float | None = None) -> None:
+        stamp = time.time() if timestamp_s is None else timestamp_s
+        with self._lock:
+            if self._fh.closed:
+                return
+            self._fh.write(_STAMP.pack(round(stamp * 1e6)) + bytes(frame))
+            self.frames += 1
+
+    def write_message(self, msg: Any, timestamp_s: float | None = None) -> None:
+        """Record a sent (packed) or received message."""
+        buf = msg.get_msgbuf()
+        if buf:
+            self.write(buf, timestamp_s)
+
+    def flush(self) -> None:
+        with self._lock:
+            if not self._fh.closed:
+                self._fh.flush()
+
+    def close(self) -> None:
+        with self._lock:
+            if not self._fh.closed:
+                self._fh.close()
+
+    def __enter__(self) -> TlogWriter:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def read_tlog(path: Path | str, *, include_bad: bool = False) -> list[Any]:
+    """Every message of a tlog, in order, each with its recorded ``_timestamp`` (seconds)."""
+    from lavlink.mavlink.dialect import DIALECT, mavutil
+
+    conn = mavutil().mavlink_connection(str(path), dialect=DIALECT, robust_parsing=True)
+    out = []
+    try:
+        # bounded: the file is finite and every call consumes at least one byte or returns None
+        while True:
+            msg = conn.recv_msg()
+            if msg is None:
+                break
+            if msg.get_type() == "BAD_DATA" and not include_bad:
+                continue
+            out.append(msg)
+    finally:
+        conn.close()
+    return out

@@ -1,0 +1,242 @@
+"""The bridge end to end over real UDP on 127.0.0.1: the SITL vehicle, the bridge, a threat feed."""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, replace
+
+import numpy as np
+import pytest
+
+from lavlink.bridge.bridge import Bridge, PlanState
+from lavlink.bridge.config import BridgeConfig, TargetConfig
+from lavlink.bridge.triggers import distance_to_polyline
+from lavlink.geo import LocalFrame
+from lavlink.mavlink.items import MissionItem
+from sim.feed import ThreatFeed
+from sim.vehicle import SitlVehicle, VehicleOptions
+from tests.bridge_helpers import HOME, MAV
+
+FRAME = LocalFrame(*HOME)
+TARGET_EN = (30_000.0, 0.0)
+
+
+def geo(e: float, n: float) -> tuple[float, float]:
+    lat, lon = FRAME.to_geodetic(e, n)
+    return float(lat), float(lon)
+
+
+def wait_until(predicate: Callable[[], bool], timeout_s: float, poll_s: float = 0.01) -> bool:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if predicate():
+            return True
+        time.sleep(poll_s)
+    return predicate()
+
+
+@dataclass
+class Rig:
+    vehicle: SitlVehicle
+    bridge: Bridge
+    feed: ThreatFeed
+
+    def accepted(self) -> int:
+        return self.bridge.snapshot().uploads_accepted
+
+    def wait_accepted(self, count: int, timeout_s: float = 5.0) -> bool:
+        return wait_until(lambda: self.accepted() >= count, timeout_s)
+
+    def route_en(self, items: tuple[MissionItem, ...]) -> np.ndarray:
+        nav = [it for it in items if it.seq > 0]          # ArduPilot: seq 0 is home
+        return np.array([[float(c) for c in FRAME.to_enu(it.lat_deg, it.lon_deg)] for it in nav])
+
+    def vehicle_en(self) -> np.ndarray:
+        lat, lon, _ = self.vehicle.position()
+        return np.array([float(c) for c in FRAME.to_enu(lat, lon)])
+
+    def threat(self, tid: int, e: float, n: float, r: float) -> None:
+        self.feed.threat(tid, *geo(e, n), r)
+
+
+def make_config(**planner: object) -> BridgeConfig:
+    base = BridgeConfig()
+    return replace(base, planner=replace(base.planner, n=12, evaluations=2500, **planner),
+                   replan=replace(base.replan, debounce_s=0.02))
+
+
+@pytest.fixture
+def rig() -> Iterator[Rig]:
+    with rig_context() as r:
+        yield r
+
+
+class rig_context:
+    """SITL vehicle + bridge + feed; everything stopped on exit."""
+
+    def __init__(self, config: BridgeConfig | None = None, target_en: tuple[float, float] = TARGET_EN,
+                 speedup: float = 5.0, listen: str = "udpin:127.0.0.1:0") -> None:
+        self.config = config or make_config()
+        self.target_en, self.speedup, self.listen = target_en, speedup, listen
+
+    def __enter__(self) -> Rig:
+        self.vehicle = SitlVehicle(VehicleOptions(listen=self.listen, home=HOME, speed_mps=30.0,
+                                                  speedup=self.speedup)).start()
+        target = TargetConfig(*geo(*self.target_en), 120.0, 300.0)
+        self.bridge = Bridge(self.config, self.vehicle.url, "udpin:127.0.0.1:0", target=target).start()
+        host, port = self.bridge.listen_link.local_address
+        self.feed = ThreatFeed(f"udpout:{host}:{port}").start()
+        return Rig(self.vehicle, self.bridge, self.feed)
+
+    def __exit__(self, *exc: object) -> None:
+        self.feed.stop()
+        self.bridge.stop()
+        self.vehicle.stop()
+
+
+def avoids(route: np.ndarray, centre: tuple[float, float], radius: float) -> bool:
+    return distance_to_polyline(np.array(centre), route) >= radius
+
+
+@pytest.fixture
+def fast_rig() -> Iterator[Rig]:
+    with rig_context(speedup=40.0) as r:     # 1.2 km of flight per wall second
+        yield r
+
+
+def test_threat_on_the_route_is_avoided_within_a_second_and_never_entered(fast_rig: Rig) -> None:
+    rig = fast_rig
+    assert rig.wait_accepted(1), "no initial plan"
+    first = rig.bridge.last_good
+    assert first is not None and first.mission is not None
+    assert rig.vehicle.mission() == first.mission.items
+    straight = rig.route_en(first.mission.items)
+    # a threat 10 km ahead, right on the route
+    ahead = (10_000.0, float(np.interp(10_000.0, straight[:, 0], straight[:, 1])))
+    sent = time.monotonic()
+    rig.threat(1, *ahead, 2000.0)
+    assert wait_until(lambda: (g := rig.bridge.last_good) is not None and g.job.world.threat("lav:250:1")
+                      is not None and rig.vehicle.mission() == g.mission.items, 1.0), "no new plan within 1 s"
+    latency = time.monotonic() - sent
+    good = rig.bridge.last_good
+    assert good is not None and good.mission is not None and good.result is not None and good.result.feasible
+    route = np.vstack([rig.vehicle_en(), rig.route_en(good.mission.items)])
+    assert avoids(route, ahead, 2000.0)
+    # the mission on the vehicle, downloaded over MAVLink, is the one the bridge reports
+    done = rig.bridge.missions.download()
+    assert done.result.name == "ACCEPTED" and done.items == good.mission.items
+    assert latency < 1.0
+    # fly past the threat: the track never enters the circle
+    track: list[np.ndarray] = []
+    assert wait_until(lambda: (track.append(rig.vehicle_en()) or rig.vehicle_en()[0] > 14_000), 30.0, 0.05)
+    clearance = min(math.dist(p, ahead) for p in track) - 2000.0
+    assert clearance > 0, clearance
+
+
+def test_remove_move_and_retarget_each_replan_sensibly(rig: Rig) -> None:
+    assert rig.wait_accepted(1)
+    rig.threat(1, 15_000.0, 0.0, 3000.0)
+    assert rig.wait_accepted(2)
+    around = rig.bridge.last_good
+    assert around is not None and around.result is not None
+    detour_cost = around.result.cost
+    # moved: the new plan avoids the new position
+    rig.threat(1, 15_000.0, 2500.0, 3000.0)
+    assert rig.wait_accepted(3)
+    moved = rig.bridge.last_good
+    assert moved is not None and moved.mission is not None
+    assert avoids(np.vstack([rig.vehicle_en(), rig.route_en(moved.mission.items)]), (15_000.0, 2500.0), 3000.0)
+    # removed: back to (nearly) the straight line, cheaper than the detour
+    rig.feed.remove(1)
+    assert rig.wait_accepted(4)
+    clear = rig.bridge.last_good
+    assert clear is not None and clear.result is not None and clear.result.cost < detour_cost
+    assert clear.result.threat_cost == 0
+    # new target: the mission now ends in a loiter there
+    new_target = geo(20_000.0, 15_000.0)
+    rig.feed.target(*new_target, 150.0, 400.0)
+    assert rig.wait_accepted(5)
+    last = rig.bridge.last_good
+    assert last is not None and last.mission is not None
+    loiter = last.mission.items[-1]
+    assert loiter.command == 17 and loiter.param3 == 400.0
+    assert (loiter.lat_deg, loiter.lon_deg) == pytest.approx(new_target, abs=2e-7)
+    assert rig.vehicle.mission() == last.mission.items
+
+
+def test_bad_threat_messages_are_rejected_counted_and_change_nothing(rig: Rig) -> None:
+    assert rig.wait_accepted(1)
+    before = rig.bridge.snapshot()
+    mission = rig.vehicle.mission()
+    lat, lon = geo(10_000.0, 0.0)
+    e7 = (round(lat * 1e7), round(lon * 1e7))
+    rig.feed.raw([
+        MAV.MAVLink_lav_threat_message(0, 1, 0, *e7, float("nan"), 1.0, 0.0, 0.0),
+        MAV.MAVLink_lav_threat_message(0, 2, 0, *e7, 0.0, 1.0, 0.0, 0.0),
+        MAV.MAVLink_lav_threat_message(0, 3, 0, *e7, -50.0, 1.0, 0.0, 0.0),
+        MAV.MAVLink_lav_threat_message(0, 4, 0, 91 * 10**7, e7[1], 500.0, 1.0, 0.0, 0.0),
+        MAV.MAVLink_lav_threat_message(0, 5, 9, *e7, 500.0, 1.0, 0.0, 0.0),
+    ])
+    assert wait_until(lambda: sum(rig.bridge.snapshot().rejected.values()) >= 5, 2.0)
+    after = rig.bridge.snapshot()
+    assert after.rejected == {"non-finite field": 1, "radius out of range": 2, "latitude out of range": 1,
+                              "unknown action": 1}
+    assert rig.bridge.world.threats == ()
+    assert after.cycles == before.cycles and rig.vehicle.mission() == mission
+
+
+def test_infeasible_world_is_reported_and_nothing_unsafe_is_uploaded() -> None:
+    with rig_context() as rig:
+        rig.threat(1, *TARGET_EN, 4000.0)                # the target sits inside a threat
+        assert wait_until(lambda: rig.bridge.snapshot().infeasible >= 1, 5.0)
+        s = rig.bridge.snapshot()
+        assert s.state == PlanState.INFEASIBLE and s.uploads_accepted == 0
+        assert rig.vehicle.mission() == ()               # nothing was uploaded
+        rig.feed.remove(1)                               # the world becomes plannable again
+        assert rig.wait_accepted(1)
+
+
+def test_vehicle_link_lost_and_restored_resynchronises() -> None:
+    with rig_context() as rig:
+        assert rig.wait_accepted(1)
+        port = rig.vehicle.port
+        good = rig.bridge.last_good
+        assert good is not None and good.mission is not None
+        rig.vehicle.stop()                               # the vehicle goes away...
+        assert wait_until(lambda: rig.bridge.snapshot().vehicle_lost, 10.0)
+        # ...and comes back rebooted, with an empty mission, on the same port
+        rig.vehicle = SitlVehicle(VehicleOptions(listen=f"udpin:127.0.0.1:{port}", home=HOME, speed_mps=30.0,
+                                                 speedup=5.0)).start()
+        assert wait_until(lambda: rig.bridge.snapshot().resyncs >= 1, 5.0)
+        assert wait_until(lambda: len(rig.vehicle.mission()) > 0, 5.0)
+        restored = rig.bridge.last_good
+        assert restored is not None and restored.mission is not None
+        assert rig.vehicle.mission() == restored.mission.items
+        assert not rig.bridge.snapshot().vehicle_lost
+
+
+def test_statustext_and_plan_status_reach_the_ground_station(rig: Rig) -> None:
+    sub = rig.feed.link.subscribe()
+    assert rig.wait_accepted(1)
+    rig.threat(1, 15_000.0, 0.0, 3000.0)
+    status = sub.wait(lambda m: m.get_type() == "LAV_PLAN_STATUS" and m.state == PlanState.ACTIVE, 5.0)
+    assert status is not None and status.feasible == 1 and status.items > 2 and status.cost > 0
+    # reassemble chunked STATUSTEXTs (MAVLink 2: same id, chunk_seq 0, 1, ...; the last is short)
+    texts, parts = [], {}
+    deadline = time.monotonic() + 5.0
+    while time.monotonic() < deadline and not any("ACCEPTED" in t for t in texts):
+        m = sub.get(0.1)
+        if m is None or m.get_type() != "STATUSTEXT":
+            continue
+        if m.id == 0:
+            texts.append(str(m.text))
+            continue
+        parts.setdefault(m.id, []).append(str(m.text))
+        if len(str(m.text)) < 50:
+            texts.append("".join(parts.pop(m.id)))
+    accepted = [t for t in texts if "ACCEPTED" in t]
+    assert accepted and accepted[0].startswith("replan ") and " threats, cost " in accepted[0]
+    sub.close()
+

@@ -1,0 +1,140 @@
+"""The lossy proxy itself, and mission transfer through it: 20 % loss each way."""
+
+from __future__ import annotations
+
+import socket
+from collections.abc import Iterator
+
+import pytest
+
+from lavlink.mavlink.items import MissionItem, same_plan
+from lavlink.mavlink.link import MavLink, MissionLink
+from lavlink.mavlink.result import MissionResult
+from lavlink.mavlink.transfer import TransferConfig
+from sim.lossy import Impairment, LossConfig, LossyProxy
+from sim.vehicle import SitlVehicle, VehicleOptions
+
+FAST = TransferConfig(timeout_s=0.4, item_timeout_s=0.1, retries=5)
+
+
+def test_impairment_is_seeded_and_honours_probabilities() -> None:
+    cfg = LossConfig(drop=0.2, duplicate=0.1, reorder=0.1)
+    a, b, c = Impairment(cfg, 7), Impairment(cfg, 7), Impairment(cfg, 8)
+    fates_a = [a.fate(0.0) for _ in range(5000)]
+    assert fates_a == [b.fate(0.0) for _ in range(5000)]
+    assert fates_a != [c.fate(0.0) for _ in range(5000)]
+    assert 0.18 < a.stats.dropped / 5000 < 0.22
+    passed = 5000 - a.stats.dropped  # duplication and reordering apply to what was not dropped
+    assert 0.08 < a.stats.duplicated / passed < 0.12 and 0.08 < a.stats.reordered / passed < 0.12
+    assert max(len(f) for f in fates_a) == 2 and Impairment(LossConfig(delay_s=0.5), 1).fate(1.0) == [1.5]
+
+
+@pytest.fixture
+def echo() -> Iterator[socket.socket]:
+    """A UDP echo peer: one datagram in, the same out, until closed (driven by the test)."""
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.bind(("127.0.0.1", 0))
+    sock.settimeout(3.0)
+    yield sock
+    sock.close()
+
+
+def test_proxy_drops_duplicates_reorders_and_delays(echo: socket.socket) -> None:
+    cfg = LossConfig(drop=0.3, duplicate=0.2, reorder=0.2, delay_s=0.002, reorder_delay_s=0.05)
+    # the same seed replays the proxy's decisions: this is how many copies must arrive
+    replay = Impairment(cfg, "3-up")
+    # 100 datagrams: a burst that fits the default socket buffers even on a loaded machine
+    expected = sum(len(replay.fate(0.0)) for _ in range(100))
+    with LossyProxy(echo.getsockname(), cfg, LossConfig(), seed=3) as proxy:
+        client = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        try:
+            for i in range(100):
+                client.sendto(i.to_bytes(2, "big"), ("127.0.0.1", proxy.port))
+            got: list[int] = []
+            for _ in range(expected):
+                data, _ = echo.recvfrom(100)  # 3 s timeout: a missing datagram fails the test
+                got.append(int.from_bytes(data, "big"))
+        finally:
+            client.close()
+        stats = proxy.up.stats
+    assert stats.received == 100 and stats.dropped == replay.stats.dropped and stats.duplicated == replay.stats.duplicated
+    assert len(set(got)) == 100 - stats.dropped and len(got) > len(set(got))  # duplicates arrived
+    assert got != sorted(got)  # some were overtaken
+
+
+def test_proxy_passes_answers_back(echo: socket.socket) -> None:
+    with LossyProxy(echo.getsockname(), LossConfig(), seed=1) as proxy:
+        client = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        client.settimeout(2.0)
+        try:
+            client.sendto(b"ping", ("127.0.0.1", proxy.port))
+            data, addr = echo.recvfrom(100)
+            echo.sendto(b"pong:" + data, addr)
+            assert client.recvfrom(100)[0] == b"pong:ping"
+        finally:
+            client.close()
+
+
+def mission(k: int, n: int = 10) -> list[MissionItem]:
+    lat, lon, _ = VehicleOptions().home
+    return [MissionItem.waypoint(0, lat, lon, 0.0)] + [
+        MissionItem.waypoint(i, lat + 0.001 * i, lon + 0.0001 * k, 100.0 + k) for i in range(1, n)
+    ]
+
+
+@pytest.mark.sitl(speedup=5.0, transfer=FAST)
+def test_repeated_uploads_at_20_percent_loss_each_way(sitl_vehicle: SitlVehicle) -> None:
+    """Every upload is either in force exactly or a clear TIMEOUT; never a partial mission."""
+    host, port = sitl_vehicle.link.local_address
+    loss = LossConfig(drop=0.2)
+    results = []
+    with LossyProxy((host, port), loss, seed=20) as proxy, MavLink(proxy.url) as link:
+        assert link.wait_heartbeat(10.0) is not None
+        gcs = MissionLink(link, 1, 1, FAST)
+        complete_plans: list[list[MissionItem]] = []
+        in_force: list[MissionItem] | None = None
+        for k in range(6):
+            plan = mission(k)
+            result = gcs.upload(plan).result
+            results.append(result)
+            assert result in (MissionResult.ACCEPTED, MissionResult.TIMEOUT), result
+            complete_plans.append(plan)
+            held = sitl_vehicle.mission()
+            # the vehicle holds a whole plan (seq 0 home aside), never a part of one
+            assert any(same_plan(held[1:], p[1:]) for p in complete_plans) or held == ()
+            if result is MissionResult.ACCEPTED:
+                assert same_plan(held[1:], plan[1:])
+            down = None
+            for _ in range(5):  # downloads go through the same lossy link
+                down = gcs.download()
+                if down.result is MissionResult.ACCEPTED:
+                    break
+            assert down is not None and down.result is MissionResult.ACCEPTED
+            assert same_plan(down.items, held)
+            if result is MissionResult.TIMEOUT:
+                assert in_force is None or same_plan(held[1:], in_force[1:]) or same_plan(held[1:], plan[1:])
+            in_force = list(held)
+        assert proxy.up.stats.dropped > 0 and proxy.down.stats.dropped > 0
+    print("results at 20 % loss:", [r.name for r in results])
+    assert results.count(MissionResult.ACCEPTED) >= 3  # the protocol's retries work at 20 %
+
+
+HARSH = TransferConfig(timeout_s=0.3, item_timeout_s=0.05, retries=1)
+
+
+@pytest.mark.sitl(speedup=5.0, transfer=HARSH)
+def test_timeouts_at_heavy_loss_never_leave_a_partial_mission(sitl_vehicle: SitlVehicle) -> None:
+    host, port = sitl_vehicle.link.local_address
+    with LossyProxy((host, port), LossConfig(drop=0.45), seed=45) as proxy, MavLink(proxy.url) as link:
+        assert link.wait_heartbeat(10.0) is not None
+        gcs = MissionLink(link, 1, 1, HARSH)
+        plans: list[list[MissionItem]] = []
+        results = []
+        for k in range(8):
+            plans.append(mission(k, n=15))
+            results.append(gcs.upload(plans[-1]).result)
+            held = sitl_vehicle.mission()
+            assert held == () or any(same_plan(held[1:], p[1:]) for p in plans)
+            if results[-1] is MissionResult.ACCEPTED:
+                assert same_plan(held[1:], plans[-1][1:])
+    assert set(results) <= {MissionResult.ACCEPTED, MissionResult.TIMEOUT} and MissionResult.TIMEOUT in results, results

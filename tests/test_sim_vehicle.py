@@ -1,0 +1,232 @@
+"""Our client against the SITL vehicle over real UDP on 127.0.0.1, and the vehicle's flight."""
+
+from __future__ import annotations
+
+import math
+import subprocess
+import sys
+import threading
+from collections.abc import Iterator
+
+import pytest
+
+from lavlink.mavlink.items import MissionItem, MissionType, same_plan
+from lavlink.mavlink.link import MavLink, MissionLink
+from lavlink.mavlink.result import MissionResult
+from lavlink.mavlink.transfer import Progress, TransferConfig
+from sim.vehicle import FlightModel, SitlVehicle, VehicleOptions
+
+HOME = VehicleOptions().home
+
+
+def square(n: int, spacing_deg: float = 0.004, home_seq0: bool = True) -> list[MissionItem]:
+    """n waypoints on a line heading north-east of home, then a loiter; seq 0 home when asked."""
+    lat, lon, _ = HOME
+    out = [MissionItem.waypoint(0, lat, lon, 0.0)] if home_seq0 else []
+    for i in range(1, n + 1):
+        out.append(MissionItem.waypoint(len(out), lat + spacing_deg * i, lon + spacing_deg * (i % 2), 120.0))
+    return out
+
+
+@pytest.fixture
+def gcs(sitl_vehicle: SitlVehicle) -> Iterator[MissionLink]:
+    with MavLink(sitl_vehicle.url, source_system=255, source_component=190) as link:
+        assert link.wait_heartbeat(5.0) == (1, 1)
+        yield MissionLink(link, 1, 1)
+
+
+def test_upload_download_round_trip_and_home_at_seq0(sitl_vehicle: SitlVehicle, gcs: MissionLink) -> None:
+    plan = square(21)
+    progress: list[Progress] = []
+    done = gcs.upload(plan, on_progress=progress.append)
+    assert done.result is MissionResult.ACCEPTED
+    assert [p.done for p in progress] == sorted(p.done for p in progress) and progress[-1].done == 22
+    down = gcs.download()
+    assert down.result is MissionResult.ACCEPTED and len(down.items) == 22
+    assert same_plan(down.items[1:], plan[1:])
+    # ArduPilot flavour: seq 0 is the vehicle's home, whatever was uploaded there
+    assert down.items[0].lat_e7 == round(HOME[0] * 1e7) and down.items[0].alt_m == pytest.approx(HOME[2])
+    assert same_plan(sitl_vehicle.mission(), down.items)
+
+
+def test_fence_is_kept_apart_from_mission(sitl_vehicle: SitlVehicle, gcs: MissionLink) -> None:
+    mission = square(3)
+    lat, lon, _ = HOME
+    fence = [MissionItem(0, 5004, round(lat * 1e7), round((lon + 0.01) * 1e7), 0.0, param1=150.0, frame=5, mission_type=MissionType.FENCE)]
+    assert gcs.upload(mission).result is MissionResult.ACCEPTED
+    assert gcs.upload(fence).result is MissionResult.ACCEPTED
+    assert len(sitl_vehicle.mission()) == 4 and same_plan(sitl_vehicle.mission(MissionType.FENCE), fence)
+    assert same_plan(gcs.download(MissionType.FENCE).items, fence)
+    assert gcs.clear(MissionType.FENCE).result is MissionResult.ACCEPTED
+    assert sitl_vehicle.mission(MissionType.FENCE) == () and len(gcs.download().items) == 4
+    assert gcs.clear().result is MissionResult.ACCEPTED and gcs.download().items == ()
+
+
+def test_nack_from_vehicle_reaches_the_client(gcs: MissionLink) -> None:
+    bad = [MissionItem(0, 16, frame=9)]  # a frame the vehicle refuses
+    assert gcs.upload(bad).result is MissionResult.UNSUPPORTED_FRAME
+
+
+@pytest.mark.sitl(speedup=10.0, capacity=5)
+def test_no_space(gcs: MissionLink) -> None:
+    assert gcs.upload(square(7)).result is MissionResult.NO_SPACE
+
+
+def test_set_current_by_command(sitl_vehicle: SitlVehicle, gcs: MissionLink) -> None:
+    assert gcs.upload(square(4)).result is MissionResult.ACCEPTED
+    assert gcs.set_current(3).result is MissionResult.ACCEPTED and sitl_vehicle.current_seq() == 3
+    quick = MissionLink(gcs.link, 1, 1, TransferConfig(timeout_s=0.2, item_timeout_s=0.1, retries=1))
+    # denied; the fallback MISSION_SET_CURRENT is ignored too: no MISSION_CURRENT 9 ever comes
+    assert quick.set_current(9).result is MissionResult.TIMEOUT and sitl_vehicle.current_seq() == 3
+
+
+@pytest.mark.sitl(speedup=10.0, set_current_command=False)
+def test_set_current_falls_back_when_command_unsupported(sitl_vehicle: SitlVehicle, gcs: MissionLink) -> None:
+    assert gcs.upload(square(4)).result is MissionResult.ACCEPTED
+    assert gcs.set_current(2).result is MissionResult.ACCEPTED and sitl_vehicle.current_seq() == 2
+
+
+def test_timeout_when_nobody_listens() -> None:
+    with MavLink("udpin:127.0.0.1:0") as silent:
+        host, port = silent.local_address
+        with MavLink(f"udpout:{host}:{port}") as link:
+            cfg = TransferConfig(timeout_s=0.05, item_timeout_s=0.02, retries=2)
+            assert MissionLink(link, 1, 1, cfg).upload(square(2)).result is MissionResult.TIMEOUT
+
+
+@pytest.mark.sitl(speedup=40.0, autopilot="px4")
+def test_vehicle_flies_five_waypoints_and_reports_each_reached_in_order(sitl_vehicle: SitlVehicle, gcs: MissionLink) -> None:
+    lat, lon, _ = HOME
+    plan = [MissionItem.waypoint(i, lat + 0.003 * math.cos(i), lon + 0.004 * math.sin(i), 100.0 + 5 * i) for i in range(5)]
+    plan.append(MissionItem.loiter(5, lat, lon, 100.0, 100.0))
+    with gcs.link.subscribe() as sub:
+        assert gcs.upload(plan).result is MissionResult.ACCEPTED
+        assert sitl_vehicle.wait_for(lambda v: 5 in v.reached(), timeout_s=30.0), sitl_vehicle.reached()
+        reached: list[int] = []
+
+        def collect(m) -> bool:
+            if m.get_type() == "MISSION_ITEM_REACHED":
+                reached.append(m.seq)
+            return bool(reached) and reached[-1] == 5
+
+        assert sub.wait(collect, 2.0) is not None  # the messages already queued, and the last one
+    assert sitl_vehicle.reached() == [0, 1, 2, 3, 4, 5]
+    assert reached == [0, 1, 2, 3, 4, 5]  # as broadcast on the link, in order
+    lat_v, lon_v, alt_v = sitl_vehicle.position()
+    assert abs(lat_v - lat) < 0.002 and abs(lon_v - lon) < 0.003 and alt_v == pytest.approx(100.0, abs=1.0)
+
+
+def test_telemetry_streams_home_and_message_interval(sitl_vehicle: SitlVehicle, gcs: MissionLink) -> None:
+    link = gcs.link
+    mav = link.mav
+    with link.subscribe() as sub:
+        link.send(mav.MAVLink_command_long_message(1, 1, 512, 0, 242, 0, 0, 0, 0, 0, 0))
+        ack = sub.wait(lambda m: m.get_type() == "COMMAND_ACK" and m.command == 512, 3.0)
+        home = sub.wait(lambda m: m.get_type() == "HOME_POSITION", 3.0)
+    assert ack is not None and ack.result == 0 and home is not None and home.latitude == round(HOME[0] * 1e7)
+
+    def mean_position_gap_ms(interval_us: float) -> float:
+        with link.subscribe() as sub:
+            link.send(mav.MAVLink_command_long_message(1, 1, 511, 0, 33, interval_us, 0, 0, 0, 0, 0))
+            assert sub.wait(lambda m: m.get_type() == "COMMAND_ACK" and m.command == 511, 3.0) is not None
+            stamps = []
+            for _ in range(8):
+                msg = sub.wait(lambda m: m.get_type() == "GLOBAL_POSITION_INT", 3.0)
+                assert msg is not None
+                stamps.append(msg.time_boot_ms)
+        gaps = [b - a for a, b in zip(stamps[2:], stamps[3:])]
+        return sum(gaps) / len(gaps)
+
+    assert mean_position_gap_ms(500_000) == pytest.approx(500, abs=60)  # 2 Hz of simulated time
+    assert mean_position_gap_ms(0) == pytest.approx(200, abs=60)  # back to the default 5 Hz
+
+
+def test_unknown_command_and_garbage_are_answered_or_dropped(sitl_vehicle: SitlVehicle, gcs: MissionLink) -> None:
+    link = gcs.link
+    with link.subscribe() as sub:
+        # a datagram holding the start of a frame and no more: it must not swallow the next one
+        link._conn.write(b"\xfd\x09garbage-that-is-not-mavlink")
+        link._conn.write(b"\x00\x01junk")
+        link.send(link.mav.MAVLink_command_long_message(1, 1, 31000, 0, 0, 0, 0, 0, 0, 0, 0))
+        got = sub.wait(lambda m: m.get_type() == "COMMAND_ACK" and m.command == 31000, 3.0)
+    assert got is not None and got.result == 3  # UNSUPPORTED, and the vehicle is still alive
+    assert sitl_vehicle.link.bad >= 1
+    assert gcs.upload(square(1)).result is MissionResult.ACCEPTED
+
+
+def test_flight_model_is_deterministic() -> None:
+    def fly() -> list[tuple[float, float, float, int]]:
+        opts = VehicleOptions(autopilot="px4")
+        model = FlightModel(opts)
+        trace = []
+        for k in range(3000):
+            if k == 100:
+                model.set_mission(square(4, home_seq0=False))
+            if k == 1500:
+                model.set_current(1)
+            model.step()
+            trace.append((model.east_m, model.north_m, model.up_m, model.current))
+        return trace
+
+    assert fly() == fly()
+
+
+def test_flight_model_turn_rate_is_bounded() -> None:
+    model = FlightModel(VehicleOptions(autopilot="px4"))
+    lat, lon, _ = HOME
+    model.set_mission([MissionItem.waypoint(0, lat - 0.01, lon, 100.0)])  # behind the vehicle
+    headings = []
+    for _ in range(400):
+        model.step()
+        headings.append(model.heading_rad)
+    max_turn = max(abs((b - a + math.pi) % (2 * math.pi) - math.pi) for a, b in zip(headings, headings[1:]))
+    assert max_turn <= model.turn_rate_rps * 0.05 + 1e-9
+
+
+def test_vehicle_runs_as_a_subprocess(tmp_path) -> None:
+    log = tmp_path / "sitl.tlog"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "sim.vehicle", "--listen", "udpin:127.0.0.1:0", "--speedup", "5", "--autopilot", "px4", "--sysid", "7", "--log", str(log)],
+        stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True,
+    )
+    try:
+        line = proc.stdout.readline()  # bounded: the child prints it first, or dies (EOF)
+        assert line.startswith("listening "), line
+        url = line.split()[-1]
+        with MavLink(url) as link:
+            assert link.wait_heartbeat(10.0) == (7, 1)
+            hb = link._heartbeats[(7, 1)]
+            assert hb.autopilot == 12 and hb.type == 1
+            assert MissionLink(link, 7, 1).upload(square(2, home_seq0=False)).result is MissionResult.ACCEPTED
+    finally:
+        proc.terminate()
+        assert proc.wait(timeout=10) == 0
+    assert log.stat().st_size > 0
+
+
+def test_cancel_mid_upload_keeps_the_old_plan(sitl_vehicle: SitlVehicle, gcs: MissionLink) -> None:
+    old = square(3)
+    assert gcs.upload(old).result is MissionResult.ACCEPTED
+    cancel = threading.Event()
+
+    def on_progress(p: Progress) -> None:
+        if p.done >= 2:
+            cancel.set()
+
+    done = gcs.upload(square(21, spacing_deg=0.001), on_progress=on_progress, cancel=cancel)
+    assert done.result is MissionResult.CANCELLED
+    # the vehicle heard OPERATION_CANCELLED and dropped the half-received plan
+    assert sitl_vehicle.wait_for(lambda v: not v.server.uploading(), 3.0)
+    assert same_plan(sitl_vehicle.mission()[1:], old[1:])
+
+
+def test_two_ground_stations_share_the_vehicle(sitl_vehicle: SitlVehicle, gcs: MissionLink) -> None:
+    """A GCS and a companion (another sysid/compid) on the same vehicle port both get answers."""
+    with MavLink(sitl_vehicle.url, source_system=1, source_component=191) as companion:
+        peer = companion.wait_heartbeat(5.0)
+        assert peer == (1, 1), (companion.received, companion.bad, companion.local_address, sitl_vehicle.link._conn.clients, dict(companion._heartbeats))
+        plan = square(5)
+        assert gcs.upload(plan).result is MissionResult.ACCEPTED
+        down = MissionLink(companion, 1, 1).download()
+        assert down.result is MissionResult.ACCEPTED and same_plan(down.items[1:], plan[1:])
+        assert gcs.download().result is MissionResult.ACCEPTED
