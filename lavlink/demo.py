@@ -28,10 +28,11 @@ from matplotlib.patches import Circle  # noqa: E402
 
 from lavlink.bridge.bridge import Bridge, PlanState  # noqa: E402
 from lavlink.bridge.config import BridgeConfig, TargetConfig  # noqa: E402
-from lavlink.bridge.problem import route_en_m  # noqa: E402
+from lavlink.bridge.triggers import point_ahead  # noqa: E402
 from lavlink.geo import LocalFrame  # noqa: E402
 from lavlink.plan import plan  # noqa: E402
 from lavlink.plot import plot_plan  # noqa: E402
+from lavlink.progress import StatusLine  # noqa: E402
 from lavlink.report import plan_table  # noqa: E402
 from lavlink.scenario import load_scenario  # noqa: E402
 from sim.feed import ThreatFeed  # noqa: E402
@@ -112,7 +113,7 @@ def run_demo(out: Path, options: DemoOptions | None = None) -> int:
         t0 = vehicle.sim_time_s
         timeline.events.append((t0, "first plan accepted"))
         popped = moved = False
-        last_line = 0.0
+        status = StatusLine(every_s=10.0)
         while time.monotonic() - started < opts.wall_timeout_s:
             now_sim = vehicle.sim_time_s
             lat, lon, _ = vehicle.position()
@@ -127,15 +128,12 @@ def run_demo(out: Path, options: DemoOptions | None = None) -> int:
                 moved = True
                 put(8, 74.0, 48.0, 12.0)
                 timeline.events.append((now_sim, "threat 8 moves to (74, 48) km"))
-            snap = bridge.snapshot()
-            if time.monotonic() - last_line >= 0.5:
-                last_line = time.monotonic()
-                _progress(now_sim, e, n, len(bridge.world.threats), snap)
+            status.show(_progress_text(now_sim, e, n, len(bridge.world.threats), bridge.snapshot()))
             if _arrived(vehicle, bridge, home, target_lat, target_lon):
                 timeline.events.append((now_sim, "loitering at the target"))
                 break
             time.sleep(0.1)  # the demo's own pace: sampling the track, not synchronisation
-        print(file=sys.stderr)
+        status.close()
         summary = _summary(bridge, timeline, opts, time.monotonic() - started)
     finally:
         feed.stop()
@@ -159,19 +157,14 @@ def _wait(predicate: Any, timeout_s: float) -> bool:
 
 
 def _ahead_on_route(bridge: Bridge, distance_m: float) -> tuple[float, float]:
-    """The point ``distance_m`` along the plan in force from the vehicle's position."""
+    """The point ``distance_m`` further along the plan in force than the vehicle is now."""
     good = bridge.last_good
-    assert good is not None and good.problem is not None and good.result is not None
     world = bridge.world
+    assert good is not None and good.problem is not None and good.result is not None
     assert world.home is not None and world.vehicle is not None
     here = np.array([float(c) for c in world.home.to_enu(world.vehicle.lat_deg, world.vehicle.lon_deg)])
-    route = np.vstack([here, route_en_m(good.problem, good.result)])
-    seg = np.diff(route, axis=0)
-    lengths = np.hypot(*seg.T)
-    along = np.concatenate([[0.0], np.cumsum(lengths)])
-    d = min(distance_m, along[-1] * 0.5)
-    i = int(np.searchsorted(along, d) - 1)
-    p = route[i] + seg[i] * (d - along[i]) / max(lengths[i], 1e-9)
+    route = np.asarray(good.result.waypoints, dtype=float) * good.problem.unit_m
+    p = point_ahead(route, here, distance_m)
     return float(p[0]), float(p[1])
 
 
@@ -187,11 +180,9 @@ def _arrived(vehicle: SitlVehicle, bridge: Bridge, home: LocalFrame, lat: float,
     return math.hypot(float(e - te), float(n - tn)) < 3000.0
 
 
-def _progress(t: float, e: float, n: float, threats: int, snap: Any) -> None:
-    line = (f"\r[demo] sim {t:7.0f} s  vehicle ({e / 1000:6.1f}, {n / 1000:6.1f}) km  threats {threats:2d}  "
-            f"replans {snap.cycles:3d}  accepted {snap.uploads_accepted:3d}  {PlanState.NAMES[snap.state]:10s}")
-    sys.stderr.write(line)
-    sys.stderr.flush()
+def _progress_text(t: float, e: float, n: float, threats: int, snap: Any) -> str:
+    return (f"[demo] sim {t:6.0f} s  vehicle ({e / 1000:6.1f}, {n / 1000:6.1f}) km  threats {threats:2d}  "
+            f"replans {snap.cycles:3d}  accepted {snap.uploads_accepted:3d}  {PlanState.NAMES[snap.state]}")
 
 
 def _clearance(timeline: _Timeline) -> dict[str, float]:

@@ -210,11 +210,12 @@ def test_vehicle_link_lost_and_restored_resynchronises() -> None:
         rig.vehicle = SitlVehicle(VehicleOptions(listen=f"udpin:127.0.0.1:{port}", home=HOME, speed_mps=30.0,
                                                  speedup=5.0)).start()
         assert wait_until(lambda: rig.bridge.snapshot().resyncs >= 1, 5.0)
-        assert wait_until(lambda: len(rig.vehicle.mission()) > 0, 5.0)
-        restored = rig.bridge.last_good
-        assert restored is not None and restored.mission is not None
-        assert rig.vehicle.mission() == restored.mission.items
+        # the vehicle ends up flying the plan the bridge reports (another replan may follow the
+        # resync: the rebooted vehicle is somewhere else)
+        assert wait_until(lambda: (g := rig.bridge.last_good) is not None and g.mission is not None
+                          and rig.vehicle.mission() == g.mission.items, 5.0)
         assert not rig.bridge.snapshot().vehicle_lost
+        assert any("link restored" in o.job.reasons for o in rig.bridge.snapshot().outcomes)
 
 
 def test_statustext_and_plan_status_reach_the_ground_station(rig: Rig) -> None:

@@ -16,6 +16,7 @@ EXPERIMENTS: dict[str, str] = {
     "static": "static",
     "dynamic": "dynamic",
     "mission": "mission",
+    "bridge": "bridge",
 }
 ALL: tuple[str, ...] = ("table2", "static", "dynamic")
 

@@ -15,7 +15,8 @@ import time
 from typing import Any
 
 from lavlink.bench import BenchOptions
-from lavlink.bench.report import Progress, markdown_table, write_results
+from lavlink.bench.report import markdown_table, write_results
+from lavlink.progress import Progress
 from lavlink.mavlink.items import MissionItem, same_plan
 from lavlink.mavlink.link import MavLink, MissionLink
 from lavlink.mavlink.result import MissionResult

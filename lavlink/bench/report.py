@@ -48,29 +48,3 @@ def write_results(out: Path, rows: Sequence[dict[str, Any]], markdown: str) -> N
     with md.open("a") as fh:
         fh.write(markdown.rstrip() + "\n\n")
 
-
-class Progress:
-    """A progress line on stderr: rewritten in place on a terminal, a line every 10 % elsewhere."""
-
-    def __init__(self, label: str, total: int) -> None:
-        import sys
-        import time
-
-        self._sys, self._time = sys, time
-        self.label, self.total, self.done = label, total, 0
-        self.started = self._last = time.perf_counter()
-        self._tty = sys.stderr.isatty()
-        self._next_tenth = 1
-
-    def step(self, note: str = "") -> None:
-        self.done += 1
-        now = self._time.perf_counter()
-        line = f"[{self.label}] {self.done}/{self.total} {note} {now - self.started:6.1f} s"
-        if self._tty:
-            if now - self._last >= 0.2 or self.done == self.total:
-                self._sys.stderr.write("\r" + line + ("\n" if self.done == self.total else ""))
-                self._sys.stderr.flush()
-                self._last = now
-        elif self.done * 10 >= self._next_tenth * self.total:
-            self._sys.stderr.write(line + "\n")
-            self._next_tenth = self.done * 10 // self.total + 1

@@ -17,7 +17,8 @@ import numpy as np  # noqa: E402
 
 from lavlink.bench import BenchOptions  # noqa: E402
 from lavlink.bench.common import RANDOM_STATIC, gap_pct  # noqa: E402
-from lavlink.bench.report import Progress, markdown_table, write_results  # noqa: E402
+from lavlink.bench.report import markdown_table, write_results  # noqa: E402
+from lavlink.progress import Progress  # noqa: E402
 from lavlink.plan import PlanResult, plan  # noqa: E402
 from lavlink.plot import draw_plan, draw_threats, finish_axes  # noqa: E402
 from lavlink.scenario_gen import DrawnScenario, draw_scenarios, load_generator  # noqa: E402

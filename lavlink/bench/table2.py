@@ -18,7 +18,8 @@ import numpy as np  # noqa: E402
 
 from lavlink.bench import BenchOptions  # noqa: E402
 from lavlink.bench.common import PAPER, WITHIN, gap_pct, median_reached, reach  # noqa: E402
-from lavlink.bench.report import Progress, markdown_table, write_results  # noqa: E402
+from lavlink.bench.report import markdown_table, write_results  # noqa: E402
+from lavlink.progress import Progress  # noqa: E402
 from lavlink.plan import PlanResult, plan  # noqa: E402
 from lavlink.scenario import load_scenario  # noqa: E402
 

@@ -80,7 +80,8 @@ class CycleOutcome:
     upload: MissionResult | None = None
     planning_ms: float = float("nan")
     upload_ms: float = float("nan")
-    accepted_s: float | None = None
+    accepted_s: float | None = None      # the vehicle ACKed the upload (bridge clock)
+    current_s: float | None = None       # ... and confirmed the new current item
     uploaded: bool = False       # this cycle sent a mission (a resync that found it intact did not)
     note: str = ""
 
@@ -227,8 +228,11 @@ class Bridge:
         last_change = next_housekeeping = self.clock()
         checked_version, checked_fix, checked_at = -1, None, 0.0
         while not stopping.is_set():
+            wait = TICK_S
+            if pending_since is not None:      # wake up exactly when the debounce expires
+                wait = max(0.0, min(wait, last_change + self.config.replan.debounce_s - self.clock()))
             try:
-                tag, item = self._inbox.get(timeout=TICK_S)
+                tag, item = self._inbox.get(timeout=wait)
             except queue.Empty:
                 tag, item = "", None
             now = self.clock()
@@ -387,11 +391,13 @@ class Bridge:
         self._status(PlanState.UPLOADING, job.cycle)
         started = time.perf_counter()
         upload = MissionResult.ERROR
+        accepted_s = None
         for attempt in range(m.upload_retries + 1):
             if stopping.is_set():
                 break
             upload = self.missions.upload(mission.items).result
             if upload == MissionResult.ACCEPTED:
+                accepted_s = self.clock()
                 upload = self.missions.set_current(mission.first_seq).result
                 if upload == MissionResult.ACCEPTED:
                     break
@@ -402,7 +408,8 @@ class Bridge:
         state = PlanState.ACTIVE if upload == MissionResult.ACCEPTED else PlanState.ERROR
         return CycleOutcome(job=job, state=state, problem=problem, result=result, mission=mission,
                             upload=upload, planning_ms=planning_ms, upload_ms=upload_ms,
-                            accepted_s=self.clock() if state == PlanState.ACTIVE else None, uploaded=True)
+                            accepted_s=accepted_s, current_s=self.clock() if state == PlanState.ACTIVE else None,
+                            uploaded=True)
 
     def _record(self, outcome: CycleOutcome) -> None:
         with self._lock:

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import signal
-import sys
 import threading
 import time
 from pathlib import Path
@@ -36,6 +35,7 @@ def add_bridge_parser(sub: Any) -> None:
 def run_bridge(args: argparse.Namespace) -> int:
     from lavlink.bridge.bridge import Bridge, PlanState
     from lavlink.bridge.config import TargetConfig, load_bridge_config
+    from lavlink.progress import StatusLine
 
     config = load_bridge_config(args.config)
     target = None
@@ -48,15 +48,15 @@ def run_bridge(args: argparse.Namespace) -> int:
         signal.signal(sig, lambda *_: stop.set())
     with Bridge(config, args.vehicle, args.listen, target=target, tlog=args.log) as bridge:
         started = time.monotonic()
+        status = StatusLine(every_s=30.0)
         while not stop.wait(1.0):
             s = bridge.snapshot()
-            w = bridge.world
-            sys.stderr.write(f"\r[bridge] {time.monotonic() - started:6.0f} s  threats {len(w.threats):3d}  "
-                             f"replans {s.cycles:4d}  accepted {s.uploads_accepted:4d}  "
-                             f"rejected {sum(s.rejected.values()):4d}  {PlanState.NAMES[s.state]:10s}")
-            sys.stderr.flush()
+            status.show(f"[bridge] {time.monotonic() - started:6.0f} s  threats {len(bridge.world.threats):3d}  "
+                        f"replans {s.cycles:4d}  accepted {s.uploads_accepted:4d}  "
+                        f"rejected {sum(s.rejected.values()):4d}  {PlanState.NAMES[s.state]}"
+                        f"{'  VEHICLE LOST' if s.vehicle_lost else ''}")
             if args.duration is not None and time.monotonic() - started >= args.duration:
                 break
-    sys.stderr.write("\n")
+        status.close()
     return 0
 

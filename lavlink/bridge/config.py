@@ -42,7 +42,7 @@ class MissionConfig:
 
 @dataclass(frozen=True)
 class ReplanConfig:
-    debounce_s: float = 0.05
+    debounce_s: float = 0.02
     moved_m: float = 200.0
     off_route_m: float = 1500.0
     horizon_s: float = 600.0

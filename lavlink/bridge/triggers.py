@@ -37,6 +37,18 @@ def distance_to_polyline(point: np.ndarray, polyline: np.ndarray) -> float:
     return float(np.min(np.hypot(*(a + t[:, None] * ab - point).T)))
 
 
+def point_ahead(polyline: np.ndarray, here: np.ndarray, distance_m: float) -> np.ndarray:
+    """The point ``distance_m`` along ``polyline`` beyond ``here``'s projection onto it (clamped)."""
+    seg = np.diff(polyline, axis=0)
+    lengths = np.hypot(*seg.T)
+    along = np.concatenate([[0.0], np.cumsum(lengths)])
+    t = np.clip(np.einsum("ij,ij->i", here - polyline[:-1], seg) / np.maximum(lengths**2, 1e-12), 0, 1)
+    nearest = int(np.argmin(np.hypot(*(polyline[:-1] + t[:, None] * seg - here).T)))
+    d = min(along[nearest] + t[nearest] * lengths[nearest] + distance_m, along[-1])
+    i = int(np.clip(np.searchsorted(along, d) - 1, 0, len(seg) - 1))
+    return polyline[i] + seg[i] * (d - along[i]) / max(lengths[i], 1e-12)
+
+
 def _en(home: LocalFrame, lat: float, lon: float) -> np.ndarray:
     e, n = home.to_enu(lat, lon)
     return np.array([float(e), float(n)])
@@ -87,9 +99,3 @@ def replan_reasons(basis: PlanBasis | None, world: World, config: BridgeConfig, 
     if distance_to_polyline(vehicle_en, basis.route_en_m) > config.replan.off_route_m:
         reasons.append("off route")
     return reasons
-
-
-def route_clear(route_en_m: np.ndarray, threats: list[tuple[np.ndarray, float]]) -> bool:
-    """True when no segment of the route enters any (centre, radius) disc."""
-    return all(distance_to_polyline(c, route_en_m) >= r for c, r in threats) if len(route_en_m) > 1 else True
-

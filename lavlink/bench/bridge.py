@@ -1,0 +1,102 @@
+"""``lavlink bench bridge``: how fast a new threat becomes a new mission on the vehicle.
+
+The SITL vehicle flies toward a target 100 km away; a feed puts a threat on the route ahead, waits
+for the bridge's new mission to be ACCEPTED by the vehicle, then removes it (another replan). Each
+latency runs from the LAV_THREAT leaving the feed to the vehicle's MISSION_ACK reaching the bridge
+(and to MISSION_CURRENT confirming the new current item), over real UDP on 127.0.0.1.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import replace
+from typing import Any
+
+import numpy as np
+
+from lavlink.bench import BenchOptions
+from lavlink.bench.report import markdown_table, write_results
+from lavlink.bridge.bridge import Bridge
+from lavlink.bridge.config import BridgeConfig, TargetConfig
+from lavlink.bridge.triggers import point_ahead
+from lavlink.geo import LocalFrame
+from lavlink.progress import Progress
+from sim.feed import ThreatFeed
+from sim.vehicle import SitlVehicle, VehicleOptions
+
+HOME = (47.397742, 8.545594, 488.0)
+COLUMNS = ["event", "n", "samples", "p50_ms", "p90_ms", "p99_ms", "max_ms", "planning_p50_ms",
+           "upload_p50_ms", "current_p50_ms"]
+
+
+def _wait_cycle(bridge: Bridge, after: int, timeout_s: float) -> Any:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        good = bridge.last_good
+        if good is not None and good.job.cycle > after and good.accepted_s is not None:
+            return good
+        time.sleep(0.001)       # polling the bridge's state: the measured path runs on its threads
+    return None
+
+
+def run(options: BenchOptions) -> list[dict[str, Any]]:
+    injections = options.seeds or (10 if options.quick else 50)
+    base = BridgeConfig()
+    config = replace(base, planner=replace(base.planner, evaluations=options.evaluations or
+                                           base.planner.evaluations))
+    frame = LocalFrame(*HOME)
+    lat, lon = frame.to_geodetic(100_000.0, 0.0)
+    progress = Progress("bridge", 2 * injections)
+    samples: dict[str, list[tuple[float, float, Any]]] = {"threat added": [], "threat removed": []}
+    with SitlVehicle(VehicleOptions(home=HOME, speed_mps=30.0, speedup=1.0)) as vehicle, \
+            Bridge(config, vehicle.url, "udpin:127.0.0.1:0",
+                   target=TargetConfig(float(lat), float(lon), 120.0, 300.0)) as bridge:
+        host, port = bridge.listen_link.local_address
+        with ThreatFeed(f"udpout:{host}:{port}") as feed:
+            good = _wait_cycle(bridge, 0, 10.0)
+            if good is None:
+                raise RuntimeError("the bridge made no initial plan")
+            for i in range(injections):
+                for event in ("threat added", "threat removed"):
+                    world = bridge.world
+                    assert world.home is not None and world.vehicle is not None
+                    here = np.array([float(c) for c in world.home.to_enu(world.vehicle.lat_deg,
+                                                                        world.vehicle.lon_deg)])
+                    route = np.asarray(good.result.waypoints) * good.problem.unit_m
+                    sent = time.monotonic()
+                    if event == "threat added":
+                        e, n = point_ahead(route, here, 8000.0 + 300.0 * (i % 10))
+                        tlat, tlon = frame.to_geodetic(float(e), float(n))
+                        feed.threat(1, float(tlat), float(tlon), 1500.0)
+                    else:
+                        feed.remove(1)
+                    new = _wait_cycle(bridge, good.job.cycle, 5.0)
+                    if new is None:
+                        raise RuntimeError(f"no new mission after '{event}' #{i}")
+                    samples[event].append((sent, new.accepted_s, new))
+                    good = new
+                    progress.step(event)
+    rows = []
+    for event, got in samples.items():
+        lat_ms = np.array([1000 * (acc - sent) for sent, acc, _ in got])
+        rows.append({
+            "experiment": "bridge", "event": event, "method": config.planner.method, "n": config.planner.n,
+            "seeds": len(got), "samples": len(got),
+            "p50_ms": float(np.percentile(lat_ms, 50)), "p90_ms": float(np.percentile(lat_ms, 90)),
+            "p99_ms": float(np.percentile(lat_ms, 99)), "max_ms": float(lat_ms.max()),
+            "planning_p50_ms": float(np.median([o.planning_ms for _, _, o in got])),
+            "upload_p50_ms": float(np.median([1000 * (o.accepted_s - o.job.queued_s) - o.planning_ms
+                                              for _, _, o in got])),
+            "current_p50_ms": float(np.median([1000 * (o.current_s - o.accepted_s) for _, _, o in got])),
+            "cost_median": float(np.median([o.result.cost for _, _, o in got])),
+            "gap_median_pct": float("nan"), "feasible_rate": float(np.mean([o.result.feasible for _, _, o in got])),
+            "seconds_median": float(np.percentile(lat_ms, 50)) / 1000, "nfev_median":
+                float(np.median([o.result.nfev for _, _, o in got])),
+        })
+    title = (f"## bridge: LAV_THREAT sent -> mission ACCEPTED by the SITL vehicle, {injections} injections "
+             f"each way, n = {config.planner.n}, {config.planner.evaluations} evaluations, real UDP on "
+             f"127.0.0.1\n\n")
+    md = title + markdown_table(rows, COLUMNS)
+    print(md)
+    write_results(options.out, rows, md)
+    return rows
