@@ -217,8 +217,7 @@ def _summary(bridge: Bridge, timeline: _Timeline, opts: DemoOptions, wall_s: flo
         "replans": snap.cycles, "uploads_accepted": snap.uploads_accepted,
         "infeasible": snap.infeasible, "errors": snap.errors, "superseded": snap.superseded,
         "planning_ms": stats(planning), "upload_ms": stats(upload),
-        "cycles": [{"cycle": o.job.cycle, "reasons": list(o.job.reasons), "state": PlanState.NAMES[o.state]
-                    if o.state >= 0 else "superseded", "cost": o.result.cost if o.result else None,
+        "cycles": [{"cycle": o.job.cycle, "reasons": list(o.job.reasons), "state": PlanState.name(o.state), "cost": o.result.cost if o.result else None,
                     "planning_ms": o.planning_ms, "upload_ms": o.upload_ms} for o in snap.outcomes],
         "events": [{"sim_s": t, "event": text} for t, text in timeline.events],
         "clearance_m": clearance,

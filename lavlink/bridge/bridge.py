@@ -1,10 +1,12 @@
-"""The bridge runtime: two links, one world-model thread, one mission thread.
+"""The bridge runtime: two links, one world thread, one mission thread, one tlog.
 
 - The **links** (:class:`lavlink.mavlink.link.MavLink`) own the sockets and reader threads: one to
   the autopilot (``--vehicle``), one where threat sources, target updates and GCSs connect
   (``--listen``). Both feed one inbox.
-- The **world thread** owns the :class:`~lavlink.bridge.world.World`: it ingests every message,
-  decides when to replan (debounced) and hands the mission thread a snapshot.
+- The **world thread** runs the sans-IO :class:`~lavlink.bridge.core.BridgeCore`: it ingests every
+  message, decides when to replan (debounced) and hands the mission thread a job. It writes every
+  received message to the tlog in the order it processes them, and marks each job there with a
+  LAV_PLAN_STATUS(planning), so that a replay of the log sees exactly what each plan saw.
 - The **mission thread** plans, uploads, sets the current item and reports. It takes only the latest
   job (a newer world supersedes an older one) and never touches the world; its outcomes go back to
   the world thread through the inbox.
@@ -25,20 +27,23 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from lavlink.bridge.config import BridgeConfig, TargetConfig
-from lavlink.bridge.ingest import Ingestor, Rejected, fence_threats
-from lavlink.bridge.problem import PlanningProblem, build_problem, route_en_m
-from lavlink.bridge.triggers import PlanBasis, replan_reasons
-from lavlink.bridge.world import HeartbeatSeen, Target, TargetSet, World, apply, expire
+from lavlink.bridge.core import (
+    HOUSEKEEPING_S,
+    BridgeCore,
+    CycleOutcome,
+    Job,
+    PlanState,
+    job_mission,
+    plan_job,
+)
+from lavlink.bridge.ingest import fence_threats
+from lavlink.bridge.world import World
 from lavlink.mavlink.items import MissionType
 from lavlink.mavlink.link import Heartbeat, MavLink, MissionLink
 from lavlink.mavlink.result import MissionResult
+from lavlink.mavlink.tlog import TlogWriter
 from lavlink.mavlink.worker import Worker
-from lavlink.missionize import Mission, mission_from_route
-from lavlink.plan import PlanResult, plan
-from lavlink.plan.planner import PATH_EFWA
 
 log = logging.getLogger(__name__)
 
@@ -50,40 +55,6 @@ MAV_CMD_REQUEST_MESSAGE = 512
 MSG_ID_HOME_POSITION = 242
 STATUSTEXT_CHUNK = 50
 TICK_S = 0.05
-HOUSEKEEPING_S = 1.0
-LINK_TIMEOUT_S = 5.0            # about five missed 1 Hz heartbeats
-
-
-class PlanState:
-    IDLE, PLANNING, UPLOADING, ACTIVE, INFEASIBLE, ERROR = range(6)
-    NAMES = ("idle", "planning", "uploading", "active", "infeasible", "error")
-
-
-@dataclass(frozen=True)
-class Job:
-    cycle: int
-    world: World
-    reasons: tuple[str, ...]
-    queued_s: float
-    resync: bool = False        # the vehicle link came back: check the vehicle's mission first
-
-
-@dataclass(frozen=True, eq=False)
-class CycleOutcome:
-    """What one planning cycle did (posted from the mission thread to the world thread)."""
-
-    job: Job
-    state: int
-    problem: PlanningProblem | None = None
-    result: PlanResult | None = None
-    mission: Mission | None = None
-    upload: MissionResult | None = None
-    planning_ms: float = float("nan")
-    upload_ms: float = float("nan")
-    accepted_s: float | None = None      # the vehicle ACKed the upload (bridge clock)
-    current_s: float | None = None       # ... and confirmed the new current item
-    uploaded: bool = False       # this cycle sent a mission (a resync that found it intact did not)
-    note: str = ""
 
 
 @dataclass
@@ -110,12 +81,9 @@ class _Mailbox:
     def __init__(self) -> None:
         self._cond = threading.Condition()
         self._item: Job | None = None
-        self.replaced = 0
 
     def put(self, job: Job) -> None:
         with self._cond:
-            if self._item is not None:
-                self.replaced += 1
             self._item = job
             self._cond.notify()
 
@@ -153,30 +121,23 @@ class Bridge:
         ids = config.ids
         hb = Heartbeat(type=MAV_TYPE_ONBOARD_CONTROLLER, autopilot=MAV_AUTOPILOT_INVALID,
                        system_status=MAV_STATE_ACTIVE)
+        # received frames are logged by the world thread, in processing order; sent ones by the links
+        self.tlog = TlogWriter(tlog) if tlog else None
         self.vehicle_link = MavLink(vehicle_url, source_system=ids.system, source_component=ids.component,
-                                    heartbeat=hb, tlog=tlog, name="vehicle")
+                                    heartbeat=hb, tlog=self.tlog, tlog_received=False, name="vehicle")
         self.listen_link = MavLink(listen_url, source_system=ids.system, source_component=ids.component,
-                                   heartbeat=hb, name="listen")
+                                   heartbeat=hb, tlog=self.tlog, tlog_received=False, name="listen")
         self.missions = MissionLink(self.vehicle_link, ids.vehicle_system, ids.vehicle_component)
-        self.ingestor = Ingestor(config)
-        initial = target or config.target
-        self._world = World()
-        if initial is not None:
-            self._world = apply(self._world, TargetSet(Target(initial.lat, initial.lon, initial.alt_m,
-                                                              initial.loiter_radius_m)))
+        self.core = BridgeCore(config, target)
         self._inbox: queue.Queue[tuple[str, Any]] = queue.Queue(maxsize=10_000)
         self._mailbox = _Mailbox()
         self._lock = threading.Lock()
         self.stats = BridgeStats()
-        self._basis: PlanBasis | None = None
         self._last_good: CycleOutcome | None = None
-        self._cycle = itertools.count(1)
         self._text_id = itertools.count(1)
         self._world_worker = Worker(self._world_loop, "bridge-world")
         self._mission_worker = Worker(self._mission_loop, "bridge-mission")
         self._subs: list[Any] = []
-        self._pending_reasons: tuple[str, ...] = ()
-        self._in_flight: Job | None = None       # submitted, no outcome yet (world thread only)
 
     # --- lifetime ------------------------------------------------------------------------------------
 
@@ -196,6 +157,8 @@ class Bridge:
             sub.close()
         self.listen_link.close()
         self.vehicle_link.close()
+        if self.tlog is not None:
+            self.tlog.close()
 
     def __enter__(self) -> Bridge:
         return self.start()
@@ -205,14 +168,20 @@ class Bridge:
 
     @property
     def world(self) -> World:
-        with self._lock:
-            return self._world
+        """The latest world snapshot (immutable; the world thread replaces it)."""
+        return self.core.world
+
+    @property
+    def ingestor(self) -> Any:
+        return self.core.ingestor
 
     def snapshot(self) -> BridgeStats:
         """A copy of the counters and outcomes, safe to read from any thread."""
         with self._lock:
             s = self.stats
-            return replace(s, outcomes=list(s.outcomes), rejected=dict(self.ingestor.rejected))
+            return replace(s, outcomes=list(s.outcomes), rejected=dict(self.core.ingestor.rejected),
+                           vehicle_lost=self.core.vehicle_lost, link_losses=self.core.link_losses,
+                           resyncs=self.core.resyncs)
 
     @property
     def last_good(self) -> CycleOutcome | None:
@@ -222,103 +191,39 @@ class Bridge:
     # --- the world thread ----------------------------------------------------------------------------
 
     def _world_loop(self, stopping: threading.Event) -> None:
+        core = self.core
         self._request_home()
         self._fetch_fence_async()
-        pending_since: float | None = None
-        last_change = next_housekeeping = self.clock()
-        checked_version, checked_fix, checked_at = -1, None, 0.0
+        next_housekeeping = self.clock()
         while not stopping.is_set():
-            wait = TICK_S
-            if pending_since is not None:      # wake up exactly when the debounce expires
-                wait = max(0.0, min(wait, last_change + self.config.replan.debounce_s - self.clock()))
             try:
-                tag, item = self._inbox.get(timeout=wait)
+                tag, item = self._inbox.get(timeout=min(TICK_S, core.wake_in(self.clock())))
             except queue.Empty:
                 tag, item = "", None
             now = self.clock()
             if tag in ("vehicle", "listen"):
-                self._on_message(item, now)
+                if self.tlog is not None:
+                    self.tlog.write_message(item)
+                core.on_message(item, now)
             elif tag == "outcome":
-                self._on_outcome(item)
+                core.on_outcome(item)
             elif tag == "fence":
-                self._set_world(apply(self.world, item))
+                core.on_update(item)
             if now >= next_housekeeping:
                 next_housekeeping = now + HOUSEKEEPING_S
-                self._set_world(expire(self.world, now, self.config.adsb.stale_s))
-                if self.world.home is None:
+                for todo in core.housekeeping(now):
+                    if todo == "request home":
+                        self._request_home()
+                    elif todo == "link lost":
+                        self.listen_link.send_all(statustext_chunks(
+                            self.listen_link.mav, MAV_SEVERITY_WARNING, "lavlink: vehicle link lost", 0))
+            job = core.poll(now)
+            if job is not None:
+                if job.resync:
                     self._request_home()
-                self._check_link(now)
-            world = self.world
-            fix = world.vehicle.stamp_s if world.vehicle else None
-            # threats, target and home bump the version; a new vehicle fix matters at once while
-            # nothing is planned yet, and about once a second after that (has it left its route?)
-            if world.version != checked_version or (fix != checked_fix and (
-                    self._basis is None or now - checked_at >= HOUSEKEEPING_S)):
-                checked_version, checked_fix, checked_at = world.version, fix, now
-                busy = self._in_flight is not None and self._in_flight.world.version == world.version
-                reasons = [] if busy else replan_reasons(self._basis, world, self.config, now)
-                if reasons:
-                    pending_since = pending_since or now
-                    last_change = now
-                    self._pending_reasons = tuple(reasons)
-            if pending_since is not None and (now - last_change >= self.config.replan.debounce_s
-                                              or now - pending_since >= 10 * self.config.replan.debounce_s):
-                job = Job(next(self._cycle), self.world, self._pending_reasons, now)
-                self._in_flight = job
+                # the marker that ties this job to the messages before it in the tlog
+                self._send_status(job.cycle, PlanState.PLANNING, math.nan, 0.0, 0, False)
                 self._mailbox.put(job)
-                pending_since = None
-
-    def _check_link(self, now: float) -> None:
-        seen = self.world.heartbeat_s
-        with self._lock:
-            lost = self.stats.vehicle_lost
-        if not lost and seen is not None and now - seen > LINK_TIMEOUT_S:
-            with self._lock:
-                self.stats.vehicle_lost = True
-                self.stats.link_losses += 1
-            log.warning("vehicle link lost: no heartbeat for %.1f s", now - seen)
-            self.listen_link.send_all(statustext_chunks(self.listen_link.mav, MAV_SEVERITY_WARNING,
-                                                        "lavlink: vehicle link lost", 0))
-
-    def _link_restored(self, now: float) -> None:
-        with self._lock:
-            self.stats.vehicle_lost = False
-            self.stats.resyncs += 1
-        log.warning("vehicle link restored: checking the vehicle's mission")
-        self._request_home()
-        job = Job(next(self._cycle), self.world, ("link restored",), now, resync=True)
-        self._in_flight = job
-        self._mailbox.put(job)
-
-    def _set_world(self, world: World) -> None:
-        with self._lock:
-            self._world = world
-
-    def _on_message(self, msg: Any, now: float) -> None:
-        outcome = self.ingestor.ingest(msg, self.world, now)
-        if outcome is None or isinstance(outcome, Rejected):
-            return
-        self._set_world(apply(self.world, outcome))
-        if isinstance(outcome, HeartbeatSeen) and self.stats.vehicle_lost:
-            self._link_restored(now)
-
-    def _on_outcome(self, outcome: CycleOutcome) -> None:
-        if self._in_flight is not None and outcome.job.cycle >= self._in_flight.cycle:
-            self._in_flight = None
-        if outcome.state == PlanState.ACTIVE and outcome.problem is not None and outcome.result is not None:
-            w = outcome.job.world
-            start = np.array(outcome.problem.scenario.start) * outcome.problem.unit_m
-            route = np.vstack([start, route_en_m(outcome.problem, outcome.result)])
-            assert w.home is not None and w.target is not None
-            self._basis = PlanBasis(home=w.home, target=w.target, threats=w.threats, route_en_m=route)
-        elif self._basis is None and outcome.state in (PlanState.INFEASIBLE, PlanState.ERROR):
-            # nothing in force yet: remember the world that failed, so that only a change replans
-            w = outcome.job.world
-            if w.home is not None and w.target is not None and w.vehicle is not None:
-                e, n = w.home.to_enu(w.vehicle.lat_deg, w.vehicle.lon_deg)
-                te, tn = w.home.to_enu(w.target.lat_deg, w.target.lon_deg)
-                self._basis = PlanBasis(home=w.home, target=w.target, threats=w.threats,
-                                        route_en_m=np.array([[float(e), float(n)], [float(te), float(tn)]]))
 
     def _request_home(self) -> None:
         ids = self.config.ids
@@ -367,28 +272,21 @@ class Bridge:
                                     note="resynchronised: the vehicle still flies the last plan")
             log.warning("resync: the vehicle's mission (%s, %d items) is not the last plan: replanning",
                         done.result.name, len(done.items))
-        self._status(PlanState.PLANNING, job.cycle)
-        problem = build_problem(job.world, self.config, self.clock())
-        if isinstance(problem, str):
-            return CycleOutcome(job=job, state=PlanState.IDLE, note=problem)
-        p = self.config.planner
+        self._set_state(PlanState.PLANNING)
         started = time.perf_counter()
-        result = plan(problem.scenario, n=p.n, method=p.method, evaluations=p.evaluations, seed=p.seed,
-                      k=p.k, options=replace(PATH_EFWA, max_seconds=p.timeout_s))
+        problem, result = plan_job(job, self.config, self.clock())
         planning_ms = 1000 * (time.perf_counter() - started)
+        if isinstance(problem, str) or result is None:
+            return CycleOutcome(job=job, state=PlanState.IDLE, note=str(problem))
         if self._mailbox.pending():
-            return CycleOutcome(job=job, state=-1, problem=problem, result=result, planning_ms=planning_ms,
-                                note="superseded by a newer world")
+            return CycleOutcome(job=job, state=PlanState.SUPERSEDED, problem=problem, result=result,
+                                planning_ms=planning_ms, note="superseded by a newer world")
         if not result.feasible:
             return CycleOutcome(job=job, state=PlanState.INFEASIBLE, problem=problem, result=result,
                                 planning_ms=planning_ms, note="no feasible path; last plan kept")
-        target = job.world.target
-        assert target is not None
+        mission = job_mission(job, problem, result, self.config)
+        self._set_state(PlanState.UPLOADING)
         m = self.config.mission
-        mission = mission_from_route(problem.home, route_en_m(problem, result), altitude_m=m.altitude_m,
-                                     loiter_radius_m=target.loiter_radius_m, target_alt_m=target.alt_m,
-                                     acceptance_radius_m=m.acceptance_radius_m, autopilot=m.autopilot)
-        self._status(PlanState.UPLOADING, job.cycle)
         started = time.perf_counter()
         upload = MissionResult.ERROR
         accepted_s = None
@@ -415,7 +313,7 @@ class Bridge:
         with self._lock:
             s = self.stats
             s.cycles += 1
-            if outcome.state == -1:
+            if outcome.state == PlanState.SUPERSEDED:
                 s.superseded += 1
             elif outcome.state == PlanState.ACTIVE:
                 s.uploads_accepted += int(outcome.uploaded)
@@ -430,7 +328,7 @@ class Bridge:
                 s.state = outcome.state
             s.outcomes.append(outcome)
             del s.outcomes[:-1000]   # bounded: the last thousand cycles
-        if outcome.state == -1:
+        if outcome.state == PlanState.SUPERSEDED:
             return
         self._inbox.put(("outcome", outcome))
         self._report(outcome)
@@ -441,19 +339,23 @@ class Bridge:
         self.vehicle_link.send_all(msgs)
         self.listen_link.send_all(msgs)
 
-    def _status(self, state: int, cycle: int) -> None:
+    def _set_state(self, state: int) -> None:
         with self._lock:
             self.stats.state = state
 
-    def _report(self, outcome: CycleOutcome) -> None:
+    def _send_status(self, cycle: int, state: int, cost: float, planning_ms: float, items: int,
+                     feasible: bool) -> None:
         mav = self.vehicle_link.mav
+        self._send_both([mav.MAVLink_lav_plan_status_message(cycle, state, float(cost), float(planning_ms),
+                                                             items, int(feasible))])
+
+    def _report(self, outcome: CycleOutcome) -> None:
         good = self.last_good
-        cost = good.result.cost if good is not None and good.result is not None else math.nan
-        items = len(good.mission.items) if good is not None and good.mission is not None else 0
         r = outcome.result
-        self._send_both([mav.MAVLink_lav_plan_status_message(
-            outcome.job.cycle, outcome.state, float(r.cost if r is not None else cost),
-            float(outcome.planning_ms), items, int(bool(r is not None and r.feasible)))])
+        cost = r.cost if r is not None else (good.result.cost if good is not None and good.result else math.nan)
+        items = len(good.mission.items) if good is not None and good.mission is not None else 0
+        self._send_status(outcome.job.cycle, outcome.state, cost, outcome.planning_ms, items,
+                          bool(r is not None and r.feasible))
         threats = len(outcome.job.world.threats)
         if outcome.state == PlanState.ACTIVE and r is not None and outcome.mission is not None:
             text = (f"replan {outcome.job.cycle}: {threats} threats, cost {r.cost:.1f}, "
@@ -469,5 +371,7 @@ class Bridge:
         else:
             text = f"replan {outcome.job.cycle}: {outcome.note}"
             severity = MAV_SEVERITY_NOTICE
-        log.info("%s (%s)", text, ", ".join(outcome.job.reasons))
+        text += f" ({', '.join(outcome.job.reasons)})"
+        log.info("%s", text)
+        mav = self.vehicle_link.mav
         self._send_both(statustext_chunks(mav, severity, text, next(self._text_id) % 65535 + 1))

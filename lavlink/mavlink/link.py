@@ -128,7 +128,8 @@ class MavLink:
         source_system: int = 255,
         source_component: int = MAV_COMP_ID_MISSIONPLANNER,
         heartbeat: Heartbeat | None = Heartbeat(),
-        tlog: Path | str | None = None,
+        tlog: Path | str | TlogWriter | None = None,
+        tlog_received: bool = True,
         name: str = "mavlink",
     ) -> None:
         if not (1 <= source_system <= 255 and 1 <= source_component <= 255):
@@ -139,8 +140,11 @@ class MavLink:
         self.heartbeat = heartbeat
         self.name = name
         self.mav = load()  # the dialect module: message classes and enums
-        self._tlog_path = Path(tlog) if tlog else None
-        self._tlog: TlogWriter | None = None
+        # A TlogWriter passed in is shared (its owner closes it); a path makes the link its owner.
+        self._tlog_path = Path(tlog) if isinstance(tlog, (str, Path)) and tlog else None
+        self._tlog: TlogWriter | None = tlog if isinstance(tlog, TlogWriter) else None
+        self._tlog_owned = self._tlog_path is not None
+        self._tlog_received = tlog_received
         self._conn: Any = None
         self._send_lock = threading.Lock()
         self._subs_lock = threading.Lock()
@@ -173,7 +177,7 @@ class MavLink:
                 self._conn.close()
             except OSError:
                 pass
-        if self._tlog is not None:
+        if self._tlog is not None and self._tlog_owned:
             self._tlog.close()
 
     def __enter__(self) -> MavLink:
@@ -277,7 +281,10 @@ class MavLink:
 
     def _read_datagram(self, conn: Any) -> list[Any] | None:
         """All frames of one UDP datagram (None when none is waiting)."""
-        data = conn.recv()
+        # pymavlink's udpin recv() adds the sender to the set of clients that write() iterates:
+        # reading under the send lock keeps a send on another thread from seeing the set change.
+        with self._send_lock:
+            data = conn.recv()
         if not data:
             return None
         mav = conn.mav
@@ -299,7 +306,7 @@ class MavLink:
             log.debug("%s: bad data: %s", self.name, getattr(msg, "reason", ""))
             return
         self.received += 1
-        if self._tlog is not None:
+        if self._tlog is not None and self._tlog_received:
             self._tlog.write_message(msg)
         if not self._accept(msg):
             return

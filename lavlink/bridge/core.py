@@ -1,0 +1,211 @@
+"""The bridge's decisions, sans-IO: messages, outcomes and the time in; planning jobs out.
+
+:class:`BridgeCore` owns the world model and decides when to replan: it ingests messages, applies
+the triggers, debounces them, and hands out :class:`Job` snapshots. It never touches a socket, a
+thread or a clock, so the live bridge (one world thread) and the offline replay (a tlog read in
+timestamp order) run the very same code and fire the same replans.
+"""
+
+from __future__ import annotations
+
+import itertools
+import logging
+import math
+from dataclasses import dataclass, replace
+from typing import Any
+
+import numpy as np
+
+from lavlink.bridge.config import BridgeConfig, TargetConfig
+from lavlink.bridge.ingest import Ingestor, Outcome, Rejected
+from lavlink.bridge.problem import PlanningProblem, build_problem, route_en_m
+from lavlink.bridge.triggers import PlanBasis, replan_reasons
+from lavlink.bridge.world import HeartbeatSeen, Target, TargetSet, Update, World, apply, expire
+from lavlink.missionize import Mission, mission_from_route
+from lavlink.mavlink.result import MissionResult
+from lavlink.plan import PlanResult, plan
+from lavlink.plan.planner import PATH_EFWA
+
+log = logging.getLogger(__name__)
+
+HOUSEKEEPING_S = 1.0
+LINK_TIMEOUT_S = 5.0            # about five missed 1 Hz heartbeats
+MAX_DELAY_DEBOUNCES = 10        # a stream of changes still plans after 10 debounce periods
+
+
+class PlanState:
+    """LAV_PLAN_STATE values; SUPERSEDED never goes on the wire."""
+
+    IDLE, PLANNING, UPLOADING, ACTIVE, INFEASIBLE, ERROR = range(6)
+    SUPERSEDED = -1
+    NAMES = ("idle", "planning", "uploading", "active", "infeasible", "error")
+
+    @classmethod
+    def name(cls, state: int) -> str:
+        return "superseded" if state == cls.SUPERSEDED else cls.NAMES[state]
+
+
+@dataclass(frozen=True)
+class Job:
+    """One planning cycle to run: the world it plans for and why."""
+
+    cycle: int
+    world: World
+    reasons: tuple[str, ...]
+    queued_s: float
+    resync: bool = False        # the vehicle link came back: check the vehicle's mission first
+
+
+@dataclass(frozen=True, eq=False)
+class CycleOutcome:
+    """What one planning cycle did."""
+
+    job: Job
+    state: int
+    problem: PlanningProblem | None = None
+    result: PlanResult | None = None
+    mission: Mission | None = None
+    upload: MissionResult | None = None
+    planning_ms: float = math.nan
+    upload_ms: float = math.nan
+    accepted_s: float | None = None      # the vehicle ACKed the upload
+    current_s: float | None = None       # ... and confirmed the new current item
+    uploaded: bool = False               # this cycle sent a mission (a resync that found it intact did not)
+    note: str = ""
+
+
+class BridgeCore:
+    """World model, triggers and debounce for one bridge. Single-threaded: its owner calls it."""
+
+    def __init__(self, config: BridgeConfig, target: TargetConfig | None = None) -> None:
+        self.config = config
+        self.ingestor = Ingestor(config)
+        self.world = World()
+        initial = target or config.target
+        if initial is not None:
+            self.world = apply(self.world, TargetSet(Target(initial.lat, initial.lon, initial.alt_m,
+                                                            initial.loiter_radius_m)))
+        self.basis: PlanBasis | None = None
+        self.in_flight: Job | None = None
+        self.vehicle_lost = False
+        self.link_losses = 0
+        self.resyncs = 0
+        self._cycles = itertools.count(1)
+        self._pending_since: float | None = None
+        self._last_change = 0.0
+        self._reasons: tuple[str, ...] = ()
+        self._resync_due = False
+        self._checked: tuple[int, float | None] = (-1, None)
+        self._checked_at = -math.inf
+
+    # --- inputs --------------------------------------------------------------------------------------
+
+    def on_message(self, msg: Any, now: float) -> Outcome:
+        """Ingest one message; returns what ingestion made of it."""
+        outcome = self.ingestor.ingest(msg, self.world, now)
+        if outcome is None or isinstance(outcome, Rejected):
+            return outcome
+        self.world = apply(self.world, outcome)
+        if isinstance(outcome, HeartbeatSeen) and self.vehicle_lost:
+            self.vehicle_lost = False
+            self.resyncs += 1
+            self._resync_due = True
+            log.warning("vehicle link restored: checking the vehicle's mission")
+        return outcome
+
+    def on_update(self, update: Update) -> None:
+        """A world update that did not come from a message (the downloaded geofence)."""
+        self.world = apply(self.world, update)
+
+    def on_outcome(self, outcome: CycleOutcome) -> None:
+        """A cycle ended: an accepted plan becomes the basis the triggers compare against."""
+        if self.in_flight is not None and outcome.job.cycle >= self.in_flight.cycle:
+            self.in_flight = None
+        w = outcome.job.world
+        if w.home is None or w.target is None or w.vehicle is None:
+            return
+        if outcome.state == PlanState.ACTIVE and outcome.problem is not None and outcome.result is not None:
+            start = np.array(outcome.problem.scenario.start) * outcome.problem.unit_m
+            route = np.vstack([start, route_en_m(outcome.problem, outcome.result)])
+            self.basis = PlanBasis(home=w.home, target=w.target, threats=w.threats, route_en_m=route)
+        elif self.basis is None and outcome.state in (PlanState.INFEASIBLE, PlanState.ERROR):
+            # nothing in force yet: remember the world that failed, so that only a change replans
+            e, n = w.home.to_enu(w.vehicle.lat_deg, w.vehicle.lon_deg)
+            te, tn = w.home.to_enu(w.target.lat_deg, w.target.lon_deg)
+            self.basis = PlanBasis(home=w.home, target=w.target, threats=w.threats,
+                                   route_en_m=np.array([[float(e), float(n)], [float(te), float(tn)]]))
+
+    def housekeeping(self, now: float) -> list[str]:
+        """Once a second: expire stale tracks, watch the vehicle link. Returns what to do about it
+        ("request home", "link lost")."""
+        self.world = expire(self.world, now, self.config.adsb.stale_s)
+        todo = ["request home"] if self.world.home is None else []
+        seen = self.world.heartbeat_s
+        if not self.vehicle_lost and seen is not None and now - seen > LINK_TIMEOUT_S:
+            self.vehicle_lost = True
+            self.link_losses += 1
+            log.warning("vehicle link lost: no heartbeat for %.1f s", now - seen)
+            todo.append("link lost")
+        return todo
+
+    # --- outputs -------------------------------------------------------------------------------------
+
+    def wake_in(self, now: float) -> float:
+        """Seconds until :meth:`poll` has something to do that no input will announce."""
+        if self._pending_since is None:
+            return math.inf
+        return max(0.0, self._last_change + self.config.replan.debounce_s - now)
+
+    def poll(self, now: float) -> Job | None:
+        """The job to run now, if any (the debounce has expired, or a resync is due)."""
+        if self._resync_due:
+            self._resync_due = False
+            self._pending_since = None
+            return self._submit(Job(next(self._cycles), self.world, ("link restored",), now, resync=True))
+        world = self.world
+        fix = world.vehicle.stamp_s if world.vehicle else None
+        # threats, target and home bump the version; a new vehicle fix matters at once while
+        # nothing is planned yet, and about once a second after that (has it left its route?)
+        if (world.version, fix) != self._checked and (
+                world.version != self._checked[0] or self.basis is None
+                or now - self._checked_at >= HOUSEKEEPING_S):
+            self._checked, self._checked_at = (world.version, fix), now
+            busy = self.in_flight is not None and self.in_flight.world.version == world.version
+            reasons = [] if busy else replan_reasons(self.basis, world, self.config, now)
+            if reasons:
+                self._pending_since = self._pending_since if self._pending_since is not None else now
+                self._last_change = now
+                self._reasons = tuple(reasons)
+        debounce = self.config.replan.debounce_s
+        if self._pending_since is not None and (now - self._last_change >= debounce
+                                                or now - self._pending_since >= MAX_DELAY_DEBOUNCES * debounce):
+            self._pending_since = None
+            return self._submit(Job(next(self._cycles), world, self._reasons, now))
+        return None
+
+    def _submit(self, job: Job) -> Job:
+        self.in_flight = job
+        return job
+
+
+# --- planning a job: shared by the live bridge and the replay -----------------------------------------
+
+def plan_job(job: Job, config: BridgeConfig, now: float) -> tuple[PlanningProblem | str, PlanResult | None]:
+    """Plan the job's world (the configured method, seed and budget); a str says why it cannot."""
+    problem = build_problem(job.world, config, now)
+    if isinstance(problem, str):
+        return problem, None
+    p = config.planner
+    result = plan(problem.scenario, n=p.n, method=p.method, evaluations=p.evaluations, seed=p.seed, k=p.k,
+                  options=replace(PATH_EFWA, max_seconds=p.timeout_s))
+    return problem, result
+
+
+def job_mission(job: Job, problem: PlanningProblem, result: PlanResult, config: BridgeConfig) -> Mission:
+    """The mission a plan becomes: waypoints at the cruise altitude, the loiter at the target."""
+    target = job.world.target
+    assert target is not None
+    m = config.mission
+    return mission_from_route(problem.home, route_en_m(problem, result), altitude_m=m.altitude_m,
+                              loiter_radius_m=target.loiter_radius_m, target_alt_m=target.alt_m,
+                              acceptance_radius_m=m.acceptance_radius_m, autopilot=m.autopilot)
