@@ -69,6 +69,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
 def build_parser() -> argparse.ArgumentParser:
     from lavlink.bench import EXPERIMENTS
     from lavlink.bridge.cli import add_bridge_parser
+    from lavlink.replay.cli import add_replay_parser
     from lavlink.mavlink.commands import add_mission_parser
     from lavlink.plan import METHODS
 
@@ -99,6 +100,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     add_mission_parser(sub)
     add_bridge_parser(sub)
+    add_replay_parser(sub)
 
     d = sub.add_parser("demo", help="the main job, end to end")
     d.add_argument("--out", default="demo-out")

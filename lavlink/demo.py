@@ -95,11 +95,13 @@ def run_demo(out: Path, options: DemoOptions | None = None) -> int:
                                          speedup=opts.speedup, start_alt_m=scenario.altitude_m)).start()
     target_lat, target_lon = geo(*scenario.target)
     target = TargetConfig(target_lat, target_lon, scenario.altitude_m, 1500.0)
-    bridge = Bridge(config, vehicle.url, "udpin:127.0.0.1:0", target=target, tlog=tlog).start()
+    bridge = Bridge(config, vehicle.url, "udpin:127.0.0.1:0", tlog=tlog).start()
     host, port = bridge.listen_link.local_address
     feed = ThreatFeed(f"udpout:{host}:{port}").start()
     started = time.monotonic()
     try:
+        # the target comes from the ground station, as LAV_TARGET: the tlog holds it for replays
+        feed.target(target.lat, target.lon, target.alt_m, target.loiter_radius_m)
         def put(threat_id: int, x: float, y: float, r: float) -> None:
             lat, lon = geo(x, y)
             feed.threat(threat_id, lat, lon, r * km)

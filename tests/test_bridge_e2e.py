@@ -76,16 +76,17 @@ def rig() -> Iterator[Rig]:
 class rig_context:
     """SITL vehicle + bridge + feed; everything stopped on exit."""
 
-    def __init__(self, config: BridgeConfig | None = None, target_en: tuple[float, float] = TARGET_EN,
-                 speedup: float = 5.0, listen: str = "udpin:127.0.0.1:0") -> None:
+    def __init__(self, config: BridgeConfig | None = None, target_en: tuple[float, float] | None = TARGET_EN,
+                 speedup: float = 5.0, listen: str = "udpin:127.0.0.1:0", tlog: object = None) -> None:
         self.config = config or make_config()
-        self.target_en, self.speedup, self.listen = target_en, speedup, listen
+        self.target_en, self.speedup, self.listen, self.tlog = target_en, speedup, listen, tlog
 
     def __enter__(self) -> Rig:
         self.vehicle = SitlVehicle(VehicleOptions(listen=self.listen, home=HOME, speed_mps=30.0,
                                                   speedup=self.speedup)).start()
-        target = TargetConfig(*geo(*self.target_en), 120.0, 300.0)
-        self.bridge = Bridge(self.config, self.vehicle.url, "udpin:127.0.0.1:0", target=target).start()
+        target = TargetConfig(*geo(*self.target_en), 120.0, 300.0) if self.target_en else None
+        self.bridge = Bridge(self.config, self.vehicle.url, "udpin:127.0.0.1:0", target=target,
+                             tlog=self.tlog).start()
         host, port = self.bridge.listen_link.local_address
         self.feed = ThreatFeed(f"udpout:{host}:{port}").start()
         return Rig(self.vehicle, self.bridge, self.feed)

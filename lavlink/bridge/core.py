@@ -156,14 +156,22 @@ class BridgeCore:
             return math.inf
         return max(0.0, self._last_change + self.config.replan.debounce_s - now)
 
-    def poll(self, now: float) -> Job | None:
-        """The job to run now, if any (the debounce has expired, or a resync is due)."""
+    def poll(self, now: float, force: bool = False) -> Job | None:
+        """The job to run now, if any (the debounce has expired, or a resync is due).
+
+        ``force`` plans now if any trigger holds, whatever the debounce: a replay does so where the
+        live bridge's log marks a job.
+        """
         if self._resync_due:
             self._resync_due = False
             self._pending_since = None
             return self._submit(Job(next(self._cycles), self.world, ("link restored",), now, resync=True))
         world = self.world
         fix = world.vehicle.stamp_s if world.vehicle else None
+        if force:
+            self._checked, self._checked_at, self._pending_since = (world.version, fix), now, None
+            reasons = replan_reasons(self.basis, world, self.config, now)
+            return self._submit(Job(next(self._cycles), world, tuple(reasons), now)) if reasons else None
         # threats, target and home bump the version; a new vehicle fix matters at once while
         # nothing is planned yet, and about once a second after that (has it left its route?)
         if (world.version, fix) != self._checked and (

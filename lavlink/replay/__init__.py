@@ -1,0 +1,1 @@
+"""Log-driven replanning replay: ``lavlink replay LOG.tlog``."""

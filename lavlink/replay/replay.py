@@ -1,0 +1,304 @@
+"""Re-running the bridge's planning on a recorded flight.
+
+The log's messages go, in order and with their recorded times, through the same
+:class:`~lavlink.bridge.core.BridgeCore` the live bridge runs: the same ingestion, world model,
+triggers and debounce. Each job is planned with :func:`~lavlink.bridge.core.plan_job` and turned into
+a mission with :func:`~lavlink.bridge.core.job_mission`, as live.
+
+A log written by the bridge marks each of its jobs with a LAV_PLAN_STATUS(planning) right after the
+messages that job saw; the replay then takes its snapshots at those marks ("aligned"), compares its
+trigger reasons with those the bridge reported in STATUSTEXT, and its missions with the
+MISSION_ITEM_INTs the bridge sent. Any other log (MAVProxy's, a GCS's) is replayed on its timestamps
+alone, the debounce measured in log time.
+
+Position fixes, heartbeats and MISSION_CURRENT make up most of a log. In an aligned replay only the
+latest of each before a mark matters: they are decoded at most every ``COALESCE_S`` of log time, and
+always before any other message is (the world then holds what it held live). An unaligned replay
+decodes every frame, since any of them may start the debounce.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import re
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+from lavlink.bridge.config import BridgeConfig, TargetConfig
+from lavlink.bridge.core import HOUSEKEEPING_S, BridgeCore, CycleOutcome, Job, PlanState, job_mission, plan_job
+from lavlink.bridge.problem import PlanningProblem
+from lavlink.mavlink.items import MissionItem
+from lavlink.plan import PlanResult
+from lavlink.replay.tlog_reader import Frame, ReadStats, TlogReader
+
+log = logging.getLogger(__name__)
+
+COALESCE_S = 0.5
+COALESCED = ("GLOBAL_POSITION_INT", "HEARTBEAT", "MISSION_CURRENT")
+INGESTED = ("HEARTBEAT", "GLOBAL_POSITION_INT", "HOME_POSITION", "MISSION_CURRENT", "LAV_THREAT",
+            "LAV_TARGET", "ADSB_VEHICLE")
+FROM_BRIDGE = ("LAV_PLAN_STATUS", "STATUSTEXT", "MISSION_ITEM_INT", "MISSION_COUNT")
+_REASONS = re.compile(r"^replan (\d+): .*\(([^()]*)\)$")
+
+
+@dataclass
+class LiveCycle:
+    """What the log says the live bridge did in one cycle."""
+
+    cycle: int
+    marked_s: float
+    state: int | None = None
+    cost: float = math.nan
+    reasons: tuple[str, ...] | None = None
+    items: dict[int, MissionItem] = field(default_factory=dict)
+    count: int | None = None
+
+    @property
+    def mission(self) -> tuple[MissionItem, ...] | None:
+        if self.count is None or any(s not in self.items for s in range(self.count)):
+            return None
+        return tuple(self.items[s] for s in range(self.count))
+
+
+@dataclass(frozen=True, eq=False)
+class Replan:
+    """One replayed planning cycle."""
+
+    method: str
+    index: int
+    log_time_s: float
+    reasons: tuple[str, ...]
+    threats: tuple[str, ...]
+    problem: PlanningProblem | None
+    result: PlanResult | None
+    mission: tuple[MissionItem, ...] | None
+    planning_ms: float
+    note: str
+    live: LiveCycle | None = None
+
+    @property
+    def live_match(self) -> str:
+        """identical / different / no live plan / no live mission."""
+        if self.live is None:
+            return "no live plan"
+        live = self.live.mission
+        if live is None or self.mission is None:
+            return "no live mission"
+        return "identical" if live == self.mission else "different"
+
+    def to_json(self) -> dict[str, Any]:
+        r = self.result
+        live_cost = self.live.cost if self.live is not None else math.nan
+        return {
+            "method": self.method, "index": self.index, "log_time_s": self.log_time_s,
+            "trigger": list(self.reasons), "threats": list(self.threats),
+            "cost": r.cost if r else None, "threat_cost": r.threat_cost if r else None,
+            "fuel_cost": r.fuel_cost if r else None, "feasible": r.feasible if r else None,
+            "planning_ms": self.planning_ms, "note": self.note,
+            "live_cycle": self.live.cycle if self.live else None,
+            "live_trigger": list(self.live.reasons) if self.live and self.live.reasons is not None else None,
+            "live_match": self.live_match,
+            "cost_diff": (r.cost - live_cost) if r is not None and math.isfinite(live_cost) else None,
+            "waypoints_m": (r.waypoints * self.problem.unit_m).tolist() if r and self.problem else None,
+        }
+
+
+@dataclass(frozen=True, eq=False)
+class ReplayRun:
+    """Every replan of one method over one log."""
+
+    method: str
+    seed: int
+    aligned: bool
+    replans: tuple[Replan, ...]
+    seconds: float
+    log_span_s: float
+    stats: ReadStats
+    rejected: dict[str, int]
+    track_en_m: tuple[tuple[float, float, float], ...]   # (t, east, north) of the vehicle
+    threats_seen: tuple[tuple[str, float, float, float], ...]  # (key, east, north, radius) as last seen
+
+    @property
+    def speed(self) -> float:
+        """Log time per second of replay (a multiple of real time)."""
+        return self.log_span_s / self.seconds if self.seconds > 0 else math.inf
+
+
+class _StatusTexts:
+    """Reassembles MAVLink 2 chunked STATUSTEXTs (same id, chunk_seq 0…; the last is short)."""
+
+    def __init__(self) -> None:
+        self._parts: dict[int, list[str]] = {}
+
+    def add(self, msg: Any) -> str | None:
+        text = msg.text if isinstance(msg.text, str) else bytes(msg.text).decode("ascii", "replace")
+        if msg.id == 0:
+            return text
+        self._parts.setdefault(msg.id, []).append(text)
+        if len(text) < 50:
+            return "".join(self._parts.pop(msg.id))
+        return None
+
+
+def has_markers(path: Path | str, config: BridgeConfig) -> bool:
+    """True when the log was written by a lavlink bridge (it marks each job)."""
+    reader = TlogReader(path)
+    status_id = reader.ids(["LAV_PLAN_STATUS"])
+    own = (config.ids.system, config.ids.component)
+    for frame in reader.frames():
+        if frame.msg_id in status_id and frame.source == own:
+            msg = reader.decode(frame)
+            if msg is not None and msg.state == PlanState.PLANNING:
+                return True
+    return False
+
+
+def replay_log(path: Path | str, config: BridgeConfig, *, method: str | None = None, seed: int | None = None,
+               target: TargetConfig | None = None, realtime: bool = False,
+               on_replan: Callable[[Replan], None] | None = None) -> ReplayRun:
+    """Replay one log with one planning method (default: the config's)."""
+    cfg = replace(config, planner=replace(config.planner, method=method or config.planner.method,
+                                          seed=config.planner.seed if seed is None else seed))
+    aligned = has_markers(path, cfg)
+    reader = TlogReader(path)
+    ingest_ids = reader.ids(INGESTED)
+    bridge_ids = reader.ids(FROM_BRIDGE)
+    fix_id = next(iter(reader.ids(["GLOBAL_POSITION_INT"])))
+    coalesced = reader.ids(COALESCED)
+    own = (cfg.ids.system, cfg.ids.component)
+    core = BridgeCore(cfg, target)
+    texts = _StatusTexts()
+    live: dict[int, LiveCycle] = {}
+    replans: list[Replan] = []
+    open_jobs: dict[int, tuple[Job, PlanningProblem | None, PlanResult | None]] = {}
+    track: list[tuple[float, float, float]] = []
+    pending: dict[int, Frame] = {}
+    flushed_t = -math.inf
+    first_t: float | None = None
+    last_t = 0.0
+    next_housekeeping = -math.inf
+    started = time.perf_counter()
+
+    def run(job: Job, now: float, live_cycle: int | None) -> None:
+        t0 = time.perf_counter()
+        problem, result = plan_job(job, cfg, now)
+        ms = 1000 * (time.perf_counter() - t0)
+        ok = not isinstance(problem, str) and result is not None
+        mission = job_mission(job, problem, result, cfg).items if ok and result.feasible else None  # type: ignore[arg-type]
+        record = Replan(method=cfg.planner.method, index=len(replans) + 1, log_time_s=now - (first_t or now),
+                        reasons=job.reasons, threats=tuple(t.key for t in job.world.threats),
+                        problem=problem if ok else None, result=result, mission=mission, planning_ms=ms,
+                        note="" if ok else str(problem),
+                        live=live.get(live_cycle) if live_cycle is not None else None)
+        replans.append(record)
+        if on_replan is not None:
+            on_replan(record)
+        if aligned and live_cycle is not None:
+            open_jobs[live_cycle] = (job, problem if ok else None, result)
+        else:
+            state = (PlanState.ACTIVE if ok and result.feasible else
+                     PlanState.INFEASIBLE if ok else PlanState.IDLE)  # type: ignore[union-attr]
+            core.on_outcome(CycleOutcome(job=job, state=state, problem=problem if ok else None, result=result))
+
+    def ingest(frame: Frame) -> None:
+        msg = reader.decode(frame)
+        if msg is None:
+            return
+        core.on_message(msg, frame.timestamp_s)
+        if frame.msg_id == fix_id and core.world.home is not None and core.world.vehicle is not None:
+            v = core.world.vehicle
+            e, n = core.world.home.to_enu(v.lat_deg, v.lon_deg)
+            track.append((frame.timestamp_s, float(e), float(n)))
+        if not aligned:
+            job = core.poll(frame.timestamp_s)
+            if job is not None:
+                run(job, frame.timestamp_s, None)
+
+    def flush() -> None:
+        for frame in sorted(pending.values(), key=lambda f: f.timestamp_s):
+            ingest(frame)
+        pending.clear()
+
+    for frame in reader.frames():
+        t = frame.timestamp_s
+        if first_t is None:
+            first_t, next_housekeeping = t, t
+        if realtime:
+            lag = (t - first_t) - (time.perf_counter() - started)
+            if lag > 0:
+                time.sleep(min(lag, 1.0))   # the recorded pace, one bounded nap at a time
+        last_t = t
+        from_bridge = frame.source == own
+        if aligned and frame.msg_id in coalesced and not from_bridge:
+            # decisions come from the marks, so what lies between them only needs its latest state
+            pending[frame.msg_id] = frame
+            if t - flushed_t < COALESCE_S:
+                continue
+        if pending:
+            flushed_t = t
+            flush()
+        while t >= next_housekeeping:
+            core.housekeeping(next_housekeeping)
+            next_housekeeping += HOUSEKEEPING_S
+        if not aligned and math.isfinite(core.wake_in(t)):
+            # the debounce expiring between two messages, as the live loop's timed wake-up sees it
+            job = core.poll(t)
+            if job is not None:
+                run(job, t, None)
+        if frame.msg_id in ingest_ids and not from_bridge:
+            ingest(frame)
+        elif frame.msg_id in bridge_ids and from_bridge:
+            msg = reader.decode(frame)
+            if msg is None:
+                continue
+            kind = msg.get_type()
+            if kind == "LAV_PLAN_STATUS":
+                if msg.state == PlanState.PLANNING and aligned:
+                    if msg.replan_count in live:
+                        continue            # the same mark, sent on the other link too
+                    live[msg.replan_count] = LiveCycle(msg.replan_count, t)
+                    job = core.poll(t, force=True)
+                    if job is not None:
+                        run(job, t, msg.replan_count)
+                    else:
+                        log.warning("live replan %d at %.3f s: the replay saw no trigger", msg.replan_count,
+                                    t - first_t)
+                elif msg.replan_count in live:
+                    cycle = live[msg.replan_count]
+                    cycle.state, cycle.cost = msg.state, float(msg.cost)
+                    pending_job = open_jobs.pop(msg.replan_count, None)
+                    if pending_job is not None:
+                        job, problem, result = pending_job
+                        core.on_outcome(CycleOutcome(job=job, state=msg.state, problem=problem, result=result))
+            elif kind == "STATUSTEXT":
+                text = texts.add(msg)
+                if text and (m := _REASONS.match(text)) and int(m.group(1)) in live:
+                    live[int(m.group(1))].reasons = tuple(r.strip() for r in m.group(2).split(",") if r.strip())
+            elif kind in ("MISSION_COUNT", "MISSION_ITEM_INT") and live and msg.mission_type == 0:
+                cycle = live[max(live)]
+                if kind == "MISSION_COUNT":
+                    cycle.count, cycle.items = msg.count, {}
+                else:
+                    cycle.items[msg.seq] = MissionItem.from_message(msg)
+    flush()
+    seconds = time.perf_counter() - started
+    world = core.world
+    seen = []
+    if world.home is not None:
+        for t_ in world.threats:
+            e, n = world.home.to_enu(t_.lat_deg, t_.lon_deg)
+            seen.append((t_.key, float(e), float(n), t_.radius_m))
+    return ReplayRun(method=cfg.planner.method, seed=cfg.planner.seed, aligned=aligned, replans=tuple(replans),
+                     seconds=seconds, log_span_s=(last_t - first_t) if first_t is not None else 0.0,
+                     stats=reader.stats, rejected=dict(core.ingestor.rejected), track_en_m=tuple(track),
+                     threats_seen=tuple(seen))
+
+
+def replay_methods(path: Path | str, config: BridgeConfig, methods: Sequence[str], **kwargs: Any
+                   ) -> list[ReplayRun]:
+    """The same log replayed once per method, for a side-by-side comparison."""
+    return [replay_log(path, config, method=m, **kwargs) for m in methods]

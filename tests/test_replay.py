@@ -1,0 +1,128 @@
+"""Log replay: record a flight through the real bridge, replay it, compare."""
+
+from __future__ import annotations
+
+import json
+import struct
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from lavlink.bridge.config import BridgeConfig
+from lavlink.cli import main
+from lavlink.replay.replay import replay_log
+from lavlink.replay.tlog_reader import TlogReader
+from tests.test_bridge_e2e import geo, make_config, rig_context, wait_until
+
+_STAMP = struct.Struct(">Q")
+
+
+def record_flight(path: Path, config: BridgeConfig) -> list[tuple[int, tuple[str, ...]]]:
+    """Fly a short scripted scenario through SITL + bridge + feed, the bridge writing ``path``.
+
+    Returns the live (cycle, reasons) of every accepted cycle.
+    """
+    with rig_context(config, target_en=None, speedup=20.0, tlog=path) as rig:
+        rig.feed.target(*geo(30_000.0, 0.0), 120.0, 300.0)
+        assert rig.wait_accepted(1, 10.0)
+        rig.threat(1, 12_000.0, 300.0, 2000.0)
+        assert rig.wait_accepted(2)
+        rig.threat(2, 20_000.0, -1500.0, 1500.0)
+        assert rig.wait_accepted(3)
+        rig.threat(1, 12_000.0, 2200.0, 2000.0)           # moved
+        assert rig.wait_accepted(4)
+        rig.feed.remove(2)
+        assert rig.wait_accepted(5)
+        assert wait_until(lambda: rig.bridge.snapshot().cycles >= 5, 2.0)
+        time.sleep(0.3)  # let the last STATUSTEXT and status reach the log before the bridge stops
+        return [(o.job.cycle, o.job.reasons) for o in rig.bridge.snapshot().outcomes]
+
+
+@pytest.fixture(scope="module")
+def flight(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, BridgeConfig, list]:  # type: ignore[type-arg]
+    path = tmp_path_factory.mktemp("flight") / "bridge.tlog"
+    config = make_config()
+    live = record_flight(path, config)
+    return path, config, live
+
+
+def test_same_seed_replay_reproduces_the_live_replans(flight) -> None:  # type: ignore[no-untyped-def]
+    path, config, live = flight
+    run = replay_log(path, config)
+    assert run.aligned
+    assert len(run.replans) == len(live)
+    assert [r.reasons for r in run.replans] == [reasons for _, reasons in live]
+    # the live bridge reported the same triggers in its STATUSTEXTs
+    assert all(r.live is not None and r.live.reasons == r.reasons for r in run.replans)
+    # identical plans: the missions equal the MISSION_ITEM_INTs the bridge uploaded
+    assert [r.live_match for r in run.replans] == ["identical"] * len(live)
+    assert run.stats.damage() == {"corrupt_frames": 0, "unknown_frames": 0, "garbage_bytes": 0,
+                                  "truncated_bytes": 0}
+
+
+def test_another_seed_or_method_differs_and_reports_the_cost_difference(flight) -> None:  # type: ignore[no-untyped-def]
+    path, config, live = flight
+    other = replay_log(path, config, seed=7)
+    assert len(other.replans) == len(live)
+    assert any(r.live_match == "different" for r in other.replans)
+    assert all(r.to_json()["cost_diff"] is not None for r in other.replans)
+    dp = replay_log(path, config, method="dp")
+    assert all(r.result is not None and r.result.method == "dp" for r in dp.replans)
+    # the exact solver is never worse than the live EFWA plan on the same world
+    assert all(r.to_json()["cost_diff"] <= 1e-6 for r in dp.replans if r.result and r.result.feasible)
+
+
+def test_truncated_and_corrupted_log_replays_and_reports_the_damage(flight, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    path, config, live = flight
+    data = bytearray(path.read_bytes())
+    rng = np.random.default_rng(0)
+    for at in rng.integers(1000, len(data) - 1000, size=40):
+        data[at] ^= 0xFF                                   # flipped bytes: bad CRCs, broken headers
+    data[5000:5000] = b"\x00garbage\xfd\xfe" * 20           # junk between frames
+    damaged = tmp_path / "damaged.tlog"
+    damaged.write_bytes(bytes(data[: len(data) - 37]))   # cut mid-frame
+    run = replay_log(damaged, config)
+    d = run.stats.damage()
+    assert d["corrupt_frames"] > 0 and d["garbage_bytes"] > 0 and d["truncated_bytes"] > 0
+    assert run.stats.frames > 0.9 * TlogReader(path).stats.frames or run.stats.frames > 1000
+    assert 1 <= len(run.replans) <= len(live) + 1
+
+
+def test_a_mavproxy_style_log_replays(flight, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    """MAVProxy's tlogs keep a link number in the low timestamp bits, and hold other systems."""
+    path, config, live = flight
+    reader = TlogReader(path)
+    out = bytearray()
+    for frame in reader.frames():
+        msg = reader.decode(frame)
+        if msg is not None and (msg.get_srcSystem(), msg.get_srcComponent()) == (1, 195):
+            continue                                      # a GCS log has no bridge messages
+        stamp = (int(frame.timestamp_s * 1e6) & ~3) | 1
+        out += _STAMP.pack(stamp) + frame.data
+    foreign = reader.mav.MAVLink(None, srcSystem=42, srcComponent=1)
+    out += _STAMP.pack(int(time.time() * 1e6)) + foreign.heartbeat_encode(1, 3, 0, 0, 4).pack(foreign)
+    gcs = tmp_path / "mavproxy.tlog"
+    gcs.write_bytes(bytes(out))
+    run = replay_log(gcs, config)
+    assert not run.aligned
+    assert len(run.replans) >= 4                           # initial, and one per change of the threats
+    assert run.replans[0].reasons == ("initial",)
+    assert all(r.result is not None and r.result.feasible for r in run.replans)
+
+
+def test_replay_cli_writes_its_files(flight, tmp_path: Path, capsys) -> None:  # type: ignore[no-untyped-def]
+    path, config, live = flight
+    out = tmp_path / "replay"
+    assert main(["replay", str(path), "--method", "efwa-pk,dp", "--out", str(out)]) in (0,)
+    lines = (out / "replans.jsonl").read_text().splitlines()
+    rows = [json.loads(x) for x in lines]
+    assert {r["method"] for r in rows} == {"efwa-pk", "dp"}
+    for key in ("log_time_s", "trigger", "threats", "cost", "threat_cost", "fuel_cost", "feasible",
+                "planning_ms", "live_match"):
+        assert key in rows[0]
+    summary = (out / "summary.md").read_text()
+    assert "efwa-pk" in summary and "dp" in summary and "damage" in summary
+    assert (out / "replay.png").read_bytes()[:4] == b"\x89PNG"
+    assert "real time" in capsys.readouterr().out
