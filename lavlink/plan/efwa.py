@@ -68,28 +68,44 @@ def _random_dimension_masks(count: int, dims: int, rng: np.random.Generator) -> 
     return keys <= threshold[:, None]
 
 
-def explosion_sparks(fireworks: Array, counts: Array, amps: Array, rng: np.random.Generator) -> Array:
-    """Sparks around each firework: an independent offset ``A_i,d U(-1, 1)`` on z random dimensions."""
+def explosion_sparks(fireworks: Array, counts: Array, amps: Array, rng: np.random.Generator,
+                     mask: Array | None = None) -> Array:
+    """Sparks around each firework: an independent offset ``A_i,d U(-1, 1)`` on z random dimensions.
+
+    ``mask`` (sparks, D) may bring the dimension choices, drawn with those of other sparks.
+    """
     owner = np.repeat(np.arange(len(fireworks)), counts)
     dims = fireworks.shape[1]
-    mask = _random_dimension_masks(len(owner), dims, rng)
+    if mask is None:
+        mask = _random_dimension_masks(len(owner), dims, rng)
     offsets = amps[owner] * rng.uniform(-1.0, 1.0, size=(len(owner), dims))
     return fireworks[owner] + offsets * mask
 
 
-def gaussian_sparks(fireworks: Array, best: Array, count: int, rng: np.random.Generator) -> Array:
+def gaussian_sparks(fireworks: Array, best: Array, count: int, rng: np.random.Generator,
+                    mask: Array | None = None) -> Array:
     """``count`` sparks pulled towards (or past) the best: ``x_d + (best_d - x_d) e``, ``e ~ N(0, 1)``."""
     dims = fireworks.shape[1]
     base = fireworks[rng.integers(0, len(fireworks), size=count)]
-    mask = _random_dimension_masks(count, dims, rng)
+    if mask is None:
+        mask = _random_dimension_masks(count, dims, rng)
     e = rng.standard_normal(count)[:, None]
     return base + (best[None, :] - base) * e * mask
+
+
+def _distinct(n: int, k: int, rng: np.random.Generator) -> Array:
+    """``k`` distinct integers drawn uniformly from [0, n) (Floyd's algorithm: k draws, no shuffle)."""
+    chosen: list[int] = []
+    for j in range(n - k, n):
+        v = int(rng.integers(0, j + 1))
+        chosen.append(j if v in chosen else v)
+    return np.array(chosen, dtype=np.intp)
 
 
 def select(candidates: Array, fitness: Array, keep: int, rng: np.random.Generator) -> tuple[Array, Array]:
     """Elitism-random selection: the best candidate, then ``keep - 1`` others drawn uniformly."""
     best = int(np.argmin(fitness))
-    chosen = rng.choice(len(fitness) - 1, size=min(keep - 1, len(fitness) - 1), replace=False)
+    chosen = _distinct(len(fitness) - 1, min(keep - 1, len(fitness) - 1), rng)
     chosen[chosen >= best] += 1           # draw among the others: skip over the best's index
     idx = np.concatenate([[best], chosen])
     return candidates[idx], fitness[idx]
@@ -131,8 +147,10 @@ def efwa(objective: Objective, bounds: ArrayLike, options: EFWAOptions | None = 
             break
         counts = spark_counts(fit, opts.sparks, opts.a, opts.b)
         amps = np.maximum(amplitudes(fit, a_hat), minimal_amplitude(nfev, budget, a_init, a_final))
-        sparks = explosion_sparks(fireworks, counts, amps, gen)
-        gauss = gaussian_sparks(fireworks, best_x, opts.gaussian_sparks, gen)
+        # one draw of dimension choices for the whole generation (it is per-call overhead)
+        masks = _random_dimension_masks(int(counts.sum()) + opts.gaussian_sparks, dims, gen)
+        sparks = explosion_sparks(fireworks, counts, amps, gen, masks[: counts.sum()])
+        gauss = gaussian_sparks(fireworks, best_x, opts.gaussian_sparks, gen, masks[counts.sum():])
         new = map_to_bounds(np.vstack([sparks, gauss])[: budget - nfev], lo, hi, gen)
         new_fit = np.asarray(objective(new), dtype=float)
         nfev += len(new)

@@ -61,8 +61,8 @@ class PathObjective:
     def _xs(self) -> Array:
         return np.concatenate([[0.0], self.frame.abscissae(self.n), [self.frame.length]])
 
-    def _pairs_of(self, segments: NDArray[np.intp]) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
-        """(column, threat) pairs that can touch, for segments given by index.
+    def _pairs_of(self, segments: NDArray[np.intp]) -> _Pairs:
+        """The (segment, threat) pairs that can touch, with what is fixed about them precomputed.
 
         The abscissae are fixed, so a threat whose along-track extent [x - R, x + R] misses a
         segment's [x_i, x_i+1] can never gate it, whatever the ordinates.
@@ -71,12 +71,17 @@ class PathObjective:
         a, b = xs[segments][:, None], xs[segments + 1][:, None]
         near = (self.centres_along + self.radii > a) & (self.centres_along - self.radii < b)
         column, threat = np.nonzero(near)
-        return column, threat
+        dx = xs[segments + 1] - xs[segments]
+        cx = self.centres_along[threat] - xs[segments[column]]
+        ddx = dx[column]
+        return _Pairs(dx2=dx**2, column=column, cx=cx, ddx=ddx, cx_ddx=cx * ddx,
+                      cross=self.centres_cross[threat], r2=self.radii[threat] ** 2,
+                      sx0=cx[:, None] - SAMPLE_FRACTIONS[None, :] * ddx[:, None],
+                      degree=self.degrees[threat])
 
     @cached_property
-    def _all_segments(self) -> tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.intp]]:
-        segments = np.arange(self.n + 1)
-        return (segments, *self._pairs_of(segments))
+    def _all_pairs(self) -> _Pairs:
+        return self._pairs_of(np.arange(self.n + 1))
 
     def __call__(self, ordinates: ArrayLike) -> Array:
         return self.parts(ordinates).cost
@@ -87,8 +92,7 @@ class PathObjective:
             raise ValueError(f"expected ordinates of length {self.n}, got shape {y.shape}")
         ys = np.zeros((y.shape[0], self.n + 2))
         ys[:, 1:-1] = y
-        segments, column, threat = self._all_segments
-        threat_cost, length, gated = self._segments(segments, column, threat, ys[:, :-1], ys[:, 1:])
+        threat_cost, length, gated = self._segments(self._all_pairs, ys[:, :-1], ys[:, 1:])
         fuel = length.sum(axis=1)
         threat_total = threat_cost.sum(axis=1)
         return CostParts(cost=self.k * threat_total + (1 - self.k) * fuel, threat_cost=threat_total,
@@ -102,39 +106,51 @@ class PathObjective:
         ``y_from`` and ``y_to`` are (P, len(segments)); the objective is the sum over segments of
         ``k threat + (1 - k) length``, which is what the exact dynamic programme exploits.
         """
-        seg = np.asarray(segments, dtype=np.intp)
-        column, threat = self._pairs_of(seg)
-        return self._segments(seg, column, threat, np.asarray(y_from, dtype=float),
-                              np.asarray(y_to, dtype=float))
+        pairs = self._pairs_of(np.asarray(segments, dtype=np.intp))
+        return self._segments(pairs, np.asarray(y_from, dtype=float), np.asarray(y_to, dtype=float))
 
-    def _segments(self, seg: NDArray[np.intp], column: NDArray[np.intp], threat: NDArray[np.intp],
-                  ya: Array, yb: Array) -> tuple[Array, Array, NDArray[np.bool_]]:
-        xs = self._xs
+    def _segments(self, pairs: _Pairs, ya: Array, yb: Array) -> tuple[Array, Array, NDArray[np.bool_]]:
         p, s_count = ya.shape
-        dx = xs[seg + 1] - xs[seg]                      # (S,)
         dy = yb - ya                                    # (P, S)
-        seg_len = np.sqrt(dx**2 + dy**2)
+        len2_all = pairs.dx2 + dy * dy
+        seg_len = np.sqrt(len2_all)
         threat_cost = np.zeros((p, s_count))
         gated = np.zeros((p, s_count), dtype=bool)
+        column = pairs.column
         if column.size == 0:
             return threat_cost, seg_len, gated
-        # Segment start -> threat centre for every candidate pair: (P, M).
-        cx = self.centres_along[threat] - xs[seg[column]]   # (M,): the abscissae are fixed
-        cy = self.centres_cross[threat] - ya[:, column]     # (P, M)
-        ddx, ddy = dx[column], dy[:, column]
-        len2 = np.maximum(seg_len[:, column] ** 2, DISTANCE_EPS)
-        t = np.clip((cx * ddx + cy * ddy) / len2, 0.0, 1.0)
-        gate = (cx - t * ddx) ** 2 + (cy - t * ddy) ** 2 < self.radii[threat] ** 2
+        # Segment start -> threat centre for every candidate pair: (P, M); the x parts are fixed.
+        cy = pairs.cross - ya[:, column]
+        ddy = dy[:, column]
+        len2 = np.maximum(len2_all[:, column], DISTANCE_EPS)
+        t = np.minimum(np.maximum((pairs.cx_ddx + cy * ddy) / len2, 0.0), 1.0)
+        ex = pairs.cx - t * pairs.ddx
+        ey = cy - t * ddy
+        gate = ex * ex + ey * ey < pairs.r2
         # The quadrature only where a segment enters a circle.
         ip, im = np.nonzero(gate)
-        s = SAMPLE_FRACTIONS[None, :]
-        sx = cx[im][:, None] - s * ddx[im][:, None]
-        sy = cy[ip, im][:, None] - s * ddy[ip, im][:, None]
-        ratio2 = self.radii[threat[im]][:, None] ** 2 / np.maximum(sx**2 + sy**2, DISTANCE_EPS**2)
+        sy = cy[ip, im][:, None] - SAMPLE_FRACTIONS[None, :] * ddy[ip, im][:, None]
+        sx = pairs.sx0[im]
+        ratio2 = pairs.r2[im][:, None] / np.maximum(sx * sx + sy * sy, DISTANCE_EPS**2)
         col = column[im]
-        exposure = (ratio2 * ratio2).sum(axis=1) * self.degrees[threat[im]] * seg_len[ip, col]
+        exposure = (ratio2 * ratio2).sum(axis=1) * pairs.degree[im] * seg_len[ip, col]
         flat = ip * s_count + col
         threat_cost = (np.bincount(flat, weights=exposure, minlength=p * s_count)
                        .reshape(p, s_count) / len(SAMPLE_FRACTIONS))
         gated.reshape(-1)[flat] = True
         return threat_cost, seg_len, gated
+
+
+@dataclass(frozen=True, eq=False)
+class _Pairs:
+    """Segment-threat pairs that can touch, and their fixed (along-track) quantities."""
+
+    dx2: Array          # (S,) squared along-track length of each segment
+    column: NDArray[np.intp]   # (M,) the pair's segment, as a column of the segment arrays
+    cx: Array           # (M,) along-track offset from the segment start to the centre
+    ddx: Array          # (M,) along-track length of the pair's segment
+    cx_ddx: Array
+    cross: Array        # (M,) the centre's ordinate
+    r2: Array           # (M,) squared radius
+    sx0: Array          # (M, 5) along-track offsets from the sample points to the centre
+    degree: Array
