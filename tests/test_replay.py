@@ -126,3 +126,17 @@ def test_replay_cli_writes_its_files(flight, tmp_path: Path, capsys) -> None:  #
     assert "efwa-pk" in summary and "dp" in summary and "damage" in summary
     assert (out / "replay.png").read_bytes()[:4] == b"\x89PNG"
     assert "real time" in capsys.readouterr().out
+
+
+def test_a_real_mavproxy_log_replays() -> None:
+    """tests/data/mavproxy-sitl.tlog: MAVProxy 1.8.75 connected to the SITL vehicle, `wp load` of a
+    `lavlink plan --wpl` mission, `wp list`. It holds no HOME_POSITION and no lavlink messages."""
+    from lavlink.bridge.config import TargetConfig
+    from tests.conftest import CONFIGS
+
+    log_path = CONFIGS.parent / "tests" / "data" / "mavproxy-sitl.tlog"
+    config = make_config()
+    run = replay_log(log_path, config, target=TargetConfig(47.8, 9.0, 120.0, 300.0))
+    assert not run.aligned and run.stats.frames == 693 and run.stats.damage()["corrupt_frames"] == 0
+    assert [r.reasons for r in run.replans][:1] == [("initial",)]
+    assert run.replans[0].result is not None and run.replans[0].result.feasible

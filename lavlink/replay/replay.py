@@ -9,7 +9,8 @@ A log written by the bridge marks each of its jobs with a LAV_PLAN_STATUS(planni
 messages that job saw; the replay then takes its snapshots at those marks ("aligned"), compares its
 trigger reasons with those the bridge reported in STATUSTEXT, and its missions with the
 MISSION_ITEM_INTs the bridge sent. Any other log (MAVProxy's, a GCS's) is replayed on its timestamps
-alone, the debounce measured in log time.
+alone, the debounce measured in log time; without a HOME_POSITION in it, the vehicle's first position
+fix is the origin of the planning frame.
 
 Position fixes, heartbeats and MISSION_CURRENT make up most of a log. In an aligned replay only the
 latest of each before a mark matters: they are decoded at most every ``COALESCE_S`` of log time, and
@@ -31,6 +32,8 @@ from typing import Any
 from lavlink.bridge.config import BridgeConfig, TargetConfig
 from lavlink.bridge.core import HOUSEKEEPING_S, BridgeCore, CycleOutcome, Job, PlanState, job_mission, plan_job
 from lavlink.bridge.problem import PlanningProblem
+from lavlink.bridge.world import HomeSet
+from lavlink.geo import LocalFrame
 from lavlink.mavlink.items import MissionItem
 from lavlink.plan import PlanResult
 from lavlink.replay.tlog_reader import Frame, ReadStats, TlogReader
@@ -209,6 +212,12 @@ def replay_log(path: Path | str, config: BridgeConfig, *, method: str | None = N
         if msg is None:
             return
         core.on_message(msg, frame.timestamp_s)
+        if frame.msg_id == fix_id and core.world.home is None and core.world.vehicle is not None \
+                and not aligned:
+            # a GCS's log may hold no HOME_POSITION (the bridge asks for one; MAVProxy does not):
+            # the first fix of the vehicle becomes the origin of the planning frame
+            v = core.world.vehicle
+            core.on_update(HomeSet(LocalFrame(v.lat_deg, v.lon_deg, msg.alt / 1000.0)))
         if frame.msg_id == fix_id and core.world.home is not None and core.world.vehicle is not None:
             v = core.world.vehicle
             e, n = core.world.home.to_enu(v.lat_deg, v.lon_deg)
