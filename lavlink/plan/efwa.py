@@ -12,7 +12,7 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import ArrayLike
+from numpy.typing import ArrayLike, NDArray
 
 from lavlink.plan.geometry import Array
 from lavlink.plan.optimize import Objective, OptimizeResult, as_bounds, map_to_bounds
@@ -38,7 +38,7 @@ class EFWAOptions:
     stall_tol: float = 0.0
 
 
-def spark_counts(fitness: Array, m: int, a: float, b: float) -> Array:
+def spark_counts(fitness: Array, m: int, a: float, b: float) -> NDArray[np.int_]:
     """Explosion sparks per firework: better fireworks get more, bounded to [round(a m), round(b m)]."""
     worst = fitness.max()
     s = m * (worst - fitness + EPS) / ((worst - fitness).sum() + EPS)
@@ -68,7 +68,7 @@ def _random_dimension_masks(count: int, dims: int, rng: np.random.Generator) -> 
     return keys <= threshold[:, None]
 
 
-def explosion_sparks(fireworks: Array, counts: Array, amps: Array, rng: np.random.Generator,
+def explosion_sparks(fireworks: Array, counts: NDArray[np.int_], amps: Array, rng: np.random.Generator,
                      mask: Array | None = None) -> Array:
     """Sparks around each firework: an independent offset ``A_i,d U(-1, 1)`` on z random dimensions.
 

@@ -48,7 +48,7 @@ class LineFrame:
 
     def abscissae(self, n: int) -> Array:
         """The fixed along-track positions ``x_1..x_n`` of the ``n`` coded waypoints."""
-        return np.arange(1, n + 1) * (self.length / (n + 1))
+        return np.arange(1, n + 1, dtype=float) * (self.length / (n + 1))
 
     def decode(self, ordinates: ArrayLike) -> Array:
         """Waypoints in map units, start and target included: (..., n+2, 2) for ordinates (..., n)."""

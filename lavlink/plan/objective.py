@@ -96,7 +96,7 @@ class PathObjective:
         fuel = length.sum(axis=1)
         threat_total = threat_cost.sum(axis=1)
         return CostParts(cost=self.k * threat_total + (1 - self.k) * fuel, threat_cost=threat_total,
-                         fuel_cost=fuel, feasible=~gated.any(axis=1))
+                         fuel_cost=fuel, feasible=np.asarray(~gated.any(axis=1)))
 
     def segment_parts(self, segments: ArrayLike, y_from: ArrayLike, y_to: ArrayLike
                       ) -> tuple[Array, Array, NDArray[np.bool_]]:

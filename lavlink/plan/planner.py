@@ -109,7 +109,7 @@ def plan(scenario: Scenario, n: int | None = None, method: str | None = None,
     rng = np.random.default_rng(seed)
     started = time.perf_counter()
     objective = PathObjective.build(scenario.start, scenario.target, scenario.threats, n, k)
-    warm = None if x0 is None else np.atleast_2d(np.asarray(x0, dtype=float))
+    warm: Array | None = None if x0 is None else np.atleast_2d(np.asarray(x0, dtype=float))
 
     space = None
     extra = 0
@@ -118,7 +118,7 @@ def plan(scenario: Scenario, n: int | None = None, method: str | None = None,
                                            rule=prior_rule)
         extra = len(candidates)
         bounds = space.bounds
-        seeds = space.mid_seed[None, :] if warm is None else np.vstack([space.mid_seed, warm])
+        seeds: Array | None = space.mid_seed[None, :] if warm is None else np.vstack([space.mid_seed, warm])
     else:
         bounds = naive_bounds(objective.frame.length, n)
         seeds = warm

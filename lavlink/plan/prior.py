@@ -241,7 +241,8 @@ def split_space(threats: Sequence[ThreatInFrame], length: float, n: int,
     """
     delta = length / (n + 1)
     lo, hi = np.zeros(n), np.zeros(n)
-    chosen, rows = [], []
+    chosen: list[int] = []
+    rows: list[LimitRow] = []
     for i, (j_a, j_b) in enumerate(sub_lines(n, splits)):
         sub_n = j_b - j_a - 1
         x_a = j_a * delta

@@ -188,24 +188,26 @@ def replay_log(path: Path | str, config: BridgeConfig, *, method: str | None = N
 
     def run(job: Job, now: float, live_cycle: int | None) -> None:
         t0 = time.perf_counter()
-        problem, result = plan_job(job, cfg, now)
+        planned, result = plan_job(job, cfg, now)
         ms = 1000 * (time.perf_counter() - t0)
-        ok = not isinstance(problem, str) and result is not None
-        mission = job_mission(job, problem, result, cfg).items if ok and result.feasible else None  # type: ignore[arg-type]
+        problem = None if isinstance(planned, str) else planned
+        mission = None
+        if problem is not None and result is not None and result.feasible:
+            mission = job_mission(job, problem, result, cfg).items
         record = Replan(method=cfg.planner.method, index=len(replans) + 1, log_time_s=now - (first_t or now),
                         reasons=job.reasons, threats=tuple(t.key for t in job.world.threats),
-                        problem=problem if ok else None, result=result, mission=mission, planning_ms=ms,
-                        note="" if ok else str(problem),
+                        problem=problem, result=result, mission=mission, planning_ms=ms,
+                        note=planned if isinstance(planned, str) else "",
                         live=live.get(live_cycle) if live_cycle is not None else None)
         replans.append(record)
         if on_replan is not None:
             on_replan(record)
         if aligned and live_cycle is not None:
-            open_jobs[live_cycle] = (job, problem if ok else None, result)
+            open_jobs[live_cycle] = (job, problem, result)       # its outcome comes with the live one
         else:
-            state = (PlanState.ACTIVE if ok and result.feasible else
-                     PlanState.INFEASIBLE if ok else PlanState.IDLE)  # type: ignore[union-attr]
-            core.on_outcome(CycleOutcome(job=job, state=state, problem=problem if ok else None, result=result))
+            state = (PlanState.IDLE if problem is None or result is None else
+                     PlanState.ACTIVE if result.feasible else PlanState.INFEASIBLE)
+            core.on_outcome(CycleOutcome(job=job, state=state, problem=problem, result=result))
 
     def ingest(frame: Frame) -> None:
         msg = reader.decode(frame)
