@@ -6,13 +6,22 @@ from collections.abc import Sequence
 from typing import Any
 
 from lavlink.plan import PlanResult
+from lavlink.plan.facpso import LABEL as FACPSO_LABEL
 from lavlink.scenario import Scenario
+
+METHOD_LABELS = {
+    "efwa-pk": "EFWA on prior knowledge",
+    "efwa": "EFWA in the naive box (ablation)",
+    "facpso": FACPSO_LABEL,
+    "dp": "exact dynamic programming on an ordinate grid (reference)",
+}
 
 
 def plan_to_json(result: PlanResult, scenario: Scenario | None = None) -> dict[str, Any]:
     """One JSON-ready object: the figures, the waypoints (start and target included) and the bounds."""
     out: dict[str, Any] = {
         "method": result.method,
+        "method_label": METHOD_LABELS.get(result.method, result.method),
         "n": result.n,
         "seed": result.seed,
         "k": result.k,
@@ -44,4 +53,6 @@ def plan_table(scenario: Scenario, results: Sequence[PlanResult]) -> str:
         lines.append(f"{scenario.name:<16} {r.method:<8} {r.n:>3} {r.seed:>5} {r.cost:>9.3f} "
                      f"{r.threat_cost:>8.3f} {r.fuel_cost:>9.3f} {str(r.feasible):>8} {r.nfev:>6} "
                      f"{r.nit:>5} {1000 * r.seconds:>8.1f}")
+    if any(r.method == "facpso" for r in results):
+        lines.append(f"facpso: {FACPSO_LABEL}")
     return "\n".join(lines)
