@@ -32,7 +32,8 @@ def markdown_table(rows: Sequence[dict[str, Any]], columns: Sequence[str]) -> st
 def write_results(out: Path, rows: Sequence[dict[str, Any]], markdown: str) -> None:
     """Write (or extend) ``results.json`` and ``results.md`` in ``out``.
 
-    Rows of the same experiment replace the earlier ones, so ``bench all`` and single runs agree.
+    Rows and sections of the same experiment replace the earlier ones, so ``bench all`` and single
+    runs agree.
     """
     out.mkdir(parents=True, exist_ok=True)
     path = out / "results.json"
@@ -44,7 +45,11 @@ def write_results(out: Path, rows: Sequence[dict[str, Any]], markdown: str) -> N
         except (json.JSONDecodeError, AttributeError, TypeError):
             kept = []
     path.write_text(json.dumps(kept + list(rows), indent=1, default=float) + "\n")
+    # results.md: one "## <experiment>" section per experiment, replaced when it runs again
     md = out / "results.md"
-    with md.open("a") as fh:
-        fh.write(markdown.rstrip() + "\n\n")
+    sections = [sec for sec in (md.read_text().split("\n## ") if md.exists() else []) if sec.strip()]
+    sections = [sec if sec.startswith("## ") else "## " + sec for sec in sections]
+    sections = [sec for sec in sections if sec[3:].split(":")[0].strip() not in experiments]
+    sections.append(markdown.strip())
+    md.write_text("\n\n".join(sec.strip() for sec in sections) + "\n")
 
