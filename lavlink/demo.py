@@ -35,6 +35,7 @@ from lavlink.plot import plot_plan  # noqa: E402
 from lavlink.progress import StatusLine  # noqa: E402
 from lavlink.report import plan_table  # noqa: E402
 from lavlink.scenario import load_scenario  # noqa: E402
+from lavlink.security import SigningConfig, generate_key, load_key  # noqa: E402
 from sim.feed import ThreatFeed  # noqa: E402
 from sim.vehicle import SitlVehicle, VehicleOptions  # noqa: E402
 
@@ -82,7 +83,12 @@ def run_demo(out: Path, options: DemoOptions | None = None) -> int:
     o = scenario.origin
     home = LocalFrame(o.lat_deg, o.lon_deg, o.alt_m)
     km = scenario.units_m
-    config = replace(BridgeConfig(), planner=replace(BridgeConfig().planner, seed=opts.seed))
+    # the listen link signs, as it does in the field: a key for this run, shared with the feed
+    key_path = out / "bridge.key"
+    generate_key(key_path, force=True)
+    base = BridgeConfig()
+    config = replace(base, planner=replace(base.planner, seed=opts.seed),
+                     security=replace(base.security, key_file=str(key_path), state_dir=str(out)))
     tlog = out / "bridge.tlog"
     tlog.unlink(missing_ok=True)
     timeline = _Timeline()
@@ -97,7 +103,8 @@ def run_demo(out: Path, options: DemoOptions | None = None) -> int:
     target = TargetConfig(target_lat, target_lon, scenario.altitude_m, 1500.0)
     bridge = Bridge(config, vehicle.url, "udpin:127.0.0.1:0", tlog=tlog).start()
     host, port = bridge.listen_link.local_address
-    feed = ThreatFeed(f"udpout:{host}:{port}").start()
+    feed = ThreatFeed(f"udpout:{host}:{port}",
+                      signing=SigningConfig(load_key(key_path), state_file=out / "feed.signing")).start()
     started = time.monotonic()
     try:
         # the target comes from the ground station, as LAV_TARGET: the tlog holds it for replays

@@ -11,16 +11,21 @@ from collections.abc import Iterable
 
 from lavlink.mavlink.items import deg_to_e7
 from lavlink.mavlink.link import Heartbeat, MavLink
+from lavlink.security import SigningConfig
 
 ADD_OR_UPDATE, REMOVE, CLEAR_ALL = 0, 1, 2
 
 
 class ThreatFeed:
-    """``udpout`` to a bridge's listen port; ``start()``/``stop()`` or a context manager."""
+    """``udpout`` to a bridge's listen port; ``start()``/``stop()`` or a context manager.
 
-    def __init__(self, url: str, *, system: int = 250, component: int = 190) -> None:
+    With ``signing`` (the bridge's key) every frame it sends is signed, as a signed listen link needs.
+    """
+
+    def __init__(self, url: str, *, system: int = 250, component: int = 190,
+                 signing: SigningConfig | None = None) -> None:
         self.link = MavLink(url, source_system=system, source_component=component, heartbeat=Heartbeat(),
-                            name="feed")
+                            name="feed", signing=signing)
         self.mav = self.link.mav
 
     def start(self) -> ThreatFeed:

@@ -47,6 +47,7 @@ from lavlink.mavlink.link import MavLink
 from lavlink.mavlink.result import MissionResult
 from lavlink.mavlink.transfer import MissionServer, PlanAccepted, PlanCleared, TransferConfig
 from lavlink.mavlink.worker import Worker
+from lavlink.security import SigningConfig
 
 log = logging.getLogger(__name__)
 
@@ -98,6 +99,7 @@ class VehicleOptions:
     position_rate_hz: float = 5.0
     capacity: int = 700
     set_current_command: bool = True  # False: refuse MAV_CMD_DO_SET_MISSION_CURRENT (UNSUPPORTED)
+    signing_key: bytes | None = field(default=None, repr=False)  # MAVLink 2 signing: sign, require signatures
     transfer: TransferConfig = field(default_factory=TransferConfig)
 
     def __post_init__(self) -> None:
@@ -257,7 +259,9 @@ class SitlVehicle:
         self.options = options or VehicleOptions()
         o = self.options
         self.model = FlightModel(o)
-        self.link = MavLink(o.listen, source_system=o.sysid, source_component=o.compid, heartbeat=None, tlog=o.log, name="sitl")
+        signing = SigningConfig(o.signing_key) if o.signing_key is not None else None
+        self.link = MavLink(o.listen, source_system=o.sysid, source_component=o.compid, heartbeat=None, tlog=o.log, name="sitl",
+                            signing=signing)
         self.mav = self.link.mav
         self.server = MissionServer(config=o.transfer, mav=self.mav, capacity=o.capacity, validate=self._validate)
         self._lock = threading.Condition()  # guards the model and the records below; notified each cycle
@@ -287,6 +291,22 @@ class SitlVehicle:
     @property
     def running(self) -> bool:
         return self._worker.alive
+
+    def reboot(self) -> None:
+        """Lose what an autopilot reboot loses: the mission (a transfer in progress too), the current
+        item, the flight state (back to the start over home). The link and its port stay; simulated
+        time runs on, so the flight does not fast-forward."""
+        with self._lock:
+            o = self.options
+            sim_time = self.model.time_s
+            self.model = FlightModel(o)
+            self.model.time_s = sim_time
+            self.server = MissionServer(config=o.transfer, mav=self.mav, capacity=o.capacity, validate=self._validate)
+            self._reached.clear()
+            self._next = {k: sim_time for k in self._next}
+            self._last_current = None
+            self._position_interval_s = 1.0 / o.position_rate_hz
+        log.info("SITL vehicle %d rebooted", o.sysid)
 
     def __enter__(self) -> SitlVehicle:
         return self.start()

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from lavlink.bridge.bridge import Bridge, PlanState
-from lavlink.bridge.config import BridgeConfig, TargetConfig
+from lavlink.bridge.config import BridgeConfig, TargetConfig, unsigned_config
 from lavlink.bridge.triggers import distance_to_polyline
 from lavlink.geo import LocalFrame
 from lavlink.mavlink.items import MissionItem
@@ -62,7 +62,7 @@ class Rig:
 
 
 def make_config(**planner: object) -> BridgeConfig:
-    base = BridgeConfig()
+    base = unsigned_config(BridgeConfig())     # 127.0.0.1 only; signing has its own tests (test_sec_*)
     return replace(base, planner=replace(base.planner, n=12, evaluations=2500, **planner),
                    replan=replace(base.replan, debounce_s=0.02))
 

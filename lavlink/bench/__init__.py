@@ -17,6 +17,8 @@ EXPERIMENTS: dict[str, str] = {
     "dynamic": "dynamic",
     "mission": "mission",
     "bridge": "bridge",
+    "fuzz": "fuzz",
+    "soak": "soak",
 }
 ALL: tuple[str, ...] = ("table2", "static", "dynamic")
 

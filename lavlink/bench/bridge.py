@@ -17,7 +17,7 @@ import numpy as np
 from lavlink.bench import BenchOptions
 from lavlink.bench.report import markdown_table, write_results
 from lavlink.bridge.bridge import Bridge
-from lavlink.bridge.config import BridgeConfig, TargetConfig
+from lavlink.bridge.config import BridgeConfig, TargetConfig, unsigned_config
 from lavlink.bridge.triggers import point_ahead
 from lavlink.geo import LocalFrame
 from lavlink.progress import Progress
@@ -41,7 +41,7 @@ def _wait_cycle(bridge: Bridge, after: int, timeout_s: float) -> Any:
 
 def run(options: BenchOptions) -> list[dict[str, Any]]:
     injections = options.seeds or (10 if options.quick else 50)
-    base = BridgeConfig()
+    base = unsigned_config(BridgeConfig())     # the feed is unsigned; everything stays on 127.0.0.1
     config = replace(base, planner=replace(base.planner, evaluations=options.evaluations or
                                            base.planner.evaluations))
     frame = LocalFrame(*HOME)

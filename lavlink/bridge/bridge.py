@@ -12,6 +12,25 @@
   the world thread through the inbox.
 
 The plan in force changes only when an upload is ACCEPTED; an infeasible or failed cycle keeps it.
+
+Reliability and security (issue 7):
+
+- **Signing**: the listen link signs and requires MAVLink 2 signatures unless the config turns it
+  off (``security.sign_listen``; a bridge without ``security.key_file`` refuses to start, naming the
+  setting); the vehicle link optionally (``security.sign_vehicle``). Rejections are counted per
+  link (:attr:`BridgeStats.signing`).
+- **Limits**: on the listen link's reader thread, before anything is queued, frames that claim the
+  vehicle's ids are dropped and each source system is rate-limited; the inbox is bounded; each drop
+  is counted in :attr:`BridgeStats.dropped` and logged (rate-limited).
+- **Planner watchdog**: planning runs on its own thread; a call still running after
+  ``planner.watchdog_s`` is abandoned (ERROR, last plan kept). While it is still running, further
+  cycles fail fast ("planner busy") instead of piling up threads.
+- **Mission watch**: the vehicle's mission can change behind the bridge's back (another GCS
+  uploads, the autopilot reboots). A MISSION_CURRENT whose item count does not match the plan in
+  force (twice in a row), or the periodic ``mission.check_interval_s``, makes the mission thread
+  download the mission; if it is not the plan in force, the bridge re-uploads that plan, makes the
+  waypoint nearest ahead of the vehicle current, reports it (STATUSTEXT warning, LAV_PLAN_STATUS) and
+  counts it (``mission_restores``). The triggers then replan from there as usual.
 """
 
 from __future__ import annotations
@@ -37,13 +56,15 @@ from lavlink.bridge.core import (
     job_mission,
     plan_job,
 )
-from lavlink.bridge.ingest import fence_threats
+from lavlink.bridge.ingest import SourceRateLimiter, fence_threats
 from lavlink.bridge.world import World
 from lavlink.mavlink.items import MissionType
 from lavlink.mavlink.link import Heartbeat, MavLink, MissionLink
 from lavlink.mavlink.result import MissionResult
 from lavlink.mavlink.tlog import TlogWriter
 from lavlink.mavlink.worker import Worker
+from lavlink.scenario import ScenarioError
+from lavlink.security import SigningConfig, SigningKeyError, SigningStats, load_key
 
 log = logging.getLogger(__name__)
 
@@ -55,6 +76,14 @@ MAV_CMD_REQUEST_MESSAGE = 512
 MSG_ID_HOME_POSITION = 242
 STATUSTEXT_CHUNK = 50
 TICK_S = 0.05
+LOG_EVERY_S = 5.0               # drop reasons are logged at most this often (a flood stays one line)
+CHECK_GRACE_S = 2.0             # MISSION_CURRENTs this soon after an upload may predate it
+MISMATCHES_TO_CHECK = 2         # consecutive MISSION_CURRENTs with the wrong item count
+LISTEN_LINK_ID, VEHICLE_LINK_ID = 1, 2
+
+
+class PlannerTimeout(RuntimeError):
+    """The planner did not return within ``planner.watchdog_s``."""
 
 
 @dataclass
@@ -73,6 +102,11 @@ class BridgeStats:
     outcomes: list[CycleOutcome] = field(default_factory=list)
     rejected: dict[str, int] = field(default_factory=dict)
     state: int = PlanState.IDLE
+    dropped: dict[str, int] = field(default_factory=dict)          # link-level drops, by reason
+    signing: dict[str, SigningStats] = field(default_factory=dict)  # per signed link ("listen", "vehicle")
+    planner_timeouts: int = 0
+    mission_checks: int = 0
+    mission_restores: int = 0
 
 
 class _Mailbox:
@@ -122,14 +156,29 @@ class Bridge:
         hb = Heartbeat(type=MAV_TYPE_ONBOARD_CONTROLLER, autopilot=MAV_AUTOPILOT_INVALID,
                        system_status=MAV_STATE_ACTIVE)
         # received frames are logged by the world thread, in processing order; sent ones by the links
+        listen_signing = self._signing_config("listen")
+        vehicle_signing = self._signing_config("vehicle")
         self.tlog = TlogWriter(tlog) if tlog else None
+        lim = config.limits
         self.vehicle_link = MavLink(vehicle_url, source_system=ids.system, source_component=ids.component,
-                                    heartbeat=hb, tlog=self.tlog, tlog_received=False, name="vehicle")
+                                    heartbeat=hb, tlog=self.tlog, tlog_received=False, name="vehicle",
+                                    signing=vehicle_signing, max_peers=lim.peers)
         self.listen_link = MavLink(listen_url, source_system=ids.system, source_component=ids.component,
-                                   heartbeat=hb, tlog=self.tlog, tlog_received=False, name="listen")
+                                   heartbeat=hb, tlog=self.tlog, tlog_received=False, name="listen",
+                                   signing=listen_signing, max_peers=lim.peers)
         self.missions = MissionLink(self.vehicle_link, ids.vehicle_system, ids.vehicle_component)
         self.core = BridgeCore(config, target)
-        self._inbox: queue.Queue[tuple[str, Any]] = queue.Queue(maxsize=10_000)
+        self._inbox: queue.Queue[tuple[str, Any]] = queue.Queue(maxsize=lim.inbox)
+        self._limiter = SourceRateLimiter(lim.source_rate_hz, lim.source_burst)
+        self._drop_lock = threading.Lock()
+        self._dropped: dict[str, int] = {}
+        self._drop_logged: dict[str, float] = {}
+        self._planner: threading.Thread | None = None
+        self._check_due = threading.Event()
+        self._check_reason = ""
+        self._mismatches = 0
+        self._total_trusted = True      # False once MISSION_CURRENT.total proved uninformative
+        self._next_check = math.inf
         self._mailbox = _Mailbox()
         self._lock = threading.Lock()
         self.stats = BridgeStats()
@@ -141,11 +190,44 @@ class Bridge:
 
     # --- lifetime ------------------------------------------------------------------------------------
 
+    def _signing_config(self, which: str) -> SigningConfig | None:
+        """The signing of link ``which`` ("listen" or "vehicle"), or None, announced in the log."""
+        sec = self.config.security
+        setting = f"security.sign_{which}"
+        if not (sec.sign_listen if which == "listen" else sec.sign_vehicle):
+            if which == "listen":
+                log.warning("SECURITY: MAVLink signing is OFF on the listen link (%s = false): anyone who can "
+                            "reach it can inject threats and targets%s. Not for flight.", setting,
+                            "" if sec.sources else " from any system id")
+            else:
+                log.info("the vehicle link is not signed (%s = false)", setting)
+            return None
+        if not sec.key_file:
+            raise ScenarioError("bridge config", "security.key_file",
+                                f"a signing key file, because {setting} is on (the listen link signs by default): "
+                                "create one with `lavlink keygen FILE`, or set "
+                                f"{setting} = false to run that link unsigned (not for flight)")
+        path = Path(sec.key_file).expanduser()
+        try:
+            key = load_key(path)
+        except SigningKeyError as exc:
+            raise ScenarioError("bridge config", "security.key_file", "a 32-byte key file of mode 0600",
+                                str(exc)) from exc
+        if sec.allow_unsigned:
+            log.warning("SECURITY: security.allow_unsigned = true: the %s link also accepts UNSIGNED frames", which)
+        state_dir = Path(sec.state_dir).expanduser() if sec.state_dir else path.parent
+        return SigningConfig(key, sign_outgoing=True, allow_unsigned_ids=frozenset(sec.unsigned_ids),
+                             allow_all_unsigned=sec.allow_unsigned,
+                             state_file=state_dir / f"{path.name}.{which}.signing.json",
+                             link_id=LISTEN_LINK_ID if which == "listen" else VEHICLE_LINK_ID)
+
     def start(self) -> Bridge:
         self.vehicle_link.start()
         self.listen_link.start()
         self._subs = [self.vehicle_link.subscribe(into=self._inbox, tag="vehicle"),
-                      self.listen_link.subscribe(into=self._inbox, tag="listen")]
+                      self.listen_link.subscribe(into=self._inbox, tag="listen", accept=self._listen_filter)]
+        interval = self.config.mission.check_interval_s
+        self._next_check = self.clock() + interval if interval > 0 else math.inf
         self._world_worker.start()
         self._mission_worker.start()
         return self
@@ -153,6 +235,12 @@ class Bridge:
     def stop(self) -> None:
         self._mission_worker.stop()
         self._world_worker.stop()
+        s = self.snapshot()
+        log.info("bridge stopped: %d cycles, %d uploads accepted, %d failed, %d errors, %d mission restores; "
+                 "rejected %s; dropped %s; signing %s", s.cycles, s.uploads_accepted, s.uploads_failed, s.errors,
+                 s.mission_restores, dict(s.rejected), s.dropped,
+                 {k: (f"good {v.good}, unsigned {v.unsigned_rejected}, wrong key {v.wrong_key}, "
+                      f"replayed {v.replayed}") for k, v in s.signing.items()})
         for sub in self._subs:
             sub.close()
         self.listen_link.close()
@@ -179,9 +267,46 @@ class Bridge:
         """A copy of the counters and outcomes, safe to read from any thread."""
         with self._lock:
             s = self.stats
-            return replace(s, outcomes=list(s.outcomes), rejected=dict(self.core.ingestor.rejected),
+            snap = replace(s, outcomes=list(s.outcomes), rejected=dict(self.core.ingestor.rejected),
                            vehicle_lost=self.core.vehicle_lost, link_losses=self.core.link_losses,
                            resyncs=self.core.resyncs)
+        with self._drop_lock:
+            dropped = dict(self._dropped)
+        full = sum(sub.dropped for sub in self._subs)
+        if full:
+            dropped["inbox full"] = full
+        signing = {link.name: st for link in (self.listen_link, self.vehicle_link)
+                   if (st := link.signing_stats()) is not None}
+        return replace(snap, dropped=dropped, signing=signing)
+
+    # --- the listen link's reader thread -------------------------------------------------------------
+
+    def _listen_filter(self, msg: Any) -> bool:
+        """Keep spoofed vehicle frames and floods out of the inbox (runs on the reader thread)."""
+        ids = self.config.ids
+        src = msg.get_srcSystem()
+        if (src, msg.get_srcComponent()) == (ids.vehicle_system, ids.vehicle_component):
+            return self._drop("listen link: frame with the vehicle's ids", msg)
+        if not self._limiter.allow(src, time.monotonic()):
+            return self._drop(f"rate limit (source {src})", msg)
+        return True
+
+    def _drop(self, reason: str, msg: Any) -> bool:
+        self._count(reason, f"dropped {msg.get_type()} from {msg.get_srcSystem()}/{msg.get_srcComponent()}: "
+                            f"{reason}")
+        return False
+
+    def _count(self, reason: str, text: str, exc_info: bool = False) -> None:
+        """Count one dropped input under ``reason``; log it, at most every LOG_EVERY_S per reason."""
+        now = time.monotonic()
+        with self._drop_lock:
+            # one counter per reason; source ids are bytes, so the number of reasons stays bounded
+            count = self._dropped[reason] = self._dropped.get(reason, 0) + 1
+            quiet = now - self._drop_logged.get(reason, -math.inf) < LOG_EVERY_S
+            if not quiet:
+                self._drop_logged[reason] = now
+        if not quiet:
+            log.warning("%s (%d so far)", text, count, exc_info=exc_info)
 
     @property
     def last_good(self) -> CycleOutcome | None:
@@ -201,29 +326,75 @@ class Bridge:
             except queue.Empty:
                 tag, item = "", None
             now = self.clock()
-            if tag in ("vehicle", "listen"):
-                if self.tlog is not None:
-                    self.tlog.write_message(item)
-                core.on_message(item, now)
-            elif tag == "outcome":
-                core.on_outcome(item)
-            elif tag == "fence":
-                core.on_update(item)
-            if now >= next_housekeeping:
-                next_housekeeping = now + HOUSEKEEPING_S
-                for todo in core.housekeeping(now):
-                    if todo == "request home":
-                        self._request_home()
-                    elif todo == "link lost":
-                        self.listen_link.send_all(statustext_chunks(
-                            self.listen_link.mav, MAV_SEVERITY_WARNING, "lavlink: vehicle link lost", 0))
-            job = core.poll(now)
+            try:
+                self._world_input(tag, item, now)
+                if now >= next_housekeeping:
+                    next_housekeeping = now + HOUSEKEEPING_S
+                    self._housekeeping(now)
+                job = core.poll(now)
+            except Exception as exc:   # one bad input must not stop the world thread: drop it, count it
+                self._count("world thread error", f"world thread: {tag or 'timer'} input dropped: {exc!r}",
+                            exc_info=True)
+                continue
             if job is not None:
                 if job.resync:
                     self._request_home()
                 # the marker that ties this job to the messages before it in the tlog
                 self._send_status(job.cycle, PlanState.PLANNING, math.nan, 0.0, 0, False)
                 self._mailbox.put(job)
+
+    def _housekeeping(self, now: float) -> None:
+        if now >= self._next_check:
+            self._next_check = now + self.config.mission.check_interval_s
+            if self._idle():
+                self._request_check("periodic check")
+        for todo in self.core.housekeeping(now):
+            if todo == "request home":
+                self._request_home()
+            elif todo == "link lost":
+                self.listen_link.send_all(statustext_chunks(
+                    self.listen_link.mav, MAV_SEVERITY_WARNING, "lavlink: vehicle link lost", 0))
+
+    def _world_input(self, tag: str, item: Any, now: float) -> None:
+        core = self.core
+        if tag in ("vehicle", "listen"):
+            if self.tlog is not None:
+                self.tlog.write_message(item)
+            core.on_message(item, now)
+            if tag == "vehicle" and item.get_type() == "MISSION_CURRENT":
+                self._watch_mission(item, now)
+        elif tag == "outcome":
+            core.on_outcome(item)
+        elif tag == "fence":
+            core.on_update(item)
+
+    # --- the mission watch (world thread side) --------------------------------------------------------
+
+    def _idle(self) -> bool:
+        return self.core.in_flight is None and not self._mailbox.pending() and not self._check_due.is_set()
+
+    def _watch_mission(self, msg: Any, now: float) -> None:
+        """Does the vehicle still report the plan in force? Two mismatching item counts in a row
+        (outside uploads) make the mission thread check."""
+        ids = self.config.ids
+        if (msg.get_srcSystem(), msg.get_srcComponent()) != (ids.vehicle_system, ids.vehicle_component):
+            return
+        good = self.last_good
+        if (good is None or good.mission is None or not self._total_trusted or not self._idle()
+                or (good.current_s is not None and now - good.current_s < CHECK_GRACE_S)):
+            self._mismatches = 0
+            return
+        n = len(good.mission.items)
+        # ArduPilot leaves its home item out of the total; the SITL (and PX4) count every item
+        expected = (n, n - 1) if self.config.mission.autopilot == "ardupilot" else (n,)
+        self._mismatches = 0 if int(msg.total) in expected else self._mismatches + 1
+        if self._mismatches >= MISMATCHES_TO_CHECK:
+            self._mismatches = 0
+            self._request_check(f"vehicle reports {int(msg.total)} mission items, the plan has {n}")
+
+    def _request_check(self, reason: str) -> None:
+        self._check_reason = reason
+        self._check_due.set()
 
     def _request_home(self) -> None:
         ids = self.config.ids
@@ -239,8 +410,12 @@ class Bridge:
         def fetch() -> None:
             done = self.missions.download(MissionType.FENCE)
             if done.result == MissionResult.ACCEPTED:
-                self._inbox.put(("fence", fence_threats(done.items, self.clock(),
-                                                        self.config.threats.max_radius_m)))
+                items = done.items[: self.config.limits.mission_items]
+                if len(done.items) > len(items):
+                    log.warning("fence download: %d items, only the first %d are used (limits.mission_items)",
+                                len(done.items), len(items))
+                self._inbox.put(("fence", fence_threats(items, self.clock(), self.config.threats.max_radius_m,
+                                                        self.config.threats.max_count)))
             else:
                 log.info("fence download: %s", done.result.name)
 
@@ -253,20 +428,53 @@ class Bridge:
         while not stopping.is_set():
             job = self._mailbox.take(TICK_S)
             if job is None:
+                if self._check_due.is_set() and not stopping.is_set():
+                    self._check_mission()
                 continue
             try:
                 outcome = self._cycle_once(job, stopping)
+            except PlannerTimeout as exc:
+                log.error("cycle %d: %s; last plan kept", job.cycle, exc)
+                with self._lock:
+                    self.stats.planner_timeouts += 1
+                outcome = CycleOutcome(job=job, state=PlanState.ERROR, note=f"error: {exc}")
             except Exception as exc:  # the planner or the mission layer failed: keep the last plan
                 log.exception("cycle %d failed", job.cycle)
                 outcome = CycleOutcome(job=job, state=PlanState.ERROR, note=f"error: {exc}")
             self._record(outcome)
+
+    def _plan(self, job: Job) -> tuple[Any, Any]:
+        """``plan_job`` on a thread of its own, abandoned after ``planner.watchdog_s``."""
+        if self._planner is not None and self._planner.is_alive():
+            raise PlannerTimeout("the planner is still busy with an abandoned cycle")
+        box: dict[str, Any] = {}
+        done = threading.Event()
+        now = self.clock()
+
+        def run() -> None:
+            try:
+                box["result"] = plan_job(job, self.config, now)   # looked up at call time (tests patch it)
+            except BaseException as exc:  # handed to the mission thread, which reports it
+                box["error"] = exc
+            finally:
+                done.set()
+
+        # a daemon thread: a planner that never returns must not keep the process alive
+        self._planner = threading.Thread(target=run, name=f"bridge-planner-{job.cycle}", daemon=True)
+        self._planner.start()
+        watchdog = self.config.planner.watchdog_s
+        if not done.wait(watchdog):
+            raise PlannerTimeout(f"the planner did not return within {watchdog:g} s (planner.watchdog_s)")
+        if "error" in box:
+            raise box["error"]
+        return box["result"]
 
     def _cycle_once(self, job: Job, stopping: threading.Event) -> CycleOutcome:
         if job.resync:
             good = self.last_good
             done = self.missions.download(MissionType.MISSION)
             if (good is not None and good.mission is not None and done.result == MissionResult.ACCEPTED
-                    and done.items == good.mission.items):
+                    and self._same_mission(done.items, good.mission.items)):
                 return CycleOutcome(job=job, state=PlanState.ACTIVE, problem=good.problem, result=good.result,
                                     mission=good.mission, upload=MissionResult.ACCEPTED,
                                     note="resynchronised: the vehicle still flies the last plan")
@@ -274,7 +482,7 @@ class Bridge:
                         done.result.name, len(done.items))
         self._set_state(PlanState.PLANNING)
         started = time.perf_counter()
-        problem, result = plan_job(job, self.config, self.clock())
+        problem, result = self._plan(job)
         planning_ms = 1000 * (time.perf_counter() - started)
         if isinstance(problem, str) or result is None:
             return CycleOutcome(job=job, state=PlanState.IDLE, note=str(problem))
@@ -285,6 +493,10 @@ class Bridge:
             return CycleOutcome(job=job, state=PlanState.INFEASIBLE, problem=problem, result=result,
                                 planning_ms=planning_ms, note="no feasible path; last plan kept")
         mission = job_mission(job, problem, result, self.config)
+        if len(mission.items) > self.config.limits.mission_items:
+            return CycleOutcome(job=job, state=PlanState.ERROR, problem=problem, result=result,
+                                planning_ms=planning_ms, note=f"error: the plan has {len(mission.items)} items, "
+                                f"more than limits.mission_items = {self.config.limits.mission_items}")
         self._set_state(PlanState.UPLOADING)
         m = self.config.mission
         started = time.perf_counter()
@@ -303,6 +515,11 @@ class Bridge:
             if stopping.wait(m.retry_backoff_s * 2**attempt):
                 break
         upload_ms = 1000 * (time.perf_counter() - started)
+        if stopping.is_set() and upload != MissionResult.ACCEPTED:
+            # shutting down, not failing: the vehicle keeps the plan it had (the protocol keeps the old
+            # mission until a new one is complete)
+            return CycleOutcome(job=job, state=PlanState.IDLE, problem=problem, result=result,
+                                planning_ms=planning_ms, note="bridge stopping: upload abandoned")
         state = PlanState.ACTIVE if upload == MissionResult.ACCEPTED else PlanState.ERROR
         return CycleOutcome(job=job, state=state, problem=problem, result=result, mission=mission,
                             upload=upload, planning_ms=planning_ms, upload_ms=upload_ms,
@@ -327,11 +544,78 @@ class Bridge:
             if outcome.state >= 0:
                 s.state = outcome.state
             s.outcomes.append(outcome)
-            del s.outcomes[:-1000]   # bounded: the last thousand cycles
+            del s.outcomes[:-self.config.limits.outcomes_kept]   # bounded: memory stays flat
         if outcome.state == PlanState.SUPERSEDED:
             return
         self._inbox.put(("outcome", outcome))
         self._report(outcome)
+
+    # --- the mission watch (mission thread side) ------------------------------------------------------
+
+    def _check_mission(self) -> None:
+        """Download the vehicle's mission; if it is not the plan in force, restore that plan."""
+        reason = self._check_reason
+        self._check_due.clear()
+        good = self.last_good
+        if good is None or good.mission is None:
+            return
+        done = self.missions.download(MissionType.MISSION)
+        with self._lock:
+            self.stats.mission_checks += 1
+        if done.result != MissionResult.ACCEPTED:
+            # unknown, not changed: the MISSION_CURRENT watch and the periodic check will ask again
+            log.warning("mission check (%s): download %s; checking again later", reason, done.result.name)
+            return
+        if self._same_mission(done.items, good.mission.items):
+            if reason.startswith("vehicle reports"):
+                # the count disagreed but the mission is ours: this autopilot's total means something else
+                log.info("mission check: intact although %s; no longer trusting MISSION_CURRENT.total", reason)
+                self._total_trusted = False
+            return
+        log.warning("mission check (%s): the vehicle flies %d other items (another GCS? a reboot?): "
+                    "restoring the plan in force", reason, len(done.items))
+        self._record(self._restore(good, len(done.items)))
+
+    def _restore(self, good: CycleOutcome, found: int) -> CycleOutcome:
+        mission = good.mission
+        assert mission is not None
+        self._set_state(PlanState.UPLOADING)
+        upload = self.missions.upload(mission.items).result
+        seq = self._nearest_ahead(mission)
+        if upload == MissionResult.ACCEPTED:
+            upload = self.missions.set_current(seq).result
+        if upload != MissionResult.ACCEPTED:   # the watch notices the foreign mission again and retries
+            return CycleOutcome(job=good.job, state=PlanState.ERROR, problem=good.problem, result=good.result,
+                                upload=upload, note=f"restore of the plan in force failed: {upload.name}")
+        with self._lock:
+            self.stats.mission_restores += 1
+        now = self.clock()
+        return CycleOutcome(job=good.job, state=PlanState.ACTIVE, problem=good.problem, result=good.result,
+                            mission=mission, upload=upload, accepted_s=now, current_s=now, uploaded=True,
+                            note=f"restored the bridge's plan ({len(mission.items)} items; the vehicle had "
+                                 f"{found}), current item {seq}")
+
+    def _same_mission(self, on_vehicle: tuple[Any, ...], planned: tuple[Any, ...]) -> bool:
+        """Whether the vehicle flies ``planned``. ArduPilot replaces the seq-0 placeholder with its own
+        home, so there seq 0 is not compared (a real home would never match the placeholder)."""
+        if self.config.mission.autopilot == "ardupilot":
+            return len(on_vehicle) == len(planned) and on_vehicle[1:] == planned[1:]
+        return on_vehicle == planned
+
+    def _nearest_ahead(self, mission: Any) -> int:
+        """The seq to continue from: the waypoint nearest the vehicle, or the next one if the vehicle
+        is already closer to that one than the nearest is."""
+        world = self.world
+        nav = [it for it in mission.items if it.seq >= mission.first_seq]
+        if world.vehicle is None or world.home is None or not nav:
+            return mission.first_seq
+        home, v = world.home, world.vehicle
+        here = [float(c) for c in home.to_enu(v.lat_deg, v.lon_deg)]
+        pts = [[float(c) for c in home.to_enu(it.lat_deg, it.lon_deg)] for it in nav]
+        i = min(range(len(pts)), key=lambda k: math.dist(here, pts[k]))
+        if i + 1 < len(pts) and math.dist(here, pts[i + 1]) < math.dist(pts[i], pts[i + 1]):
+            i += 1
+        return nav[i].seq
 
     # --- reporting -----------------------------------------------------------------------------------
 
@@ -357,7 +641,9 @@ class Bridge:
         self._send_status(outcome.job.cycle, outcome.state, cost, outcome.planning_ms, items,
                           bool(r is not None and r.feasible))
         threats = len(outcome.job.world.threats)
-        if outcome.state == PlanState.ACTIVE and r is not None and outcome.mission is not None:
+        if outcome.note.startswith("restored"):
+            text, severity = f"vehicle mission changed: {outcome.note}", MAV_SEVERITY_WARNING
+        elif outcome.state == PlanState.ACTIVE and r is not None and outcome.mission is not None:
             text = (f"replan {outcome.job.cycle}: {threats} threats, cost {r.cost:.1f}, "
                     f"{outcome.planning_ms:.0f} ms, {len(outcome.mission.items)} items ACCEPTED")
             severity = MAV_SEVERITY_INFO

@@ -1,8 +1,14 @@
-"""Bridge settings (``configs/bridge.toml``) as frozen dataclasses, validated field by field."""
+"""Bridge settings (``configs/bridge.toml``) as frozen dataclasses, validated field by field.
+
+Security is on by default: the listen link (threat sources, target updates, ground stations) signs
+and requires MAVLink 2 signatures, so a bridge needs ``security.key_file`` (``lavlink keygen FILE``)
+or an explicit ``security.sign_listen = false`` (which it announces loudly at start). A relative
+``key_file``/``state_dir`` in a config file is relative to that file's folder.
+"""
 
 from __future__ import annotations
 
-from dataclasses import MISSING, dataclass, field, fields
+from dataclasses import MISSING, dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
@@ -28,6 +34,7 @@ class PlannerConfig:
     unit_m: float = 1000.0
     timeout_s: float = 2.0
     margin_m: float = 250.0
+    watchdog_s: float = 10.0        # a planning call still running after this is abandoned (ERROR)
 
 
 @dataclass(frozen=True)
@@ -38,6 +45,7 @@ class MissionConfig:
     loiter_radius_m: float = 300.0
     upload_retries: int = 3
     retry_backoff_s: float = 0.5
+    check_interval_s: float = 30.0  # download and compare the vehicle's mission this often (0: never)
 
 
 @dataclass(frozen=True)
@@ -71,6 +79,27 @@ class FenceConfig:
 
 
 @dataclass(frozen=True)
+class SecurityConfig:
+    key_file: str = ""                  # 32-byte key (lavlink keygen FILE); required while signing is on
+    sign_listen: bool = True            # sign and require signatures on the listen link
+    sign_vehicle: bool = False          # the same on the vehicle link (the autopilot must hold the key)
+    allow_unsigned: bool = False        # accept unsigned frames on signed links too (migration only)
+    unsigned_ids: tuple[int, ...] = ()  # message ids accepted unsigned on signed links (e.g. 109 RADIO_STATUS)
+    sources: tuple[int, ...] = ()       # system ids allowed to send LAV_THREAT/LAV_TARGET/ADSB_VEHICLE; () = any
+    state_dir: str = ""                 # where signing timestamps persist ("": beside the key file)
+
+
+@dataclass(frozen=True)
+class LimitsConfig:
+    source_rate_hz: float = 50.0        # messages per second per listen-link source system ...
+    source_burst: int = 100             # ... with bursts up to this many; the rest is dropped, counted
+    inbox: int = 10_000                 # messages waiting for the world thread (then dropped, counted)
+    mission_items: int = 700            # a plan with more items is not uploaded; fence items beyond ignored
+    outcomes_kept: int = 200            # recent cycles kept for snapshot() (memory stays flat)
+    peers: int = 16                     # udpin: peer addresses answered at most
+
+
+@dataclass(frozen=True)
 class TargetConfig:
     lat: float
     lon: float
@@ -87,7 +116,20 @@ class BridgeConfig:
     threats: ThreatLimits = field(default_factory=ThreatLimits)
     adsb: AdsbConfig = field(default_factory=AdsbConfig)
     fence: FenceConfig = field(default_factory=FenceConfig)
+    security: SecurityConfig = field(default_factory=SecurityConfig)
+    limits: LimitsConfig = field(default_factory=LimitsConfig)
     target: TargetConfig | None = None
+
+    def __post_init__(self) -> None:
+        if self.planner.watchdog_s <= self.planner.timeout_s:
+            raise ScenarioError("<bridge config>", "planner.watchdog_s", f"a number > planner.timeout_s "
+                                f"({self.planner.timeout_s})", self.planner.watchdog_s)
+
+
+def unsigned_config(config: BridgeConfig) -> BridgeConfig:
+    """``config`` with signing off on both links: for tests and demos on 127.0.0.1 only (the bridge
+    warns loudly at start)."""
+    return replace(config, security=replace(config.security, sign_listen=False, sign_vehicle=False))
 
 
 _CHOICES = {("planner", "method"): METHODS, ("mission", "autopilot"): ("ardupilot", "px4")}
@@ -96,10 +138,13 @@ _POSITIVE = {("planner", "n"), ("planner", "evaluations"), ("planner", "unit_m")
              ("replan", "off_route_m"), ("replan", "horizon_s"), ("replan", "speed_mps"),
              ("threats", "max_count"), ("threats", "max_radius_m"), ("threats", "max_degree"),
              ("threats", "max_speed_mps"), ("adsb", "radius_m"), ("adsb", "degree"), ("adsb", "stale_s"),
-             ("ids", "system"), ("ids", "component"), ("ids", "vehicle_system")}
+             ("ids", "system"), ("ids", "component"), ("ids", "vehicle_system"), ("planner", "watchdog_s"),
+             ("limits", "source_rate_hz"), ("limits", "source_burst"), ("limits", "inbox"),
+             ("limits", "mission_items"), ("limits", "outcomes_kept"), ("limits", "peers")}
 _RANGES = {("planner", "k"): (0.0, 1.0), ("target", "lat"): (-90.0, 90.0), ("target", "lon"): (-180.0, 180.0),
            ("ids", "system"): (1, 255), ("ids", "component"): (0, 255), ("ids", "vehicle_system"): (1, 255),
-           ("ids", "vehicle_component"): (0, 255)}
+           ("ids", "vehicle_component"): (0, 255), ("security", "sources"): (1, 255),
+           ("security", "unsigned_ids"): (0, 16_777_215)}
 
 
 def _section(source: str, name: str, cls: type, table: Any) -> Any:
@@ -126,6 +171,13 @@ def _section(source: str, name: str, cls: type, table: Any) -> Any:
                                    (1 if key in _POSITIVE else 0))
             if lo_hi[1] is not None and value > lo_hi[1]:
                 raise ScenarioError(source, reader.name(f.name), f"an integer <= {lo_hi[1]}", value)
+        elif kind == "tuple[int, ...]":
+            value = reader.value(f.name, default)
+            lo, hi = lo_hi
+            if not isinstance(value, (list, tuple)) or not all(
+                    isinstance(v, int) and not isinstance(v, bool) and lo <= v <= hi for v in value):
+                raise ScenarioError(source, reader.name(f.name), f"a list of integers {lo}..{hi}", value)
+            value = tuple(value)
         elif kind == "float":
             value = reader.number(f.name, default, positive=key in _POSITIVE, minimum=lo_hi[0],
                                   maximum=lo_hi[1])
@@ -138,7 +190,8 @@ def _section(source: str, name: str, cls: type, table: Any) -> Any:
 
 
 _SECTIONS = {"ids": Ids, "planner": PlannerConfig, "mission": MissionConfig, "replan": ReplanConfig,
-             "threats": ThreatLimits, "adsb": AdsbConfig, "fence": FenceConfig}
+             "threats": ThreatLimits, "adsb": AdsbConfig, "fence": FenceConfig, "security": SecurityConfig,
+             "limits": LimitsConfig}
 
 
 def parse_bridge_config(data: dict[str, Any], source: str = "<bridge config>") -> BridgeConfig:
@@ -154,4 +207,9 @@ def load_bridge_config(path: str | Path | None) -> BridgeConfig:
     """The settings in ``path``, or the defaults when ``path`` is None."""
     if path is None:
         return BridgeConfig()
-    return parse_bridge_config(read_toml(path), str(path))
+    config = parse_bridge_config(read_toml(path), str(path))
+    sec = config.security
+    base = Path(path).resolve().parent
+    resolved = {k: str(base / v) for k, v in (("key_file", sec.key_file), ("state_dir", sec.state_dir))
+                if v and not Path(v).expanduser().is_absolute()}
+    return replace(config, security=replace(sec, **resolved)) if resolved else config

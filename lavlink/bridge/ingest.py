@@ -2,7 +2,14 @@
 
 Pure functions of (message, world, settings, time): no sockets, no threads. Every field the bridge
 acts on is checked (finite, in range, known enum value); a bad message changes nothing, and the
-:class:`Ingestor` counts it by reason so that operators and tests can see what was dropped.
+:class:`Ingestor` counts it by reason so that operators and tests can see what was dropped. Threat
+and target updates are accepted only from the allow-listed source systems (``security.sources``).
+
+Rejections are logged rate-limited (the first of each reason at once, then a summary at most every
+``LOG_EVERY_S``): a flood of bad input must not become a flood of log lines.
+
+:class:`SourceRateLimiter` (a token bucket per source system) is applied by the bridge on the
+listen link's reader thread, before messages are queued, so a flood never fills the inbox.
 """
 
 from __future__ import annotations
@@ -38,6 +45,10 @@ ADD_OR_UPDATE, REMOVE, CLEAR_ALL = 0, 1, 2
 ADSB_FLAGS_VALID_COORDS, ADSB_FLAGS_VALID_HEADING, ADSB_FLAGS_VALID_VELOCITY = 1, 4, 8
 MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION = 5004
 MAX_ALTITUDE_M = 20_000.0
+MAX_HEADING_CDEG = 35_999
+LOG_EVERY_S = 5.0
+#: messages that change threats or the target: these need an allow-listed source
+SOURCED = ("LAV_THREAT", "LAV_TARGET", "ADSB_VEHICLE")
 
 
 @dataclass(frozen=True)
@@ -73,20 +84,34 @@ class Ingestor:
         self.config = config
         self.accepted: Counter[str] = Counter()
         self.rejected: Counter[str] = Counter()
+        self._sources = frozenset(config.security.sources)
+        self._logged: dict[str, tuple[float, int]] = {}    # reason -> (last logged at, count then)
 
     def ingest(self, msg: Any, world: World, now_s: float) -> Outcome:
         kind = msg.get_type()
         handler = getattr(self, f"_on_{kind.lower()}", None)
         if handler is None:
             return None
-        outcome = handler(msg, world, now_s)
+        if self._sources and kind in SOURCED and msg.get_srcSystem() not in self._sources:
+            outcome: Outcome = Rejected("source not allowed", kind)
+        else:
+            outcome = handler(msg, world, now_s)
         if isinstance(outcome, Rejected):
             self.rejected[outcome.reason] += 1
-            log.warning("dropped %s from %d/%d: %s", kind, msg.get_srcSystem(), msg.get_srcComponent(),
-                        outcome.reason)
+            self._log_rejection(msg, outcome, now_s)
         elif outcome is not None:
             self.accepted[kind] += 1
         return outcome
+
+    def _log_rejection(self, msg: Any, rejected: Rejected, now_s: float) -> None:
+        count = self.rejected[rejected.reason]
+        last = self._logged.get(rejected.reason)
+        if last is not None and now_s - last[0] < LOG_EVERY_S:
+            return
+        more = f" ({count - last[1] - 1} more since the last report)" if last is not None and count - last[1] > 1 else ""
+        self._logged[rejected.reason] = (now_s, count)
+        log.warning("dropped %s from %d/%d: %s%s", rejected.msg_type, msg.get_srcSystem(), msg.get_srcComponent(),
+                    rejected.reason, more)
 
     def _from_vehicle(self, msg: Any) -> bool:
         ids = self.config.ids
@@ -176,10 +201,14 @@ class Ingestor:
             return Rejected(pos, "ADSB_VEHICLE")
         if msg.tslc > cfg.stale_s:
             return Rejected("adsb track stale", "ADSB_VEHICLE")
+        if not isinstance(msg.ICAO_address, int) or not 0 <= msg.ICAO_address <= 0xFFFFFF:
+            return Rejected("adsb ICAO address out of range", "ADSB_VEHICLE")
         key = f"adsb:{msg.ICAO_address:06X}"
         vn = ve = 0.0
         valid_motion = ADSB_FLAGS_VALID_HEADING | ADSB_FLAGS_VALID_VELOCITY
         if msg.flags & valid_motion == valid_motion:
+            if not 0 <= msg.heading <= MAX_HEADING_CDEG:
+                return Rejected("heading out of range", "ADSB_VEHICLE")
             speed, heading = msg.hor_velocity / 100.0, math.radians(msg.heading / 100.0)
             if speed > self.config.threats.max_speed_mps:
                 return Rejected("speed out of range", "ADSB_VEHICLE")
@@ -191,10 +220,14 @@ class Ingestor:
                                         vel_east_mps=ve, stamp_s=now_s - float(msg.tslc)))
 
 
-def fence_threats(items: Any, now_s: float, max_radius_m: float) -> FenceSet:
-    """The exclusion circles of a downloaded geofence as threats (other fence items are kept out)."""
-    tracks = []
+def fence_threats(items: Any, now_s: float, max_radius_m: float, max_count: int | None = None) -> FenceSet:
+    """The exclusion circles of a downloaded geofence as threats (other fence items are kept out),
+    at most ``max_count`` of them (the rest is logged and ignored)."""
+    tracks: list[ThreatTrack] = []
     for item in items:
+        if max_count is not None and len(tracks) >= max_count:
+            log.warning("fence: more than %d exclusion circles; the rest is ignored", max_count)
+            break
         if item.command != MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION:
             continue
         pos = _latlon(item.lat_e7, item.lon_e7)
@@ -204,3 +237,30 @@ def fence_threats(items: Any, now_s: float, max_radius_m: float) -> FenceSet:
         tracks.append(ThreatTrack(key=f"fence:{item.seq}", source="fence", lat_deg=pos[0], lon_deg=pos[1],
                                   radius_m=float(item.param1), stamp_s=now_s))
     return FenceSet(tuple(tracks))
+
+
+class SourceRateLimiter:
+    """A token bucket per source system: ``rate_hz`` messages per second, bursts up to ``burst``.
+
+    At most 256 buckets exist (system ids are one byte), so its memory is bounded whatever arrives.
+    Single-threaded: the listen link's reader thread is its only caller.
+    """
+
+    def __init__(self, rate_hz: float, burst: int) -> None:
+        if rate_hz <= 0 or burst < 1:
+            raise ValueError("rate_hz must be > 0 and burst >= 1")
+        self.rate_hz, self.burst = rate_hz, float(burst)
+        self._buckets: dict[int, tuple[float, float]] = {}   # system -> (tokens, at)
+        self.dropped: Counter[int] = Counter()
+
+    def allow(self, system: int, now_s: float) -> bool:
+        """Whether one more message from ``system`` fits now (a refused one is counted)."""
+        system &= 0xFF
+        tokens, at = self._buckets.get(system, (self.burst, now_s))
+        tokens = min(self.burst, tokens + max(0.0, now_s - at) * self.rate_hz)
+        if tokens >= 1.0:
+            self._buckets[system] = (tokens - 1.0, now_s)
+            return True
+        self._buckets[system] = (tokens, now_s)
+        self.dropped[system] += 1
+        return False

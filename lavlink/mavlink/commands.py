@@ -3,6 +3,10 @@
 Each prints the result name (``ACCEPTED``, ``TIMEOUT``, ``DENIED``, ``NO_SPACE``…) and exits 0
 only on ACCEPTED (1 on any other result, 2 on a bad file). ``download`` without ``-o`` writes the
 QGC WPL 110 text to stdout and the result line to stderr, so the output can be redirected.
+
+``lavlink keygen FILE`` writes a new MAVLink 2 signing key (32 random bytes, mode 0600) and
+refuses to overwrite an existing file unless ``--force``: replacing a key locks out every peer that
+still holds the old one.
 """
 
 from __future__ import annotations
@@ -17,7 +21,7 @@ EXIT_USAGE = 2
 
 
 def add_mission_parser(subparsers: Any) -> argparse.ArgumentParser:
-    """Register ``mission`` and its sub-commands on the ``lavlink`` sub-parsers."""
+    """Register ``mission`` and its sub-commands (and ``keygen``) on the ``lavlink`` sub-parsers."""
     from lavlink.mavlink.transfer import TransferConfig
 
     defaults = TransferConfig()
@@ -41,6 +45,7 @@ def add_mission_parser(subparsers: Any) -> argparse.ArgumentParser:
     down.add_argument("-o", "--output", type=Path, default=None, metavar="FILE.waypoints")
     msub.add_parser("clear", parents=[common], help="clear the vehicle's plan")
     m.set_defaults(func=run_mission_command)
+    add_keygen_parser(subparsers)   # the key the links sign with: one registration point for MAVLink commands
     return m
 
 
@@ -84,3 +89,28 @@ def run_mission_command(args: argparse.Namespace) -> int:
             out = sys.stderr
     print(done.result.name, file=out)
     return 0 if done.result is MissionResult.ACCEPTED else EXIT_FAILED
+
+
+def add_keygen_parser(subparsers: Any) -> argparse.ArgumentParser:
+    """Register ``keygen`` on the ``lavlink`` sub-parsers."""
+    k = subparsers.add_parser("keygen", help="create a MAVLink 2 signing key file (32 random bytes, mode 0600)")
+    k.add_argument("file", type=Path, metavar="FILE")
+    k.add_argument("--force", action="store_true", help="replace an existing key file")
+    k.set_defaults(func=run_keygen)
+    return k
+
+
+def run_keygen(args: argparse.Namespace) -> int:
+    from lavlink.security import generate_key
+
+    try:
+        generate_key(args.file, force=args.force)
+    except FileExistsError:
+        print(f"lavlink: error: {args.file} exists; pass --force to replace the key "
+              "(peers holding the old key will be locked out)", file=sys.stderr)
+        return EXIT_FAILED
+    except OSError as exc:
+        print(f"lavlink: error: {args.file}: {exc.strerror or exc}", file=sys.stderr)
+        return EXIT_USAGE
+    print(f"signing key written to {args.file} (mode 600)")
+    return 0

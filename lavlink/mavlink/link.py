@@ -4,7 +4,9 @@
 component ids, one reader thread (pymavlink's ``recv_match`` discards what it does not match, so
 nobody else may read), one lock around sending (sequence numbers are not thread-safe), messages
 addressed to another system/component dropped, optional heartbeat, optional tlog of both
-directions. Consumers take a :class:`Subscription` (a queue fed by the reader thread) and do their
+directions, optional MAVLink 2 signing (:mod:`lavlink.security`: signed outgoing frames, unsigned,
+wrongly signed and replayed frames rejected and counted, the timestamps persisted). Consumers take a
+:class:`Subscription` (a queue fed by the reader thread, optionally filtered there) and do their
 work on their own thread, so the reader never blocks.
 
 :class:`MissionLink` drives the sans-IO :class:`~lavlink.mavlink.transfer.MissionClient` over a
@@ -31,6 +33,7 @@ from lavlink.mavlink.result import MissionResult
 from lavlink.mavlink.tlog import TlogWriter
 from lavlink.mavlink.transfer import MissionClient, Progress, Step, TransferConfig, TransferDone
 from lavlink.mavlink.worker import Worker
+from lavlink.security import LinkSigning, SigningConfig, SigningStats
 
 log = logging.getLogger(__name__)
 
@@ -38,6 +41,7 @@ MAV_TYPE_GCS = 6
 MAV_AUTOPILOT_INVALID = 8
 MAV_COMP_ID_MISSIONPLANNER = 190
 _READ_WAIT_S = 0.05  # reader select() timeout: bounds how long close() waits for the thread
+MAX_PEERS = 16  # udpin: addresses a link answers at most (pymavlink would keep every sender forever)
 
 
 def normalise_url(url: str) -> str:
@@ -65,16 +69,23 @@ class Subscription:
 
     With ``into``, they go into that queue instead (several links can feed one consumer), as
     ``(tag, msg)`` pairs when a ``tag`` is given. A full queue drops (and counts) the message
-    rather than block the reader thread.
+    rather than block the reader thread. ``accept`` runs on the reader thread before the message is
+    queued (a rate limit there keeps a flood out of the queue); what it refuses is not queued.
     """
 
-    def __init__(self, link: MavLink, maxsize: int, into: queue.Queue[Any] | None = None, tag: str | None = None) -> None:
+    def __init__(self, link: MavLink, maxsize: int, into: queue.Queue[Any] | None = None, tag: str | None = None,
+                 accept: Callable[[Any], bool] | None = None) -> None:
         self._link = link
         self._queue: queue.Queue[Any] = into if into is not None else queue.Queue(maxsize)
         self._tag = tag
+        self._accept = accept
         self.dropped = 0
+        self.filtered = 0
 
     def _put(self, msg: Any) -> None:
+        if self._accept is not None and not self._accept(msg):
+            self.filtered += 1
+            return
         try:
             self._queue.put_nowait(msg if self._tag is None else (self._tag, msg))
         except queue.Full:
@@ -131,6 +142,8 @@ class MavLink:
         tlog: Path | str | TlogWriter | None = None,
         tlog_received: bool = True,
         name: str = "mavlink",
+        signing: SigningConfig | None = None,
+        max_peers: int = MAX_PEERS,
     ) -> None:
         if not (1 <= source_system <= 255 and 1 <= source_component <= 255):
             raise ValueError("source_system and source_component must be 1..255 (0 means broadcast)")
@@ -152,8 +165,26 @@ class MavLink:
         self._worker = Worker(self._run, f"{name}-reader")
         self._peers = threading.Condition()
         self._heartbeats: dict[tuple[int, int], Any] = {}
+        self._signing = LinkSigning(signing, name) if signing is not None else None
+        self.max_peers = max_peers
         self.received = 0
         self.bad = 0
+
+    @property
+    def signed(self) -> bool:
+        return self._signing is not None
+
+    def signing_stats(self) -> SigningStats | None:
+        """Signature check counters (None on an unsigned link)."""
+        return self._signing.stats() if self._signing is not None else None
+
+    def save_signing_state(self) -> None:
+        """Persist the signing timestamps now (also done periodically and at close)."""
+        if self._signing is None or self._conn is None:
+            return
+        with self._send_lock:
+            state = self._signing.state()
+        self._signing.save(state)
 
     # -- lifetime --
     def start(self) -> MavLink:
@@ -165,6 +196,8 @@ class MavLink:
         self._conn.first_byte = False
         if isinstance(self._conn, mu.mavudp) and self._conn.udp_server and self.url.endswith(":0"):
             _exclusive_port(self._conn)
+        if self._signing is not None:
+            self._signing.attach(self._conn.mav)
         if self._tlog_path is not None:
             self._tlog = TlogWriter(self._tlog_path)
         self._worker.start()
@@ -172,6 +205,7 @@ class MavLink:
 
     def close(self) -> None:
         self._worker.stop()
+        self.save_signing_state()
         if self._conn is not None:
             try:
                 self._conn.close()
@@ -195,6 +229,8 @@ class MavLink:
     def send(self, msg: Any) -> None:
         """Pack with our ids and send; recorded in the tlog. Socket errors are logged, not raised."""
         with self._send_lock:
+            if self._signing is not None:
+                self._signing.before_send()
             try:
                 self._conn.mav.send(msg)
             except OSError as exc:
@@ -208,9 +244,10 @@ class MavLink:
             self.send(msg)
 
     # -- receiving --
-    def subscribe(self, maxsize: int = 10_000, *, into: queue.Queue[Any] | None = None, tag: str | None = None) -> Subscription:
+    def subscribe(self, maxsize: int = 10_000, *, into: queue.Queue[Any] | None = None, tag: str | None = None,
+                  accept: Callable[[Any], bool] | None = None) -> Subscription:
         """Every accepted message from now on, until the subscription is closed (see :class:`Subscription`)."""
-        sub = Subscription(self, maxsize, into, tag)
+        sub = Subscription(self, maxsize, into, tag, accept)
         with self._subs_lock:
             self._subs.append(sub)
         return sub
@@ -264,12 +301,14 @@ class MavLink:
                 if stopping.is_set():
                     break
                 raise
+            if self._signing is not None and self._signing.save_due(time.monotonic()):
+                self.save_signing_state()
             if not ready:
                 continue
             # drain what is there, bounded so heartbeats and stop requests are not starved
             for _ in range(1000):
                 try:
-                    msgs = self._read_datagram(conn) if udp else _one(conn.recv_msg())
+                    msgs = self._read_datagram(conn) if udp else self._read_stream(conn)
                 except Exception as exc:  # pymavlink raises assorted errors on garbage
                     log.debug("%s: unparseable input dropped: %s", self.name, exc)
                     self.bad += 1
@@ -283,22 +322,29 @@ class MavLink:
         """All frames of one UDP datagram (None when none is waiting)."""
         # pymavlink's udpin recv() adds the sender to the set of clients that write() iterates:
         # reading under the send lock keeps a send on another thread from seeing the set change.
+        # Parsing under it too: the signature check and the signer share the signing state.
         with self._send_lock:
             data = conn.recv()
-        if not data:
-            return None
-        mav = conn.mav
-        try:
-            msgs = mav.parse_buffer(data) or []
-        finally:
-            # A datagram carries whole frames: bytes left over are a broken frame, not the start
-            # of the next datagram's. Dropping them keeps garbage from swallowing the next frame.
-            if mav.buf_len():
-                mav.buf, mav.buf_index = bytearray(), 0
-                mav.expected_length = self.mav.HEADER_LEN_V1 + 2
+            if not data:
+                return None
+            if conn.udp_server and len(conn.clients) > self.max_peers:
+                _forget_oldest_peers(conn, self.max_peers)
+            mav = conn.mav
+            try:
+                msgs = mav.parse_buffer(data) or []
+            finally:
+                # A datagram carries whole frames: bytes left over are a broken frame, not the start
+                # of the next datagram's. Dropping them keeps garbage from swallowing the next frame.
+                if mav.buf_len():
+                    mav.buf, mav.buf_index = bytearray(), 0
+                    mav.expected_length = self.mav.HEADER_LEN_V1 + 2
         for msg in msgs:
             conn.post_message(msg)
         return msgs
+
+    def _read_stream(self, conn: Any) -> list[Any] | None:
+        with self._send_lock:   # the signing state is shared with senders
+            return _one(conn.recv_msg())
 
     def _dispatch(self, msg: Any) -> None:
         if msg.get_type() == "BAD_DATA":
@@ -334,6 +380,16 @@ def _exclusive_port(conn: Any) -> None:
     conn.port.close()
     conn.port = sock
     conn.fd = sock.fileno()
+
+
+def _forget_oldest_peers(conn: Any, keep: int) -> None:
+    """Keep the ``keep`` peers heard from most recently: every sender address (spoofed ones too)
+    would otherwise be answered, and remembered, for ever."""
+    alive = conn.clients_last_alive
+    newest = sorted(conn.clients, key=lambda a: alive.get(a, 0.0), reverse=True)[:keep]
+    for addr in set(conn.clients) - set(newest):
+        conn.clients.discard(addr)
+        alive.pop(addr, None)
 
 
 def _one(msg: Any) -> list[Any] | None:
