@@ -79,7 +79,9 @@ def test_threat_lifecycle_and_keys_per_sender() -> None:
     assert w.version == v
     w = feed(ing, w, threat(2, 0, 0, 0, action=1))           # remove
     assert w.threat("lav:250:2") is None and w.version == v + 1
-    w = feed(ing, w, threat(0, 0, 0, 0, action=2))           # clear all
+    w = feed(ing, w, threat(0, 0, 0, 0, action=2))           # clear all: this sender's threats only
+    assert [t.key for t in w.threats] == ["lav:251:1"]
+    w = feed(ing, w, threat(0, 0, 0, 0, action=2, src=(251, 190)))
     assert w.threats == ()
 
 

@@ -46,6 +46,8 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from lavlink.bridge.config import BridgeConfig, TargetConfig
 from lavlink.bridge.core import (
     HOUSEKEEPING_S,
@@ -57,12 +59,15 @@ from lavlink.bridge.core import (
     plan_job,
 )
 from lavlink.bridge.ingest import SourceRateLimiter, fence_threats
+from lavlink.bridge.problem import PlanningProblem
+from lavlink.bridge.triggers import distance_to_polyline
 from lavlink.bridge.world import World
 from lavlink.mavlink.items import MissionType
 from lavlink.mavlink.link import Heartbeat, MavLink, MissionLink
 from lavlink.mavlink.result import MissionResult
 from lavlink.mavlink.tlog import TlogWriter
 from lavlink.mavlink.worker import Worker
+from lavlink.plan import PlanResult
 from lavlink.scenario import ScenarioError
 from lavlink.security import SigningConfig, SigningKeyError, SigningStats, load_key
 
@@ -132,6 +137,10 @@ class _Mailbox:
         with self._cond:
             return self._item is not None
 
+    def peek(self) -> Job | None:
+        with self._cond:
+            return self._item
+
 
 def statustext_chunks(mav: Any, severity: int, text: str, ident: int) -> list[Any]:
     """STATUSTEXT messages carrying ``text``, chunked at 50 characters as MAVLink 2 allows."""
@@ -183,6 +192,7 @@ class Bridge:
         self._lock = threading.Lock()
         self.stats = BridgeStats()
         self._last_good: CycleOutcome | None = None
+        self._last_accepted_s = clock()
         self._text_id = itertools.count(1)
         self._world_worker = Worker(self._world_loop, "bridge-world")
         self._mission_worker = Worker(self._mission_loop, "bridge-mission")
@@ -469,6 +479,22 @@ class Bridge:
             raise box["error"]
         return box["result"]
 
+    def _upload_overdue(self, result: PlanResult, problem: PlanningProblem, newer: Job) -> bool:
+        """Upload this plan although a newer world waits? Only when no plan has been accepted for
+        ``replan.supersede_max_s`` (under a steady stream of changes every plan would otherwise be
+        superseded) and its route still clears every threat of the newer world."""
+        if self.clock() - self._last_accepted_s < self.config.replan.supersede_max_s:
+            return False
+        world = newer.world
+        if world.home is None or world.home != problem.home:
+            return False
+        route = np.asarray(result.waypoints, dtype=float) * problem.unit_m
+        for t in world.threats:
+            centre = np.array([float(c) for c in world.home.to_enu(t.lat_deg, t.lon_deg)])
+            if distance_to_polyline(centre, route) < t.radius_m:
+                return False
+        return True
+
     def _cycle_once(self, job: Job, stopping: threading.Event) -> CycleOutcome:
         if job.resync:
             good = self.last_good
@@ -486,7 +512,8 @@ class Bridge:
         planning_ms = 1000 * (time.perf_counter() - started)
         if isinstance(problem, str) or result is None:
             return CycleOutcome(job=job, state=PlanState.IDLE, note=str(problem))
-        if self._mailbox.pending():
+        newer = self._mailbox.peek()
+        if newer is not None and not self._upload_overdue(result, problem, newer):
             return CycleOutcome(job=job, state=PlanState.SUPERSEDED, problem=problem, result=result,
                                 planning_ms=planning_ms, note="superseded by a newer world")
         if not result.feasible:
@@ -535,6 +562,7 @@ class Bridge:
             elif outcome.state == PlanState.ACTIVE:
                 s.uploads_accepted += int(outcome.uploaded)
                 self._last_good = outcome
+                self._last_accepted_s = self.clock()
             elif outcome.state == PlanState.INFEASIBLE:
                 s.infeasible += 1
             elif outcome.state == PlanState.ERROR:

@@ -55,6 +55,7 @@ class ReplanConfig:
     off_route_m: float = 1500.0
     horizon_s: float = 600.0
     speed_mps: float = 30.0
+    supersede_max_s: float = 2.0   # under a stream of changes, upload a still-safe plan at least this often
 
 
 @dataclass(frozen=True)

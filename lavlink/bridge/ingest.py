@@ -154,7 +154,8 @@ class Ingestor:
         limits = self.config.threats
         key = f"lav:{msg.get_srcSystem()}:{msg.threat_id}"
         if msg.action == CLEAR_ALL:
-            return ThreatsClear("lav")
+            # one threat source clearing its picture must not wipe another source's threats
+            return ThreatsClear("lav", f"lav:{msg.get_srcSystem()}:")
         if msg.action == REMOVE:
             return ThreatRemove(key)
         if msg.action != ADD_OR_UPDATE:

@@ -97,7 +97,8 @@ class ThreatRemove:
 
 @dataclass(frozen=True)
 class ThreatsClear:
-    source: str                   # every threat of this source ("lav", "adsb", "fence")
+    source: str                   # every threat of this source ("lav", "adsb", "fence") ...
+    key_prefix: str = ""          # ... whose key starts with this (one sender's: "lav:<sysid>:")
 
 
 @dataclass(frozen=True)
@@ -139,8 +140,9 @@ def apply(world: World, update: Update) -> World:
             return _with_threats(world, [t for t in world.threats if t.key != track.key] + [track])
         case ThreatRemove(key):
             return _with_threats(world, [t for t in world.threats if t.key != key])
-        case ThreatsClear(source):
-            return _with_threats(world, [t for t in world.threats if t.source != source])
+        case ThreatsClear(source, prefix):
+            return _with_threats(world, [t for t in world.threats
+                                         if t.source != source or not t.key.startswith(prefix)])
         case FenceSet(tracks):
             return _with_threats(world, [t for t in world.threats if t.source != "fence"] + list(tracks))
     raise TypeError(f"not a world update: {update!r}")

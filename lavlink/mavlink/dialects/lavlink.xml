@@ -19,7 +19,7 @@
         <description>Remove the threat with this threat_id (unknown ids are ignored).</description>
       </entry>
       <entry value="2" name="LAV_THREAT_ACTION_CLEAR_ALL">
-        <description>Remove every threat; the other fields are ignored.</description>
+        <description>Remove every threat this sender (system id) reported; the other fields are ignored.</description>
       </entry>
     </enum>
     <enum name="LAV_PLAN_STATE">
