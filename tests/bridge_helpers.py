@@ -4,11 +4,19 @@ from __future__ import annotations
 
 from typing import Any
 
+from lavlink.geo import LocalFrame
 from lavlink.mavlink.dialect import load
 from lavlink.mavlink.items import deg_to_e7
 
 HOME = (47.397742, 8.545594, 488.0)
+FRAME = LocalFrame(*HOME)
 MAV = load()
+
+
+def geo(e: float, n: float) -> tuple[float, float]:
+    """(lat, lon) of a point ``e`` metres east and ``n`` north of HOME."""
+    lat, lon = FRAME.to_geodetic(e, n)
+    return float(lat), float(lon)
 
 
 def wire(msg: Any, src: tuple[int, int] = (250, 190)) -> Any:

@@ -13,19 +13,13 @@ import pytest
 from lavlink.bridge.bridge import Bridge, PlanState
 from lavlink.bridge.config import BridgeConfig, TargetConfig, unsigned_config
 from lavlink.bridge.triggers import distance_to_polyline
-from lavlink.geo import LocalFrame
 from lavlink.mavlink.items import MissionItem
 from sim.feed import ThreatFeed
 from sim.vehicle import SitlVehicle, VehicleOptions
-from tests.bridge_helpers import HOME, MAV
+from tests.bridge_helpers import FRAME, HOME, geo, MAV
 
-FRAME = LocalFrame(*HOME)
 TARGET_EN = (30_000.0, 0.0)
 
-
-def geo(e: float, n: float) -> tuple[float, float]:
-    lat, lon = FRAME.to_geodetic(e, n)
-    return float(lat), float(lon)
 
 
 def wait_until(predicate: Callable[[], bool], timeout_s: float, poll_s: float = 0.01) -> bool:

@@ -26,15 +26,10 @@ from lavlink.geo import LocalFrame
 from lavlink.mavlink.items import MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION, MissionItem, MissionType, deg_to_e7
 from lavlink.missionize import mission_from_route
 from lavlink.scenario import ScenarioError
-from tests.bridge_helpers import HOME, adsb, home_position, position, target, threat
+from tests.bridge_helpers import FRAME, geo, adsb, home_position, position, target, threat
 from tests.conftest import CONFIGS
 
-FRAME = LocalFrame(*HOME)
 
-
-def geo(e: float, n: float) -> tuple[float, float]:
-    lat, lon = FRAME.to_geodetic(e, n)
-    return float(lat), float(lon)
 
 
 def feed(ingestor: Ingestor, world: World, *msgs: object, now: float = 0.0) -> World:
