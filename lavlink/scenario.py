@@ -97,9 +97,6 @@ class Scenario:
         """The scenario with every threat advanced by ``steps`` steps."""
         return replace(self, threats=tuple(t.moved(steps) for t in self.threats))
 
-    def with_start(self, start: Point) -> Scenario:
-        return replace(self, start=start)
-
     def check(self, source: str = "<scenario>") -> Scenario:
         """Raise :class:`ScenarioError` if start or target is unusable; return self otherwise."""
         if self.length <= 0:

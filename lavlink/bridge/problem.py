@@ -31,7 +31,6 @@ class PlanningProblem:
     home: LocalFrame
     unit_m: float
     keys: tuple[str, ...]         # threat keys, in the scenario's order
-    world_version: int
     speed_mps: float
 
 
@@ -84,8 +83,7 @@ def build_problem(world: World, config: BridgeConfig, now_s: float) -> PlanningP
                         planner=PlannerSettings(n=p.n, method=p.method, evaluations=p.evaluations,
                                                 seed=p.seed, k=p.k))
     return PlanningProblem(scenario=scenario, home=home, unit_m=unit,
-                           keys=tuple(t.key for t in world.threats), world_version=world.version,
-                           speed_mps=speed)
+                           keys=tuple(t.key for t in world.threats), speed_mps=speed)
 
 
 def route_en_m(problem: PlanningProblem, result: PlanResult) -> np.ndarray:

@@ -68,7 +68,7 @@ def dp(objective: PathObjective, bounds: Array, options: DPOptions | None = None
     nfev = 0
     per_pass = opts.grid**2          # (n + 1) G² segments: G² paths' worth of evaluations
     best_y, best_f = grids[:, opts.grid // 2], np.inf
-    for refinement in range(opts.refinements + 1):
+    for _ in range(opts.refinements + 1):
         y, f = grid_shortest_path(objective, grids)
         nfev += per_pass
         if f < best_f:

@@ -25,7 +25,7 @@ def add_replay_parser(sub: Any) -> None:
 def run_replay(args: argparse.Namespace) -> int:
     from lavlink.bridge.config import TargetConfig, load_bridge_config
     from lavlink.plan import METHODS
-    from lavlink.replay.replay import replay_log
+    from lavlink.replay.replay import replay_methods
     from lavlink.replay.report import summary_rows, write_report
     from lavlink.scenario import ScenarioError
 
@@ -40,9 +40,7 @@ def run_replay(args: argparse.Namespace) -> int:
     if args.target is not None:
         target = TargetConfig(args.target[0], args.target[1], config.mission.altitude_m,
                               config.mission.loiter_radius_m)
-    runs = []
-    for m in methods:
-        runs.append(replay_log(args.log, config, method=m, seed=args.seed, target=target, realtime=args.realtime))
+    runs = replay_methods(args.log, config, methods, seed=args.seed, target=target, realtime=args.realtime)
     paths = write_report(args.out, args.log, runs)
     for row in summary_rows(runs):
         print(f"{row['method']:>8}: {row['replans']} replans, {row['identical_to_live']} identical to the live "
