@@ -172,6 +172,7 @@ class MissionClient:
         self._received: list[MissionItem] = []
         self._count = 0
         self._requested = -1  # highest seq the peer asked for (upload)
+        self._asked: set[int] = set()  # every seq the peer asked for in this upload
         self._reported = -1  # highest progress reported
         self._last: Any = None  # what a timeout resends
         self._deadline: float | None = None
@@ -330,6 +331,14 @@ class MissionClient:
         if not 0 <= seq < self._count:
             log.warning("peer requested item %d of a %d-item upload", seq, self._count)
             return Step((self._cancel_ack(),)) + self._finish(MissionResult.PROTOCOL_ERROR)
+        if seq != 0 and 0 not in self._asked:
+            # A receiver starts every upload at item 0. A request for a later item first is the
+            # receiver still working on an earlier, abandoned upload (its MISSION_COUNT for ours
+            # was lost): answering it with our items would splice two plans into one. Unanswered,
+            # the receiver times out while our count is resent, and the upload restarts cleanly.
+            log.debug("request for item %d before item 0: a stale transfer's, not answered", seq)
+            return NOTHING
+        self._asked.add(seq)
         if seq > self._requested:
             self._requested = seq
             self._retries = 0  # progress: the retry budget is per item
@@ -346,8 +355,8 @@ class MissionClient:
                 # to the previous upload's repeated last item (its ACK had been lost). Not ours.
                 log.debug("ignoring an ACCEPTED that precedes every request (stale)")
                 return NOTHING
-            if self._requested != self._count - 1:
-                log.warning("ACK ACCEPTED after %d of %d items: protocol error", self._requested + 1, self._count)
+            if len(self._asked) != self._count:
+                log.warning("ACK ACCEPTED after %d of %d items: protocol error", len(self._asked), self._count)
                 return self._finish(MissionResult.PROTOCOL_ERROR)
             return Step(events=self._progress(self._count)) + self._finish(result)
         return self._finish(result)
