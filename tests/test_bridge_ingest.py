@@ -118,7 +118,8 @@ def test_fence_exclusion_circles_become_threats() -> None:
                          mission_type=MissionType.FENCE),
              MissionItem(2, MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION, deg_to_e7(47.6), deg_to_e7(8.6), param1=-1.0,
                          frame=5, mission_type=MissionType.FENCE)]
-    fence = fence_threats(items, 1.0, 50_000.0)
+    fence = fence_threats(items, 50_000.0)
+    assert fence_threats(items, 50_000.0) == fence            # downloaded again: the same world
     assert [t.key for t in fence.tracks] == ["fence:0"] and fence.tracks[0].radius_m == 800.0
     w = apply(apply(World(), ThreatUpsert(ThreatTrack("lav:1:1", "lav", 47.4, 8.5, 10.0))), fence)
     assert {t.source for t in w.threats} == {"lav", "fence"}

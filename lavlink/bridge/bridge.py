@@ -358,6 +358,8 @@ class Bridge:
             self._next_check = now + self.config.mission.check_interval_s
             if self._idle():
                 self._request_check("periodic check")
+            # the fence has no change notification in MAVLink: read it again with the mission
+            self._fetch_fence_async()
         for todo in self.core.housekeeping(now):
             if todo == "request home":
                 self._request_home()
@@ -424,12 +426,13 @@ class Bridge:
                 if len(done.items) > len(items):
                     log.warning("fence download: %d items, only the first %d are used (limits.mission_items)",
                                 len(done.items), len(items))
-                self._inbox.put(("fence", fence_threats(items, self.clock(), self.config.threats.max_radius_m,
+                self._inbox.put(("fence", fence_threats(items, self.config.threats.max_radius_m,
                                                         self.config.threats.max_count)))
             else:
                 log.info("fence download: %s", done.result.name)
 
-        # a one-shot transfer at start; MissionLink serialises it with the uploads
+        # a transfer of its own (at start, then with every periodic check); MissionLink serialises
+        # it with the uploads
         threading.Thread(target=fetch, name="bridge-fence", daemon=True).start()
 
     # --- the mission thread --------------------------------------------------------------------------

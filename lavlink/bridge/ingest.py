@@ -221,9 +221,12 @@ class Ingestor:
                                         vel_east_mps=ve, stamp_s=now_s - float(msg.tslc)))
 
 
-def fence_threats(items: Any, now_s: float, max_radius_m: float, max_count: int | None = None) -> FenceSet:
+def fence_threats(items: Any, max_radius_m: float, max_count: int | None = None) -> FenceSet:
     """The exclusion circles of a downloaded geofence as threats (other fence items are kept out),
-    at most ``max_count`` of them (the rest is logged and ignored)."""
+    at most ``max_count`` of them (the rest is logged and ignored).
+
+    Fences do not move, so their tracks carry no observation time: the same fence downloaded again
+    is the same world, and only a changed fence wakes the triggers."""
     tracks: list[ThreatTrack] = []
     for item in items:
         if max_count is not None and len(tracks) >= max_count:
@@ -236,7 +239,7 @@ def fence_threats(items: Any, now_s: float, max_radius_m: float, max_count: int 
             log.warning("fence item %d ignored: not a valid exclusion circle", item.seq)
             continue
         tracks.append(ThreatTrack(key=f"fence:{item.seq}", source="fence", lat_deg=pos[0], lon_deg=pos[1],
-                                  radius_m=float(item.param1), stamp_s=now_s))
+                                  radius_m=float(item.param1)))
     return FenceSet(tuple(tracks))
 
 
