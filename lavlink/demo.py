@@ -171,7 +171,7 @@ def _ahead_on_route(bridge: Bridge, distance_m: float) -> tuple[float, float]:
     world = bridge.world
     assert good is not None and good.problem is not None and good.result is not None
     assert world.home is not None and world.vehicle is not None
-    here = np.array([float(c) for c in world.home.to_enu(world.vehicle.lat_deg, world.vehicle.lon_deg)])
+    here = world.home.point_en(world.vehicle.lat_deg, world.vehicle.lon_deg)
     route = np.asarray(good.result.waypoints, dtype=float) * good.problem.unit_m
     p = point_ahead(route, here, distance_m)
     return float(p[0]), float(p[1])

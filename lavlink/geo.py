@@ -26,6 +26,11 @@ class LocalFrame:
         e, n, _ = pymap3d.geodetic2enu(lat_deg, lon_deg, self.alt_m, self.lat_deg, self.lon_deg, self.alt_m)
         return np.asarray(e, dtype=float), np.asarray(n, dtype=float)
 
+    def point_en(self, lat_deg: float, lon_deg: float) -> np.ndarray:
+        """One point as an (east_m, north_m) array of shape (2,)."""
+        e, n = self.to_enu(lat_deg, lon_deg)
+        return np.array([float(e), float(n)])
+
     def to_geodetic(self, east_m: ArrayLike, north_m: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
         """(lat_deg, lon_deg) whose :meth:`to_enu` is (east_m, north_m).
 

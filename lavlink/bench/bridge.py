@@ -60,8 +60,7 @@ def run(options: BenchOptions) -> list[dict[str, Any]]:
                 for event in ("threat added", "threat removed"):
                     world = bridge.world
                     assert world.home is not None and world.vehicle is not None
-                    here = np.array([float(c) for c in world.home.to_enu(world.vehicle.lat_deg,
-                                                                        world.vehicle.lon_deg)])
+                    here = world.home.point_en(world.vehicle.lat_deg, world.vehicle.lon_deg)
                     route = np.asarray(good.result.waypoints) * good.problem.unit_m
                     sent = time.monotonic()
                     if event == "threat added":

@@ -493,7 +493,7 @@ class Bridge:
             return False
         route = np.asarray(result.waypoints, dtype=float) * problem.unit_m
         for t in world.threats:
-            centre = np.array([float(c) for c in world.home.to_enu(t.lat_deg, t.lon_deg)])
+            centre = world.home.point_en(t.lat_deg, t.lon_deg)
             if distance_to_polyline(centre, route) < t.radius_m:
                 return False
         return True
@@ -641,8 +641,8 @@ class Bridge:
         if world.vehicle is None or world.home is None or not nav:
             return mission.first_seq
         home, v = world.home, world.vehicle
-        here = [float(c) for c in home.to_enu(v.lat_deg, v.lon_deg)]
-        pts = [[float(c) for c in home.to_enu(it.lat_deg, it.lon_deg)] for it in nav]
+        here = home.point_en(v.lat_deg, v.lon_deg)
+        pts = [home.point_en(it.lat_deg, it.lon_deg) for it in nav]
         i = min(range(len(pts)), key=lambda k: math.dist(here, pts[k]))
         if i + 1 < len(pts) and math.dist(here, pts[i + 1]) < math.dist(pts[i], pts[i + 1]):
             i += 1

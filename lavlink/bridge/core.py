@@ -130,10 +130,9 @@ class BridgeCore:
             self.basis = PlanBasis(home=w.home, target=w.target, threats=w.threats, route_en_m=route)
         elif self.basis is None and outcome.state in (PlanState.INFEASIBLE, PlanState.ERROR):
             # nothing in force yet: remember the world that failed, so that only a change replans
-            e, n = w.home.to_enu(w.vehicle.lat_deg, w.vehicle.lon_deg)
-            te, tn = w.home.to_enu(w.target.lat_deg, w.target.lon_deg)
-            self.basis = PlanBasis(home=w.home, target=w.target, threats=w.threats,
-                                   route_en_m=np.array([[float(e), float(n)], [float(te), float(tn)]]))
+            route = np.vstack([w.home.point_en(w.vehicle.lat_deg, w.vehicle.lon_deg),
+                               w.home.point_en(w.target.lat_deg, w.target.lon_deg)])
+            self.basis = PlanBasis(home=w.home, target=w.target, threats=w.threats, route_en_m=route)
 
     def housekeeping(self, now: float) -> list[str]:
         """Once a second: expire stale tracks, watch the vehicle link. Returns what to do about it

@@ -43,8 +43,7 @@ def ground_speed(world: World, fallback_mps: float) -> float:
 def predicted_en(track: ThreatTrack, home: LocalFrame, start_en: np.ndarray, target_en: np.ndarray,
                  speed_mps: float, now_s: float, horizon_s: float) -> np.ndarray:
     """Where a threat will be when the vehicle, flying straight at ``speed_mps``, passes it."""
-    e, n = home.to_enu(track.lat_deg, track.lon_deg)
-    here = np.array([float(e), float(n)])
+    here = home.point_en(track.lat_deg, track.lon_deg)
     if not track.moving:
         return here
     velocity = np.array([track.vel_east_mps, track.vel_north_mps])
@@ -67,8 +66,8 @@ def build_problem(world: World, config: BridgeConfig, now_s: float) -> PlanningP
     if world.target is None:
         return "no target"
     home, unit = world.home, config.planner.unit_m
-    start = np.array([float(c) for c in home.to_enu(world.vehicle.lat_deg, world.vehicle.lon_deg)])
-    target = np.array([float(c) for c in home.to_enu(world.target.lat_deg, world.target.lon_deg)])
+    start = home.point_en(world.vehicle.lat_deg, world.vehicle.lon_deg)
+    target = home.point_en(world.target.lat_deg, world.target.lon_deg)
     if float(np.hypot(*(target - start))) < 1.0:
         return "at the target"
     speed = ground_speed(world, config.replan.speed_mps)

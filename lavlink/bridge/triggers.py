@@ -49,11 +49,6 @@ def point_ahead(polyline: np.ndarray, here: np.ndarray, distance_m: float) -> np
     return polyline[i] + seg[i] * (d - along[i]) / max(lengths[i], 1e-12)
 
 
-def _en(home: LocalFrame, lat: float, lon: float) -> np.ndarray:
-    e, n = home.to_enu(lat, lon)
-    return np.array([float(e), float(n)])
-
-
 def replan_reasons(basis: PlanBasis | None, world: World, config: BridgeConfig, now_s: float) -> list[str]:
     """Why the plan in force should be replaced (empty: it should not)."""
     if world.home is None or world.vehicle is None or world.target is None:
@@ -64,15 +59,15 @@ def replan_reasons(basis: PlanBasis | None, world: World, config: BridgeConfig, 
         return ["home moved"]
     reasons: list[str] = []
     home, moved_m = world.home, config.replan.moved_m
-    target_en = _en(home, world.target.lat_deg, world.target.lon_deg)
-    if (float(np.hypot(*(target_en - _en(home, basis.target.lat_deg, basis.target.lon_deg)))) > moved_m
+    target_en = home.point_en(world.target.lat_deg, world.target.lon_deg)
+    if (float(np.hypot(*(target_en - home.point_en(basis.target.lat_deg, basis.target.lon_deg)))) > moved_m
             or abs(world.target.loiter_radius_m - basis.target.loiter_radius_m) > moved_m):
         reasons.append("target moved")
-    vehicle_en = _en(home, world.vehicle.lat_deg, world.vehicle.lon_deg)
+    vehicle_en = home.point_en(world.vehicle.lat_deg, world.vehicle.lon_deg)
     straight = np.vstack([vehicle_en, target_en])
 
     def near(track: ThreatTrack) -> bool:
-        centre = _en(home, track.lat_deg, track.lon_deg)
+        centre = home.point_en(track.lat_deg, track.lon_deg)
         reach = INFLUENCE_RADII * track.radius_m
         return (distance_to_polyline(centre, basis.route_en_m) < reach
                 or distance_to_polyline(centre, straight) < reach)
@@ -85,7 +80,7 @@ def replan_reasons(basis: PlanBasis | None, world: World, config: BridgeConfig, 
         reasons.append("threat removed")
     for key in new.keys() & old.keys():
         a, b = old[key], new[key]
-        shift = float(np.hypot(*(_en(home, b.lat_deg, b.lon_deg) - _en(home, a.lat_deg, a.lon_deg))))
+        shift = float(np.hypot(*(home.point_en(b.lat_deg, b.lon_deg) - home.point_en(a.lat_deg, a.lon_deg))))
         if (shift > moved_m or abs(b.radius_m - a.radius_m) > moved_m) and (near(a) or near(b)):
             reasons.append("threat moved")
             break
