@@ -18,6 +18,7 @@ import numpy as np  # noqa: E402
 from lavlink.bench import BenchOptions  # noqa: E402
 from lavlink.bench.common import PAPER, gap_pct  # noqa: E402
 from lavlink.bench.report import markdown_table, write_results  # noqa: E402
+from lavlink.parallel import map_tasks  # noqa: E402
 from lavlink.progress import Progress  # noqa: E402
 from lavlink.plan import PlanResult, plan  # noqa: E402
 from lavlink.plan.dynamic import DynamicStep, replan_dynamic, with_random_velocities  # noqa: E402
@@ -36,22 +37,28 @@ STEP_COLUMNS = ["step", "dims", "warm_ms_median", "cold_ms_median", "warm_gap_me
                 "cold_gap_median_pct", "paper_seconds"]
 
 
+def fly_task(task: tuple[int, str, int, int]) -> tuple[list[DynamicStep], list[PlanResult]]:
+    """One task of the experiment: ``(seed, variant, steps, evaluations)`` flown, and the dp
+    optimum of every step's world (the worlds differ: each variant flies its own path)."""
+    seed, variant, steps_count, budget = task
+    scenario = with_random_velocities(load_scenario(PAPER), seed, MAX_SPEED)
+    steps = replan_dynamic(scenario, steps_count, N, seed=seed, evaluations=budget, warm=variant == "warm")
+    return steps, [plan(s.scenario, n=s.result.n, method="dp") for s in steps]
+
+
 def run(options: BenchOptions) -> list[dict[str, Any]]:
-    base = load_scenario(PAPER)
     seeds = options.seeds or (3 if options.quick else 10)
     steps_count = min(options.steps or STEPS, N)
     budget = options.evaluations or EVALUATIONS
-    progress = Progress("dynamic", seeds * 2 * steps_count)
+    tasks = [(seed, variant, steps_count, budget) for seed in range(seeds) for variant in ("warm", "cold")]
+    progress = Progress("dynamic", len(tasks))
+    done = map_tasks(fly_task, tasks, workers=options.workers, scheduler=options.scheduler,
+                     progress=progress.step)
     runs: dict[str, list[list[DynamicStep]]] = {"warm": [], "cold": []}
-    # the dp optimum of each step's world (the worlds differ: each variant flies its own path)
     optimum: dict[str, list[PlanResult]] = {"warm": [], "cold": []}
-    for seed in range(seeds):
-        scenario = with_random_velocities(base, seed, MAX_SPEED)
-        for variant in ("warm", "cold"):
-            steps = replan_dynamic(scenario, steps_count, N, seed=seed, evaluations=budget,
-                                   warm=variant == "warm", on_step=lambda _s: progress.step())
-            runs[variant].append(steps)
-            optimum[variant].extend(plan(s.scenario, n=s.result.n, method="dp") for s in steps)
+    for (_, variant, _, _), (steps, optima) in zip(tasks, done):
+        runs[variant].append(steps)
+        optimum[variant].extend(optima)
     rows: list[dict[str, Any]] = []
     for variant, all_steps in runs.items():
         steps = [s for run_ in all_steps for s in run_]

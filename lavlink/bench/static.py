@@ -18,6 +18,7 @@ import numpy as np  # noqa: E402
 from lavlink.bench import BenchOptions  # noqa: E402
 from lavlink.bench.common import RANDOM_STATIC, gap_pct  # noqa: E402
 from lavlink.bench.report import markdown_table, write_results  # noqa: E402
+from lavlink.parallel import map_tasks  # noqa: E402
 from lavlink.progress import Progress  # noqa: E402
 from lavlink.plan import PlanResult, plan  # noqa: E402
 from lavlink.plot import draw_plan, draw_threats, finish_axes  # noqa: E402
@@ -34,13 +35,9 @@ def run(options: BenchOptions) -> list[dict[str, Any]]:
     n = settings.planner.n
     drawn = draw_scenarios(settings, count)
     progress = Progress("static", count)
-    results: dict[str, list[PlanResult]] = {m: [] for m in (*METHODS, "dp")}
-    for d in drawn:
-        results["dp"].append(plan(d.scenario, n=n, method="dp"))
-        for method in METHODS:
-            results[method].append(plan(d.scenario, n=n, method=method, seed=d.seed,
-                                       evaluations=options.evaluations))
-        progress.step()
+    per_scenario = map_tasks(plan_scenario, [(d, n, options.evaluations) for d in drawn],
+                             workers=options.workers, scheduler=options.scheduler, progress=progress.step)
+    results: dict[str, list[PlanResult]] = {m: [r[m] for r in per_scenario] for m in (*METHODS, "dp")}
     dp_cost = np.array([r.cost for r in results["dp"]])
     dp_ok = np.array([r.feasible for r in results["dp"]])
     rows = []
@@ -67,6 +64,15 @@ def run(options: BenchOptions) -> list[dict[str, Any]]:
     write_results(options.out, rows, title + table)
     _figure(drawn[:6], results, options.out / "static-scenarios.png")
     return rows
+
+
+def plan_scenario(task: tuple[DrawnScenario, int, int | None]) -> dict[str, PlanResult]:
+    """One drawn scenario planned by dp and by every method (one task of the experiment)."""
+    d, n, evaluations = task
+    out = {"dp": plan(d.scenario, n=n, method="dp")}
+    for method in METHODS:
+        out[method] = plan(d.scenario, n=n, method=method, seed=d.seed, evaluations=evaluations)
+    return out
 
 
 def _figure(drawn: list[DrawnScenario], results: dict[str, list[PlanResult]], out) -> None:  # type: ignore[no-untyped-def]

@@ -19,6 +19,7 @@ import numpy as np  # noqa: E402
 from lavlink.bench import BenchOptions  # noqa: E402
 from lavlink.bench.common import PAPER, WITHIN, gap_pct, median_reached, reach  # noqa: E402
 from lavlink.bench.report import markdown_table, write_results  # noqa: E402
+from lavlink.parallel import map_tasks  # noqa: E402
 from lavlink.progress import Progress  # noqa: E402
 from lavlink.plan import PlanResult, plan  # noqa: E402
 from lavlink.scenario import load_scenario  # noqa: E402
@@ -53,20 +54,33 @@ def summarise(experiment: str, method: str, n: int, results: list[PlanResult], o
     }
 
 
-def run(options: BenchOptions) -> list[dict[str, Any]]:
+def plan_task(task: tuple[int, int | None, int | None]) -> dict[str, PlanResult]:
+    """One task of the experiment: ``(n, seed, evaluations)`` planned by every method (methods
+    interleaved, so that machine noise hits all alike), or by dp alone when ``seed`` is None."""
+    n, seed, evaluations = task
     scenario = load_scenario(PAPER)
+    if seed is None:
+        return {"dp": plan(scenario, n=n, method="dp")}
+    return {m: plan(scenario, n=n, method=m, seed=seed, evaluations=evaluations) for m in METHODS}
+
+
+def run(options: BenchOptions) -> list[dict[str, Any]]:
     seeds = options.seeds or (5 if options.quick else 20)
-    progress = Progress("table2", len(SIZES) * (1 + seeds * len(METHODS)))
+    tasks = [(n, seed, options.evaluations) for n in SIZES for seed in (None, *range(seeds))]
+    progress = Progress("table2", len(tasks))
+    done = map_tasks(plan_task, tasks, workers=options.workers, scheduler=options.scheduler,
+                     progress=progress.step)
     rows: list[dict[str, Any]] = []
     runs: dict[tuple[str, int], list[PlanResult]] = {}
+    references: dict[int, PlanResult] = {}
+    for (n, seed, _), results in zip(tasks, done):
+        if seed is None:
+            references[n] = results["dp"]
+        else:
+            for method, r in results.items():
+                runs.setdefault((method, n), []).append(r)
     for n in SIZES:
-        reference = plan(scenario, n=n, method="dp")
-        progress.step(f"n={n} dp")
-        for seed in range(seeds):
-            for method in METHODS:        # interleaved, so that machine noise hits all alike
-                runs.setdefault((method, n), []).append(
-                    plan(scenario, n=n, method=method, seed=seed, evaluations=options.evaluations))
-                progress.step(f"n={n}")
+        reference = references[n]
         optimum = reference.cost
         base = summarise("table2", "efwa-pk", n, runs[("efwa-pk", n)], optimum)
         for method in (*METHODS, "dp"):
