@@ -2,11 +2,18 @@
 
 Ending every plan in an unlimited loiter at the target means that a late or failed replan always
 leaves the vehicle somewhere safe. ArduPilot keeps home at seq 0, so its missions carry a home
-placeholder there and the first waypoint is seq 1; PX4's start at seq 0.
+placeholder there and the first waypoint is seq 1; PX4's start at seq 0. ArduPilot stores a
+waypoint's acceptance radius in one byte and a loiter radius in whole metres, so they are rounded
+here: what is uploaded is what the vehicle reports back.
+
+:func:`simplify_route` drops the coded waypoints that a straight leg can replace: the planner's
+coding puts a waypoint at every abscissa, most of them on straight stretches, and every item costs
+upload time (ArduPilot requests one per 20 ms main-loop tick) and a turn.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -16,17 +23,50 @@ from lavlink.geo import LocalFrame
 from lavlink.mavlink.items import MAV_CMD_NAV_WAYPOINT, MAV_FRAME_GLOBAL_INT, MissionItem, deg_to_e7
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Mission:
-    """Items ready to upload, and the seq of the first item to fly."""
+    """Items ready to upload, the seq of the first item to fly, and the route they fly (east/north
+    metres from the frame's origin, the target last; the vehicle's start is not in it)."""
 
     items: tuple[MissionItem, ...]
     first_seq: int
+    route_en_m: np.ndarray
+    coded_points: int = 0          # the planner's waypoints (with the target) before simplification
+
+
+def _point_segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
+    ab = b - a
+    t = float(np.clip(np.dot(p - a, ab) / max(float(np.dot(ab, ab)), 1e-12), 0.0, 1.0))
+    return float(np.hypot(*(a + t * ab - p)))
+
+
+def simplify_route(points_en_m: ArrayLike, leg_clear: Callable[[np.ndarray, np.ndarray], bool],
+                   tolerance_m: float) -> np.ndarray:
+    """The points (start first, target last) with every point dropped that a straight leg can
+    replace: from each kept point, the farthest point such that every point skipped lies within
+    ``tolerance_m`` of the straight leg and ``leg_clear(a, b)`` holds for it. The start and the
+    target are always kept; ``tolerance_m = 0`` keeps everything."""
+    pts = np.atleast_2d(np.asarray(points_en_m, dtype=float))
+    if tolerance_m <= 0 or len(pts) <= 2:
+        return pts
+    kept = [0]
+    i = 0
+    while i < len(pts) - 1:
+        j = i + 1
+        for k in range(len(pts) - 1, i + 1, -1):
+            close = all(_point_segment_distance(pts[m], pts[i], pts[k]) <= tolerance_m for m in range(i + 1, k))
+            if close and leg_clear(pts[i], pts[k]):
+                j = k
+                break
+        kept.append(j)
+        i = j
+    return pts[kept]
 
 
 def mission_from_route(frame: LocalFrame, route_en_m: ArrayLike, *, altitude_m: float,
                        loiter_radius_m: float, target_alt_m: float | None = None,
-                       acceptance_radius_m: float = 0.0, autopilot: str = "ardupilot") -> Mission:
+                       acceptance_radius_m: float = 0.0, autopilot: str = "ardupilot",
+                       coded_points: int | None = None) -> Mission:
     """Items for a route given as east/north metres from ``frame``'s origin, without its start.
 
     The last point is the target: it becomes the loiter; the others are waypoints.
@@ -41,9 +81,12 @@ def mission_from_route(frame: LocalFrame, route_en_m: ArrayLike, *, altitude_m: 
                                  frame.alt_m, frame=MAV_FRAME_GLOBAL_INT))
     elif autopilot != "px4":
         raise ValueError(f"unknown autopilot {autopilot!r}")
+    acceptance = float(min(max(round(acceptance_radius_m), 0), 255))
     first = len(items)
     for la, lo in zip(lat[:-1], lon[:-1]):
-        items.append(MissionItem.waypoint(len(items), float(la), float(lo), altitude_m, acceptance_radius_m))
+        items.append(MissionItem.waypoint(len(items), float(la), float(lo), altitude_m, acceptance))
     items.append(MissionItem.loiter(len(items), float(lat[-1]), float(lon[-1]),
-                                    altitude_m if target_alt_m is None else target_alt_m, loiter_radius_m))
-    return Mission(items=tuple(items), first_seq=first)
+                                    altitude_m if target_alt_m is None else target_alt_m,
+                                    float(round(loiter_radius_m))))
+    return Mission(items=tuple(items), first_seq=first, route_en_m=points,
+                   coded_points=len(points) if coded_points is None else coded_points)

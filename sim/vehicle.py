@@ -1,17 +1,18 @@
 """The SITL vehicle: a fixed-wing that stands in for the air vehicle in tests and in the demo.
 
-It starts airborne over home, in AUTO with an empty mission, loitering. It heartbeats at 1 Hz,
-streams GLOBAL_POSITION_INT (5 Hz by default; SET_MESSAGE_INTERVAL honoured), answers
+It imitates a real autopilot (:mod:`sim.profiles`: ``ardupilot`` by default, ``px4``, or the
+forgiving ``ideal`` for unit tests of lavlink's own machines). It starts airborne over home, in
+AUTO with an empty mission, circling. It heartbeats at 1 Hz with the profile's autopilot code and
+flight mode, streams GLOBAL_POSITION_INT (5 Hz by default; SET_MESSAGE_INTERVAL honoured), answers
 MAV_CMD_REQUEST_MESSAGE (HOME_POSITION, AUTOPILOT_VERSION, GLOBAL_POSITION_INT), runs the mission
-server of :mod:`lavlink.mavlink.transfer` (ArduPilot flavour: seq 0 is home; PX4 flavour: it is
-not), flies the accepted mission from its current item at constant speed with a bounded turn rate,
-reports MISSION_CURRENT (1 Hz and on change) and MISSION_ITEM_REACHED, loiters at LOITER_UNLIM and
-after the last item, and acknowledges every command with COMMAND_ACK.
+server of :mod:`lavlink.mavlink.server` with the profile's behaviour, flies the mission
+(:mod:`sim.flight`), reports MISSION_CURRENT (1 Hz and on change) and MISSION_ITEM_REACHED, takes
+DO_SET_MISSION_CURRENT, MISSION_SET_CURRENT and DO_SET_MODE (AUTO, the hold mode, RTL), and
+acknowledges every command with COMMAND_ACK (FAILED for a NaN parameter, as a command must not be
+guessed at).
 
-:class:`FlightModel` is the deterministic part (fixed 50 ms steps of simulated time; the same
-missions given at the same steps give the same flight). :class:`SitlVehicle` wraps it with a link
-and one simulation thread; simulated time runs ``speedup`` times faster than the wall clock, while
-the mission protocol's timeouts stay in wall time (the peer's clock is a wall clock).
+Everything the autopilot times — its re-requests, its give-up, its 50 Hz input handling — runs on
+simulated time, which runs ``speedup`` times faster than the wall clock, as a real SITL's does.
 
 Run ``python -m sim.vehicle --listen udpin:127.0.0.1:14560``; in-process, use
 ``SitlVehicle(VehicleOptions(...)).start()`` … ``.stop()`` (or the ``sitl_vehicle`` pytest fixture).
@@ -31,41 +32,25 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import pymap3d
-
-from lavlink.mavlink.items import (
-    MAV_CMD_NAV_LOITER_UNLIM,
-    MAV_CMD_NAV_WAYPOINT,
-    MAV_FRAME_GLOBAL,
-    MAV_FRAME_GLOBAL_INT,
-    MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
-    MissionItem,
-    MissionType,
-    deg_to_e7,
-)
+from lavlink.mavlink.items import MAV_CMD_NAV_WAYPOINT, MAV_FRAME_GLOBAL_INT, MissionItem, MissionType, deg_to_e7
 from lavlink.mavlink.link import MavLink
-from lavlink.mavlink.result import MissionResult
-from lavlink.mavlink.transfer import MissionServer, PlanAccepted, PlanCleared, TransferConfig
+from lavlink.mavlink.server import MissionServer, check_like_an_autopilot
+from lavlink.mavlink.transfer import PlanAccepted, PlanCleared, PlanWritten, TransferConfig
 from lavlink.mavlink.worker import Worker
 from lavlink.security import SigningConfig
+from sim.flight import STEP_S, FlightModel, FlightSettings
+from sim.profiles import PROFILES, VehicleProfile
 
 log = logging.getLogger(__name__)
 
-GRAVITY = 9.80665
-STEP_S = 0.05  # simulated seconds per model step
 MAV_TYPE_FIXED_WING = 1
-MAV_AUTOPILOT_ARDUPILOTMEGA = 3
-MAV_AUTOPILOT_PX4 = 12
 MAV_MODE_FLAG_CUSTOM_MODE_ENABLED = 1
 MAV_MODE_FLAG_AUTO_ENABLED = 4
 MAV_MODE_FLAG_SAFETY_ARMED = 128
 MAV_STATE_ACTIVE = 4
-ARDUPLANE_MODE_AUTO = 10
-PX4_MODE_AUTO_MISSION = (4 << 16) | (4 << 24)  # main mode AUTO, sub mode MISSION
 MSG_GLOBAL_POSITION_INT = 33
 MSG_AUTOPILOT_VERSION = 148
 MSG_HOME_POSITION = 242
-MAV_CMD_NAV_RETURN_TO_LAUNCH = 20
 MAV_CMD_DO_SET_MODE = 176
 MAV_CMD_DO_SET_MISSION_CURRENT = 224
 MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES = 520
@@ -75,9 +60,7 @@ MAV_RESULT_ACCEPTED, MAV_RESULT_DENIED, MAV_RESULT_UNSUPPORTED, MAV_RESULT_FAILE
 MISSION_STATE_NO_MISSION, MISSION_STATE_ACTIVE, MISSION_STATE_COMPLETE = 1, 3, 5
 # MISSION_FLOAT | MISSION_INT | COMMAND_INT | MAVLINK2 | MISSION_FENCE
 CAPABILITIES = 1 | 4 | 8 | 8192 | 16384
-_NAV_COMMANDS = range(16, 96)
-_RELATIVE_FRAMES = {3, MAV_FRAME_GLOBAL_RELATIVE_ALT_INT}
-_SUPPORTED_FRAMES = {MAV_FRAME_GLOBAL, 2, 3, MAV_FRAME_GLOBAL_INT, MAV_FRAME_GLOBAL_RELATIVE_ALT_INT}
+_MIN_WAIT_S = 0.001     # the simulation thread never spins faster than this
 
 
 @dataclass(frozen=True)
@@ -88,7 +71,7 @@ class VehicleOptions:
     home: tuple[float, float, float] = (47.397742, 8.545594, 488.0)  # lat deg, lon deg, alt m AMSL
     speed_mps: float = 20.0
     speedup: float = 1.0
-    autopilot: str = "ardupilot"  # or "px4"
+    autopilot: str = "ardupilot"  # a profile of sim.profiles: ardupilot, px4 or ideal
     sysid: int = 1
     compid: int = 1
     log: Path | None = None  # tlog of everything the vehicle sent and received
@@ -100,156 +83,21 @@ class VehicleOptions:
     capacity: int = 700
     set_current_command: bool = True  # False: refuse MAV_CMD_DO_SET_MISSION_CURRENT (UNSUPPORTED)
     signing_key: bytes | None = field(default=None, repr=False)  # MAVLink 2 signing: sign, require signatures
-    transfer: TransferConfig = field(default_factory=TransferConfig)
+    transfer: TransferConfig = field(default_factory=TransferConfig)   # the ideal profile's timings
 
     def __post_init__(self) -> None:
-        if self.autopilot not in ("ardupilot", "px4"):
-            raise ValueError(f"autopilot must be ardupilot or px4, not {self.autopilot!r}")
+        if self.autopilot not in PROFILES:
+            raise ValueError(f"autopilot must be one of {', '.join(PROFILES)}, not {self.autopilot!r}")
         if self.speed_mps <= 0 or self.speedup <= 0 or not 0 < self.bank_deg < 80:
             raise ValueError("speed, speedup and bank must be positive (bank < 80 deg)")
 
     @property
-    def home_seq0(self) -> bool:
-        return self.autopilot == "ardupilot"
-
-
-def _wrap(angle: float) -> float:
-    return (angle + math.pi) % (2 * math.pi) - math.pi
-
-
-@dataclass(frozen=True)
-class _Nav:
-    """A mission item as the model flies it: a point in east/north/up metres around home."""
-
-    seq: int
-    kind: str  # "waypoint", "loiter", "skip"
-    east_m: float
-    north_m: float
-    up_m: float
-    radius_m: float
-    clockwise: bool
-
-
-class FlightModel:
-    """Deterministic kinematic fixed-wing: constant speed, bounded turn rate, bounded climb."""
-
-    def __init__(self, options: VehicleOptions) -> None:
-        self.options = options
-        self.turn_rate_rps = GRAVITY * math.tan(math.radians(options.bank_deg)) / options.speed_mps
-        self.turn_radius_m = options.speed_mps / self.turn_rate_rps
-        self.time_s = 0.0
-        self.east_m, self.north_m, self.up_m = options.loiter_radius_m, 0.0, options.start_alt_m
-        self.heading_rad = math.pi  # southward on the east side: clockwise around home
-        self._nav: tuple[_Nav, ...] = ()
-        self._first = 0
-        self.current = 0
-        self.total = 0
-        self.complete = False
-        self._arrived = False  # reached the current loiter (report once)
-        self._hold = _Nav(-1, "loiter", 0.0, 0.0, options.start_alt_m, options.loiter_radius_m, True)
-
-    # -- mission --
-    def set_mission(self, items: Sequence[MissionItem]) -> None:
-        """A newly accepted mission. The current index is kept (as ArduPilot does in AUTO), clamped."""
-        first = 1 if self.options.home_seq0 else 0
-        nav = tuple(self._to_nav(it) for it in items)
-        had = bool(self._nav)
-        self._nav, self._first, self.total = nav, first, len(items)
-        self.complete = False
-        self._arrived = False
-        if len(nav) <= first:
-            self._nav = ()
-            self.current = 0
-            self._hold = self._hold_here()
-            return
-        self.current = min(max(self.current if had else first, first), len(nav) - 1)
-        self._skip_non_nav()
-
-    def set_current(self, seq: int) -> bool:
-        if not self._nav or not self._first <= seq < len(self._nav):
-            return False
-        self.current, self.complete, self._arrived = seq, False, False
-        self._skip_non_nav()
-        return True
-
-    def _hold_here(self) -> _Nav:
-        return _Nav(-1, "loiter", self.east_m, self.north_m, self.up_m, self.options.loiter_radius_m, True)
-
-    def _to_nav(self, it: MissionItem) -> _Nav:
-        lat0, lon0, alt0 = self.options.home
-        up = it.alt_m if it.frame in _RELATIVE_FRAMES else it.alt_m - alt0
-        if it.command == MAV_CMD_NAV_RETURN_TO_LAUNCH:
-            return _Nav(it.seq, "loiter", 0.0, 0.0, self.up_m, self.options.loiter_radius_m, True)
-        if it.command not in _NAV_COMMANDS or it.frame == 2:
-            return _Nav(it.seq, "skip", 0.0, 0.0, 0.0, 0.0, True)
-        east, north, _ = pymap3d.geodetic2enu(it.lat_deg, it.lon_deg, alt0, lat0, lon0, alt0)
-        if it.command == MAV_CMD_NAV_LOITER_UNLIM:
-            radius = abs(it.param3) or self.options.loiter_radius_m
-            return _Nav(it.seq, "loiter", float(east), float(north), up, max(radius, self.turn_radius_m), it.param3 >= 0)
-        # other NAV commands (takeoff, land, loiter turns/time) are flown as waypoints
-        return _Nav(it.seq, "waypoint", float(east), float(north), up, max(it.param2, self.turn_radius_m), True)
-
-    def _skip_non_nav(self) -> None:
-        for _ in range(len(self._nav)):
-            if self._nav[self.current].kind != "skip" or self.current == len(self._nav) - 1:
-                return
-            self.current += 1
+    def profile(self) -> VehicleProfile:
+        return PROFILES[self.autopilot]
 
     @property
-    def target(self) -> _Nav:
-        if not self._nav:
-            return self._hold
-        nav = self._nav[self.current]
-        return nav if nav.kind != "skip" else self._hold
-
-    # -- dynamics --
-    def step(self) -> list[int]:
-        """Advance STEP_S of simulated time; returns the seqs reached during it."""
-        reached: list[int] = []
-        tgt = self.target
-        de, dn = tgt.east_m - self.east_m, tgt.north_m - self.north_m
-        dist = math.hypot(de, dn)
-        loiter = tgt.kind == "loiter" or self.complete
-        if loiter:
-            # vector field: straight in from far away, tangent on the circle (clockwise +)
-            theta = math.atan2(-de, -dn)  # bearing from centre to vehicle
-            sign = 1.0 if tgt.clockwise else -1.0
-            desired = theta + sign * (math.pi / 2 + math.atan(2.0 * (dist - tgt.radius_m) / tgt.radius_m))
-            if not self._arrived and dist <= tgt.radius_m * 1.05 and tgt.seq >= 0 and not self.complete:
-                self._arrived = True
-                reached.append(tgt.seq)
-        else:
-            desired = math.atan2(de, dn)
-            if dist <= tgt.radius_m:
-                reached.append(tgt.seq)
-                self._advance()
-        limit = self.turn_rate_rps * STEP_S
-        self.heading_rad = _wrap(self.heading_rad + max(-limit, min(limit, _wrap(desired - self.heading_rad))))
-        v = self.options.speed_mps
-        self.east_m += v * math.sin(self.heading_rad) * STEP_S
-        self.north_m += v * math.cos(self.heading_rad) * STEP_S
-        climb = self.options.climb_mps * STEP_S
-        self.up_m += max(-climb, min(climb, tgt.up_m - self.up_m))
-        self.time_s += STEP_S
-        return reached
-
-    def _advance(self) -> None:
-        if self.current + 1 < len(self._nav):
-            self.current += 1
-            self._arrived = False
-            self._skip_non_nav()
-        else:
-            # end of mission: orbit the last point, staying on the last item
-            last = self._nav[self.current]
-            self._nav = self._nav[:-1] + (_Nav(last.seq, "loiter", last.east_m, last.north_m, last.up_m, self.options.loiter_radius_m, True),)
-            self._arrived = True
-            self.complete = True
-
-    def geodetic(self) -> tuple[float, float, float]:
-        """(lat deg, lon deg, altitude above home m)."""
-        lat0, lon0, alt0 = self.options.home
-        lat, lon, _ = pymap3d.enu2geodetic(self.east_m, self.north_m, 0.0, lat0, lon0, alt0)
-        return float(lat), float(lon), self.up_m
+    def home_seq0(self) -> bool:
+        return self.profile.home_at_seq0
 
 
 class SitlVehicle:
@@ -258,30 +106,43 @@ class SitlVehicle:
     def __init__(self, options: VehicleOptions | None = None) -> None:
         self.options = options or VehicleOptions()
         o = self.options
-        self.model = FlightModel(o)
+        self.profile = o.profile
         signing = SigningConfig(o.signing_key) if o.signing_key is not None else None
         self.link = MavLink(o.listen, source_system=o.sysid, source_component=o.compid, heartbeat=None, tlog=o.log, name="sitl",
                             signing=signing)
         self.mav = self.link.mav
-        self.server = MissionServer(config=o.transfer, mav=self.mav, capacity=o.capacity, validate=self._validate)
-        self._lock = threading.Condition()  # guards the model and the records below; notified each cycle
-        self._reached: list[int] = []
+        self._lock = threading.Condition()  # guards the model, the server and the records; notified each cycle
+        self._boot(0.0)
         self._worker = Worker(self._run, "sitl-sim")
-        self._position_interval_s = 1.0 / o.position_rate_hz
-        self._next: dict[str, float] = {"heartbeat": 0.0, "position": 0.0, "current": 0.0}
-        self._last_current: int | None = None
         self._handlers: dict[str, Callable[[Any], None]] = {
             "COMMAND_LONG": self._on_command,
             "COMMAND_INT": self._on_command,
             "MISSION_SET_CURRENT": self._on_mission_set_current,
         }
 
+    def _boot(self, sim_time: float) -> None:
+        o, p = self.options, self.profile
+        self.server = MissionServer(behaviour=p.server, config=o.transfer, mav=self.mav, capacity=o.capacity,
+                                    validate=check_like_an_autopilot)
+        settings = FlightSettings(home=o.home, speed_mps=o.speed_mps, start_alt_m=o.start_alt_m,
+                                  loiter_radius_m=o.loiter_radius_m, bank_deg=o.bank_deg, climb_mps=o.climb_mps,
+                                  home_at_seq0=p.home_at_seq0, rtl_at_mission_end=p.rtl_at_mission_end)
+        self.model = FlightModel(settings, self._stored_mission)
+        self.model.time_s = sim_time
+        self._reached: list[int] = []
+        self._next = {"heartbeat": sim_time, "position": sim_time, "current": sim_time}
+        self._last_current: int | None = None
+        self._position_interval_s = 1.0 / o.position_rate_hz
+
+    def _stored_mission(self) -> tuple[Sequence[MissionItem], bool]:
+        return self.server.plan(MissionType.MISSION), self.server.complete(MissionType.MISSION)
+
     # -- lifetime --
     def start(self) -> SitlVehicle:
         self.link.start()
         self._sub = self.link.subscribe()
         self._worker.start()
-        log.info("SITL vehicle %d (%s) listening on %s", self.options.sysid, self.options.autopilot, self.listen_url)
+        log.info("SITL vehicle %d (%s) listening on %s", self.options.sysid, self.profile.name, self.listen_url)
         return self
 
     def stop(self) -> None:
@@ -297,16 +158,8 @@ class SitlVehicle:
         item, the flight state (back to the start over home). The link and its port stay; simulated
         time runs on, so the flight does not fast-forward."""
         with self._lock:
-            o = self.options
-            sim_time = self.model.time_s
-            self.model = FlightModel(o)
-            self.model.time_s = sim_time
-            self.server = MissionServer(config=o.transfer, mav=self.mav, capacity=o.capacity, validate=self._validate)
-            self._reached.clear()
-            self._next = {k: sim_time for k in self._next}
-            self._last_current = None
-            self._position_interval_s = 1.0 / o.position_rate_hz
-        log.info("SITL vehicle %d rebooted", o.sysid)
+            self._boot(self.model.time_s)
+        log.info("SITL vehicle %d rebooted", self.options.sysid)
 
     def __enter__(self) -> SitlVehicle:
         return self.start()
@@ -340,6 +193,11 @@ class SitlVehicle:
         with self._lock:
             return self.server.plan(mission_type)
 
+    def mission_complete(self) -> bool:
+        """False while the stored mission is a partial write (an in-place upload under way or abandoned)."""
+        with self._lock:
+            return self.server.complete(MissionType.MISSION)
+
     def position(self) -> tuple[float, float, float]:
         """(lat deg, lon deg, altitude above home m)."""
         with self._lock:
@@ -352,6 +210,19 @@ class SitlVehicle:
     def current_seq(self) -> int:
         with self._lock:
             return self.model.current
+
+    @property
+    def mode(self) -> str:
+        """``auto``, ``hold`` or ``rtl``."""
+        with self._lock:
+            return self.model.mode
+
+    def partial_spans(self) -> list[tuple[float, float]]:
+        """Spans of simulated time (start, end; end = now for an open span) during which the vehicle
+        flew, in AUTO, an item read from a partial mission."""
+        with self._lock:
+            now = self.model.time_s
+            return [(a, min(b, now)) for a, b in self.model.partial_spans]
 
     @property
     def sim_time_s(self) -> float:
@@ -373,33 +244,41 @@ class SitlVehicle:
     def _run(self, stopping: threading.Event) -> None:
         wall0 = time.monotonic()
         speedup = self.options.speedup
+        tick = self.profile.tick_s
+        next_input = 0.0     # simulated time of the next main-loop tick that reads input
         try:
             while not stopping.is_set():
-                now = time.monotonic()
+                sim_now = (time.monotonic() - wall0) * speedup
                 with self._lock:
-                    for _ in range(1000):  # drain what arrived, bounded
-                        msg = self._sub.get(0)
-                        if msg is None:
-                            break
-                        self._handle(msg, now)
-                    self._send(self.server.poll(now).send)
+                    if sim_now >= next_input:
+                        for _ in range(1000):  # handle what arrived, bounded
+                            msg = self._sub.get(0)
+                            if msg is None:
+                                break
+                            self._handle(msg, sim_now)
+                        if tick > 0:
+                            next_input = (math.floor(sim_now / tick) + 1) * tick
+                    self._send(self.server.poll(sim_now).send)
                     # catch simulated time up with the wall clock (bounded per cycle)
                     for _ in range(400):
-                        if self.model.time_s + STEP_S > (now - wall0) * speedup:
+                        if self.model.time_s + STEP_S > sim_now:
                             break
                         for seq in self.model.step():
                             self._reached.append(seq)
                             self.link.send(self.mav.MAVLink_mission_item_reached_message(seq))
                         self._periodic()
                     self._lock.notify_all()
-                    next_step_wall = wall0 + (self.model.time_s + STEP_S) / speedup
-                wait = next_step_wall - time.monotonic()
-                if self.server.deadline is not None:
-                    wait = min(wait, self.server.deadline - time.monotonic())
-                msg = self._sub.get(max(0.0, min(wait, 0.2)))
+                    wake = self.model.time_s + STEP_S
+                    if self.server.deadline is not None:
+                        wake = min(wake, self.server.deadline)
+                if tick > 0:
+                    # the autopilot reads its input once per main-loop tick: sleep until the next one
+                    stopping.wait(max(_MIN_WAIT_S, (min(wake, next_input) - sim_now) / speedup))
+                    continue
+                msg = self._sub.get(max(0.0, min((wake - sim_now) / speedup, 0.2)))
                 if msg is not None:
                     with self._lock:
-                        self._handle(msg, time.monotonic())
+                        self._handle(msg, (time.monotonic() - wall0) * speedup)
         except Exception:  # the owner of the thread must learn it died
             log.exception("SITL simulation thread crashed")
             raise
@@ -425,17 +304,23 @@ class SitlVehicle:
 
     def _send_current(self) -> None:
         m = self.model
-        state = MISSION_STATE_NO_MISSION if not m.total else (MISSION_STATE_COMPLETE if m.complete else MISSION_STATE_ACTIVE)
+        count = len(self.server.plan(MissionType.MISSION))
+        total = max(count - 1, 0) if self.profile.total_excludes_home else count
+        if not count:
+            state = MISSION_STATE_NO_MISSION
+        else:
+            state = MISSION_STATE_COMPLETE if m.complete else MISSION_STATE_ACTIVE
         self._last_current = m.current
-        self.link.send(self.mav.MAVLink_mission_current_message(m.current, m.total, state, 0))
+        self.link.send(self.mav.MAVLink_mission_current_message(m.current, total, state, 0))
 
     def _heartbeat(self) -> Any:
-        if self.options.autopilot == "ardupilot":
-            autopilot, custom = MAV_AUTOPILOT_ARDUPILOTMEGA, ARDUPLANE_MODE_AUTO
-        else:
-            autopilot, custom = MAV_AUTOPILOT_PX4, PX4_MODE_AUTO_MISSION
-        base = MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | MAV_MODE_FLAG_AUTO_ENABLED | MAV_MODE_FLAG_SAFETY_ARMED
-        return self.mav.MAVLink_heartbeat_message(MAV_TYPE_FIXED_WING, autopilot, base, custom, MAV_STATE_ACTIVE, 3)
+        ap = self.profile.autopilot
+        mode = {"auto": ap.auto, "hold": ap.hold, "rtl": ap.rtl}[self.model.mode]
+        base = MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | MAV_MODE_FLAG_SAFETY_ARMED
+        if self.model.mode == "auto":
+            base |= MAV_MODE_FLAG_AUTO_ENABLED
+        return self.mav.MAVLink_heartbeat_message(MAV_TYPE_FIXED_WING, ap.mav_autopilot, base, mode.custom_mode,
+                                                  MAV_STATE_ACTIVE, 3)
 
     def _position(self) -> Any:
         m = self.model
@@ -456,26 +341,23 @@ class SitlVehicle:
         lat, lon, alt = self.options.home
         return MissionItem(0, MAV_CMD_NAV_WAYPOINT, deg_to_e7(lat), deg_to_e7(lon), alt, frame=MAV_FRAME_GLOBAL_INT)
 
-    def _validate(self, item: MissionItem) -> MissionResult:
-        if item.mission_type is MissionType.MISSION and item.frame not in _SUPPORTED_FRAMES:
-            return MissionResult.UNSUPPORTED_FRAME
-        return MissionResult.ACCEPTED
-
     # -- inbound --
     def _handle(self, msg: Any, now: float) -> None:
         try:
             step = self.server.receive(msg, now)
             self._send(step.send)
             for event in step.events:
-                if isinstance(event, PlanAccepted) and event.mission_type is MissionType.MISSION:
-                    plan = event.items
-                    if self.options.home_seq0:
-                        plan = (self._home_item(),) + plan[1:]  # ArduPilot keeps home at seq 0
-                        self.server.set_plan(MissionType.MISSION, plan)
-                    self.model.set_mission(plan)
-                    self._send_current()
-                elif isinstance(event, PlanCleared) and event.mission_type is MissionType.MISSION:
-                    self.model.set_mission(())
+                if getattr(event, "mission_type", None) is not MissionType.MISSION:
+                    continue
+                if isinstance(event, (PlanWritten, PlanAccepted)):
+                    self._keep_home()
+                if isinstance(event, PlanAccepted) and not self.profile.caches_active_item:
+                    self.model.mission_replaced()
+                elif isinstance(event, PlanAccepted) and self.model.active is None:
+                    self.model.set_current(self.model.first_seq)   # a first mission: start flying it
+                elif isinstance(event, PlanCleared):
+                    self.model.mission_cleared()
+                if isinstance(event, (PlanAccepted, PlanCleared, PlanWritten)):
                     self._send_current()
             handler = self._handlers.get(msg.get_type())
             if handler is not None:
@@ -483,12 +365,23 @@ class SitlVehicle:
         except Exception:  # bad input is logged and dropped, never fatal
             log.exception("SITL: dropped %s", msg.get_type())
 
+    def _keep_home(self) -> None:
+        """ArduPilot ignores an uploaded seq 0 and keeps its own home there."""
+        plan = self.server.plan(MissionType.MISSION)
+        if self.options.home_seq0 and plan and plan[0] != self._home_item():
+            self.server.set_plan(MissionType.MISSION, (self._home_item(),) + plan[1:])
+
     def _ack(self, msg: Any, result: int) -> None:
         self.link.send(self.mav.MAVLink_command_ack_message(msg.command, result, 0, 0, msg.get_srcSystem(), msg.get_srcComponent()))
 
     def _on_command(self, msg: Any) -> None:
         cmd = int(msg.command)
-        p1, p2 = float(msg.param1), float(msg.param2)
+        params = [float(getattr(msg, f"param{i}")) for i in range(1, 8)]
+        used = {MAV_CMD_DO_SET_MISSION_CURRENT: 1, MAV_CMD_SET_MESSAGE_INTERVAL: 2, MAV_CMD_REQUEST_MESSAGE: 1,
+                MAV_CMD_DO_SET_MODE: 3}.get(cmd, 0)
+        if not all(math.isfinite(p) for p in params[:used]):
+            return self._ack(msg, MAV_RESULT_FAILED)
+        p1, p2, p3 = params[:3]
         if cmd == MAV_CMD_DO_SET_MISSION_CURRENT:
             if not self.options.set_current_command:
                 return self._ack(msg, MAV_RESULT_UNSUPPORTED)
@@ -496,6 +389,13 @@ class SitlVehicle:
             self._ack(msg, MAV_RESULT_ACCEPTED if ok else MAV_RESULT_DENIED)
             if ok:
                 self._send_current()
+        elif cmd == MAV_CMD_DO_SET_MODE:
+            mode = self._mode_for(p2, p3)
+            if mode is None:
+                return self._ack(msg, MAV_RESULT_DENIED)
+            self.model.set_mode(mode)
+            self._ack(msg, MAV_RESULT_ACCEPTED)
+            self.link.send(self._heartbeat())
         elif cmd == MAV_CMD_SET_MESSAGE_INTERVAL:
             if int(p1) != MSG_GLOBAL_POSITION_INT:
                 return self._ack(msg, MAV_RESULT_UNSUPPORTED)
@@ -516,10 +416,16 @@ class SitlVehicle:
         elif cmd == MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES:
             self._ack(msg, MAV_RESULT_ACCEPTED)
             self.link.send(self._autopilot_version())
-        elif cmd == MAV_CMD_DO_SET_MODE:
-            self._ack(msg, MAV_RESULT_ACCEPTED)  # the SITL is always in AUTO
         else:
             self._ack(msg, MAV_RESULT_UNSUPPORTED)
+
+    def _mode_for(self, p2: float, p3: float) -> str | None:
+        """The model's mode that DO_SET_MODE's (param2, param3) select on this autopilot."""
+        ap = self.profile.autopilot
+        for name, mode in (("auto", ap.auto), ("hold", ap.hold), ("rtl", ap.rtl)):
+            if (round(p2), round(p3)) == (round(mode.set_mode_params[1]), round(mode.set_mode_params[2])):
+                return name
+        return None
 
     def _on_mission_set_current(self, msg: Any) -> None:
         if self.model.set_current(int(msg.seq)):
@@ -543,7 +449,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--home", type=_home, default=VehicleOptions.home, metavar="LAT,LON,ALT")
     p.add_argument("--speed", type=float, default=VehicleOptions.speed_mps, metavar="MPS")
     p.add_argument("--speedup", type=float, default=1.0, metavar="X")
-    p.add_argument("--autopilot", choices=("ardupilot", "px4"), default="ardupilot")
+    p.add_argument("--autopilot", choices=tuple(PROFILES), default="ardupilot",
+                   help="the autopilot to imitate (ideal: lavlink's forgiving vehicle, for unit tests)")
     p.add_argument("--sysid", type=int, default=1)
     p.add_argument("--log", type=Path, default=None, metavar="FILE.tlog")
     p.add_argument("-v", "--verbose", action="store_true")

@@ -4,61 +4,15 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable, Iterator
-from dataclasses import dataclass, replace
+from collections.abc import Iterator
 
 import numpy as np
 import pytest
 
-from lavlink.bridge.bridge import Bridge, PlanState
-from lavlink.bridge.config import BridgeConfig, TargetConfig, unsigned_config
-from lavlink.bridge.triggers import distance_to_polyline
-from lavlink.mavlink.items import MissionItem
-from sim.feed import ThreatFeed
+from lavlink.bridge.bridge import PlanState
+from lavlink.mavlink.items import same_mission
 from sim.vehicle import SitlVehicle, VehicleOptions
-from tests.bridge_helpers import FRAME, HOME, geo, MAV
-
-TARGET_EN = (30_000.0, 0.0)
-
-
-
-def wait_until(predicate: Callable[[], bool], timeout_s: float, poll_s: float = 0.01) -> bool:
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        if predicate():
-            return True
-        time.sleep(poll_s)
-    return predicate()
-
-
-@dataclass
-class Rig:
-    vehicle: SitlVehicle
-    bridge: Bridge
-    feed: ThreatFeed
-
-    def accepted(self) -> int:
-        return self.bridge.snapshot().uploads_accepted
-
-    def wait_accepted(self, count: int, timeout_s: float = 5.0) -> bool:
-        return wait_until(lambda: self.accepted() >= count, timeout_s)
-
-    def route_en(self, items: tuple[MissionItem, ...]) -> np.ndarray:
-        nav = [it for it in items if it.seq > 0]          # ArduPilot: seq 0 is home
-        return np.array([[float(c) for c in FRAME.to_enu(it.lat_deg, it.lon_deg)] for it in nav])
-
-    def vehicle_en(self) -> np.ndarray:
-        lat, lon, _ = self.vehicle.position()
-        return np.array([float(c) for c in FRAME.to_enu(lat, lon)])
-
-    def threat(self, tid: int, e: float, n: float, r: float) -> None:
-        self.feed.threat(tid, *geo(e, n), r)
-
-
-def make_config(**planner: object) -> BridgeConfig:
-    base = unsigned_config(BridgeConfig())     # 127.0.0.1 only; signing has its own tests (test_sec_*)
-    return replace(base, planner=replace(base.planner, n=12, evaluations=2500, **planner),
-                   replan=replace(base.replan, debounce_s=0.02))
+from tests.bridge_helpers import HOME, MAV, TARGET_EN, Rig, avoids, geo, rig_context, wait_until
 
 
 @pytest.fixture
@@ -67,38 +21,11 @@ def rig() -> Iterator[Rig]:
         yield r
 
 
-class rig_context:
-    """SITL vehicle + bridge + feed; everything stopped on exit."""
-
-    def __init__(self, config: BridgeConfig | None = None, target_en: tuple[float, float] | None = TARGET_EN,
-                 speedup: float = 5.0, listen: str = "udpin:127.0.0.1:0", tlog: object = None) -> None:
-        self.config = config or make_config()
-        self.target_en, self.speedup, self.listen, self.tlog = target_en, speedup, listen, tlog
-
-    def __enter__(self) -> Rig:
-        self.vehicle = SitlVehicle(VehicleOptions(listen=self.listen, home=HOME, speed_mps=30.0,
-                                                  speedup=self.speedup)).start()
-        target = TargetConfig(*geo(*self.target_en), 120.0, 300.0) if self.target_en else None
-        self.bridge = Bridge(self.config, self.vehicle.url, "udpin:127.0.0.1:0", target=target,
-                             tlog=self.tlog).start()
-        host, port = self.bridge.listen_link.local_address
-        self.feed = ThreatFeed(f"udpout:{host}:{port}").start()
-        return Rig(self.vehicle, self.bridge, self.feed)
-
-    def __exit__(self, *exc: object) -> None:
-        self.feed.stop()
-        self.bridge.stop()
-        self.vehicle.stop()
-
-
-def avoids(route: np.ndarray, centre: tuple[float, float], radius: float) -> bool:
-    return distance_to_polyline(np.array(centre), route) >= radius
-
-
 @pytest.fixture
 def fast_rig() -> Iterator[Rig]:
     with rig_context(speedup=40.0) as r:     # 1.2 km of flight per wall second
         yield r
+
 
 
 def test_threat_on_the_route_is_avoided_within_a_second_and_never_entered(fast_rig: Rig) -> None:
@@ -106,14 +33,14 @@ def test_threat_on_the_route_is_avoided_within_a_second_and_never_entered(fast_r
     assert rig.wait_accepted(1), "no initial plan"
     first = rig.bridge.last_good
     assert first is not None and first.mission is not None
-    assert rig.vehicle.mission() == first.mission.items
+    assert rig.holds(first.mission.items)
     straight = rig.route_en(first.mission.items)
     # a threat 10 km ahead, right on the route
     ahead = (10_000.0, float(np.interp(10_000.0, straight[:, 0], straight[:, 1])))
     sent = time.monotonic()
     rig.threat(1, *ahead, 2000.0)
     assert wait_until(lambda: (g := rig.bridge.last_good) is not None and g.job.world.threat("lav:250:1")
-                      is not None and rig.vehicle.mission() == g.mission.items, 1.0), "no new plan within 1 s"
+                      is not None and rig.holds(g.mission.items), 1.0), "no new plan within 1 s"
     latency = time.monotonic() - sent
     good = rig.bridge.last_good
     assert good is not None and good.mission is not None and good.result is not None and good.result.feasible
@@ -121,7 +48,7 @@ def test_threat_on_the_route_is_avoided_within_a_second_and_never_entered(fast_r
     assert avoids(route, ahead, 2000.0)
     # the mission on the vehicle, downloaded over MAVLink, is the one the bridge reports
     done = rig.bridge.missions.download()
-    assert done.result.name == "ACCEPTED" and done.items == good.mission.items
+    assert done.result.name == "ACCEPTED" and same_mission(done.items, good.mission.items, home_at_seq0=True)
     assert latency < 1.0
     # fly past the threat: the track never enters the circle
     track: list[np.ndarray] = []
@@ -158,7 +85,7 @@ def test_remove_move_and_retarget_each_replan_sensibly(rig: Rig) -> None:
     loiter = last.mission.items[-1]
     assert loiter.command == 17 and loiter.param3 == 400.0
     assert (loiter.lat_deg, loiter.lon_deg) == pytest.approx(new_target, abs=2e-7)
-    assert rig.vehicle.mission() == last.mission.items
+    assert rig.holds(last.mission.items)
 
 
 def test_bad_threat_messages_are_rejected_counted_and_change_nothing(rig: Rig) -> None:
@@ -208,7 +135,7 @@ def test_vehicle_link_lost_and_restored_resynchronises() -> None:
         # the vehicle ends up flying the plan the bridge reports (another replan may follow the
         # resync: the rebooted vehicle is somewhere else)
         assert wait_until(lambda: (g := rig.bridge.last_good) is not None and g.mission is not None
-                          and rig.vehicle.mission() == g.mission.items, 5.0)
+                          and rig.holds(g.mission.items), 5.0)
         assert not rig.bridge.snapshot().vehicle_lost
         assert any("link restored" in o.job.reasons for o in rig.bridge.snapshot().outcomes)
 
@@ -216,6 +143,9 @@ def test_vehicle_link_lost_and_restored_resynchronises() -> None:
 def test_statustext_and_plan_status_reach_the_ground_station(rig: Rig) -> None:
     sub = rig.feed.link.subscribe()
     assert rig.wait_accepted(1)
+    first = sub.wait(lambda m: m.get_type() == "LAV_PLAN_STATUS" and m.state == PlanState.ACTIVE, 5.0)
+    # nothing in the way: the mission is home and the loiter at the target (the straight leg)
+    assert first is not None and first.items == 2 and first.feasible == 1
     rig.threat(1, 15_000.0, 0.0, 3000.0)
     status = sub.wait(lambda m: m.get_type() == "LAV_PLAN_STATUS" and m.state == PlanState.ACTIVE, 5.0)
     assert status is not None and status.feasible == 1 and status.items > 2 and status.cost > 0

@@ -14,7 +14,7 @@ from lavlink.mavlink.link import MavLink, MissionLink
 from lavlink.mavlink.result import MissionResult
 from sim.vehicle import SitlVehicle, VehicleOptions
 from tests.bridge_helpers import FRAME, HOME, geo
-from tests.test_bridge_e2e import make_config, wait_until
+from tests.bridge_helpers import make_config, wait_until
 
 
 def test_fence_exclusion_circle_is_avoided() -> None:

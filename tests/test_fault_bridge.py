@@ -15,13 +15,13 @@ import pytest
 import lavlink.bridge.bridge as bridge_module
 from lavlink.bridge.bridge import Bridge, PlanState
 from lavlink.bridge.config import BridgeConfig, TargetConfig, unsigned_config
-from lavlink.mavlink.items import MAV_CMD_NAV_WAYPOINT, MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, MissionItem, deg_to_e7
+from lavlink.mavlink.items import MAV_CMD_NAV_WAYPOINT, MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, MissionItem, deg_to_e7, same_mission
 from lavlink.mavlink.link import MavLink, MissionLink
 from lavlink.mavlink.result import MissionResult
 from sim.feed import ThreatFeed
 from sim.lossy import LossConfig, LossyProxy
 from sim.vehicle import SitlVehicle, VehicleOptions
-from tests.test_bridge_e2e import geo, wait_until
+from tests.bridge_helpers import geo, wait_until
 from tests.bridge_helpers import HOME
 
 
@@ -64,7 +64,7 @@ class FaultRig:
         bridge's last accepted plan."""
         def settled() -> bool:
             g = self.bridge.last_good
-            return g is not None and g.mission is not None and self.vehicle.mission() == g.mission.items
+            return g is not None and g.mission is not None and same_mission(self.vehicle.mission(), g.mission.items, home_at_seq0=True)
         assert wait_until(settled, timeout_s), "the vehicle does not fly the bridge's last plan"
         good = self.bridge.last_good
         assert good is not None and good.mission is not None
@@ -73,7 +73,8 @@ class FaultRig:
             if done.result == MissionResult.ACCEPTED:
                 break
         assert done.result == MissionResult.ACCEPTED
-        assert done.items == good.mission.items == self.bridge.last_good.mission.items  # type: ignore[union-attr]
+        assert same_mission(done.items, good.mission.items, home_at_seq0=True)
+        assert self.bridge.last_good.mission is good.mission  # type: ignore[union-attr]
         assert self.vehicle.mission()[-1].command == 17          # a complete mission: ends loitering at the target
 
 
@@ -108,7 +109,7 @@ def test_planner_raising_or_hanging_keeps_the_last_plan_and_reports_an_error(
         rig.feed.threat(1, *geo(12_000.0, 0.0), 2500.0)
         assert wait_until(lambda: rig.bridge.snapshot().errors >= 1, 5.0)
         snap = rig.bridge.snapshot()
-        assert rig.bridge.last_good is first and rig.vehicle.mission() == first.mission.items  # type: ignore[union-attr]
+        assert rig.bridge.last_good is first and same_mission(rig.vehicle.mission(), first.mission.items, home_at_seq0=True)  # type: ignore[union-attr]
         note = next(o.note for o in snap.outcomes if o.state == PlanState.ERROR)
         assert ("planner exploded" in note) if mode == "raise" else ("watchdog_s" in note and snap.planner_timeouts >= 1)
         assert status.wait(lambda m: m.get_type() == "LAV_PLAN_STATUS" and m.state == PlanState.ERROR, 3.0)
@@ -144,7 +145,7 @@ def test_vehicle_reboot_after_an_upload_is_noticed_and_the_plan_restored() -> No
 
 @pytest.mark.parametrize("same_length", [False, True])
 def test_a_second_gcs_replacing_the_mission_is_noticed_and_the_plan_restored(same_length: bool) -> None:
-    # a shorter mission shows in MISSION_CURRENT.total at once; one of the same length only to the
+    # a mission of another length shows in MISSION_CURRENT.total at once; one of the same length only to the
     # periodic download (mission.check_interval_s; 30 s by default, never within the other case)
     cfg = config()
     cfg = replace(cfg, mission=replace(cfg.mission, check_interval_s=1.0 if same_length else 60.0))
@@ -155,7 +156,7 @@ def test_a_second_gcs_replacing_the_mission_is_noticed_and_the_plan_restored(sam
         assert good is not None and good.mission is not None
         # another ground station on the vehicle's own port uploads its own mission
         lat, lon = geo(-5000.0, 5000.0)
-        n = len(good.mission.items) if same_length else 3
+        n = len(good.mission.items) + (0 if same_length else 2)
         foreign = tuple(MissionItem(seq, MAV_CMD_NAV_WAYPOINT, deg_to_e7(lat), deg_to_e7(lon + seq * 1e-3), 100.0,
                                     frame=MAV_FRAME_GLOBAL_RELATIVE_ALT_INT) for seq in range(n))
         with MavLink(rig.vehicle.url, source_system=255, source_component=190) as gcs:
@@ -193,7 +194,7 @@ def test_thirty_percent_loss_each_way() -> None:
 
 def test_a_plan_over_the_item_limit_is_not_uploaded() -> None:
     cfg = config()
-    with FaultRig(replace(cfg, limits=replace(cfg.limits, mission_items=5))) as rig:
+    with FaultRig(replace(cfg, limits=replace(cfg.limits, mission_items=1))) as rig:   # the plan has 2
         assert wait_until(lambda: rig.bridge.snapshot().errors >= 1, 10.0)
         snap = rig.bridge.snapshot()
         assert snap.uploads_accepted == 0 and rig.vehicle.mission() == ()

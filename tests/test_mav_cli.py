@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 
 from lavlink.cli import main
-from lavlink.mavlink.items import MissionItem, MissionType, WplError, format_wpl, parse_wpl, read_wpl, same_plan, write_wpl
+from lavlink.mavlink.items import MissionItem, MissionType, WplError, format_wpl, parse_wpl, read_wpl, same_mission, write_wpl
 from sim.vehicle import SitlVehicle, VehicleOptions
 
 HOME = VehicleOptions().home
@@ -33,7 +33,7 @@ def test_wpl_round_trip_and_mavwp_reads_it(tmp_path: Path) -> None:
     assert (wp.frame, wp.command) == (3, 16) and wp.x == pytest.approx(items[1].lat_deg, abs=1e-7)
     # and what mavwp writes, we read
     loader.save(str(tmp_path / "mavwp.waypoints"))
-    assert same_plan(read_wpl(tmp_path / "mavwp.waypoints"), items)
+    assert same_mission(read_wpl(tmp_path / "mavwp.waypoints"), items)
     assert parse_wpl(format_wpl(items), MissionType.FENCE)[0].mission_type is MissionType.FENCE
     with pytest.raises(WplError):
         parse_wpl("not a waypoint file\n")
@@ -46,14 +46,14 @@ def test_mission_cli_upload_download_clear(sitl_vehicle: SitlVehicle, tmp_path: 
     url = sitl_vehicle.url
     assert main(["mission", "upload", str(path), "--connect", url, "--set-current", "2"]) == 0
     assert capsys.readouterr().out.strip().splitlines()[-1] == "ACCEPTED"
-    assert same_plan(sitl_vehicle.mission()[1:], items[1:]) and sitl_vehicle.current_seq() == 2
+    assert same_mission(sitl_vehicle.mission()[1:], items[1:]) and sitl_vehicle.current_seq() == 2
     out = tmp_path / "down.waypoints"
     assert main(["mission", "download", "--connect", url, "-o", str(out)]) == 0
     assert capsys.readouterr().out.strip() == "ACCEPTED"
-    assert same_plan(read_wpl(out), sitl_vehicle.mission())
+    assert same_mission(read_wpl(out), sitl_vehicle.mission())
     assert main(["mission", "download", "--connect", url]) == 0
     captured = capsys.readouterr()
-    assert same_plan(parse_wpl(captured.out), sitl_vehicle.mission()) and captured.err.strip().endswith("ACCEPTED")
+    assert same_mission(parse_wpl(captured.out), sitl_vehicle.mission()) and captured.err.strip().endswith("ACCEPTED")
     assert main(["mission", "clear", "--connect", url]) == 0
     assert capsys.readouterr().out.strip() == "ACCEPTED" and sitl_vehicle.mission() == ()
 

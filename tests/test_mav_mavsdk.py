@@ -17,7 +17,7 @@ from mavsdk.plugins.mission_raw.mission_raw import MissionItem as RawItem
 from mavsdk.plugins.mission_raw.mission_raw import MissionRaw
 from mavsdk.plugins.mission_raw_server.mission_raw_server import MissionRawServer, MissionRawServerResult
 
-from lavlink.mavlink.items import MissionItem, MissionType, same_plan
+from lavlink.mavlink.items import MissionItem, MissionType, same_mission
 from lavlink.mavlink.link import MavLink, MissionLink
 from lavlink.mavlink.result import MissionResult
 from lavlink.mavlink.tlog import read_tlog
@@ -75,14 +75,14 @@ def test_mavsdk_gcs_against_sitl_vehicle(sitl_vehicle: SitlVehicle, mavsdk_insta
     mission[0] = replace(mission[0], current=1)  # MAVSDK insists on exactly one current item
     assert int(raw.upload_mission([to_raw(it) for it in mission])) == SUCCESS
     held = sitl_vehicle.mission()
-    assert same_plan(held[1:], mission[1:]) and held[0].frame == 5  # seq 0 became home
+    assert same_mission(held[1:], mission[1:]) and held[0].frame == 5  # seq 0 became home
     down = [from_raw(r) for r in raw.download_mission()]
-    assert same_plan(down, held)
+    assert same_mission(down, held)
     assert int(raw.set_current_mission_item(3)) == SUCCESS
     assert sitl_vehicle.wait_for(lambda v: v.current_seq() == 3, 5.0)
     fence = [MissionItem(0, 5004, round(lat * 1e7), round((lon + 0.02) * 1e7), 0.0, param1=200.0, frame=5, mission_type=MissionType.FENCE)]
     assert int(raw.upload_geofence([to_raw(fence[0])])) == SUCCESS
-    assert same_plan(sitl_vehicle.mission(MissionType.FENCE), fence) and same_plan(sitl_vehicle.mission()[1:], mission[1:])
+    assert same_mission(sitl_vehicle.mission(MissionType.FENCE), fence) and same_mission(sitl_vehicle.mission()[1:], mission[1:])
     assert int(raw.clear_mission()) == SUCCESS
     assert len(sitl_vehicle.mission()) <= 1  # MAVSDK clears an ArduPilot by uploading home only
 
@@ -110,9 +110,9 @@ def test_our_client_against_mavsdk_mission_raw_server(mavsdk_instance: Any, tmp_
         assert client.upload(mission).result is MissionResult.ACCEPTED
         with arrived:
             assert arrived.wait_for(lambda: incoming, timeout=5.0)
-        assert incoming[0][0] == int(MissionRawServerResult.SUCCESS) and same_plan(incoming[0][1], mission)
+        assert incoming[0][0] == int(MissionRawServerResult.SUCCESS) and same_mission(incoming[0][1], mission)
         down = client.download()
-        assert down.result is MissionResult.ACCEPTED and same_plan(down.items, mission)
+        assert down.result is MissionResult.ACCEPTED and same_mission(down.items, mission)
         # MAVSDK's server does not answer MAV_CMD_DO_SET_MISSION_CURRENT: the fallback must work
         assert client.set_current(2).result is MissionResult.ACCEPTED
         assert client.clear().result is MissionResult.ACCEPTED

@@ -8,8 +8,9 @@ transfer with our items and end in an ACCEPTED mixture of two plans.
 from __future__ import annotations
 
 from lavlink.mavlink.result import MissionResult
-from lavlink.mavlink.transfer import MissionServer, TransferDone
-from tests.test_mav_transfer import CFG, GCS, client, g, items, mav, request, types, v
+from lavlink.mavlink.server import MissionServer
+from lavlink.mavlink.transfer import TransferDone
+from tests.mav_helpers import CFG, GCS, client, g, items, mav, request, types, v
 
 
 def test_requests_for_later_items_before_item_0_are_not_answered() -> None:

@@ -14,7 +14,7 @@ from lavlink.bridge.config import BridgeConfig
 from lavlink.cli import main
 from lavlink.replay.replay import replay_log
 from lavlink.replay.tlog_reader import TlogReader
-from tests.test_bridge_e2e import geo, make_config, rig_context, wait_until
+from tests.bridge_helpers import geo, make_config, rig_context, wait_until
 
 _STAMP = struct.Struct(">Q")
 

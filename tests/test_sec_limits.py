@@ -16,7 +16,7 @@ from lavlink.bridge.ingest import SourceRateLimiter
 from lavlink.mavlink.items import deg_to_e7
 from lavlink.mavlink.link import MavLink
 from lavlink.security import signed_frame
-from tests.test_bridge_e2e import wait_until
+from tests.bridge_helpers import wait_until
 from tests.bridge_helpers import MAV
 
 LAT, LON = 47.5, 8.6

@@ -17,12 +17,12 @@ import pytest
 from lavlink.bridge.bridge import Bridge
 from lavlink.bridge.config import BridgeConfig, SecurityConfig
 from lavlink.cli import main
-from lavlink.mavlink.items import deg_to_e7
+from lavlink.mavlink.items import deg_to_e7, same_mission
 from lavlink.mavlink.link import Heartbeat, MavLink
 from lavlink.scenario import ScenarioError
 from lavlink.security import SigningConfig, SigningKeyError, generate_key, load_key, signed_frame, wall_ticks
 from sim.feed import ThreatFeed
-from tests.test_bridge_e2e import wait_until
+from tests.bridge_helpers import wait_until
 from tests.bridge_helpers import MAV
 
 LAT, LON = 47.5, 8.6
@@ -202,7 +202,7 @@ def test_signed_vehicle_link(tmp_path: Path, same_key: bool) -> None:
         if same_key:
             assert wait_until(lambda: bridge.snapshot().uploads_accepted >= 1, 10.0)
             good = bridge.last_good
-            assert good is not None and good.mission is not None and vehicle.mission() == good.mission.items
+            assert good is not None and good.mission is not None and same_mission(vehicle.mission(), good.mission.items, home_at_seq0=True)
             assert bridge.snapshot().signing["vehicle"].good > 0
         else:
             # the vehicle refuses the bridge's frames and the bridge the vehicle's: nothing is uploaded

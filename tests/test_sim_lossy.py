@@ -7,7 +7,7 @@ from collections.abc import Iterator
 
 import pytest
 
-from lavlink.mavlink.items import MissionItem, same_plan
+from lavlink.mavlink.items import MissionItem, same_mission
 from lavlink.mavlink.link import MavLink, MissionLink
 from lavlink.mavlink.result import MissionResult
 from lavlink.mavlink.transfer import TransferConfig
@@ -101,18 +101,18 @@ def test_repeated_uploads_at_20_percent_loss_each_way(sitl_vehicle: SitlVehicle)
             complete_plans.append(plan)
             held = sitl_vehicle.mission()
             # the vehicle holds a whole plan (seq 0 home aside), never a part of one
-            assert any(same_plan(held[1:], p[1:]) for p in complete_plans) or held == ()
+            assert any(same_mission(held[1:], p[1:]) for p in complete_plans) or held == ()
             if result is MissionResult.ACCEPTED:
-                assert same_plan(held[1:], plan[1:])
+                assert same_mission(held[1:], plan[1:])
             down = None
             for _ in range(5):  # downloads go through the same lossy link
                 down = gcs.download()
                 if down.result is MissionResult.ACCEPTED:
                     break
             assert down is not None and down.result is MissionResult.ACCEPTED
-            assert same_plan(down.items, held)
+            assert same_mission(down.items, held)
             if result is MissionResult.TIMEOUT:
-                assert in_force is None or same_plan(held[1:], in_force[1:]) or same_plan(held[1:], plan[1:])
+                assert in_force is None or same_mission(held[1:], in_force[1:]) or same_mission(held[1:], plan[1:])
             in_force = list(held)
         assert proxy.up.stats.dropped > 0 and proxy.down.stats.dropped > 0
     print("results at 20 % loss:", [r.name for r in results])
@@ -122,19 +122,33 @@ def test_repeated_uploads_at_20_percent_loss_each_way(sitl_vehicle: SitlVehicle)
 HARSH = TransferConfig(timeout_s=0.3, item_timeout_s=0.05, retries=1)
 
 
-@pytest.mark.sitl(speedup=5.0, transfer=HARSH)
-def test_timeouts_at_heavy_loss_never_leave_a_partial_mission(sitl_vehicle: SitlVehicle) -> None:
-    host, port = sitl_vehicle.link.local_address
-    with LossyProxy((host, port), LossConfig(drop=0.45), seed=45) as proxy, MavLink(proxy.url) as link:
-        assert link.wait_heartbeat(10.0) is not None
-        gcs = MissionLink(link, 1, 1, HARSH)
-        plans: list[list[MissionItem]] = []
-        results = []
-        for k in range(8):
-            plans.append(mission(k, n=15))
-            results.append(gcs.upload(plans[-1]).result)
-            held = sitl_vehicle.mission()
-            assert held == () or any(same_plan(held[1:], p[1:]) for p in plans)
-            if results[-1] is MissionResult.ACCEPTED:
-                assert same_plan(held[1:], plans[-1][1:])
-    assert set(results) <= {MissionResult.ACCEPTED, MissionResult.TIMEOUT} and MissionResult.TIMEOUT in results, results
+@pytest.mark.parametrize("autopilot", ["px4", "ideal", "ardupilot"])
+def test_timeouts_at_heavy_loss_leave_a_whole_mission_or_one_marked_partial(autopilot: str) -> None:
+    """45 % loss each way with a client that gives up fast. An atomic autopilot (PX4, the ideal
+    vehicle) always holds a whole plan. ArduPilot writes in place: after a failed upload it may hold
+    a splice of two plans, and then (only then) its storage is marked incomplete."""
+    with SitlVehicle(VehicleOptions(speedup=5.0, transfer=HARSH, autopilot=autopilot)) as vehicle:
+        host, port = vehicle.link.local_address
+        with LossyProxy((host, port), LossConfig(drop=0.45), seed=45) as proxy, MavLink(proxy.url) as link:
+            assert link.wait_heartbeat(10.0) is not None
+            gcs = MissionLink(link, 1, 1, HARSH)
+            home_seq0 = vehicle.options.home_seq0
+            plans: list[list[MissionItem]] = []
+            results, partial = [], 0
+            for k in range(8):
+                plan = mission(k, n=15) if home_seq0 else mission(k, n=15)[1:]
+                plan = [it.with_seq(i) for i, it in enumerate(plan)]
+                plans.append(plan)
+                results.append(gcs.upload(plan).result)
+                held = vehicle.mission()
+                whole = held == () or any(same_mission(held, p, home_at_seq0=home_seq0) for p in plans)
+                if results[-1] is MissionResult.ACCEPTED:
+                    assert same_mission(held, plan, home_at_seq0=home_seq0)
+                if autopilot == "ardupilot":
+                    assert whole or not vehicle.mission_complete()
+                    partial += not whole
+                else:
+                    assert whole and vehicle.mission_complete()
+    # ArduPilot also gives up by itself (OPERATION_CANCELLED) after 8 s without an item
+    ends = {MissionResult.ACCEPTED, MissionResult.TIMEOUT} | ({MissionResult.OPERATION_CANCELLED} if autopilot == "ardupilot" else set())
+    assert set(results) <= ends and set(results) - {MissionResult.ACCEPTED}, results

@@ -10,11 +10,12 @@ from collections.abc import Iterator
 
 import pytest
 
-from lavlink.mavlink.items import MissionItem, MissionType, same_plan
+from lavlink.mavlink.items import MissionItem, MissionType, same_mission
 from lavlink.mavlink.link import MavLink, MissionLink
 from lavlink.mavlink.result import MissionResult
-from lavlink.mavlink.transfer import Progress, TransferConfig
-from sim.vehicle import FlightModel, SitlVehicle, VehicleOptions
+from lavlink.mavlink.transfer import TransferConfig, TransferProgress as Progress
+from sim.flight import FlightModel, FlightSettings
+from sim.vehicle import SitlVehicle, VehicleOptions
 
 HOME = VehicleOptions().home
 
@@ -43,10 +44,10 @@ def test_upload_download_round_trip_and_home_at_seq0(sitl_vehicle: SitlVehicle, 
     assert [p.done for p in progress] == sorted(p.done for p in progress) and progress[-1].done == 22
     down = gcs.download()
     assert down.result is MissionResult.ACCEPTED and len(down.items) == 22
-    assert same_plan(down.items[1:], plan[1:])
+    assert same_mission(down.items[1:], plan[1:])
     # ArduPilot flavour: seq 0 is the vehicle's home, whatever was uploaded there
     assert down.items[0].lat_e7 == round(HOME[0] * 1e7) and down.items[0].alt_m == pytest.approx(HOME[2])
-    assert same_plan(sitl_vehicle.mission(), down.items)
+    assert same_mission(sitl_vehicle.mission(), down.items)
 
 
 def test_fence_is_kept_apart_from_mission(sitl_vehicle: SitlVehicle, gcs: MissionLink) -> None:
@@ -55,8 +56,8 @@ def test_fence_is_kept_apart_from_mission(sitl_vehicle: SitlVehicle, gcs: Missio
     fence = [MissionItem(0, 5004, round(lat * 1e7), round((lon + 0.01) * 1e7), 0.0, param1=150.0, frame=5, mission_type=MissionType.FENCE)]
     assert gcs.upload(mission).result is MissionResult.ACCEPTED
     assert gcs.upload(fence).result is MissionResult.ACCEPTED
-    assert len(sitl_vehicle.mission()) == 4 and same_plan(sitl_vehicle.mission(MissionType.FENCE), fence)
-    assert same_plan(gcs.download(MissionType.FENCE).items, fence)
+    assert len(sitl_vehicle.mission()) == 4 and same_mission(sitl_vehicle.mission(MissionType.FENCE), fence)
+    assert same_mission(gcs.download(MissionType.FENCE).items, fence)
     assert gcs.clear(MissionType.FENCE).result is MissionResult.ACCEPTED
     assert sitl_vehicle.mission(MissionType.FENCE) == () and len(gcs.download().items) == 4
     assert gcs.clear().result is MissionResult.ACCEPTED and gcs.download().items == ()
@@ -154,14 +155,35 @@ def test_unknown_command_and_garbage_are_answered_or_dropped(sitl_vehicle: SitlV
     assert gcs.upload(square(1)).result is MissionResult.ACCEPTED
 
 
+class Store:
+    """A mission storage for the flight model alone: (items, complete)."""
+
+    def __init__(self) -> None:
+        self.items: tuple[MissionItem, ...] = ()
+        self.complete = True
+
+    def __call__(self) -> tuple[tuple[MissionItem, ...], bool]:
+        return self.items, self.complete
+
+
+def model_for(autopilot: str) -> tuple[FlightModel, Store]:
+    o = VehicleOptions(autopilot=autopilot)
+    p = o.profile
+    store = Store()
+    settings = FlightSettings(home=o.home, speed_mps=o.speed_mps, start_alt_m=o.start_alt_m,
+                              loiter_radius_m=o.loiter_radius_m, bank_deg=o.bank_deg, climb_mps=o.climb_mps,
+                              home_at_seq0=p.home_at_seq0, rtl_at_mission_end=p.rtl_at_mission_end)
+    return FlightModel(settings, store), store
+
+
 def test_flight_model_is_deterministic() -> None:
     def fly() -> list[tuple[float, float, float, int]]:
-        opts = VehicleOptions(autopilot="px4")
-        model = FlightModel(opts)
+        model, store = model_for("px4")
         trace = []
         for k in range(3000):
             if k == 100:
-                model.set_mission(square(4, home_seq0=False))
+                store.items = tuple(square(4, home_seq0=False))
+                model.mission_replaced()
             if k == 1500:
                 model.set_current(1)
             model.step()
@@ -172,15 +194,52 @@ def test_flight_model_is_deterministic() -> None:
 
 
 def test_flight_model_turn_rate_is_bounded() -> None:
-    model = FlightModel(VehicleOptions(autopilot="px4"))
+    model, store = model_for("px4")
     lat, lon, _ = HOME
-    model.set_mission([MissionItem.waypoint(0, lat - 0.01, lon, 100.0)])  # behind the vehicle
+    store.items = (MissionItem.waypoint(0, lat - 0.01, lon, 100.0),)  # behind the vehicle
+    model.mission_replaced()
     headings = []
     for _ in range(400):
         model.step()
         headings.append(model.heading_rad)
     max_turn = max(abs((b - a + math.pi) % (2 * math.pi) - math.pi) for a, b in zip(headings, headings[1:]))
     assert max_turn <= model.turn_rate_rps * 0.05 + 1e-9
+
+
+def fly_until(model: FlightModel, predicate, steps: int = 20_000) -> bool:
+    for _ in range(steps):
+        if predicate():
+            return True
+        model.step()
+    return predicate()
+
+
+def test_ardupilot_flies_its_cached_item_then_reads_a_partial_mission_and_says_so() -> None:
+    """In-place writes do not touch the item being flown; the next read takes what is stored."""
+    model, store = model_for("ardupilot")
+    old = tuple(square(3, spacing_deg=0.002))
+    store.items = old
+    model.set_current(1)
+    # an upload has begun: item 1 rewritten far away, item 2 not yet; the storage is partial
+    lat, lon, _ = HOME
+    store.items = (old[0], MissionItem.waypoint(1, lat - 0.05, lon, 120.0), old[2])
+    store.complete = False
+    assert model.active is not None and model.active.seq == 1
+    target_before = (model.active.east_m, model.active.north_m)
+    assert fly_until(model, lambda: model.current == 2)
+    assert target_before != (0.0, 0.0) and model.partial_spans and model.partial_spans[-1][1] == math.inf
+    model.set_mode("hold")                                   # held: not flying the partial mission
+    assert model.partial_spans[-1][1] == model.time_s
+
+
+def test_ardupilot_goes_rtl_when_a_truncated_mission_runs_out_px4_holds() -> None:
+    for autopilot, mode in (("ardupilot", "rtl"), ("px4", "auto")):
+        model, store = model_for(autopilot)
+        plan = square(2, spacing_deg=0.002, home_seq0=autopilot == "ardupilot")
+        store.items = tuple(plan)
+        model.set_current(len(plan) - 1)
+        assert fly_until(model, lambda: model.complete)
+        assert model.mode == mode
 
 
 def test_vehicle_runs_as_a_subprocess(tmp_path) -> None:
@@ -204,20 +263,49 @@ def test_vehicle_runs_as_a_subprocess(tmp_path) -> None:
     assert log.stat().st_size > 0
 
 
-def test_cancel_mid_upload_keeps_the_old_plan(sitl_vehicle: SitlVehicle, gcs: MissionLink) -> None:
-    old = square(3)
-    assert gcs.upload(old).result is MissionResult.ACCEPTED
-    cancel = threading.Event()
+@pytest.mark.parametrize("autopilot", ["px4", "ardupilot"])
+def test_cancel_mid_upload(autopilot: str) -> None:
+    """PX4 drops a cancelled upload and keeps the old plan; ArduPilot ignores the cancel (MISSION_ACK
+    is "not used") and keeps what it has written in place, marked incomplete, until the same GCS
+    uploads again."""
+    with SitlVehicle(VehicleOptions(speedup=10.0, autopilot=autopilot)) as vehicle, \
+            MavLink(vehicle.url, source_system=255, source_component=190) as link:
+        assert link.wait_heartbeat(5.0) == (1, 1)
+        gcs = MissionLink(link, 1, 1)
+        seq0 = vehicle.options.home_seq0
+        old = square(3, home_seq0=seq0)
+        assert gcs.upload(old).result is MissionResult.ACCEPTED
+        cancel = threading.Event()
 
-    def on_progress(p: Progress) -> None:
-        if p.done >= 2:
-            cancel.set()
+        def on_progress(p: Progress) -> None:
+            if p.done >= 2:
+                cancel.set()
 
-    done = gcs.upload(square(21, spacing_deg=0.001), on_progress=on_progress, cancel=cancel)
-    assert done.result is MissionResult.CANCELLED
-    # the vehicle heard OPERATION_CANCELLED and dropped the half-received plan
-    assert sitl_vehicle.wait_for(lambda v: not v.server.uploading(), 3.0)
-    assert same_plan(sitl_vehicle.mission()[1:], old[1:])
+        done = gcs.upload(square(21, spacing_deg=0.001, home_seq0=seq0), on_progress=on_progress, cancel=cancel)
+        assert done.result is MissionResult.CANCELLED
+        if autopilot == "px4":
+            assert vehicle.wait_for(lambda v: not v.server.uploading(), 3.0)
+            assert same_mission(vehicle.mission(), old) and vehicle.mission_complete()
+        else:
+            assert vehicle.server.uploading() and not vehicle.mission_complete()
+            assert gcs.download().result is MissionResult.DENIED          # still receiving
+            assert gcs.upload(old).result is MissionResult.ACCEPTED        # the same GCS starts over
+            assert same_mission(vehicle.mission(), old, home_at_seq0=True) and vehicle.mission_complete()
+
+
+def test_ardupilot_profile_reports_total_without_home_modes_and_refuses_nan_commands(
+        sitl_vehicle: SitlVehicle, gcs: MissionLink) -> None:
+    plan = square(4)
+    assert gcs.upload(plan).result is MissionResult.ACCEPTED
+    with gcs.link.subscribe() as sub:
+        current = sub.wait(lambda m: m.get_type() == "MISSION_CURRENT", 5.0)
+        assert current is not None and current.total == len(plan) - 1
+        assert gcs.command(176, (1, 12)).result is MissionResult.ACCEPTED          # LOITER
+        hb = sub.wait(lambda m: m.get_type() == "HEARTBEAT" and m.get_srcComponent() == 1, 5.0)
+        assert hb is not None and hb.custom_mode == 12 and sitl_vehicle.mode == "hold"
+    assert gcs.command(176, (1, 10)).result is MissionResult.ACCEPTED and sitl_vehicle.mode == "auto"
+    assert gcs.command(224, (math.nan,)).result is MissionResult.ERROR            # MAV_RESULT_FAILED
+    assert gcs.command(176, (1, 99)).result is MissionResult.DENIED               # no such mode
 
 
 def test_two_ground_stations_share_the_vehicle(sitl_vehicle: SitlVehicle, gcs: MissionLink) -> None:
@@ -228,5 +316,5 @@ def test_two_ground_stations_share_the_vehicle(sitl_vehicle: SitlVehicle, gcs: M
         plan = square(5)
         assert gcs.upload(plan).result is MissionResult.ACCEPTED
         down = MissionLink(companion, 1, 1).download()
-        assert down.result is MissionResult.ACCEPTED and same_plan(down.items[1:], plan[1:])
+        assert down.result is MissionResult.ACCEPTED and same_mission(down.items[1:], plan[1:])
         assert gcs.download().result is MissionResult.ACCEPTED

@@ -17,7 +17,7 @@ from typing import Any
 from lavlink.bench import BenchOptions
 from lavlink.bench.report import markdown_table, write_results
 from lavlink.progress import Progress
-from lavlink.mavlink.items import MissionItem, same_plan
+from lavlink.mavlink.items import MissionItem, same_mission
 from lavlink.mavlink.link import MavLink, MissionLink
 from lavlink.mavlink.result import MissionResult
 from lavlink.mavlink.transfer import TransferConfig
@@ -49,8 +49,8 @@ def _trials(gcs: MissionLink, vehicle: SitlVehicle, n: int, first: int, progress
         result = gcs.upload(plan).result
         seconds = time.perf_counter() - t0
         held = vehicle.mission()
-        in_force = same_plan(held[1:], plan[1:])
-        whole = held == () or any(same_plan(held[1:], p[1:]) for p in seen)
+        in_force = same_mission(held[1:], plan[1:])
+        whole = held == () or any(same_mission(held[1:], p[1:]) for p in seen)
         out.append((result, seconds, result is MissionResult.ACCEPTED and in_force, whole))
         progress.step(note)
     return out

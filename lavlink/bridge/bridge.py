@@ -57,17 +57,20 @@ from lavlink.bridge.core import (
     PlanState,
     job_mission,
     plan_job,
+    vehicle_autopilot,
 )
+from lavlink.bridge.cycle import CycleDone, CycleResult, UploadCycle
+from lavlink.bridge.guard import cycle_plan
 from lavlink.bridge.ingest import SourceRateLimiter, fence_threats
-from lavlink.bridge.problem import PlanningProblem
-from lavlink.bridge.triggers import distance_to_polyline
+from lavlink.bridge.problem import PlanningProblem, build_problem, route_clear, start_en_m
 from lavlink.bridge.world import World
-from lavlink.mavlink.items import MissionType
+from lavlink.mavlink.autopilot import Autopilot
+from lavlink.mavlink.items import MissionType, same_mission
 from lavlink.mavlink.link import Heartbeat, MavLink, MissionLink
 from lavlink.mavlink.result import MissionResult
 from lavlink.mavlink.tlog import TlogWriter
 from lavlink.mavlink.worker import Worker
-from lavlink.plan import PlanResult
+from lavlink.missionize import Mission
 from lavlink.scenario import ScenarioError
 from lavlink.security import SigningConfig, SigningKeyError, SigningStats, load_key
 
@@ -76,7 +79,7 @@ log = logging.getLogger(__name__)
 MAV_TYPE_ONBOARD_CONTROLLER = 18
 MAV_AUTOPILOT_INVALID = 8
 MAV_STATE_ACTIVE = 4
-MAV_SEVERITY_WARNING, MAV_SEVERITY_NOTICE, MAV_SEVERITY_INFO = 4, 5, 6
+MAV_SEVERITY_CRITICAL, MAV_SEVERITY_WARNING, MAV_SEVERITY_NOTICE, MAV_SEVERITY_INFO = 2, 4, 5, 6
 MAV_CMD_REQUEST_MESSAGE = 512
 MSG_ID_HOME_POSITION = 242
 STATUSTEXT_CHUNK = 50
@@ -112,6 +115,7 @@ class BridgeStats:
     planner_timeouts: int = 0
     mission_checks: int = 0
     mission_restores: int = 0
+    holds: int = 0                  # cycles that left the vehicle in its hold mode (a failed upload)
 
 
 class _Mailbox:
@@ -193,6 +197,8 @@ class Bridge:
         self.stats = BridgeStats()
         self._last_good: CycleOutcome | None = None
         self._last_accepted_s = clock()
+        self._holding = False           # the bridge put the vehicle in its hold mode (mission thread)
+        self._autopilot_seen: Autopilot | None = None
         self._text_id = itertools.count(1)
         self._world_worker = Worker(self._world_loop, "bridge-world")
         self._mission_worker = Worker(self._mission_loop, "bridge-mission")
@@ -375,10 +381,14 @@ class Bridge:
             core.on_message(item, now)
             if tag == "vehicle" and item.get_type() == "MISSION_CURRENT":
                 self._watch_mission(item, now)
+            elif tag == "vehicle" and item.get_type() == "HEARTBEAT":
+                self._note_autopilot()
         elif tag == "outcome":
             core.on_outcome(item)
         elif tag == "fence":
             core.on_update(item)
+        elif tag == "replan":
+            core.demand(item, now)
 
     # --- the mission watch (world thread side) --------------------------------------------------------
 
@@ -397,12 +407,22 @@ class Bridge:
             self._mismatches = 0
             return
         n = len(good.mission.items)
-        # ArduPilot leaves its home item out of the total; the SITL (and PX4) count every item
-        expected = (n, n - 1) if self.config.mission.autopilot == "ardupilot" else (n,)
-        self._mismatches = 0 if int(msg.total) in expected else self._mismatches + 1
+        # ArduPilot leaves its home item out of the total, PX4 counts every item
+        autopilot = vehicle_autopilot(self.world, self.config)
+        expected = n - 1 if autopilot is not None and autopilot.total_excludes_home else n
+        self._mismatches = 0 if int(msg.total) == expected else self._mismatches + 1
         if self._mismatches >= MISMATCHES_TO_CHECK:
             self._mismatches = 0
             self._request_check(f"vehicle reports {int(msg.total)} mission items, the plan has {n}")
+
+    def _note_autopilot(self) -> None:
+        autopilot = vehicle_autopilot(self.world, self.config)
+        if autopilot is not None and autopilot is not self._autopilot_seen:
+            how = "forced by mission.autopilot" if self.config.mission.autopilot != "auto" else \
+                f"detected from HEARTBEAT.autopilot = {self.world.vehicle_autopilot}"
+            log.info("vehicle autopilot: %s (%s): home at seq 0: %s, uploads written in place: %s", autopilot.name,
+                     how, autopilot.home_at_seq0, autopilot.writes_in_place)
+            self._autopilot_seen = autopilot
 
     def _request_check(self, reason: str) -> None:
         self._check_reason = reason
@@ -482,21 +502,16 @@ class Bridge:
             raise box["error"]
         return box["result"]
 
-    def _upload_overdue(self, result: PlanResult, problem: PlanningProblem, newer: Job) -> bool:
+    def _upload_overdue(self, mission: Mission, problem: PlanningProblem, newer: Job) -> bool:
         """Upload this plan although a newer world waits? Only when no plan has been accepted for
         ``replan.supersede_max_s`` (under a steady stream of changes every plan would otherwise be
-        superseded) and its route still clears every threat of the newer world."""
+        superseded) and its route still clears the newer world as the planner would see it."""
         if self.clock() - self._last_accepted_s < self.config.replan.supersede_max_s:
             return False
-        world = newer.world
-        if world.home is None or world.home != problem.home:
+        newer_problem = build_problem(newer.world, self.config, self.clock())
+        if isinstance(newer_problem, str) or newer_problem.home != problem.home:
             return False
-        route = np.asarray(result.waypoints, dtype=float) * problem.unit_m
-        for t in world.threats:
-            centre = world.home.point_en(t.lat_deg, t.lon_deg)
-            if distance_to_polyline(centre, route) < t.radius_m:
-                return False
-        return True
+        return route_clear(newer_problem, np.vstack([start_en_m(newer_problem), mission.route_en_m]))
 
     def _cycle_once(self, job: Job, stopping: threading.Event) -> CycleOutcome:
         if job.resync:
@@ -505,8 +520,8 @@ class Bridge:
             if (good is not None and good.mission is not None and done.result == MissionResult.ACCEPTED
                     and self._same_mission(done.items, good.mission.items)):
                 return CycleOutcome(job=job, state=PlanState.ACTIVE, problem=good.problem, result=good.result,
-                                    mission=good.mission, upload=MissionResult.ACCEPTED,
-                                    note="resynchronised: the vehicle still flies the last plan")
+                                    mission=good.mission, upload=MissionResult.ACCEPTED, on_vehicle=True,
+                                    held=self._holding, note="resynchronised: the vehicle still flies the last plan")
             log.warning("resync: the vehicle's mission (%s, %d items) is not the last plan: replanning",
                         done.result.name, len(done.items))
         self._set_state(PlanState.PLANNING)
@@ -515,46 +530,66 @@ class Bridge:
         planning_ms = 1000 * (time.perf_counter() - started)
         if isinstance(problem, str) or result is None:
             return CycleOutcome(job=job, state=PlanState.IDLE, note=str(problem))
-        newer = self._mailbox.peek()
-        if newer is not None and not self._upload_overdue(result, problem, newer):
-            return CycleOutcome(job=job, state=PlanState.SUPERSEDED, problem=problem, result=result,
-                                planning_ms=planning_ms, note="superseded by a newer world")
         if not result.feasible:
             return CycleOutcome(job=job, state=PlanState.INFEASIBLE, problem=problem, result=result,
                                 planning_ms=planning_ms, note="no feasible path; last plan kept")
         mission = job_mission(job, problem, result, self.config)
+        newer = self._mailbox.peek()
+        if newer is not None and not self._upload_overdue(mission, problem, newer):
+            return CycleOutcome(job=job, state=PlanState.SUPERSEDED, problem=problem, result=result,
+                                planning_ms=planning_ms, note="superseded by a newer world")
         if len(mission.items) > self.config.limits.mission_items:
             return CycleOutcome(job=job, state=PlanState.ERROR, problem=problem, result=result,
                                 planning_ms=planning_ms, note=f"error: the plan has {len(mission.items)} items, "
                                 f"more than limits.mission_items = {self.config.limits.mission_items}")
+        outcome = self._put_on_vehicle(job, problem, mission, mission.first_seq, stopping)
+        return replace(outcome, result=result, planning_ms=planning_ms)
+
+    def _put_on_vehicle(self, job: Job, problem: PlanningProblem, mission: Mission, current_seq: int,
+                        stopping: threading.Event | None, note: str = "") -> CycleOutcome:
+        """Run one upload cycle (:mod:`lavlink.bridge.cycle`) for ``mission`` and say what it did."""
+        world = self.world
+        autopilot = vehicle_autopilot(job.world, self.config)
+        assert autopilot is not None
+        good = self.last_good
+        in_force = good.mission if good is not None and good.on_vehicle else None
+        plan = cycle_plan(mission, current_seq, world, problem, in_force, autopilot, self.config,
+                          holding=self._holding_now(world, autopilot))
         self._set_state(PlanState.UPLOADING)
-        m = self.config.mission
+        cycle = UploadCycle(plan, self.missions.client(), vehicle_mode=world.vehicle_mode,
+                            vehicle_seq=world.mission_current)
         started = time.perf_counter()
-        upload = MissionResult.ERROR
-        accepted_s = None
-        for attempt in range(m.upload_retries + 1):
-            if stopping.is_set():
-                break
-            upload = self.missions.upload(mission.items).result
-            if upload == MissionResult.ACCEPTED:
-                accepted_s = self.clock()
-                upload = self.missions.set_current(mission.first_seq).result
-                if upload == MissionResult.ACCEPTED:
-                    break
-            log.warning("cycle %d: upload attempt %d: %s", job.cycle, attempt + 1, upload.name)
-            if stopping.wait(m.retry_backoff_s * 2**attempt):
-                break
+        limit_s = plan.attempts * (self.missions.limit_s(len(mission.items)) + plan.backoff_s * 2**plan.attempts)
+        done: CycleDone = self.missions.run(cycle, cycle.start, lambda e: isinstance(e, CycleDone),
+                                            limit_s=limit_s, cancel=stopping)
         upload_ms = 1000 * (time.perf_counter() - started)
-        if stopping.is_set() and upload != MissionResult.ACCEPTED:
-            # shutting down, not failing: the vehicle keeps the plan it had (the protocol keeps the old
-            # mission until a new one is complete)
-            return CycleOutcome(job=job, state=PlanState.IDLE, problem=problem, result=result,
-                                planning_ms=planning_ms, note="bridge stopping: upload abandoned")
-        state = PlanState.ACTIVE if upload == MissionResult.ACCEPTED else PlanState.ERROR
-        return CycleOutcome(job=job, state=state, problem=problem, result=result, mission=mission,
-                            upload=upload, planning_ms=planning_ms, upload_ms=upload_ms,
-                            accepted_s=accepted_s, current_s=self.clock() if state == PlanState.ACTIVE else None,
-                            uploaded=True)
+        self._holding = done.held
+        base = dict(job=job, problem=problem, mission=mission, upload=done.upload, upload_ms=upload_ms,
+                    accepted_s=done.accepted_s, held=done.held, uploaded=True)
+        hold = autopilot.hold.name
+        if done.result is CycleResult.CANCELLED:
+            return CycleOutcome(**base, state=PlanState.IDLE, note="bridge stopping: upload abandoned")  # type: ignore[arg-type]
+        if done.result is CycleResult.ACCEPTED:
+            state = PlanState.HOLDING if done.held else PlanState.ACTIVE
+            text = "; ".join(t for t in (note, done.note) if t)
+            return CycleOutcome(**base, state=state, current_s=done.current_s, on_vehicle=True, note=text)  # type: ignore[arg-type]
+        if done.result is CycleResult.ACCEPTED_NOT_CURRENT:
+            what = f"vehicle set to {hold}" if done.held else f"the vehicle may fly on from its old item"
+            return CycleOutcome(**base, state=PlanState.HOLDING if done.held else PlanState.ERROR, on_vehicle=True,  # type: ignore[arg-type]
+                                note=f"ACCEPTED but the current item could not be set: {what}")
+        partial = " (the mission on the vehicle may be partial; it is not flown)" if autopilot.writes_in_place else ""
+        if done.result is CycleResult.HELD:
+            return CycleOutcome(**base, state=PlanState.HOLDING,  # type: ignore[arg-type]
+                                note=f"upload {done.upload.name} after {done.attempts} attempts: vehicle set to {hold}{partial}")
+        return CycleOutcome(**base, state=PlanState.ERROR,  # type: ignore[arg-type]
+                            note=f"upload {done.upload.name} after {done.attempts} attempts; last plan kept")
+
+    def _holding_now(self, world: World, autopilot: Autopilot) -> bool:
+        """Whether the bridge holds the vehicle: it put it in the hold mode and nobody changed it since."""
+        if self._holding and world.vehicle_mode is not None and world.vehicle_mode != autopilot.hold.custom_mode:
+            log.info("the vehicle left %s (the operator?): the bridge no longer holds it", autopilot.hold.name)
+            self._holding = False
+        return self._holding
 
     def _record(self, outcome: CycleOutcome) -> None:
         with self._lock:
@@ -562,16 +597,18 @@ class Bridge:
             s.cycles += 1
             if outcome.state == PlanState.SUPERSEDED:
                 s.superseded += 1
-            elif outcome.state == PlanState.ACTIVE:
-                s.uploads_accepted += int(outcome.uploaded)
-                self._last_good = outcome
-                self._last_accepted_s = self.clock()
             elif outcome.state == PlanState.INFEASIBLE:
                 s.infeasible += 1
-            elif outcome.state == PlanState.ERROR:
+            if outcome.on_vehicle:
+                s.uploads_accepted += int(outcome.uploaded)
+                self._last_good = outcome        # what the vehicle holds, current or not: never older
+                self._last_accepted_s = self.clock()
+            elif outcome.uploaded and outcome.state != PlanState.IDLE:
+                s.uploads_failed += 1
+            if outcome.state == PlanState.ERROR:
                 s.errors += 1
-                if outcome.upload is not None:
-                    s.uploads_failed += 1
+            if outcome.state == PlanState.HOLDING:
+                s.holds += 1
             if outcome.state >= 0:
                 s.state = outcome.state
             s.outcomes.append(outcome)
@@ -603,37 +640,36 @@ class Bridge:
                 log.info("mission check: intact although %s; no longer trusting MISSION_CURRENT.total", reason)
                 self._total_trusted = False
             return
+        problem = build_problem(self.world, self.config, self.clock())
+        if isinstance(problem, str) or not route_clear(problem, np.vstack([start_en_m(problem),
+                                                                           good.mission.route_en_m])):
+            log.warning("mission check (%s): the vehicle flies %d other items, and the plan in force no longer "
+                        "clears the threats: replanning instead of restoring it", reason, len(done.items))
+            self._inbox.put(("replan", "vehicle mission replaced"))
+            return
         log.warning("mission check (%s): the vehicle flies %d other items (another GCS? a reboot?): "
                     "restoring the plan in force", reason, len(done.items))
-        self._record(self._restore(good, len(done.items)))
+        self._record(self._restore(good, problem, len(done.items)))
 
-    def _restore(self, good: CycleOutcome, found: int) -> CycleOutcome:
+    def _restore(self, good: CycleOutcome, problem: PlanningProblem, found: int) -> CycleOutcome:
         mission = good.mission
         assert mission is not None
-        self._set_state(PlanState.UPLOADING)
-        upload = self.missions.upload(mission.items).result
         seq = self._nearest_ahead(mission)
-        if upload == MissionResult.ACCEPTED:
-            upload = self.missions.set_current(seq).result
-        if upload != MissionResult.ACCEPTED:   # the watch notices the foreign mission again and retries
-            return CycleOutcome(job=good.job, state=PlanState.ERROR, problem=good.problem, result=good.result,
-                                upload=upload, note=f"restore of the plan in force failed: {upload.name}")
+        outcome = self._put_on_vehicle(good.job, problem, mission, seq, None)
+        if not outcome.on_vehicle:      # the watch notices the foreign mission again and retries
+            return replace(outcome, result=good.result, note=f"restore of the plan in force failed: {outcome.note}")
         with self._lock:
             self.stats.mission_restores += 1
-        now = self.clock()
-        return CycleOutcome(job=good.job, state=PlanState.ACTIVE, problem=good.problem, result=good.result,
-                            mission=mission, upload=upload, accepted_s=now, current_s=now, uploaded=True,
-                            note=f"restored the bridge's plan ({len(mission.items)} items; the vehicle had "
-                                 f"{found}), current item {seq}")
+        return replace(outcome, result=good.result, note=f"restored the bridge's plan ({len(mission.items)} items; "
+                                                         f"the vehicle had {found}), current item {seq}")
 
     def _same_mission(self, on_vehicle: tuple[Any, ...], planned: tuple[Any, ...]) -> bool:
-        """Whether the vehicle flies ``planned``. ArduPilot replaces the seq-0 placeholder with its own
-        home, so there seq 0 is not compared (a real home would never match the placeholder)."""
-        if self.config.mission.autopilot == "ardupilot":
-            return len(on_vehicle) == len(planned) and on_vehicle[1:] == planned[1:]
-        return on_vehicle == planned
+        """Whether the vehicle flies ``planned``, compared by meaning (ArduPilot reports other frame
+        codes, and its own home at seq 0)."""
+        autopilot = vehicle_autopilot(self.world, self.config)
+        return same_mission(on_vehicle, planned, home_at_seq0=autopilot is not None and autopilot.home_at_seq0)
 
-    def _nearest_ahead(self, mission: Any) -> int:
+    def _nearest_ahead(self, mission: Mission) -> int:
         """The seq to continue from: the waypoint nearest the vehicle, or the next one if the vehicle
         is already closer to that one than the nearest is."""
         world = self.world
@@ -672,22 +708,26 @@ class Bridge:
         self._send_status(outcome.job.cycle, outcome.state, cost, outcome.planning_ms, items,
                           bool(r is not None and r.feasible))
         threats = len(outcome.job.world.threats)
+        head = f"replan {outcome.job.cycle}:"
         if outcome.note.startswith("restored"):
             text, severity = f"vehicle mission changed: {outcome.note}", MAV_SEVERITY_WARNING
-        elif outcome.state == PlanState.ACTIVE and r is not None and outcome.mission is not None:
-            text = (f"replan {outcome.job.cycle}: {threats} threats, cost {r.cost:.1f}, "
-                    f"{outcome.planning_ms:.0f} ms, {len(outcome.mission.items)} items ACCEPTED")
-            severity = MAV_SEVERITY_INFO
+        elif outcome.state in (PlanState.ACTIVE, PlanState.HOLDING) and r is not None and outcome.mission is not None \
+                and outcome.on_vehicle:
+            m = outcome.mission
+            text = (f"{head} {threats} threats, cost {r.cost:.1f}, {outcome.planning_ms:.0f} ms, {len(m.items)} items "
+                    f"(from {m.coded_points} coded) ACCEPTED")
+            if outcome.note:
+                text += f"; {outcome.note}"
+            severity = MAV_SEVERITY_INFO if outcome.state == PlanState.ACTIVE else MAV_SEVERITY_WARNING
         elif outcome.state == PlanState.INFEASIBLE:
-            text = f"replan {outcome.job.cycle}: {threats} threats, INFEASIBLE, last plan kept"
-            severity = MAV_SEVERITY_WARNING
+            text, severity = f"{head} {threats} threats, INFEASIBLE, last plan kept", MAV_SEVERITY_WARNING
+        elif outcome.state == PlanState.HOLDING:
+            text, severity = f"{head} {outcome.note}", MAV_SEVERITY_CRITICAL
         elif outcome.state == PlanState.ERROR:
-            what = outcome.upload.name if outcome.upload is not None else outcome.note
-            text = f"replan {outcome.job.cycle}: upload {what}, last plan kept"
-            severity = MAV_SEVERITY_WARNING
+            what = outcome.note or (outcome.upload.name if outcome.upload is not None else "error")
+            text, severity = f"{head} {what}", MAV_SEVERITY_WARNING
         else:
-            text = f"replan {outcome.job.cycle}: {outcome.note}"
-            severity = MAV_SEVERITY_NOTICE
+            text, severity = f"{head} {outcome.note}", MAV_SEVERITY_NOTICE
         text += f" ({', '.join(outcome.job.reasons)})"
         log.info("%s", text)
         mav = self.vehicle_link.mav

@@ -39,13 +39,15 @@ class PlannerConfig:
 
 @dataclass(frozen=True)
 class MissionConfig:
-    autopilot: str = "ardupilot"
+    autopilot: str = "auto"         # auto: from the vehicle's HEARTBEAT; or ardupilot | px4
     altitude_m: float = 120.0
     acceptance_radius_m: float = 0.0
     loiter_radius_m: float = 300.0
     upload_retries: int = 3
     retry_backoff_s: float = 0.5
     check_interval_s: float = 30.0  # download and compare the vehicle's mission this often (0: never)
+    simplify_m: float = 100.0       # drop a coded waypoint within this of a clear straight leg (0: keep all)
+    hold_guard_s: float = 15.0      # in-place autopilots: hold before writing if the item is this close (s)
 
 
 @dataclass(frozen=True)
@@ -133,7 +135,7 @@ def unsigned_config(config: BridgeConfig) -> BridgeConfig:
     return replace(config, security=replace(config.security, sign_listen=False, sign_vehicle=False))
 
 
-_CHOICES = {("planner", "method"): METHODS, ("mission", "autopilot"): ("ardupilot", "px4")}
+_CHOICES = {("planner", "method"): METHODS, ("mission", "autopilot"): ("auto", "ardupilot", "px4")}
 _POSITIVE = {("planner", "n"), ("planner", "evaluations"), ("planner", "unit_m"), ("planner", "timeout_s"),
              ("mission", "altitude_m"), ("mission", "loiter_radius_m"), ("replan", "moved_m"),
              ("replan", "off_route_m"), ("replan", "horizon_s"), ("replan", "speed_mps"),

@@ -18,10 +18,11 @@ import numpy as np
 
 from lavlink.bridge.config import BridgeConfig, TargetConfig
 from lavlink.bridge.ingest import Ingestor, Outcome, Rejected
-from lavlink.bridge.problem import PlanningProblem, build_problem, route_en_m
+from lavlink.bridge.problem import PlanningProblem, build_problem, route_clear, route_en_m, start_en_m
 from lavlink.bridge.triggers import PlanBasis, replan_reasons
 from lavlink.bridge.world import HeartbeatSeen, Target, TargetSet, Update, World, apply, expire
-from lavlink.missionize import Mission, mission_from_route
+from lavlink.missionize import Mission, mission_from_route, simplify_route
+from lavlink.mavlink.autopilot import AUTOPILOTS, Autopilot, detect
 from lavlink.mavlink.result import MissionResult
 from lavlink.plan import PlanResult, plan
 from lavlink.plan.planner import PATH_EFWA
@@ -36,9 +37,9 @@ MAX_DELAY_DEBOUNCES = 10        # a stream of changes still plans after 10 debou
 class PlanState:
     """LAV_PLAN_STATE values; SUPERSEDED never goes on the wire."""
 
-    IDLE, PLANNING, UPLOADING, ACTIVE, INFEASIBLE, ERROR = range(6)
+    IDLE, PLANNING, UPLOADING, ACTIVE, INFEASIBLE, ERROR, HOLDING = range(7)
     SUPERSEDED = -1
-    NAMES = ("idle", "planning", "uploading", "active", "infeasible", "error")
+    NAMES = ("idle", "planning", "uploading", "active", "infeasible", "error", "holding")
 
     @classmethod
     def name(cls, state: int) -> str:
@@ -71,6 +72,8 @@ class CycleOutcome:
     accepted_s: float | None = None      # the vehicle ACKed the upload
     current_s: float | None = None       # ... and confirmed the new current item
     uploaded: bool = False               # this cycle sent a mission (a resync that found it intact did not)
+    on_vehicle: bool = False             # the vehicle holds this cycle's mission (ACCEPTED), current or not
+    held: bool = False                   # the vehicle is in its hold mode, put there by the bridge
     note: str = ""
 
 
@@ -124,15 +127,21 @@ class BridgeCore:
         w = outcome.job.world
         if w.home is None or w.target is None or w.vehicle is None:
             return
-        if outcome.state == PlanState.ACTIVE and outcome.problem is not None and outcome.result is not None:
-            start = np.array(outcome.problem.scenario.start) * outcome.problem.unit_m
-            route = np.vstack([start, route_en_m(outcome.problem, outcome.result)])
+        if outcome.on_vehicle and outcome.problem is not None and outcome.mission is not None:
+            route = np.vstack([start_en_m(outcome.problem), outcome.mission.route_en_m])
             self.basis = PlanBasis(home=w.home, target=w.target, threats=w.threats, route_en_m=route)
         elif self.basis is None and outcome.state in (PlanState.INFEASIBLE, PlanState.ERROR):
             # nothing in force yet: remember the world that failed, so that only a change replans
             route = np.vstack([w.home.point_en(w.vehicle.lat_deg, w.vehicle.lon_deg),
                                w.home.point_en(w.target.lat_deg, w.target.lon_deg)])
             self.basis = PlanBasis(home=w.home, target=w.target, threats=w.threats, route_en_m=route)
+
+    def demand(self, reason: str, now: float) -> None:
+        """Plan again now for ``reason``, whatever the triggers say (the vehicle's mission was
+        replaced and the plan in force no longer clears the threats)."""
+        self._pending_since = now if self._pending_since is None else self._pending_since
+        self._last_change = now
+        self._reasons = (reason,)
 
     def housekeeping(self, now: float) -> list[str]:
         """Once a second: expire stale tracks, watch the vehicle link. Returns what to do about it
@@ -166,6 +175,8 @@ class BridgeCore:
             self._pending_since = None
             return self._submit(Job(next(self._cycles), self.world, ("link restored",), now, resync=True))
         world = self.world
+        if vehicle_autopilot(world, self.config) is None:
+            return None          # missions cannot be built before the vehicle says what it is
         fix = world.vehicle.stamp_s if world.vehicle else None
         if force:
             self._checked, self._checked_at, self._pending_since = (world.version, fix), now, None
@@ -197,8 +208,19 @@ class BridgeCore:
 
 # --- planning a job: shared by the live bridge and the replay -----------------------------------------
 
+def vehicle_autopilot(world: World, config: BridgeConfig) -> Autopilot | None:
+    """The autopilot flavour the missions are built for: the config's, or the one the vehicle's
+    HEARTBEAT names (None until a heartbeat of a known autopilot arrived)."""
+    forced = config.mission.autopilot
+    if forced != "auto":
+        return AUTOPILOTS[forced]
+    return detect(world.vehicle_autopilot) if world.vehicle_autopilot is not None else None
+
+
 def plan_job(job: Job, config: BridgeConfig, now: float) -> tuple[PlanningProblem | str, PlanResult | None]:
     """Plan the job's world (the configured method, seed and budget); a str says why it cannot."""
+    if vehicle_autopilot(job.world, config) is None:
+        return "no HEARTBEAT of a known autopilot yet (mission.autopilot = auto)", None
     problem = build_problem(job.world, config, now)
     if isinstance(problem, str):
         return problem, None
@@ -209,10 +231,15 @@ def plan_job(job: Job, config: BridgeConfig, now: float) -> tuple[PlanningProble
 
 
 def job_mission(job: Job, problem: PlanningProblem, result: PlanResult, config: BridgeConfig) -> Mission:
-    """The mission a plan becomes: waypoints at the cruise altitude, the loiter at the target."""
+    """The mission a plan becomes: the coded waypoints that a clear straight leg cannot replace
+    (``mission.simplify_m``), at the cruise altitude, and the loiter at the target."""
     target = job.world.target
-    assert target is not None
+    autopilot = vehicle_autopilot(job.world, config)
+    assert target is not None and autopilot is not None
     m = config.mission
-    return mission_from_route(problem.home, route_en_m(problem, result), altitude_m=m.altitude_m,
+    points = np.vstack([start_en_m(problem), route_en_m(problem, result)])
+    route = simplify_route(points, lambda a, b: route_clear(problem, np.vstack([a, b])), m.simplify_m)[1:]
+    return mission_from_route(problem.home, route, altitude_m=m.altitude_m,
                               loiter_radius_m=target.loiter_radius_m, target_alt_m=target.alt_m,
-                              acceptance_radius_m=m.acceptance_radius_m, autopilot=m.autopilot)
+                              acceptance_radius_m=m.acceptance_radius_m, autopilot=autopilot.name,
+                              coded_points=len(points) - 1)

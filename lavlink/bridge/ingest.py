@@ -120,7 +120,9 @@ class Ingestor:
     # --- the vehicle ---------------------------------------------------------------------------------
 
     def _on_heartbeat(self, msg: Any, world: World, now_s: float) -> Outcome:
-        return HeartbeatSeen(now_s) if self._from_vehicle(msg) else None
+        if not self._from_vehicle(msg):
+            return None
+        return HeartbeatSeen(now_s, autopilot=int(msg.autopilot), custom_mode=int(msg.custom_mode))
 
     def _on_global_position_int(self, msg: Any, world: World, now_s: float) -> Outcome:
         if not self._from_vehicle(msg):
@@ -146,7 +148,7 @@ class Ingestor:
         return HomeSet(LocalFrame(pos[0], pos[1], alt))
 
     def _on_mission_current(self, msg: Any, world: World, now_s: float) -> Outcome:
-        return MissionCurrentSet(int(msg.seq)) if self._from_vehicle(msg) else None
+        return MissionCurrentSet(int(msg.seq), int(msg.total)) if self._from_vehicle(msg) else None
 
     # --- threats and the target ----------------------------------------------------------------------
 

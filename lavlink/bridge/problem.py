@@ -85,6 +85,34 @@ def build_problem(world: World, config: BridgeConfig, now_s: float) -> PlanningP
                            keys=tuple(t.key for t in world.threats), speed_mps=speed)
 
 
+def distance_to_polyline(point: np.ndarray, polyline: np.ndarray) -> float:
+    """The distance from ``point`` to the polyline (k >= 2 points; one point: the distance to it)."""
+    polyline = np.atleast_2d(polyline)
+    if len(polyline) == 1:
+        return float(np.hypot(*(polyline[0] - point)))
+    a, b = polyline[:-1], polyline[1:]
+    ab = b - a
+    t = np.clip(np.einsum("ij,ij->i", point - a, ab) / np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-12), 0, 1)
+    return float(np.min(np.hypot(*(a + t[:, None] * ab - point).T)))
+
+
+def route_clear(problem: PlanningProblem, route_en_m: np.ndarray) -> bool:
+    """Whether a route (east/north metres, the vehicle's position first) keeps out of every threat
+    as the planner sees them: ``margin_m`` larger, moving ones where the vehicle will meet them.
+    Every upload path asks this one question."""
+    route = np.atleast_2d(np.asarray(route_en_m, dtype=float))
+    for t in problem.scenario.threats:
+        centre = np.asarray(t.position, dtype=float) * problem.unit_m
+        if distance_to_polyline(centre, route) < t.radius * problem.unit_m:
+            return False
+    return True
+
+
+def start_en_m(problem: PlanningProblem) -> np.ndarray:
+    """Where the vehicle was when the problem was made, east/north metres."""
+    return np.asarray(problem.scenario.start, dtype=float) * problem.unit_m
+
+
 def route_en_m(problem: PlanningProblem, result: PlanResult) -> np.ndarray:
     """The plan's waypoints after the start, in east/north metres (the last is the target)."""
     return np.asarray(result.waypoints[1:], dtype=float) * problem.unit_m

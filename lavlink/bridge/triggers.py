@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from lavlink.bridge.config import BridgeConfig
-from lavlink.bridge.problem import ground_speed, predicted_en
+from lavlink.bridge.problem import distance_to_polyline, ground_speed, predicted_en
 from lavlink.bridge.world import Target, ThreatTrack, World
 from lavlink.geo import LocalFrame
 
@@ -28,13 +28,6 @@ class PlanBasis:
     target: Target
     threats: tuple[ThreatTrack, ...]
     route_en_m: np.ndarray        # (k, 2): the vehicle's position when planned, then the route
-
-
-def distance_to_polyline(point: np.ndarray, polyline: np.ndarray) -> float:
-    a, b = polyline[:-1], polyline[1:]
-    ab = b - a
-    t = np.clip(np.einsum("ij,ij->i", point - a, ab) / np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-12), 0, 1)
-    return float(np.min(np.hypot(*(a + t[:, None] * ab - point).T)))
 
 
 def point_ahead(polyline: np.ndarray, here: np.ndarray, distance_m: float) -> np.ndarray:

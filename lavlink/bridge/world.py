@@ -55,8 +55,11 @@ class World:
     vehicle: VehicleState | None = None
     threats: tuple[ThreatTrack, ...] = ()        # sorted by key: deterministic planning input
     target: Target | None = None
-    mission_current: int | None = None
+    mission_current: int | None = None           # MISSION_CURRENT: the item being flown ...
+    mission_total: int | None = None             # ... and the item count as the autopilot reports it
     heartbeat_s: float | None = None
+    vehicle_autopilot: int | None = None         # HEARTBEAT.autopilot (MAV_AUTOPILOT)
+    vehicle_mode: int | None = None              # HEARTBEAT.custom_mode
     version: int = 0                              # bumps on every change the planner could care about
 
     def threat(self, key: str) -> ThreatTrack | None:
@@ -78,11 +81,14 @@ class VehicleFix:
 @dataclass(frozen=True)
 class HeartbeatSeen:
     stamp_s: float
+    autopilot: int | None = None
+    custom_mode: int | None = None
 
 
 @dataclass(frozen=True)
 class MissionCurrentSet:
     seq: int
+    total: int | None = None
 
 
 @dataclass(frozen=True)
@@ -127,10 +133,10 @@ def apply(world: World, update: Update) -> World:
     match update:
         case VehicleFix(vehicle):
             return replace(world, vehicle=vehicle)
-        case HeartbeatSeen(stamp):
-            return replace(world, heartbeat_s=stamp)
-        case MissionCurrentSet(seq):
-            return replace(world, mission_current=seq)
+        case HeartbeatSeen(stamp, autopilot, mode):
+            return replace(world, heartbeat_s=stamp, vehicle_autopilot=autopilot, vehicle_mode=mode)
+        case MissionCurrentSet(seq, total):
+            return replace(world, mission_current=seq, mission_total=total)
         case HomeSet(home):
             return world if home == world.home else replace(world, home=home, version=world.version + 1)
         case TargetSet(target):

@@ -35,6 +35,7 @@ from lavlink.bridge.problem import PlanningProblem
 from lavlink.bridge.world import HomeSet
 from lavlink.geo import LocalFrame
 from lavlink.mavlink.items import MissionItem
+from lavlink.missionize import Mission
 from lavlink.plan import PlanResult
 from lavlink.replay.tlog_reader import Frame, ReadStats, TlogReader
 
@@ -177,7 +178,7 @@ def replay_log(path: Path | str, config: BridgeConfig, *, method: str | None = N
     texts = _StatusTexts()
     live: dict[int, LiveCycle] = {}
     replans: list[Replan] = []
-    open_jobs: dict[int, tuple[Job, PlanningProblem | None, PlanResult | None]] = {}
+    open_jobs: dict[int, tuple[Job, PlanningProblem | None, PlanResult | None, Mission | None]] = {}
     track: list[tuple[float, float, float]] = []
     pending: dict[int, Frame] = {}
     flushed_t = -math.inf
@@ -191,9 +192,10 @@ def replay_log(path: Path | str, config: BridgeConfig, *, method: str | None = N
         planned, result = plan_job(job, cfg, now)
         ms = 1000 * (time.perf_counter() - t0)
         problem = None if isinstance(planned, str) else planned
-        mission = None
+        built = None
         if problem is not None and result is not None and result.feasible:
-            mission = job_mission(job, problem, result, cfg).items
+            built = job_mission(job, problem, result, cfg)
+        mission = built.items if built is not None else None
         record = Replan(method=cfg.planner.method, index=len(replans) + 1, log_time_s=now - (first_t or now),
                         reasons=job.reasons, threats=tuple(t.key for t in job.world.threats),
                         problem=problem, result=result, mission=mission, planning_ms=ms,
@@ -203,11 +205,12 @@ def replay_log(path: Path | str, config: BridgeConfig, *, method: str | None = N
         if on_replan is not None:
             on_replan(record)
         if aligned and live_cycle is not None:
-            open_jobs[live_cycle] = (job, problem, result)       # its outcome comes with the live one
+            open_jobs[live_cycle] = (job, problem, result, built)   # its outcome comes with the live one
         else:
             state = (PlanState.IDLE if problem is None or result is None else
                      PlanState.ACTIVE if result.feasible else PlanState.INFEASIBLE)
-            core.on_outcome(CycleOutcome(job=job, state=state, problem=problem, result=result))
+            core.on_outcome(CycleOutcome(job=job, state=state, problem=problem, result=result, mission=built,
+                                         on_vehicle=state == PlanState.ACTIVE))
 
     def ingest(frame: Frame) -> None:
         msg = reader.decode(frame)
@@ -283,8 +286,9 @@ def replay_log(path: Path | str, config: BridgeConfig, *, method: str | None = N
                     cycle.state, cycle.cost = msg.state, float(msg.cost)
                     pending_job = open_jobs.pop(msg.replan_count, None)
                     if pending_job is not None:
-                        job, problem, result = pending_job
-                        core.on_outcome(CycleOutcome(job=job, state=msg.state, problem=problem, result=result))
+                        job, problem, result, built = pending_job
+                        core.on_outcome(CycleOutcome(job=job, state=msg.state, problem=problem, result=result,
+                                                     mission=built, on_vehicle=msg.state == PlanState.ACTIVE))
             elif kind == "STATUSTEXT":
                 text = texts.add(msg)
                 if text and (m := _REASONS.match(text)) and int(m.group(1)) in live:

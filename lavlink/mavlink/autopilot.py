@@ -1,0 +1,77 @@
+"""What lavlink must know of an autopilot flavour, and how to tell the flavour from a HEARTBEAT.
+
+ArduPilot and PX4 differ where a mission planner notices: ArduPilot keeps home at seq 0 (an upload
+carries a placeholder there) and reports ``MISSION_CURRENT.total`` without it; it writes an upload
+into the stored mission item by item, so a vehicle flying in AUTO can read a half-written mission;
+and the two number their flight modes differently. :data:`ARDUPILOT` (ArduPlane's mode numbers)
+and :data:`PX4` hold these facts; :func:`detect` picks one from ``HEARTBEAT.autopilot``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+MAV_AUTOPILOT_ARDUPILOTMEGA = 3
+MAV_AUTOPILOT_PX4 = 12
+MAV_MODE_FLAG_CUSTOM_MODE_ENABLED = 1
+MAV_CMD_DO_SET_MODE = 176
+
+# ArduPlane's flight modes (HEARTBEAT.custom_mode, DO_SET_MODE param2)
+PLANE_AUTO, PLANE_RTL, PLANE_LOITER = 10, 11, 12
+# PX4: custom_mode = main_mode << 16 | sub_mode << 24; DO_SET_MODE param2 = main, param3 = sub
+PX4_MAIN_AUTO = 4
+PX4_SUB_LOITER, PX4_SUB_MISSION, PX4_SUB_RTL = 3, 4, 5
+
+
+def px4_custom_mode(main: int, sub: int) -> int:
+    return (main << 16) | (sub << 24)
+
+
+@dataclass(frozen=True)
+class Mode:
+    """A flight mode as HEARTBEAT reports it, and the DO_SET_MODE parameters that select it."""
+
+    name: str
+    custom_mode: int
+    set_mode_params: tuple[float, float, float]
+
+
+@dataclass(frozen=True)
+class Autopilot:
+    """One flavour's mission conventions and the modes the bridge uses."""
+
+    name: str
+    mav_autopilot: int
+    home_at_seq0: bool          # missions carry home at seq 0 (a placeholder on upload)
+    writes_in_place: bool       # an upload overwrites the stored mission item by item
+    total_excludes_home: bool   # MISSION_CURRENT.total counts the items after home
+    auto: Mode                  # flies the mission
+    hold: Mode                  # circles where it is
+    rtl: Mode
+
+    def mode_named(self, custom_mode: int) -> str:
+        for mode in (self.auto, self.hold, self.rtl):
+            if mode.custom_mode == custom_mode:
+                return mode.name
+        return f"mode {custom_mode}"
+
+
+ARDUPILOT = Autopilot(
+    "ardupilot", MAV_AUTOPILOT_ARDUPILOTMEGA, home_at_seq0=True, writes_in_place=True, total_excludes_home=True,
+    auto=Mode("AUTO", PLANE_AUTO, (MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, PLANE_AUTO, 0)),
+    hold=Mode("LOITER", PLANE_LOITER, (MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, PLANE_LOITER, 0)),
+    rtl=Mode("RTL", PLANE_RTL, (MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, PLANE_RTL, 0)))
+PX4 = Autopilot(
+    "px4", MAV_AUTOPILOT_PX4, home_at_seq0=False, writes_in_place=False, total_excludes_home=False,
+    auto=Mode("AUTO.MISSION", px4_custom_mode(PX4_MAIN_AUTO, PX4_SUB_MISSION),
+              (MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, PX4_MAIN_AUTO, PX4_SUB_MISSION)),
+    hold=Mode("AUTO.LOITER", px4_custom_mode(PX4_MAIN_AUTO, PX4_SUB_LOITER),
+              (MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, PX4_MAIN_AUTO, PX4_SUB_LOITER)),
+    rtl=Mode("AUTO.RTL", px4_custom_mode(PX4_MAIN_AUTO, PX4_SUB_RTL),
+             (MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, PX4_MAIN_AUTO, PX4_SUB_RTL)))
+AUTOPILOTS: dict[str, Autopilot] = {a.name: a for a in (ARDUPILOT, PX4)}
+
+
+def detect(mav_autopilot: int) -> Autopilot | None:
+    """The flavour a HEARTBEAT's ``autopilot`` field names, or None (a GCS, a companion, …)."""
+    return next((a for a in AUTOPILOTS.values() if a.mav_autopilot == mav_autopilot), None)

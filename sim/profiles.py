@@ -1,0 +1,52 @@
+"""The autopilots the SITL vehicle can imitate: ``ardupilot`` (the default), ``px4`` and ``ideal``.
+
+A profile joins the mission server's behaviour (:mod:`lavlink.mavlink.server`) to what the rest of
+the autopilot does with a mission:
+
+- ``ardupilot``: ArduPlane. Its main loop runs at 50 Hz and handles MAVLink input once per loop, so
+  an upload is paced at one item per 20 ms of simulated time (a 22-item upload: about 0.46 s at
+  real time, as measured against ArduPlane 4.7-dev SITL). The nav command being flown is a cached
+  copy: an upload that overwrites it has no effect until the vehicle moves on, and then it reads
+  whatever the storage holds (``AP_Mission::replace_cmd``). At the end of the mission it switches to
+  RTL. ``MISSION_CURRENT.total`` leaves home out.
+- ``px4``: PX4's mission manager handles each item on the MAVLink receive thread as it arrives (no
+  pacing modelled), switches to a new mission atomically, holds at the last item when done.
+- ``ideal``: lavlink's own forgiving vehicle (atomic, immediate, holds at the last item, home at
+  seq 0 like ArduPilot): for unit tests of lavlink's own machines only; every end-to-end test,
+  bench and the demo use a realistic profile.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from lavlink.mavlink import server
+from lavlink.mavlink.autopilot import ARDUPILOT, PX4, Autopilot
+from lavlink.mavlink.server import ServerBehaviour
+
+
+@dataclass(frozen=True)
+class VehicleProfile:
+    name: str
+    autopilot: Autopilot            # mission numbering, heartbeat autopilot code, flight modes
+    server: ServerBehaviour
+    tick_s: float = 0.0             # MAVLink input handled once per tick of simulated time (0: at once)
+    rtl_at_mission_end: bool = False
+    total_excludes_home: bool = False
+
+    @property
+    def home_at_seq0(self) -> bool:
+        return self.autopilot.home_at_seq0
+
+    @property
+    def caches_active_item(self) -> bool:
+        """True: a new plan takes effect when the vehicle next reads its storage (in-place writes)."""
+        return self.server.writes_in_place
+
+
+PROFILES: dict[str, VehicleProfile] = {
+    "ardupilot": VehicleProfile("ardupilot", ARDUPILOT, server.ARDUPILOT, tick_s=0.02, rtl_at_mission_end=True,
+                                total_excludes_home=True),
+    "px4": VehicleProfile("px4", PX4, server.PX4),
+    "ideal": VehicleProfile("ideal", ARDUPILOT, server.IDEAL, total_excludes_home=True),
+}
