@@ -6,6 +6,7 @@ import argparse
 import importlib
 import json
 import logging
+import re
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -15,6 +16,20 @@ from lavlink.scenario import ScenarioError, load_scenario
 log = logging.getLogger("lavlink")
 
 EXIT_USAGE = 2
+_NUMBER_LIST = re.compile(r"^-[0-9.]+(?:[eE][-+]?[0-9]+)?(?:,[-+]?[0-9.]+(?:[eE][-+]?[0-9]+)?)+$")
+
+
+def join_option_values(argv: Sequence[str]) -> list[str]:
+    """``--target -35.3,149.2`` as ``--target=-35.3,149.2``: argparse takes a word that starts with
+    a minus for an option unless it is a single number, and ArduPilot's default SITL home is in the
+    southern hemisphere. A comma-separated list of numbers is never an option."""
+    out: list[str] = []
+    for word in argv:
+        if _NUMBER_LIST.match(word) and out and out[-1].startswith("--") and "=" not in out[-1]:
+            out[-1] = f"{out[-1]}={word}"
+        else:
+            out.append(word)
+    return out
 
 
 def _cmd_plan(args: argparse.Namespace) -> int:
@@ -112,7 +127,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    args = build_parser().parse_args(join_option_values(sys.argv[1:] if argv is None else argv))
     logging.basicConfig(
         level=logging.DEBUG if args.verbose else logging.INFO,
         format="%(asctime)s %(levelname)s %(name)s: %(message)s",

@@ -6,6 +6,10 @@ direction has its own :class:`Impairment` with its own seeded generator, so the 
 datagram in a direction depends only on the seed and n: runs with the same traffic see the same
 losses.
 
+Targeted faults come from *rules*, checked before the random impairment: :class:`DropNth` drops the
+n-th datagram carrying a given MAVLink message (one lost MISSION_REQUEST), :class:`CutAfter` cuts the
+link both ways for a while once a given message has passed n times (a link lost mid-upload).
+
 Run ``python -m sim.lossy --upstream 127.0.0.1:14560 --drop 0.2 --seed 1``; in-process use
 ``LossyProxy(...).start()`` … ``.stop()``. One thread (owned by the proxy) does all the work.
 """
@@ -23,12 +27,84 @@ import threading
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import Protocol
 
 from lavlink.mavlink.worker import Worker
 
 log = logging.getLogger(__name__)
 
 _MAX_DATAGRAM = 65535
+UP, DOWN = 0, 1     # client -> upstream, upstream -> client
+
+
+def message_ids(data: bytes) -> list[int]:
+    """The message ids of the MAVLink 2 frames in one datagram (others are skipped)."""
+    ids, i = [], 0
+    while i + 10 <= len(data):
+        if data[i] != 0xFD:
+            break
+        length, incompat = data[i + 1], data[i + 2]
+        ids.append(data[i + 7] | data[i + 8] << 8 | data[i + 9] << 16)
+        i += 12 + length + (13 if incompat & 1 else 0)
+    return ids
+
+
+class Rule(Protocol):
+    def __call__(self, direction: int, data: bytes, now: float) -> bool:
+        """True: drop this datagram."""
+
+
+@dataclass
+class DropNth:
+    """Drop the ``n``-th datagram (1-based) in ``direction`` that carries message ``msg_id``."""
+
+    msg_id: int
+    n: int
+    direction: int = DOWN
+    seen: int = 0
+    dropped: int = 0
+
+    def __call__(self, direction: int, data: bytes, now: float) -> bool:
+        if direction != self.direction or self.msg_id not in message_ids(data):
+            return False
+        self.seen += 1
+        if self.seen == self.n:
+            self.dropped += 1
+            return True
+        return False
+
+
+@dataclass
+class CutAfter:
+    """Once message ``msg_id`` has passed ``n`` times in ``direction`` (after :meth:`arm`), drop
+    everything both ways for ``seconds``."""
+
+    msg_id: int
+    n: int
+    seconds: float
+    direction: int = UP
+    armed: bool = False
+    seen: int = 0
+    cut_at: float | None = None
+
+    def arm(self) -> None:
+        self.armed, self.seen, self.cut_at = True, 0, None
+
+    @property
+    def over(self) -> bool:
+        return self.cut_at is not None and not self.armed
+
+    def __call__(self, direction: int, data: bytes, now: float) -> bool:
+        if self.cut_at is not None:
+            if now < self.cut_at + self.seconds:
+                return True
+            self.armed = False
+            return False
+        if self.armed and direction == self.direction and self.msg_id in message_ids(data):
+            self.seen += 1
+            if self.seen >= self.n:
+                self.cut_at = now
+        return False
 
 
 @dataclass(frozen=True)
@@ -101,8 +177,10 @@ class LossyProxy:
         *,
         seed: int = 0,
         listen: tuple[str, int] = ("127.0.0.1", 0),
+        rules: Sequence[Rule] = (),
     ) -> None:
         self.upstream = upstream
+        self.rules = tuple(rules)
         self.up = Impairment(up, f"{seed}-up")  # client -> upstream
         self.down = Impairment(down if down is not None else up, f"{seed}-down")  # upstream -> client
         self._front = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -165,11 +243,12 @@ class LossyProxy:
                         break
                     except OSError:
                         break
-                    if sock is self._front:
+                    direction = UP if sock is self._front else DOWN
+                    if direction == UP:
                         self._client = addr
-                        self._schedule(self.up, 0, data, now)
-                    else:
-                        self._schedule(self.down, 1, data, now)
+                    if any([rule(direction, data, now) for rule in self.rules]):   # every rule sees every datagram
+                        continue
+                    self._schedule(self.up if direction == UP else self.down, direction, data, now)
             while self._queue and self._queue[0][0] <= now:
                 _, _, direction, data = heapq.heappop(self._queue)
                 try:

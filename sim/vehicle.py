@@ -32,6 +32,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from lavlink.cli import join_option_values
 from lavlink.mavlink.items import MAV_CMD_NAV_WAYPOINT, MAV_FRAME_GLOBAL_INT, MissionItem, MissionType, deg_to_e7
 from lavlink.mavlink.link import MavLink
 from lavlink.mavlink.server import MissionServer, check_like_an_autopilot
@@ -454,7 +455,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--sysid", type=int, default=1)
     p.add_argument("--log", type=Path, default=None, metavar="FILE.tlog")
     p.add_argument("-v", "--verbose", action="store_true")
-    args = p.parse_args(argv)
+    args = p.parse_args(join_option_values(sys.argv[1:] if argv is None else argv))
     logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO, format="%(asctime)s %(levelname)s %(name)s: %(message)s", stream=sys.stderr)
     options = VehicleOptions(listen=args.listen, home=args.home, speed_mps=args.speed, speedup=args.speedup, autopilot=args.autopilot, sysid=args.sysid, log=args.log)
     stop = threading.Event()

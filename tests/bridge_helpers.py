@@ -113,7 +113,8 @@ class Rig:
 
 def make_config(**planner: object) -> BridgeConfig:
     base = unsigned_config(BridgeConfig())     # 127.0.0.1 only; signing has its own tests (test_sec_*)
-    return replace(base, planner=replace(base.planner, n=12, evaluations=2500, **planner),
+    planner = {"n": 12, "evaluations": 2500, **planner}
+    return replace(base, planner=replace(base.planner, **planner),
                    replan=replace(base.replan, debounce_s=0.02))
 
 

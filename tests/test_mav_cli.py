@@ -67,3 +67,63 @@ def test_mission_cli_reports_failures(sitl_vehicle: SitlVehicle, tmp_path: Path,
     assert main(["mission", "clear", "--connect", "udpout:127.0.0.1:9", "--timeout", "0.05", "--retries", "1", "--target-system", "3"]) == 1
     assert capsys.readouterr().out.strip() == "TIMEOUT"
     assert main(["mission", "upload", str(tmp_path / "missing.waypoints"), "--connect", sitl_vehicle.url]) == 2
+
+
+@pytest.mark.sitl(speedup=1.0, autopilot="ardupilot")
+def test_download_then_upload_of_the_same_file_on_ardupilot(sitl_vehicle: SitlVehicle, tmp_path: Path,
+                                                            capsys: pytest.CaptureFixture[str]) -> None:
+    """ArduPilot reports frames 3 and 0 inside MISSION_ITEM_INT; the file holds degrees for every
+    global frame, and uploading it back gives the same mission (at real-time pacing)."""
+    path, items = waypoints(tmp_path)
+    url = sitl_vehicle.url
+    assert main(["mission", "upload", str(path), "--connect", url]) == 0
+    down = tmp_path / "down.waypoints"
+    assert main(["mission", "download", "--connect", url, "-o", str(down)]) == 0
+    rows = [line.split("\t") for line in down.read_text().splitlines()[1:]]
+    assert [r[2] for r in rows] == ["0"] + ["3"] * (len(items) - 1)           # ArduPilot's frame codes
+    assert all(-90 <= float(r[8]) <= 90 and -180 <= float(r[9]) <= 180 for r in rows)   # degrees, not degE7
+    before = sitl_vehicle.mission()
+    assert main(["mission", "upload", str(down), "--connect", url]) == 0
+    assert capsys.readouterr().out.strip().splitlines()[-1] == "ACCEPTED"
+    assert same_mission(sitl_vehicle.mission(), before)
+
+
+@pytest.mark.parametrize("row,problem", [
+    ("1\t0\t3\t16\t0\t0\t0\t0\tnan\t8.5\t100\t1", "line 3"),
+    ("1\t0\t3\t16\t0\t0\t0\t0\t47.4\t8.5\tinf\t1", "line 3"),
+    ("1\t0\t0\t16\t0\t0\t0\t0\t474343790\t85455940\t100\t1", "not a latitude"),       # degE7 in degree columns
+    ("1\t0\t3\t16\t0\t0\t0\t0\t47.4\t188.5\t100\t1", "not a latitude"),
+    ("1\t0\t3\t16\t0\t0\t0\t0\t47.4\t8.5\t90000\t1", "altitude"),
+    ("5\t0\t3\t16\t0\t0\t0\t0\t47.4\t8.5\t100\t1", "expected 1"),
+])
+def test_a_bad_row_is_exit_2_naming_it_and_nothing_is_sent(tmp_path: Path, row: str, problem: str,
+                                                           capsys: pytest.CaptureFixture[str]) -> None:
+    import socket
+
+    path = tmp_path / "bad.waypoints"
+    path.write_text("QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\t47.4\t8.5\t488\t1\n" + row + "\n")
+    vehicle = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    vehicle.bind(("127.0.0.1", 0))
+    vehicle.setblocking(False)
+    try:
+        port = vehicle.getsockname()[1]
+        assert main(["mission", "upload", str(path), "--connect", f"udpout:127.0.0.1:{port}"]) == 2
+        err = capsys.readouterr().err
+        assert str(path) in err and problem in err and len(err.strip().splitlines()) == 1
+        with pytest.raises(BlockingIOError):
+            vehicle.recv(1024)                 # not a byte went out
+    finally:
+        vehicle.close()
+
+
+def test_negative_latitudes_as_their_own_word() -> None:
+    from lavlink.cli import build_parser, join_option_values
+
+    args = build_parser().parse_args(join_option_values(
+        ["bridge", "--vehicle", "udpout:127.0.0.1:5760", "--listen", "udpin:127.0.0.1:0", "--target", "-35.3,149.2"]))
+    assert args.target == (-35.3, 149.2)
+    args = build_parser().parse_args(join_option_values(["replay", "x.tlog", "--target", "-35.36,-149.16"]))
+    assert args.target == (-35.36, -149.16)
+    from sim.vehicle import _home
+
+    assert _home("-35.363261,149.165230,584") == (-35.363261, 149.16523, 584.0)

@@ -244,6 +244,7 @@ class UploadCycle:
 
     def _write_held(self, now: float) -> Step:
         self.held = True
+        self._note = f"held in {self.plan.autopilot.hold.name} for the write"
         return self._write(now)
 
     def _write(self, now: float) -> Step:
@@ -283,6 +284,7 @@ class UploadCycle:
 
     def _resumed(self, now: float) -> Step:
         self.held = False
+        self._note = ", ".join(t for t in (self._note, f"back in {self.plan.autopilot.auto.name}") if t)
         return self._end(CycleResult.ACCEPTED)
 
     def _accepted_still_held(self, now: float) -> Step:
@@ -296,7 +298,6 @@ class UploadCycle:
 
     def _secured(self, now: float) -> Step:
         self.held = True
-        self._note = f"vehicle set to {self.plan.autopilot.hold.name}"
         return self._failed(now)
 
     def _failed(self, now: float) -> Step:
