@@ -67,7 +67,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     from lavlink.bench import ALL, EXPERIMENTS, BenchOptions
 
     options = BenchOptions(quick=args.quick, seeds=args.seeds, out=Path(args.out), minutes=args.minutes,
-                           evaluations=args.evals, steps=args.steps, workers=args.workers,
+                           evaluations=args.evals, steps=args.steps, workers=args.workers, autopilot=args.autopilot,
                            scheduler=args.scheduler)
     names = ALL if args.experiment == "all" else (args.experiment,)
     for name in names:
@@ -112,6 +112,8 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--minutes", type=float, default=None, help="duration, for soak-type experiments")
     b.add_argument("--evals", type=int, default=None, help="planner evaluation budget (default: each method's)")
     b.add_argument("--steps", type=int, default=None, help="replanning steps (dynamic; default 20)")
+    b.add_argument("--autopilot", choices=("ardupilot", "px4", "ideal"), default="ardupilot",
+                   help="the SITL profile for mission, bridge and soak (default ardupilot)")
     b.add_argument("--workers", type=int, default=None, help="run tasks on N worker processes (table2, static, dynamic)")
     b.add_argument("--scheduler", default=None, metavar="tcp://HOST:PORT", help="run tasks on this cluster")
     b.set_defaults(func=_cmd_bench)

@@ -143,15 +143,16 @@ def run_demo(out: Path, options: DemoOptions | None = None) -> int:
                 break
             time.sleep(0.1)  # the demo's own pace: sampling the track, not synchronisation
         status.close()
-        summary = _summary(bridge, timeline, opts, time.monotonic() - started)
+        summary = _summary(bridge, timeline, opts, time.monotonic() - started, vehicle.profile.name)
     finally:
         feed.stop()
         bridge.stop()
         vehicle.stop()
     (out / "summary.json").write_text(json.dumps(summary, indent=1))
     _figure(bridge, timeline, scenario.target, km, out / "track.png")
-    print(json.dumps({k: summary[k] for k in ("arrived", "replans", "uploads_accepted", "planning_ms",
-                                               "upload_ms", "min_clearance_m")}, indent=1))
+    print(json.dumps({k: summary[k] for k in ("vehicle_profile", "arrived", "replans", "uploads_accepted", "planning_ms",
+                                               "upload_ms", "items", "mission_checks", "mission_restores",
+                                               "min_clearance_m")}, indent=1))
     print(f"demo-out: {tlog}, {out / 'track.png'}, {out / 'summary.json'}")
     return 0 if summary["arrived"] and summary["min_clearance_m"] >= 0 else 1
 
@@ -169,11 +170,10 @@ def _ahead_on_route(bridge: Bridge, distance_m: float) -> tuple[float, float]:
     """The point ``distance_m`` further along the plan in force than the vehicle is now."""
     good = bridge.last_good
     world = bridge.world
-    assert good is not None and good.problem is not None and good.result is not None
+    assert good is not None and good.mission is not None
     assert world.home is not None and world.vehicle is not None
     here = world.home.point_en(world.vehicle.lat_deg, world.vehicle.lon_deg)
-    route = np.asarray(good.result.waypoints, dtype=float) * good.problem.unit_m
-    p = point_ahead(route, here, distance_m)
+    p = point_ahead(np.vstack([here, good.mission.route_en_m]), here, distance_m)
     return float(p[0]), float(p[1])
 
 
@@ -209,9 +209,10 @@ def _clearance(timeline: _Timeline) -> dict[str, float]:
     return out
 
 
-def _summary(bridge: Bridge, timeline: _Timeline, opts: DemoOptions, wall_s: float) -> dict[str, Any]:
+def _summary(bridge: Bridge, timeline: _Timeline, opts: DemoOptions, wall_s: float,
+             bridge_profile: str) -> dict[str, Any]:
     snap = bridge.snapshot()
-    accepted = [o for o in snap.outcomes if o.state == PlanState.ACTIVE]
+    accepted = [o for o in snap.outcomes if o.on_vehicle and o.uploaded]
     planning = [o.planning_ms for o in snap.outcomes if math.isfinite(o.planning_ms)]
     upload = [o.upload_ms for o in accepted]
     clearance = _clearance(timeline)
@@ -222,8 +223,11 @@ def _summary(bridge: Bridge, timeline: _Timeline, opts: DemoOptions, wall_s: flo
     return {
         "arrived": any(text == "loitering at the target" for _, text in timeline.events),
         "wall_s": wall_s, "sim_s": timeline.track[-1][0] if timeline.track else 0.0,
-        "speedup": opts.speedup,
+        "speedup": opts.speedup, "vehicle_profile": bridge_profile,
         "replans": snap.cycles, "uploads_accepted": snap.uploads_accepted,
+        "mission_checks": snap.mission_checks, "mission_restores": snap.mission_restores, "holds": snap.holds,
+        "items": {"uploaded": [len(o.mission.items) for o in accepted],
+                  "before_simplification": [o.mission.coded_points + o.mission.first_seq for o in accepted]},
         "infeasible": snap.infeasible, "errors": snap.errors, "superseded": snap.superseded,
         "planning_ms": stats(planning), "upload_ms": stats(upload),
         "cycles": [{"cycle": o.job.cycle, "reasons": list(o.job.reasons), "state": PlanState.name(o.state), "cost": o.result.cost if o.result else None,
@@ -245,9 +249,9 @@ def _figure(bridge: Bridge, timeline: _Timeline, target: tuple[float, float], km
             if last:
                 ax.annotate(str(tid), (e / km, n / km), ha="center", va="center", fontsize=8, color="darkred")
     for o in bridge.snapshot().outcomes:
-        if o.state == PlanState.ACTIVE and o.problem is not None and o.result is not None:
-            wp = o.result.waypoints
-            ax.plot(wp[:, 0], wp[:, 1], color="tab:blue", alpha=0.25, lw=0.8)
+        if o.on_vehicle and o.problem is not None and o.mission is not None:
+            wp = np.vstack([o.problem.scenario.start, o.mission.route_en_m / km])
+            ax.plot(wp[:, 0], wp[:, 1], color="tab:blue", alpha=0.35, lw=0.8, marker=".", ms=3)
     track = np.array(timeline.track)
     if len(track):
         ax.plot(track[:, 1] / km, track[:, 2] / km, color="k", lw=2, label="flown track")
@@ -262,7 +266,7 @@ def _figure(bridge: Bridge, timeline: _Timeline, target: tuple[float, float], km
     ax.set_aspect("equal")
     ax.set_xlabel("east of home (km)")
     ax.set_ylabel("north of home (km)")
-    ax.set_title("lavlink demo: flown track (black), accepted plans (blue), threats (red)")
+    ax.set_title("lavlink demo: flown track (black), uploaded missions (blue), threats (red)")
     ax.grid(alpha=0.3)
     ax.legend(loc="upper left")
     fig.savefig(out, dpi=100, bbox_inches="tight")

@@ -1,11 +1,13 @@
-"""``lavlink bench mission``: how long a 22-item mission upload takes, and how it fares under loss.
+"""``lavlink bench mission``: how long a mission upload takes, and how it fares under loss.
 
-Against the in-process SITL vehicle on 127.0.0.1 with the protocol's default timeouts and retries
-(1.5 s, 250 ms per item, 5 retries): the median upload time on plain loopback, then success rate and
-median time of the successful uploads through the seeded lossy proxy at 10 %, 20 % and 30 % loss
-each way. Every upload changes the plan; "success" means ACCEPTED *and* the vehicle holds exactly
-that plan; ``partial`` counts uploads after which the vehicle held anything but a whole plan
-(must be 0).
+Against the in-process SITL vehicle on 127.0.0.1 in a realistic profile (``--autopilot``, ArduPilot by
+default) at real-time pacing (speedup 1: ArduPilot handles one item per 20 ms main-loop tick), with
+the protocol's default timeouts: the median upload time of a 22-item mission and of a reduced one (the
+size the bridge's simplified missions have), on plain loopback, then success rate and median time
+through the seeded lossy proxy at 10 %, 20 % and 30 % loss each way. Every upload changes the plan;
+"success" means ACCEPTED *and* the vehicle holds that plan (by meaning). ``partial`` counts uploads
+after which the vehicle's storage was a partial write (ArduPilot writes in place: a failed upload
+leaves one; the bridge holds the vehicle when that happens, see ``bench bridge``).
 """
 
 from __future__ import annotations
@@ -16,60 +18,59 @@ from typing import Any
 
 from lavlink.bench import BenchOptions
 from lavlink.bench.report import markdown_table, write_results
-from lavlink.progress import Progress
 from lavlink.mavlink.items import MissionItem, same_mission
 from lavlink.mavlink.link import MavLink, MissionLink
 from lavlink.mavlink.result import MissionResult
 from lavlink.mavlink.transfer import TransferConfig
+from lavlink.progress import Progress
 from sim.lossy import LossConfig, LossyProxy
 from sim.vehicle import SitlVehicle, VehicleOptions
 
-ITEMS = 22
+FULL, REDUCED = 22, 7
 LOSSES = (0.0, 0.10, 0.20, 0.30)
-COLUMNS = ["condition", "loss", "trials", "success_rate", "median_s", "p90_s", "timeouts", "other_failures", "partial"]
+COLUMNS = ["autopilot", "condition", "items", "trials", "success_rate", "median_s", "p90_s", "timeouts",
+           "other_failures", "partial"]
 
 
-def mission(trial: int, home: tuple[float, float, float]) -> list[MissionItem]:
-    """Home at seq 0, 20 waypoints, a loiter at the end: 22 items, different for each trial."""
+def mission(trial: int, home: tuple[float, float, float], items: int, home_seq0: bool) -> list[MissionItem]:
+    """Home at seq 0 (ArduPilot), waypoints, a loiter at the end: different for each trial."""
     lat, lon, _ = home
-    items = [MissionItem.waypoint(0, lat, lon, 0.0)]
-    for i in range(1, ITEMS - 1):
-        items.append(MissionItem.waypoint(i, lat + 0.001 * i, lon + 0.0005 * ((i + trial) % 5), 100.0 + trial % 7))
-    items.append(MissionItem.loiter(ITEMS - 1, lat + 0.02, lon, 100.0, 120.0))
-    return items
+    out = [MissionItem.waypoint(0, lat, lon, 0.0)] if home_seq0 else []
+    while len(out) < items - 1:
+        i = len(out)
+        out.append(MissionItem.waypoint(i, lat + 0.001 * (i + 1), lon + 0.0005 * ((i + trial) % 5), 100.0 + trial % 7))
+    out.append(MissionItem.loiter(len(out), lat + 0.02, lon, 100.0, 120.0))
+    return out
 
 
-def _trials(gcs: MissionLink, vehicle: SitlVehicle, n: int, first: int, progress: Progress, note: str) -> list[tuple[MissionResult, float, bool, bool]]:
+def _trials(gcs: MissionLink, vehicle: SitlVehicle, n: int, first: int, items: int, progress: Progress,
+            note: str) -> list[tuple[MissionResult, float, bool, bool]]:
     out = []
-    seen: list[list[MissionItem]] = []
+    seq0 = vehicle.options.home_seq0
     for k in range(first, first + n):
-        plan = mission(k, vehicle.options.home)
-        seen.append(plan)
+        plan = mission(k, vehicle.options.home, items, seq0)
         t0 = time.perf_counter()
         result = gcs.upload(plan).result
         seconds = time.perf_counter() - t0
         held = vehicle.mission()
-        in_force = same_mission(held[1:], plan[1:])
-        whole = held == () or any(same_mission(held[1:], p[1:]) for p in seen)
-        out.append((result, seconds, result is MissionResult.ACCEPTED and in_force, whole))
+        in_force = same_mission(held, plan, home_at_seq0=seq0)
+        out.append((result, seconds, result is MissionResult.ACCEPTED and in_force, vehicle.mission_complete()))
         progress.step(note)
     return out
 
 
-def _row(condition: str, loss: float, trials: list[tuple[MissionResult, float, bool, bool]]) -> dict[str, Any]:
+def _row(autopilot: str, condition: str, loss: float, items: int,
+         trials: list[tuple[MissionResult, float, bool, bool]]) -> dict[str, Any]:
     ok_times = sorted(s for _, s, ok, _ in trials if ok)
     return {
-        "experiment": "mission",
-        "condition": condition,
-        "loss": loss,
-        "items": ITEMS,
+        "experiment": "mission", "autopilot": autopilot, "condition": condition, "loss": loss, "items": items,
         "trials": len(trials),
         "success_rate": sum(ok for *_, ok, _ in trials) / len(trials),
         "median_s": statistics.median(ok_times) if ok_times else float("nan"),
         "p90_s": ok_times[min(len(ok_times) - 1, int(0.9 * len(ok_times)))] if ok_times else float("nan"),
         "timeouts": sum(r is MissionResult.TIMEOUT for r, *_ in trials),
         "other_failures": sum(r not in (MissionResult.ACCEPTED, MissionResult.TIMEOUT) for r, *_ in trials),
-        "partial": sum(not whole for *_, whole in trials),
+        "partial": sum(not complete for *_, complete in trials),
     }
 
 
@@ -77,21 +78,26 @@ def run(options: BenchOptions) -> list[dict[str, Any]]:
     n_loopback = 10 if options.quick else 50
     n_loss = options.seeds or (10 if options.quick else 30)
     config = TransferConfig()  # the protocol defaults: what a real link gets
-    progress = Progress("mission", n_loopback + n_loss * (len(LOSSES) - 1))
+    progress = Progress("mission", 2 * n_loopback + 2 * n_loss * (len(LOSSES) - 1))
     rows: list[dict[str, Any]] = []
-    with SitlVehicle(VehicleOptions(speedup=1.0, transfer=config)) as vehicle:
+    ap = options.autopilot
+    with SitlVehicle(VehicleOptions(speedup=1.0, transfer=config, autopilot=ap)) as vehicle:
         host, port = vehicle.link.local_address
         with MavLink(vehicle.url) as link:
             link.wait_heartbeat(5.0)
-            trials = _trials(MissionLink(link, 1, 1, config), vehicle, n_loopback, 0, progress, "loopback")
-            rows.append(_row("loopback", 0.0, trials))
+            for size in (FULL, REDUCED):
+                trials = _trials(MissionLink(link, 1, 1, config), vehicle, n_loopback, 0, size, progress, "loopback")
+                rows.append(_row(ap, "loopback", 0.0, size, trials))
         for i, loss in enumerate(LOSSES[1:], start=1):
-            # a fresh proxy and client per loss level, seeded by the level: reproducible losses
-            with LossyProxy((host, port), LossConfig(drop=loss), seed=1000 + i) as proxy, MavLink(proxy.url) as link:
-                link.wait_heartbeat(10.0)
-                trials = _trials(MissionLink(link, 1, 1, config), vehicle, n_loss, 1000 * i, progress, f"loss {loss:.0%}")
-                rows.append(_row(f"loss {loss:.0%} each way", loss, trials))
-    title = f"## mission: {ITEMS}-item upload to the SITL vehicle, default timeouts ({config.timeout_s} s, {config.item_timeout_s} s/item, {config.retries} retries)\n\n"
+            for size in (FULL, REDUCED):
+                # a fresh proxy and client per loss level, seeded by the level: reproducible losses
+                with LossyProxy((host, port), LossConfig(drop=loss), seed=1000 + i) as proxy, MavLink(proxy.url) as link:
+                    link.wait_heartbeat(10.0)
+                    trials = _trials(MissionLink(link, 1, 1, config), vehicle, n_loss, 1000 * i, size, progress,
+                                     f"loss {loss:.0%}")
+                    rows.append(_row(ap, f"loss {loss:.0%} each way", loss, size, trials))
+    title = (f"## mission: uploads to the SITL vehicle, {ap} profile at real-time pacing, default timeouts "
+             f"({config.timeout_s} s, {config.item_timeout_s} s/item, {config.retries} retries)\n\n")
     table = markdown_table(rows, COLUMNS)
     print(title + table)
     write_results(options.out, rows, title + table)

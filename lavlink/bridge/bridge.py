@@ -715,7 +715,7 @@ class Bridge:
                 and outcome.on_vehicle:
             m = outcome.mission
             text = (f"{head} {threats} threats, cost {r.cost:.1f}, {outcome.planning_ms:.0f} ms, {len(m.items)} items "
-                    f"(from {m.coded_points} coded) ACCEPTED")
+                    f"({m.coded_points + m.first_seq} coded) ACCEPTED")
             if outcome.note:
                 text += f"; {outcome.note}"
             severity = MAV_SEVERITY_INFO if outcome.state == PlanState.ACTIVE else MAV_SEVERITY_WARNING
