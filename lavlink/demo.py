@@ -28,6 +28,7 @@ from matplotlib.patches import Circle  # noqa: E402
 
 from lavlink.bridge.bridge import Bridge, PlanState  # noqa: E402
 from lavlink.bridge.config import BridgeConfig, TargetConfig  # noqa: E402
+from lavlink.bridge.problem import start_en_m  # noqa: E402
 from lavlink.bridge.triggers import point_ahead  # noqa: E402
 from lavlink.geo import LocalFrame  # noqa: E402
 from lavlink.plan import plan  # noqa: E402
@@ -250,7 +251,7 @@ def _figure(bridge: Bridge, timeline: _Timeline, target: tuple[float, float], km
                 ax.annotate(str(tid), (e / km, n / km), ha="center", va="center", fontsize=8, color="darkred")
     for o in bridge.snapshot().outcomes:
         if o.on_vehicle and o.problem is not None and o.mission is not None:
-            wp = np.vstack([o.problem.scenario.start, o.mission.route_en_m / km])
+            wp = np.vstack([start_en_m(o.problem), o.mission.route_en_m]) / km
             ax.plot(wp[:, 0], wp[:, 1], color="tab:blue", alpha=0.35, lw=0.8, marker=".", ms=3)
     track = np.array(timeline.track)
     if len(track):

@@ -1,7 +1,10 @@
 """The local east/north frame around a fixed origin (home), with pymap3d's ENU conversions.
 
 Planning happens in this flat frame; pymap3d keeps the conversion within metres over a 100 km box,
-where a flat-earth projection with a fixed cos(latitude) would be off by hundreds.
+where a flat-earth projection with a fixed cos(latitude) would be off by hundreds. A tangent plane
+cannot hold the whole earth: a point on the far side projects onto a point near the origin (the
+antipode onto the origin itself). :data:`MAX_RANGE_M` bounds the frame: farther points are NaN, so
+that nothing far away can pass for something near.
 """
 
 from __future__ import annotations
@@ -11,6 +14,19 @@ from dataclasses import dataclass
 import numpy as np
 import pymap3d
 from numpy.typing import ArrayLike
+
+EARTH_RADIUS_M = 6_371_008.8
+#: beyond this great-circle distance from the origin the frame gives NaN (the bridge's planning
+#: area, ``limits.area_km``, is smaller still)
+MAX_RANGE_M = 2_000_000.0
+
+
+def great_circle_m(lat1: ArrayLike, lon1: ArrayLike, lat2: ArrayLike, lon2: ArrayLike) -> np.ndarray:
+    """Haversine distance on a sphere of the earth's mean radius (0.5 % of the ellipsoid's)."""
+    p1, p2 = np.radians(lat1), np.radians(lat2)
+    dp, dl = p2 - p1, np.radians(np.asarray(lon2, dtype=float) - np.asarray(lon1, dtype=float))
+    h = np.sin(dp / 2) ** 2 + np.cos(p1) * np.cos(p2) * np.sin(dl / 2) ** 2
+    return np.asarray(2 * EARTH_RADIUS_M * np.arcsin(np.sqrt(np.clip(h, 0.0, 1.0))), dtype=float)
 
 
 @dataclass(frozen=True)
@@ -22,9 +38,16 @@ class LocalFrame:
     alt_m: float = 0.0
 
     def to_enu(self, lat_deg: ArrayLike, lon_deg: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
-        """(east_m, north_m): points at the origin's altitude, projected onto the tangent plane."""
+        """(east_m, north_m): points at the origin's altitude, projected onto the tangent plane
+        (NaN for points farther than :data:`MAX_RANGE_M`)."""
         e, n, _ = pymap3d.geodetic2enu(lat_deg, lon_deg, self.alt_m, self.lat_deg, self.lon_deg, self.alt_m)
-        return np.asarray(e, dtype=float), np.asarray(n, dtype=float)
+        far = self.distance_m(lat_deg, lon_deg) > MAX_RANGE_M
+        e, n = np.asarray(e, dtype=float), np.asarray(n, dtype=float)
+        return np.where(far, np.nan, e), np.where(far, np.nan, n)
+
+    def distance_m(self, lat_deg: ArrayLike, lon_deg: ArrayLike) -> np.ndarray:
+        """Great-circle distance from the origin."""
+        return great_circle_m(self.lat_deg, self.lon_deg, lat_deg, lon_deg)
 
     def point_en(self, lat_deg: float, lon_deg: float) -> np.ndarray:
         """One point as an (east_m, north_m) array of shape (2,)."""

@@ -249,12 +249,23 @@ def test_an_operator_mode_change_while_held_is_respected() -> None:
     assert "operator" in done.note
 
 
-def test_cancel_ends_the_cycle_and_tells_the_vehicle() -> None:
+def test_cancel_ends_the_cycle_and_a_half_written_mission_is_not_flown() -> None:
+    """Cancelled mid-write (the bridge stopping) on ArduPilot: the vehicle is told the upload ended
+    and is set to LOITER with one command, since the storage is now half written."""
     c = cycle()
     c.start(0.0)
     c.receive(request(0, legacy=True), 0.1)
     step = c.cancel(0.2)
     done = ended(step)
-    assert done is not None and done.result is CycleResult.CANCELLED
-    assert [m.get_type() for m in step.send] == ["MISSION_ACK"] and step.send[0].type == 15
+    assert done is not None and done.result is CycleResult.CANCELLED and done.held and "LOITER" in done.note
+    assert [m.get_type() for m in step.send] == ["MISSION_ACK", "COMMAND_LONG"]
+    assert step.send[0].type == 15 and step.send[1].param2 == PLANE_LOITER
     assert c.cancel(0.3) == Step() and c.receive(ack(0), 0.3) == Step()
+
+
+def test_cancel_while_setting_current_sends_no_hold() -> None:
+    c = cycle()
+    c.start(0.0)
+    write_ok(c)
+    step = c.cancel(0.3)
+    assert [m.get_type() for m in step.send] == [] and not ended(step).held  # type: ignore[union-attr]

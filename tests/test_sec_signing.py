@@ -139,10 +139,12 @@ def test_signing_state_survives_a_restart(tmp_path: Path) -> None:
     assert state.exists()
     with SignedBridge(tmp_path) as sb:                 # the same key, a new process state
         assert sb.bridge.listen_link._conn.mav.signing.timestamp > sent_ts
+        assert sb.keys() == {"lav:250:11"}             # the threat picture was restored (not re-sent)
+        restored = sb.bridge.world.threat("lav:250:11")
         with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
             s.sendto(add, sb.addr)                     # accepted before the restart: a replay now
             assert wait_until(lambda: sb.listen_stats().replayed >= 1, 3.0)
-        assert sb.keys() == set()
+        assert sb.bridge.world.threat("lav:250:11") == restored   # the replayed frame changed nothing
 
 
 def test_allow_list_refuses_other_sources(tmp_path: Path) -> None:

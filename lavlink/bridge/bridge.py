@@ -62,6 +62,7 @@ from lavlink.bridge.core import (
 from lavlink.bridge.cycle import CycleDone, CycleResult, UploadCycle
 from lavlink.bridge.guard import cycle_plan
 from lavlink.bridge.ingest import SourceRateLimiter, fence_threats
+from lavlink.bridge.persist import COALESCE_S, WorldFile, kept
 from lavlink.bridge.problem import PlanningProblem, build_problem, route_clear, start_en_m
 from lavlink.bridge.world import World
 from lavlink.mavlink.autopilot import Autopilot
@@ -69,6 +70,7 @@ from lavlink.mavlink.items import MissionType, same_mission
 from lavlink.mavlink.link import Heartbeat, MavLink, MissionLink
 from lavlink.mavlink.result import MissionResult
 from lavlink.mavlink.tlog import TlogWriter
+from lavlink.mavlink.transfer import TransferConfig
 from lavlink.mavlink.worker import Worker
 from lavlink.missionize import Mission
 from lavlink.scenario import ScenarioError
@@ -87,11 +89,17 @@ TICK_S = 0.05
 LOG_EVERY_S = 5.0               # drop reasons are logged at most this often (a flood stays one line)
 CHECK_GRACE_S = 2.0             # MISSION_CURRENTs this soon after an upload may predate it
 MISMATCHES_TO_CHECK = 2         # consecutive MISSION_CURRENTs with the wrong item count
+INFEASIBLE_REPEAT_S = 10.0      # an INFEASIBLE STATUSTEXT is not repeated sooner than this
+HOLD_RETRY_S = 2.0              # while the bridge holds the vehicle, it plans and uploads again this often
 LISTEN_LINK_ID, VEHICLE_LINK_ID = 1, 2
 
 
 class PlannerTimeout(RuntimeError):
     """The planner did not return within ``planner.watchdog_s``."""
+
+
+class BridgeStopping(Exception):
+    """The bridge is stopping: the cycle under way ends where it is."""
 
 
 @dataclass
@@ -179,8 +187,13 @@ class Bridge:
         self.listen_link = MavLink(listen_url, source_system=ids.system, source_component=ids.component,
                                    heartbeat=hb, tlog=self.tlog, tlog_received=False, name="listen",
                                    signing=listen_signing, max_peers=lim.peers)
-        self.missions = MissionLink(self.vehicle_link, ids.vehicle_system, ids.vehicle_component)
+        m = config.mission
+        self.missions = MissionLink(self.vehicle_link, ids.vehicle_system, ids.vehicle_component,
+                                    TransferConfig(m.timeout_s, m.item_timeout_s, m.retries))
         self.core = BridgeCore(config, target)
+        self._world_file = self._open_world_file()
+        self._kept = kept(self.core.world)
+        self._saved_at = -math.inf
         self._inbox: queue.Queue[tuple[str, Any]] = queue.Queue(maxsize=lim.inbox)
         self._limiter = SourceRateLimiter(lim.source_rate_hz, lim.source_burst)
         self._drop_lock = threading.Lock()
@@ -188,6 +201,7 @@ class Bridge:
         self._drop_logged: dict[str, float] = {}
         self._planner: threading.Thread | None = None
         self._check_due = threading.Event()
+        self._fence_due = threading.Event()
         self._check_reason = ""
         self._mismatches = 0
         self._total_trusted = True      # False once MISSION_CURRENT.total proved uninformative
@@ -198,6 +212,8 @@ class Bridge:
         self._last_good: CycleOutcome | None = None
         self._last_accepted_s = clock()
         self._holding = False           # the bridge put the vehicle in its hold mode (mission thread)
+        self._infeasible_said_s = -math.inf
+        self._hold_retry_s = -math.inf
         self._autopilot_seen: Autopilot | None = None
         self._text_id = itertools.count(1)
         self._world_worker = Worker(self._world_loop, "bridge-world")
@@ -237,6 +253,38 @@ class Bridge:
                              state_file=state_dir / f"{path.name}.{which}.signing.json",
                              link_id=LISTEN_LINK_ID if which == "listen" else VEHICLE_LINK_ID)
 
+    def _open_world_file(self) -> WorldFile | None:
+        """The threat picture file in ``security.state_dir`` (or beside the key), restored now."""
+        sec = self.config.security
+        folder = sec.state_dir or (str(Path(sec.key_file).expanduser().parent) if sec.key_file else "")
+        if not folder:
+            log.warning("the threat picture is not persisted: set security.state_dir (a crash would forget "
+                        "every threat)")
+            return None
+        world_file = WorldFile(Path(folder).expanduser() / "world.json")
+        restored = world_file.load(self.clock(), time.time(), self.config.adsb.stale_s,
+                                   self.config.threats.max_count)
+        if restored is not None:
+            self.core.restore(restored.threats, restored.target)
+            log.warning("restored the threat picture of the last run from %s: %d threats%s%s", world_file.path,
+                        len(restored.threats), ", the target" if restored.target else "",
+                        f" ({restored.forgotten} stale ADS-B tracks forgotten)" if restored.forgotten else "")
+        return world_file
+
+    def _save_world(self, now: float, *, force: bool = False) -> None:
+        """Write the threat picture if it changed (coalesced; ``force`` before a job goes out)."""
+        if self._world_file is None:
+            return
+        picture = kept(self.core.world)
+        if picture == self._kept or (not force and now - self._saved_at < COALESCE_S):
+            return
+        try:
+            self._world_file.save(self.core.world, now, time.time())
+        except OSError as exc:
+            self._count("threat picture not saved", f"threat picture not saved to {self._world_file.path}: {exc}")
+            return
+        self._kept, self._saved_at = picture, now
+
     def start(self) -> Bridge:
         self.vehicle_link.start()
         self.listen_link.start()
@@ -251,6 +299,7 @@ class Bridge:
     def stop(self) -> None:
         self._mission_worker.stop()
         self._world_worker.stop()
+        self._save_world(self.clock(), force=True)
         s = self.snapshot()
         log.info("bridge stopped: %d cycles, %d uploads accepted, %d failed, %d errors, %d mission restores; "
                  "rejected %s; dropped %s; signing %s", s.cycles, s.uploads_accepted, s.uploads_failed, s.errors,
@@ -334,7 +383,7 @@ class Bridge:
     def _world_loop(self, stopping: threading.Event) -> None:
         core = self.core
         self._request_home()
-        self._fetch_fence_async()
+        self._fence_due.set()           # read the vehicle's geofence once at start
         next_housekeeping = self.clock()
         while not stopping.is_set():
             try:
@@ -348,6 +397,7 @@ class Bridge:
                     next_housekeeping = now + HOUSEKEEPING_S
                     self._housekeeping(now)
                 job = core.poll(now)
+                self._save_world(now, force=job is not None)     # no plan the file does not cover
             except Exception as exc:   # one bad input must not stop the world thread: drop it, count it
                 self._count("world thread error", f"world thread: {tag or 'timer'} input dropped: {exc!r}",
                             exc_info=True)
@@ -360,12 +410,16 @@ class Bridge:
                 self._mailbox.put(job)
 
     def _housekeeping(self, now: float) -> None:
+        if self._holding and self._idle() and now - self._hold_retry_s >= HOLD_RETRY_S:
+            # the vehicle waits in its hold mode for a plan that gets through: try again
+            self._hold_retry_s = now
+            self.core.demand("resume after hold", now)
         if now >= self._next_check:
             self._next_check = now + self.config.mission.check_interval_s
             if self._idle():
                 self._request_check("periodic check")
             # the fence has no change notification in MAVLink: read it again with the mission
-            self._fetch_fence_async()
+            self._fence_due.set()
         for todo in self.core.housekeeping(now):
             if todo == "request home":
                 self._request_home()
@@ -435,25 +489,21 @@ class Bridge:
             ids.vehicle_system, ids.vehicle_component, MAV_CMD_REQUEST_MESSAGE, 0,
             MSG_ID_HOME_POSITION, 0, 0, 0, 0, 0, 0))
 
-    def _fetch_fence_async(self) -> None:
+    def _fetch_fence(self, stopping: threading.Event) -> None:
+        """Download the vehicle's geofence (mission thread); its exclusion circles become threats."""
+        self._fence_due.clear()
         if not self.config.fence.enabled:
             return
-
-        def fetch() -> None:
-            done = self.missions.download(MissionType.FENCE)
-            if done.result == MissionResult.ACCEPTED:
-                items = done.items[: self.config.limits.mission_items]
-                if len(done.items) > len(items):
-                    log.warning("fence download: %d items, only the first %d are used (limits.mission_items)",
-                                len(done.items), len(items))
-                self._inbox.put(("fence", fence_threats(items, self.config.threats.max_radius_m,
-                                                        self.config.threats.max_count)))
-            else:
-                log.info("fence download: %s", done.result.name)
-
-        # a transfer of its own (at start, then with every periodic check); MissionLink serialises
-        # it with the uploads
-        threading.Thread(target=fetch, name="bridge-fence", daemon=True).start()
+        done = self.missions.download(MissionType.FENCE, cancel=stopping)
+        if done.result == MissionResult.ACCEPTED:
+            items = done.items[: self.config.limits.mission_items]
+            if len(done.items) > len(items):
+                log.warning("fence download: %d items, only the first %d are used (limits.mission_items)",
+                            len(done.items), len(items))
+            self._inbox.put(("fence", fence_threats(items, self.config.threats.max_radius_m,
+                                                    self.config.threats.max_count)))
+        else:
+            log.info("fence download: %s", done.result.name)
 
     # --- the mission thread --------------------------------------------------------------------------
 
@@ -461,11 +511,15 @@ class Bridge:
         while not stopping.is_set():
             job = self._mailbox.take(TICK_S)
             if job is None:
-                if self._check_due.is_set() and not stopping.is_set():
-                    self._check_mission()
+                if self._fence_due.is_set() and not stopping.is_set():
+                    self._fetch_fence(stopping)
+                elif self._check_due.is_set() and not stopping.is_set():
+                    self._check_mission(stopping)
                 continue
             try:
                 outcome = self._cycle_once(job, stopping)
+            except BridgeStopping:
+                return
             except PlannerTimeout as exc:
                 log.error("cycle %d: %s; last plan kept", job.cycle, exc)
                 with self._lock:
@@ -476,7 +530,7 @@ class Bridge:
                 outcome = CycleOutcome(job=job, state=PlanState.ERROR, note=f"error: {exc}")
             self._record(outcome)
 
-    def _plan(self, job: Job) -> tuple[Any, Any]:
+    def _plan(self, job: Job, stopping: threading.Event) -> tuple[Any, Any]:
         """``plan_job`` on a thread of its own, abandoned after ``planner.watchdog_s``."""
         if self._planner is not None and self._planner.is_alive():
             raise PlannerTimeout("the planner is still busy with an abandoned cycle")
@@ -496,8 +550,12 @@ class Bridge:
         self._planner = threading.Thread(target=run, name=f"bridge-planner-{job.cycle}", daemon=True)
         self._planner.start()
         watchdog = self.config.planner.watchdog_s
-        if not done.wait(watchdog):
-            raise PlannerTimeout(f"the planner did not return within {watchdog:g} s (planner.watchdog_s)")
+        deadline = time.monotonic() + watchdog
+        while not done.wait(min(TICK_S, max(deadline - time.monotonic(), 0.0))):
+            if stopping.is_set():
+                raise BridgeStopping()
+            if time.monotonic() >= deadline:
+                raise PlannerTimeout(f"the planner did not return within {watchdog:g} s (planner.watchdog_s)")
         if "error" in box:
             raise box["error"]
         return box["result"]
@@ -516,7 +574,7 @@ class Bridge:
     def _cycle_once(self, job: Job, stopping: threading.Event) -> CycleOutcome:
         if job.resync:
             good = self.last_good
-            done = self.missions.download(MissionType.MISSION)
+            done = self.missions.download(MissionType.MISSION, cancel=stopping)
             if (good is not None and good.mission is not None and done.result == MissionResult.ACCEPTED
                     and self._same_mission(done.items, good.mission.items)):
                 return CycleOutcome(job=job, state=PlanState.ACTIVE, problem=good.problem, result=good.result,
@@ -526,7 +584,7 @@ class Bridge:
                         done.result.name, len(done.items))
         self._set_state(PlanState.PLANNING)
         started = time.perf_counter()
-        problem, result = self._plan(job)
+        problem, result = self._plan(job, stopping)
         planning_ms = 1000 * (time.perf_counter() - started)
         if isinstance(problem, str) or result is None:
             return CycleOutcome(job=job, state=PlanState.IDLE, note=str(problem))
@@ -542,11 +600,12 @@ class Bridge:
             return CycleOutcome(job=job, state=PlanState.ERROR, problem=problem, result=result,
                                 planning_ms=planning_ms, note=f"error: the plan has {len(mission.items)} items, "
                                 f"more than limits.mission_items = {self.config.limits.mission_items}")
-        outcome = self._put_on_vehicle(job, problem, mission, mission.first_seq, stopping)
+        note = "the vehicle is inside a threat: the mission leads straight out first" if problem.escaping else ""
+        outcome = self._put_on_vehicle(job, problem, mission, mission.first_seq, stopping, note)
         return replace(outcome, result=result, planning_ms=planning_ms)
 
     def _put_on_vehicle(self, job: Job, problem: PlanningProblem, mission: Mission, current_seq: int,
-                        stopping: threading.Event | None, note: str = "") -> CycleOutcome:
+                        stopping: threading.Event, note: str = "") -> CycleOutcome:
         """Run one upload cycle (:mod:`lavlink.bridge.cycle`) for ``mission`` and say what it did."""
         world = self.world
         autopilot = vehicle_autopilot(job.world, self.config)
@@ -620,14 +679,16 @@ class Bridge:
 
     # --- the mission watch (mission thread side) ------------------------------------------------------
 
-    def _check_mission(self) -> None:
+    def _check_mission(self, stopping: threading.Event) -> None:
         """Download the vehicle's mission; if it is not the plan in force, restore that plan."""
         reason = self._check_reason
         self._check_due.clear()
         good = self.last_good
         if good is None or good.mission is None:
             return
-        done = self.missions.download(MissionType.MISSION)
+        done = self.missions.download(MissionType.MISSION, cancel=stopping)
+        if stopping.is_set():
+            return
         with self._lock:
             self.stats.mission_checks += 1
         if done.result != MissionResult.ACCEPTED:
@@ -649,13 +710,14 @@ class Bridge:
             return
         log.warning("mission check (%s): the vehicle flies %d other items (another GCS? a reboot?): "
                     "restoring the plan in force", reason, len(done.items))
-        self._record(self._restore(good, problem, len(done.items)))
+        self._record(self._restore(good, problem, len(done.items), stopping))
 
-    def _restore(self, good: CycleOutcome, problem: PlanningProblem, found: int) -> CycleOutcome:
+    def _restore(self, good: CycleOutcome, problem: PlanningProblem, found: int,
+                 stopping: threading.Event) -> CycleOutcome:
         mission = good.mission
         assert mission is not None
         seq = self._nearest_ahead(mission)
-        outcome = self._put_on_vehicle(good.job, problem, mission, seq, None)
+        outcome = self._put_on_vehicle(good.job, problem, mission, seq, stopping)
         if not outcome.on_vehicle:      # the watch notices the foreign mission again and retries
             return replace(outcome, result=good.result, note=f"restore of the plan in force failed: {outcome.note}")
         with self._lock:
@@ -720,6 +782,9 @@ class Bridge:
                 text += f"; {outcome.note}"
             severity = MAV_SEVERITY_INFO if outcome.state == PlanState.ACTIVE else MAV_SEVERITY_WARNING
         elif outcome.state == PlanState.INFEASIBLE:
+            if self.clock() - self._infeasible_said_s < INFEASIBLE_REPEAT_S:
+                return           # said a moment ago (LAV_PLAN_STATUS above still goes out every cycle)
+            self._infeasible_said_s = self.clock()
             text, severity = f"{head} {threats} threats, INFEASIBLE, last plan kept", MAV_SEVERITY_WARNING
         elif outcome.state == PlanState.HOLDING:
             text, severity = f"{head} {outcome.note}", MAV_SEVERITY_CRITICAL

@@ -47,6 +47,9 @@ class MissionConfig:
     retry_backoff_s: float = 0.5
     check_interval_s: float = 30.0  # download and compare the vehicle's mission this often (0: never)
     simplify_m: float = 100.0       # drop a coded waypoint within this of a clear straight leg (0: keep all)
+    timeout_s: float = 1.5          # mission protocol: wait for an answer (slow radios need more)
+    item_timeout_s: float = 0.25    # ... for an item, in a download
+    retries: int = 5                # ... waits without progress before a transfer gives up
     hold_guard_s: float = 15.0      # in-place autopilots: hold before writing if the item is this close (s)
 
 
@@ -100,6 +103,7 @@ class LimitsConfig:
     mission_items: int = 700            # a plan with more items is not uploaded; fence items beyond ignored
     outcomes_kept: int = 200            # recent cycles kept for snapshot() (memory stays flat)
     peers: int = 16                     # udpin: peer addresses answered at most
+    area_km: float = 500.0              # positions farther than this from home are refused and counted
 
 
 @dataclass(frozen=True)
@@ -137,14 +141,15 @@ def unsigned_config(config: BridgeConfig) -> BridgeConfig:
 
 _CHOICES = {("planner", "method"): METHODS, ("mission", "autopilot"): ("auto", "ardupilot", "px4")}
 _POSITIVE = {("planner", "n"), ("planner", "evaluations"), ("planner", "unit_m"), ("planner", "timeout_s"),
-             ("mission", "altitude_m"), ("mission", "loiter_radius_m"), ("replan", "moved_m"),
+             ("mission", "altitude_m"), ("mission", "loiter_radius_m"), ("mission", "timeout_s"),
+             ("mission", "item_timeout_s"), ("replan", "moved_m"),
              ("replan", "off_route_m"), ("replan", "horizon_s"), ("replan", "speed_mps"),
              ("threats", "max_count"), ("threats", "max_radius_m"), ("threats", "max_degree"),
              ("threats", "max_speed_mps"), ("adsb", "radius_m"), ("adsb", "degree"), ("adsb", "stale_s"),
              ("ids", "system"), ("ids", "component"), ("ids", "vehicle_system"), ("planner", "watchdog_s"),
              ("limits", "source_rate_hz"), ("limits", "source_burst"), ("limits", "inbox"),
-             ("limits", "mission_items"), ("limits", "outcomes_kept"), ("limits", "peers")}
-_RANGES = {("planner", "k"): (0.0, 1.0), ("target", "lat"): (-90.0, 90.0), ("target", "lon"): (-180.0, 180.0),
+             ("limits", "mission_items"), ("limits", "outcomes_kept"), ("limits", "peers"), ("limits", "area_km")}
+_RANGES = {("planner", "k"): (0.0, 1.0), ("limits", "area_km"): (None, 1500.0), ("target", "lat"): (-90.0, 90.0), ("target", "lon"): (-180.0, 180.0),
            ("ids", "system"): (1, 255), ("ids", "component"): (0, 255), ("ids", "vehicle_system"): (1, 255),
            ("ids", "vehicle_component"): (0, 255), ("security", "sources"): (1, 255),
            ("security", "unsigned_ids"): (0, 16_777_215)}

@@ -20,7 +20,17 @@ from lavlink.bridge.config import BridgeConfig, TargetConfig
 from lavlink.bridge.ingest import Ingestor, Outcome, Rejected
 from lavlink.bridge.problem import PlanningProblem, build_problem, route_clear, route_en_m, start_en_m
 from lavlink.bridge.triggers import PlanBasis, replan_reasons
-from lavlink.bridge.world import HeartbeatSeen, Target, TargetSet, Update, World, apply, expire
+from lavlink.bridge.world import (
+    HeartbeatSeen,
+    Target,
+    TargetSet,
+    ThreatTrack,
+    ThreatUpsert,
+    Update,
+    World,
+    apply,
+    expire,
+)
 from lavlink.missionize import Mission, mission_from_route, simplify_route
 from lavlink.mavlink.autopilot import AUTOPILOTS, Autopilot, detect
 from lavlink.mavlink.result import MissionResult
@@ -115,6 +125,13 @@ class BridgeCore:
             self._resync_due = True
             log.warning("vehicle link restored: checking the vehicle's mission")
         return outcome
+
+    def restore(self, threats: tuple[ThreatTrack, ...], target: Target | None) -> None:
+        """The threat picture of an earlier run (see :mod:`lavlink.bridge.persist`)."""
+        for track in threats:
+            self.world = apply(self.world, ThreatUpsert(track))
+        if target is not None:
+            self.world = apply(self.world, TargetSet(target))
 
     def on_update(self, update: Update) -> None:
         """A world update that did not come from a message (the downloaded geofence)."""

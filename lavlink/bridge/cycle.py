@@ -161,6 +161,7 @@ class UploadCycle:
         self.current_s: float | None = None
         self._watched_seq: int | None = None
         self._wake: float | None = None  # end of a backoff
+        self._from: State | None = None  # the state the last transition left
         self._note = ""
 
     # -- the machine's face --
@@ -213,7 +214,7 @@ class UploadCycle:
             log.debug("upload cycle: %s ignored in %s", event, self.state)
             return NOTHING
         next_state, action = entry
-        self.state = next_state
+        self._from, self.state = self.state, next_state
         return getattr(self, "_" + action)(now)  # type: ignore[no-any-return]
 
     def classify(self, done: TransferDone) -> Event | None:
@@ -267,7 +268,7 @@ class UploadCycle:
         if self.accepted_s is None:
             self.accepted_s = now
         self.current_tries += 1
-        return self.client.set_current(self.plan.current_seq, now)
+        return self.client.set_current(self.plan.current_seq, now, vehicle_seq=self.seq)
 
     def _resume(self, now: float) -> Step:
         self.current_s = now
@@ -306,7 +307,15 @@ class UploadCycle:
         return self._end(CycleResult.HELD if self.held else CycleResult.FAILED)
 
     def _cancel(self, now: float) -> Step:
-        return self.client.cancel(now) + self._end(CycleResult.CANCELLED)
+        step = self.client.cancel(now)
+        if self._from is State.WRITING and self.plan.autopilot.writes_in_place and not self.held:
+            # stopping mid-write: the storage is half written, and nobody will finish it. One hold
+            # command, unacknowledged (the bridge is going), keeps the vehicle from flying into it.
+            hold = self.plan.autopilot.hold
+            step += Step((self.client.command_message(MAV_CMD_DO_SET_MODE, hold.set_mode_params),))
+            self.held = True
+            self._note = f"stopped mid-write: vehicle set to {hold.name}"
+        return step + self._end(CycleResult.CANCELLED)
 
     def _end(self, result: CycleResult) -> Step:
         self.state = State.DONE

@@ -66,4 +66,4 @@ def cycle_plan(mission: Mission, current_seq: int, world: World, problem: Planni
     return CyclePlan(items=mission.items, current_seq=current_seq, autopilot=autopilot, hold_first=hold_first,
                      watch_advance=autopilot.writes_in_place and in_auto and not hold_first and not holding,
                      resume=holding, secure_on_failure=secure, attempts=m.upload_retries + 1,
-                     backoff_s=m.retry_backoff_s)
+                     backoff_s=m.retry_backoff_s, current_attempts=1)

@@ -113,6 +113,12 @@ class Ingestor:
         log.warning("dropped %s from %d/%d: %s%s", rejected.msg_type, msg.get_srcSystem(), msg.get_srcComponent(),
                     rejected.reason, more)
 
+    def _beyond_area(self, world: World, pos: tuple[float, float]) -> bool:
+        """Farther from home than ``limits.area_km`` (unknown until home is known: then the problem
+        builder leaves such threats out)."""
+        home = world.home
+        return home is not None and float(home.distance_m(*pos)) > self.config.limits.area_km * 1000.0
+
     def _from_vehicle(self, msg: Any) -> bool:
         ids = self.config.ids
         return msg.get_srcSystem() == ids.vehicle_system and msg.get_srcComponent() == ids.vehicle_component
@@ -165,6 +171,8 @@ class Ingestor:
         pos = _latlon(msg.lat, msg.lon)
         if isinstance(pos, str):
             return Rejected(pos, "LAV_THREAT")
+        if self._beyond_area(world, pos):
+            return Rejected("beyond the planning area", "LAV_THREAT")
         if not _finite(msg.radius, msg.degree, msg.vel_north, msg.vel_east):
             return Rejected("non-finite field", "LAV_THREAT")
         if not 0.0 < msg.radius <= limits.max_radius_m:
@@ -184,6 +192,8 @@ class Ingestor:
         pos = _latlon(msg.lat, msg.lon)
         if isinstance(pos, str):
             return Rejected(pos, "LAV_TARGET")
+        if self._beyond_area(world, pos):
+            return Rejected("beyond the planning area", "LAV_TARGET")
         if not _finite(msg.alt, msg.loiter_radius):
             return Rejected("non-finite field", "LAV_TARGET")
         if not 0.0 < msg.alt <= MAX_ALTITUDE_M:
@@ -202,6 +212,8 @@ class Ingestor:
         pos = _latlon(msg.lat, msg.lon)
         if isinstance(pos, str):
             return Rejected(pos, "ADSB_VEHICLE")
+        if self._beyond_area(world, pos):
+            return Rejected("beyond the planning area", "ADSB_VEHICLE")
         if msg.tslc > cfg.stale_s:
             return Rejected("adsb track stale", "ADSB_VEHICLE")
         if not isinstance(msg.ICAO_address, int) or not 0 <= msg.ICAO_address <= 0xFFFFFF:

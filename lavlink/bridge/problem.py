@@ -4,7 +4,13 @@ The planner works in map units (``unit_m`` metres each, kilometres by default) i
 around home. Moving threats are predicted to where they will be when the vehicle passes them: the
 time to reach a threat's along-track position at the vehicle's ground speed, plus the age of the
 observation, capped at the horizon (two fixed-point passes, since the encounter point moves with
-the threat). Every threat is planned ``margin_m`` larger than reported, for the turns.
+the threat). Every threat is planned ``margin_m`` larger than reported, for the turns. Nothing
+beyond the planning area (``limits.area_km`` from home) is planned with.
+
+A vehicle inside a threat (as planned: with the margin) has no feasible path from where it is. The
+problem then starts at its **way out** (:func:`way_out`): the shortest way out of every threat it is
+in, or among ways out at most 25 % longer the one with the shortest way onwards to the target. The
+mission flies there first, then onwards.
 """
 
 from __future__ import annotations
@@ -21,17 +27,25 @@ from lavlink.plan import PlanResult
 from lavlink.scenario import PlannerSettings, Scenario, Threat
 
 MIN_SPEED_MPS = 1.0
+ESCAPE_STEPS = 8                 # threats a way out may have to leave one after the other
+ESCAPE_CLEARANCE = 1.001         # a way out lies this fraction of a radius beyond the edge (plus 1 m)
+ESCAPE_DIRECTIONS = 72           # directions tried for a way out (every 5 degrees)
 
 
 @dataclass(frozen=True)
 class PlanningProblem:
     """What one planning cycle plans, and what it was made from."""
 
-    scenario: Scenario            # map units; start = the vehicle, threats as predicted
+    scenario: Scenario            # map units; start = the vehicle (or its way out), threats as predicted
     home: LocalFrame
     unit_m: float
     keys: tuple[str, ...]         # threat keys, in the scenario's order
     speed_mps: float
+    vehicle_en_m: tuple[float, float] | None = None   # the vehicle, when the start is its way out
+
+    @property
+    def escaping(self) -> bool:
+        return self.vehicle_en_m is not None
 
 
 def ground_speed(world: World, fallback_mps: float) -> float:
@@ -57,6 +71,48 @@ def predicted_en(track: ThreatTrack, home: LocalFrame, start_en: np.ndarray, tar
     return at
 
 
+def _exit_along(p: np.ndarray, d: np.ndarray, centres: np.ndarray, radii: np.ndarray) -> float:
+    """How far along the unit direction ``d`` from ``p`` the first point outside every disc lies
+    (inf if it takes more than :data:`ESCAPE_STEPS` discs)."""
+    t = 0.0
+    for _ in range(ESCAPE_STEPS):
+        q = p + t * d
+        rel = centres - q
+        inside = np.hypot(*rel.T) < radii
+        if not inside.any():
+            return t
+        # the far intersection of the ray with each disc it is in
+        along = rel[inside] @ d
+        far = along + np.sqrt(np.maximum(radii[inside] ** 2 - (np.hypot(*rel[inside].T) ** 2 - along ** 2), 0.0))
+        t += float(far.max()) * ESCAPE_CLEARANCE + 1.0
+    return math.inf
+
+
+def way_out(start: np.ndarray, centres: np.ndarray, radii: np.ndarray, target: np.ndarray | None = None
+            ) -> np.ndarray | None:
+    """Where the vehicle leaves the threats it is in: the shortest way out (out of one disc: straight
+    away from its centre) or, among ways out at most 25 % longer, the one that leaves the shortest
+    way onwards to ``target``. None if no way out leaves within :data:`ESCAPE_STEPS` discs."""
+    p = np.asarray(start, dtype=float)
+    angles = np.linspace(0.0, 2 * math.pi, ESCAPE_DIRECTIONS, endpoint=False)
+    dirs = np.column_stack([np.cos(angles), np.sin(angles)])
+    # refine round the nearest centre's radial direction, the exact shortest way out of one disc
+    k = int(np.argmin(np.hypot(*(centres - p).T) - radii))
+    radial = p - centres[k]
+    if float(np.hypot(*radial)) > 1e-9:
+        dirs = np.vstack([radial / np.hypot(*radial), dirs])
+    lengths = np.array([_exit_along(p, d, centres, radii) for d in dirs])
+    shortest = float(lengths.min())
+    if not math.isfinite(shortest):
+        return None
+    ok = lengths <= shortest * 1.25 + 1.0
+    points = p + lengths[ok, None] * dirs[ok]
+    if target is None:
+        return p + shortest * dirs[int(np.argmin(lengths))]
+    onwards = lengths[ok] + np.hypot(*(np.asarray(target, dtype=float) - points).T)
+    return points[int(np.argmin(onwards))]
+
+
 def build_problem(world: World, config: BridgeConfig, now_s: float) -> PlanningProblem | str:
     """The problem for the current world, or why there is none yet."""
     if world.home is None:
@@ -66,23 +122,35 @@ def build_problem(world: World, config: BridgeConfig, now_s: float) -> PlanningP
     if world.target is None:
         return "no target"
     home, unit = world.home, config.planner.unit_m
-    start = home.point_en(world.vehicle.lat_deg, world.vehicle.lon_deg)
+    area_m = config.limits.area_km * 1000.0
+    if float(home.distance_m(world.vehicle.lat_deg, world.vehicle.lon_deg)) > area_m:
+        return f"the vehicle is beyond the planning area ({config.limits.area_km:g} km from home)"
+    if float(home.distance_m(world.target.lat_deg, world.target.lon_deg)) > area_m:
+        return f"the target is beyond the planning area ({config.limits.area_km:g} km from home)"
+    vehicle = home.point_en(world.vehicle.lat_deg, world.vehicle.lon_deg)
     target = home.point_en(world.target.lat_deg, world.target.lon_deg)
-    if float(np.hypot(*(target - start))) < 1.0:
+    if float(np.hypot(*(target - vehicle))) < 1.0:
         return "at the target"
     speed = ground_speed(world, config.replan.speed_mps)
-    threats = []
-    for i, track in enumerate(world.threats):
-        at = predicted_en(track, home, start, target, speed, now_s, config.replan.horizon_s) / unit
-        threats.append(Threat(id=i + 1, position=(float(at[0]), float(at[1])),
-                              radius=(track.radius_m + config.planner.margin_m) / unit, degree=track.degree))
+    tracks = [t for t in world.threats if float(home.distance_m(t.lat_deg, t.lon_deg)) <= area_m]
+    centres = np.array([predicted_en(t, home, vehicle, target, speed, now_s, config.replan.horizon_s)
+                        for t in tracks]).reshape(-1, 2)
+    radii = np.array([t.radius_m + config.planner.margin_m for t in tracks])
+    start, escape = vehicle, None
+    if (np.hypot(*(centres - vehicle).T) < radii).any():
+        out = way_out(vehicle, centres, radii, target)
+        if out is None:
+            return "the vehicle is inside overlapping threats with no way out"
+        start, escape = out, (float(vehicle[0]), float(vehicle[1]))
+    threats = [Threat(id=i + 1, position=(float(c[0] / unit), float(c[1] / unit)), radius=float(r / unit),
+                      degree=t.degree) for i, (t, c, r) in enumerate(zip(tracks, centres, radii))]
     p = config.planner
     scenario = Scenario(name="bridge", start=(start[0] / unit, start[1] / unit),
                         target=(target[0] / unit, target[1] / unit), threats=tuple(threats), units_m=unit,
                         planner=PlannerSettings(n=p.n, method=p.method, evaluations=p.evaluations,
                                                 seed=p.seed, k=p.k))
-    return PlanningProblem(scenario=scenario, home=home, unit_m=unit,
-                           keys=tuple(t.key for t in world.threats), speed_mps=speed)
+    return PlanningProblem(scenario=scenario, home=home, unit_m=unit, keys=tuple(t.key for t in tracks),
+                           speed_mps=speed, vehicle_en_m=escape)
 
 
 def distance_to_polyline(point: np.ndarray, polyline: np.ndarray) -> float:
@@ -110,9 +178,15 @@ def route_clear(problem: PlanningProblem, route_en_m: np.ndarray) -> bool:
 
 def start_en_m(problem: PlanningProblem) -> np.ndarray:
     """Where the vehicle was when the problem was made, east/north metres."""
+    if problem.vehicle_en_m is not None:
+        return np.asarray(problem.vehicle_en_m, dtype=float)
     return np.asarray(problem.scenario.start, dtype=float) * problem.unit_m
 
 
 def route_en_m(problem: PlanningProblem, result: PlanResult) -> np.ndarray:
-    """The plan's waypoints after the start, in east/north metres (the last is the target)."""
-    return np.asarray(result.waypoints[1:], dtype=float) * problem.unit_m
+    """The plan's waypoints after the vehicle, in east/north metres (the last is the target); a
+    way out of a threat comes first."""
+    route = np.asarray(result.waypoints[1:], dtype=float) * problem.unit_m
+    if problem.vehicle_en_m is not None:
+        route = np.vstack([np.asarray(problem.scenario.start, dtype=float) * problem.unit_m, route])
+    return route

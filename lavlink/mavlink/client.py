@@ -32,7 +32,9 @@ autopilot, see ``../shared/MAVLINK-notes.md``):
   waiting for it answer with the ACK), and after a second silence MISSION_COUNT (an upload of the
   same items is idempotent): an idle ArduPilot ignores a repeated last item.
 - **Set current** tries MAV_CMD_DO_SET_MISSION_CURRENT (twice) and falls back to the legacy
-  MISSION_SET_CURRENT, confirmed by MISSION_CURRENT.
+  MISSION_SET_CURRENT, confirmed by MISSION_CURRENT — but not when the vehicle already reported
+  that item before: MISSION_CURRENT streams, so a report of the same seq proves nothing, and on
+  ArduPilot only a set-current makes it read a rewritten current item again.
 
 Every item is checked (:func:`~lavlink.mavlink.items.item_problem`) before MISSION_COUNT goes out.
 """
@@ -68,6 +70,9 @@ COMMAND_RESULTS = {0: MissionResult.ACCEPTED, 1: MissionResult.DENIED, 2: Missio
 #: DO_SET_MISSION_CURRENT is sent this many times before the fallback to MISSION_SET_CURRENT: a
 #: vehicle that silently ignores the command must not cost the whole retry budget.
 SET_CURRENT_COMMAND_ATTEMPTS = 2
+#: ... and MISSION_SET_CURRENT at most this many times (the vehicle's MISSION_CURRENT streams at
+#: about 1 Hz, so a confirmation that has not come after three waits is not coming)
+SET_CURRENT_LEGACY_ATTEMPTS = 3
 
 
 class _Target:
@@ -575,13 +580,14 @@ class SetCurrentWork(CommandWork):
     }
     del S, E
 
-    def __init__(self, target: _Target, seq: int) -> None:
+    def __init__(self, target: _Target, seq: int, vehicle_seq: int | None = None) -> None:
         super().__init__(target, MAV_CMD_DO_SET_MISSION_CURRENT, (float(seq),))
         self.seq = seq
+        self._confirms = vehicle_seq != seq   # a stream of the seq it had says nothing
 
     def classify(self, msg: Any) -> Event | None:
         if msg.get_type() == "MISSION_CURRENT":
-            return self.Event.CURRENT_REACHED if int(msg.seq) == self.seq else None
+            return self.Event.CURRENT_REACHED if int(msg.seq) == self.seq and self._confirms else None
         return super().classify(msg)  # type: ignore[return-value]
 
     def expire(self, now: float) -> Event:
@@ -589,6 +595,8 @@ class SetCurrentWork(CommandWork):
         if self.state is self.State.SENT and (event is self.Event.GIVE_UP
                                               or self.retries >= SET_CURRENT_COMMAND_ATTEMPTS):
             return self.Event.FALLBACK
+        if self.state is self.State.LEGACY_SENT and self.retries >= SET_CURRENT_LEGACY_ATTEMPTS:
+            return self.Event.GIVE_UP
         return event  # type: ignore[return-value]
 
     def _send_legacy(self, msg: Any, now: float) -> Step:
@@ -653,15 +661,22 @@ class MissionClient:
     def clear(self, mission_type: MissionType, now: float) -> Step:
         return self._begin(ClearWork(self._target, MissionType(mission_type)), now)
 
-    def set_current(self, seq: int, now: float) -> Step:
-        """Make ``seq`` the current item (DO_SET_MISSION_CURRENT, then MISSION_SET_CURRENT)."""
+    def set_current(self, seq: int, now: float, *, vehicle_seq: int | None = None) -> Step:
+        """Make ``seq`` the current item (DO_SET_MISSION_CURRENT, then MISSION_SET_CURRENT);
+        ``vehicle_seq`` is the item the vehicle reported last, if known."""
         if seq < 0:
             return self._refuse(Operation.SET_CURRENT, MissionType.MISSION, MissionResult.INVALID_SEQUENCE)
-        return self._begin(SetCurrentWork(self._target, seq), now)
+        return self._begin(SetCurrentWork(self._target, seq, vehicle_seq), now)
 
     def command(self, command: int, params: Sequence[float], now: float) -> Step:
         """Send one COMMAND_LONG (up to 7 params) until its COMMAND_ACK."""
         return self._begin(CommandWork(self._target, command, params), now)
+
+    def command_message(self, command: int, params: Sequence[float]) -> Any:
+        """A COMMAND_LONG to send once, unacknowledged (when there is no time to wait for an ACK)."""
+        t = self._target
+        values = tuple(float(p) for p in params) + (0.0,) * (7 - len(params))
+        return t.mav.MAVLink_command_long_message(t.system, t.component, int(command), 0, *values)
 
     def cancel(self, now: float) -> Step:
         """Abandon the operation; an upload or download tells the vehicle (OPERATION_CANCELLED)."""

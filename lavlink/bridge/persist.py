@@ -1,0 +1,113 @@
+"""The threat picture on disk, so that what the bridge was told survives a crash or a restart.
+
+What is kept: every threat a source reported (LAV_THREAT) or an ADS-B receiver tracked, with its
+source, position, radius, degree, velocity and the wall-clock time it was observed, and the target
+(LAV_TARGET). The vehicle's geofence is not kept: it is read from the vehicle at every start.
+
+Expiry: a LAV_THREAT has no lifetime — it stays in force until its source removes or clears it, so it
+is restored whatever its age. An ADS-B track expires ``adsb.stale_s`` after it was last heard, on
+the wall clock, so a restart after that forgets it.
+
+The file is JSON, bounded by ``threats.max_count``, written whole to a temporary file, flushed to
+disk and renamed over the old one (atomic: a crash mid-write leaves the previous version). The world
+thread writes it whenever the kept picture changes, at most every :data:`COALESCE_S`, and always
+before it hands a planning job to the mission thread: no plan is ever uploaded that the file does
+not cover.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from lavlink.bridge.world import Target, ThreatTrack, World
+
+log = logging.getLogger(__name__)
+
+FORMAT = 1
+COALESCE_S = 0.2
+KEPT_SOURCES = ("lav", "adsb")
+
+
+def kept(world: World) -> tuple[tuple[ThreatTrack, ...], Target | None]:
+    """The part of the world the file keeps."""
+    return tuple(t for t in world.threats if t.source in KEPT_SOURCES), world.target
+
+
+@dataclass(frozen=True)
+class Restored:
+    threats: tuple[ThreatTrack, ...]
+    target: Target | None
+    forgotten: int          # ADS-B tracks too old to restore
+
+
+class WorldFile:
+    """One bridge's threat picture file. The clock pair converts the bridge's monotonic stamps to
+    wall-clock times and back, since a monotonic clock does not survive a restart."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = Path(path)
+
+    def save(self, world: World, now_s: float, wall_s: float) -> None:
+        threats, target = kept(world)
+        data = {
+            "format": FORMAT, "saved_wall_s": wall_s,
+            "threats": [{"key": t.key, "source": t.source, "lat_deg": t.lat_deg, "lon_deg": t.lon_deg,
+                         "radius_m": t.radius_m, "degree": t.degree, "vel_north_mps": t.vel_north_mps,
+                         "vel_east_mps": t.vel_east_mps, "observed_wall_s": wall_s - (now_s - t.stamp_s)}
+                        for t in threats],
+            "target": None if target is None else {"lat_deg": target.lat_deg, "lon_deg": target.lon_deg,
+                                                   "alt_m": target.alt_m, "loiter_radius_m": target.loiter_radius_m},
+        }
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = self.path.with_name(f".{self.path.name}.{os.getpid()}.tmp")
+        with open(tmp, "w") as f:
+            json.dump(data, f)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, self.path)
+
+    def load(self, now_s: float, wall_s: float, adsb_stale_s: float, max_count: int) -> Restored | None:
+        """The saved picture (None without a file). A damaged file is logged and ignored — the
+        bridge then starts empty, as it would without one — never fatal."""
+        try:
+            data = json.loads(self.path.read_text())
+        except FileNotFoundError:
+            return None
+        except (OSError, ValueError) as exc:
+            log.error("threat picture %s unreadable (%s): starting without it", self.path, exc)
+            return None
+        try:
+            return self._parse(data, now_s, wall_s, adsb_stale_s, max_count)
+        except (KeyError, TypeError, ValueError) as exc:
+            log.error("threat picture %s malformed (%s): starting without it", self.path, exc)
+            return None
+
+    @staticmethod
+    def _parse(data: Any, now_s: float, wall_s: float, adsb_stale_s: float, max_count: int) -> Restored:
+        if data.get("format") != FORMAT:
+            raise ValueError(f"format {data.get('format')!r}, expected {FORMAT}")
+        threats, forgotten = [], 0
+        for t in data["threats"][:max_count]:
+            age = wall_s - float(t["observed_wall_s"])
+            if t["source"] not in KEPT_SOURCES:
+                continue
+            if t["source"] == "adsb" and age > adsb_stale_s:
+                forgotten += 1
+                continue
+            values = [float(t[k]) for k in ("lat_deg", "lon_deg", "radius_m", "degree", "vel_north_mps", "vel_east_mps")]
+            if not all(math.isfinite(v) for v in values) or values[2] <= 0:
+                raise ValueError(f"threat {t.get('key')!r} has invalid numbers")
+            threats.append(ThreatTrack(key=str(t["key"]), source=str(t["source"]), lat_deg=values[0],
+                                       lon_deg=values[1], radius_m=values[2], degree=values[3],
+                                       vel_north_mps=values[4], vel_east_mps=values[5], stamp_s=now_s - age))
+        target = None
+        if data.get("target") is not None:
+            g = data["target"]
+            target = Target(float(g["lat_deg"]), float(g["lon_deg"]), float(g["alt_m"]), float(g["loiter_radius_m"]))
+        return Restored(tuple(threats), target, forgotten)
