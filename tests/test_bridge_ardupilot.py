@@ -24,7 +24,7 @@ MISSION_REQUEST, MISSION_ITEM_INT = 40, 73
 def test_periodic_mission_checks_find_the_plan_intact_and_restore_nothing() -> None:
     """ArduPilot returns frame 3 where 6 was uploaded and 0 for home: the check compares by meaning."""
     cfg = make_config()
-    cfg = replace(cfg, mission=replace(cfg.mission, check_interval_s=1.0))
+    cfg = replace(cfg, mission=replace(cfg.mission, check_interval_s=0.5))
     with rig_context(cfg, speedup=1.0) as rig:
         rig.threat(1, 12_000.0, 0.0, 2500.0)
         rig.threat(2, 21_000.0, -1500.0, 1500.0)
@@ -68,11 +68,11 @@ def test_a_link_cut_mid_upload_never_leaves_the_vehicle_flying_a_partial_mission
     """The vehicle is a few seconds from the end of its item when a replan starts and the link drops
     after two items: the bridge held it in LOITER for the write, so it never reads the half-written
     mission, and it says so."""
-    cut = CutAfter(MISSION_ITEM_INT, 2, seconds=3.0)
+    cut = CutAfter(MISSION_ITEM_INT, 2, seconds=2.0)
     cfg = make_config(n=8)
     cfg = replace(cfg, fence=replace(cfg.fence, enabled=False),
-                  mission=replace(cfg.mission, check_interval_s=0.0, retry_backoff_s=0.2))
-    speedup = 4.0
+                  mission=replace(cfg.mission, check_interval_s=0.0, retry_backoff_s=0.2, timeout_s=0.5))
+    speedup = 6.0
 
     def via_proxy(vehicle: SitlVehicle) -> str:
         rig_proxy = LossyProxy(("127.0.0.1", vehicle.port), LossConfig(), seed=2, rules=[cut]).start()
@@ -81,8 +81,8 @@ def test_a_link_cut_mid_upload_never_leaves_the_vehicle_flying_a_partial_mission
 
     proxies: list[LossyProxy] = []
     try:
-        with rig_context(cfg, target_en=(8_000.0, 0.0), speedup=speedup, vehicle_url=via_proxy) as rig:
-            rig.threat(1, 3_000.0, 0.0, 700.0)             # a detour: the plan has waypoints
+        with rig_context(cfg, target_en=(6_000.0, 0.0), speedup=speedup, vehicle_url=via_proxy) as rig:
+            rig.threat(1, 2_000.0, 0.0, 500.0)             # a detour: the plan has waypoints
             assert wait_until(lambda: (g := rig.bridge.last_good) is not None and g.mission is not None
                               and len(g.mission.items) > 3 and g.job.world.threat("lav:250:1") is not None, 20.0)
             first = rig.bridge.last_good

@@ -127,7 +127,8 @@ class BridgeStats:
 
 
 class _Mailbox:
-    """A one-slot queue: ``put`` replaces what was waiting (the newest world wins)."""
+    """A one-slot queue: ``put`` replaces what was waiting (the newest world wins), but a waiting
+    resynchronisation is not lost: the newer job checks the vehicle's mission first too."""
 
     def __init__(self) -> None:
         self._cond = threading.Condition()
@@ -135,6 +136,9 @@ class _Mailbox:
 
     def put(self, job: Job) -> None:
         with self._cond:
+            old = self._item
+            if old is not None and old.resync and not job.resync:
+                job = replace(job, resync=True, reasons=tuple(dict.fromkeys(old.reasons + job.reasons)))
             self._item = job
             self._cond.notify()
 
