@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import math
 import random
+from dataclasses import replace
 
 import pytest
 
@@ -103,13 +104,13 @@ def test_repeated_and_legacy_requests_are_answered_with_item_int() -> None:
 def test_no_item_is_resent_unasked_and_a_stalled_upload_starts_over() -> None:
     """The vehicle drives an upload: a silence is waited out, never raced with an item it did not
     ask for (ArduPilot would NACK it with INVALID_SEQUENCE); the vehicle's re-request is answered.
-    Two silences in a row: the vehicle stopped asking, and the count restarts the upload."""
-    c = client()
+    Three silences in a row: the vehicle stopped asking, and the count restarts the upload."""
+    c = client(replace(CFG, retries=5))
     c.upload(items(3), 0.0)
     c.receive(request(0), 0.0)
     assert c.poll(c.deadline).send == ()
     assert c.receive(request(0), 1.1).send[0].seq == 0     # the vehicle's own re-request
-    assert c.poll(c.deadline).send == ()
+    assert c.poll(c.deadline).send == () and c.poll(c.deadline).send == ()
     assert types(c.poll(c.deadline)) == ["MISSION_COUNT"]
     for seq in range(3):
         assert c.receive(request(seq), 5.0).send[0].seq == seq
@@ -214,7 +215,7 @@ def test_items_give_up_after_retries_without_progress() -> None:
     c.upload(items(3), 0.0)
     c.receive(request(0), 0.0)
     steps = [c.poll(c.deadline) for _ in range(CFG.retries + 1)]
-    assert [types(s) for s in steps[:-1]] == [[], ["MISSION_COUNT"], ["MISSION_COUNT"]]   # wait, then restarts
+    assert [types(s) for s in steps[:-1]] == [[], [], ["MISSION_COUNT"]]      # wait, wait, start over
     assert done(steps[-1]).result is MissionResult.TIMEOUT
     assert types(steps[-1]) == ["MISSION_ACK"] and steps[-1].send[0].type == 15
 

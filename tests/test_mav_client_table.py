@@ -92,7 +92,7 @@ TRIGGERS: dict[Any, Callable[[MissionClient], Step]] = {
     U.ACK_CANCELLED: _msg(ack(15)),
     U.ACK_REFUSED: _msg(ack(4)),
     U.TIMEOUT: _poll,
-    U.STALLED: lambda c: (_poll(c), _poll(c))[1],
+    U.STALLED: lambda c: [_poll(c) for _ in range(3)][-1],
     U.TIMEOUT_AFTER_LAST: _after(request(1), request(2), then=_poll),
     U.TIMEOUT_AFTER_REPEAT: _after(request(1), request(2), then=lambda c: (_poll(c), _poll(c))[1]),
     U.GIVE_UP: _exhausted,

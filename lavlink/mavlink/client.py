@@ -20,9 +20,10 @@ autopilot, see ``../shared/MAVLINK-notes.md``):
 
 - **The vehicle drives an upload.** After MISSION_COUNT, items are sent only when requested; a
   silence is waited out (the vehicle re-requests: ArduPilot every 1 s, PX4 every 0.25 s), never
-  answered with an unasked item that the vehicle would NACK. A second silence in a row means the
-  vehicle has stopped asking (a link cut; ArduPilot gives an upload up after 8 s without an item):
-  MISSION_COUNT again restarts the upload, on a vehicle that still receives or one that gave up.
+  answered with an unasked item that the vehicle would NACK. :data:`STALL_SILENCES` silences in a
+  row mean the vehicle has stopped asking (a link cut; ArduPilot gives an upload up after 8 s
+  without an item): MISSION_COUNT again restarts the upload, on a vehicle that still receives or
+  one that gave up.
 - **INVALID_SEQUENCE is not final.** ArduPilot NACKs an item it did not expect with MISSION_ACK 13
   and keeps the transfer open; the upload goes on.
 - **No splices.** A request for a later item before item 0 belongs to an older, abandoned transfer
@@ -73,6 +74,9 @@ SET_CURRENT_COMMAND_ATTEMPTS = 2
 #: ... and MISSION_SET_CURRENT at most this many times (the vehicle's MISSION_CURRENT streams at
 #: about 1 Hz, so a confirmation that has not come after three waits is not coming)
 SET_CURRENT_LEGACY_ATTEMPTS = 3
+#: waits in a row without a request after which an upload starts over: one lost re-request is
+#: common on a lossy link (ArduPilot re-requests every second), three in a row are not
+STALL_SILENCES = 3
 
 
 class _Target:
@@ -184,7 +188,7 @@ class UploadWork(Work):
         ACK_CANCELLED = "OPERATION_CANCELLED"
         ACK_REFUSED = "any other NACK"
         TIMEOUT = "silence, retries left"
-        STALLED = "a second silence in a row before the last item"
+        STALLED = "STALL_SILENCES silences in a row before the last item"
         TIMEOUT_AFTER_LAST = "silence after the last item went out"
         TIMEOUT_AFTER_REPEAT = "silence after the last item went out again"
         GIVE_UP = "silence, no retries left"
@@ -225,7 +229,7 @@ class UploadWork(Work):
         self._highest = -1       # highest seq asked for: progress, and the retry budget per item
         self._last_sent = -1     # seq of the last item we sent
         self._repeated = False   # the last item was sent again unasked (its ACK may have been lost)
-        self._silent = False     # the last deadline passed without a request
+        self._silences = 0       # deadlines passed in a row without a request
 
     def start(self, now: float) -> Step:
         self.state = self.State.COUNT_SENT
@@ -262,9 +266,9 @@ class UploadWork(Work):
         if event is self.Event.TIMEOUT and self.state is self.State.ITEMS:
             if self._last_sent == len(self.upload) - 1:
                 return self.Event.TIMEOUT_AFTER_REPEAT if self._repeated else self.Event.TIMEOUT_AFTER_LAST
-            if self._silent:
+            self._silences += 1
+            if self._silences >= STALL_SILENCES:
                 return self.Event.STALLED
-            self._silent = True
         return event
 
     def progress(self) -> TransferProgress:
@@ -273,7 +277,7 @@ class UploadWork(Work):
     # -- actions --
     def _send_item(self, msg: Any, now: float) -> Step:
         seq = int(msg.seq)
-        self._repeated = self._silent = False
+        self._repeated, self._silences = False, 0
         self._asked.add(seq)
         events: tuple[TransferProgress, ...] = ()
         if seq > self._highest:
@@ -296,7 +300,7 @@ class UploadWork(Work):
     def _restart(self, msg: Any, now: float) -> Step:
         log.debug("upload: no answer after the last item; sending MISSION_COUNT again")
         self._asked.clear()
-        self._highest, self._last_sent, self._repeated, self._silent = -1, -1, False, False
+        self._highest, self._last_sent, self._repeated, self._silences = -1, -1, False, 0
         return self._send_count(now)
 
     def _accepted(self, msg: Any, now: float) -> Step:
