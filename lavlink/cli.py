@@ -119,9 +119,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         stream=sys.stderr,
     )
     logging.getLogger("matplotlib").setLevel(logging.WARNING)
+    from lavlink.parallel import ParallelError
+
     try:
         return int(args.func(args))
-    except ScenarioError as exc:
+    except (ScenarioError, ParallelError) as exc:
         print(f"lavlink: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
 
