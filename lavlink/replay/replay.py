@@ -85,13 +85,23 @@ class Replan:
 
     @property
     def live_match(self) -> str:
-        """identical / different / no live plan / no live mission."""
+        """identical / nearly identical / different / no live plan / no live mission.
+
+        "nearly identical": every item equal but for coordinates one 1e-7° unit (about 1 cm) apart.
+        A moving threat is predicted to the job's time, which the log does not hold: the replay
+        takes the time of the bridge's job mark, a millisecond or so from the live one.
+        """
         if self.live is None:
             return "no live plan"
         live = self.live.mission
         if live is None or self.mission is None:
             return "no live mission"
-        return "identical" if live == self.mission else "different"
+        if live == self.mission:
+            return "identical"
+        near = len(live) == len(self.mission) and all(
+            replace(a, lat_e7=b.lat_e7, lon_e7=b.lon_e7) == b and abs(a.lat_e7 - b.lat_e7) <= 1
+            and abs(a.lon_e7 - b.lon_e7) <= 1 for a, b in zip(live, self.mission))
+        return "nearly identical" if near else "different"
 
     def to_json(self) -> dict[str, Any]:
         r = self.result
@@ -147,26 +157,86 @@ class _StatusTexts:
         return None
 
 
-def has_markers(path: Path | str, config: BridgeConfig) -> bool:
-    """True when the log was written by a lavlink bridge (it marks each job)."""
+class LogUnreadable(ValueError):
+    """A file that holds no MAVLink frame at all (empty, random, text): one line naming it."""
+
+    def __init__(self, path: Path | str, why: str = "no MAVLink frames found") -> None:
+        self.path = Path(path)
+        super().__init__(f"{path}: {why}")
+
+
+@dataclass(frozen=True)
+class LogScan:
+    """What a first pass over a log tells before replaying it."""
+
+    aligned: bool          # written by a lavlink bridge: it marks each job with LAV_PLAN_STATUS(planning)
+    has_target: bool       # a LAV_TARGET from outside the bridge, before the first job mark
+    has_frames: bool       # at least one frame that decodes (valid CRC)
+
+
+def scan_log(path: Path | str, config: BridgeConfig) -> LogScan:
+    """One streaming pass, ending at the first job mark of a bridge log (other logs are read to the end)."""
     reader = TlogReader(path)
     status_id = reader.ids(["LAV_PLAN_STATUS"])
+    target_id = reader.ids(["LAV_TARGET"])
     own = (config.ids.system, config.ids.component)
+    valid = has_target = False
     for frame in reader.frames():
-        if frame.msg_id in status_id and frame.source == own:
+        mine = frame.source == own
+        if frame.msg_id in status_id and mine:
             msg = reader.decode(frame)
             if msg is not None and msg.state == PlanState.PLANNING:
-                return True
-    return False
+                return LogScan(aligned=True, has_target=has_target, has_frames=True)
+            valid = valid or msg is not None
+        elif frame.msg_id in target_id and not mine:
+            if reader.decode(frame) is not None:
+                valid = has_target = True
+        elif not valid:
+            valid = reader.decode(frame) is not None
+    return LogScan(aligned=False, has_target=has_target, has_frames=valid)
+
+
+def has_markers(path: Path | str, config: BridgeConfig) -> bool:
+    """True when the log was written by a lavlink bridge (it marks each job)."""
+    return scan_log(path, config).aligned
+
+
+class _Track:
+    """The vehicle's (t, east, north), thinned as it grows: at most ``limit`` points, evenly spread
+    in log time, so a long log costs no more memory than a short one."""
+
+    def __init__(self, limit: int = 4000) -> None:
+        self.limit = limit
+        self.points: list[tuple[float, float, float]] = []
+        self.spacing_s = 0.0
+
+    def add(self, t: float, e: float, n: float) -> None:
+        if self.points and t - self.points[-1][0] < self.spacing_s:
+            return
+        self.points.append((t, e, n))
+        if len(self.points) >= self.limit:
+            del self.points[1::2]
+            span = self.points[-1][0] - self.points[0][0]
+            self.spacing_s = max(2 * self.spacing_s, span / len(self.points))
 
 
 def replay_log(path: Path | str, config: BridgeConfig, *, method: str | None = None, seed: int | None = None,
                target: TargetConfig | None = None, realtime: bool = False,
                on_replan: Callable[[Replan], None] | None = None) -> ReplayRun:
-    """Replay one log with one planning method (default: the config's)."""
+    """Replay one log with one planning method (default: the config's).
+
+    ``target`` stands in for a LAV_TARGET the log does not hold (a bridge started with
+    ``--target``): a log whose own LAV_TARGET comes before its first job mark is replayed with that.
+    Raises :class:`LogUnreadable` for a file without a single MAVLink frame.
+    """
     cfg = replace(config, planner=replace(config.planner, method=method or config.planner.method,
                                           seed=config.planner.seed if seed is None else seed))
-    aligned = has_markers(path, cfg)
+    scan = scan_log(path, cfg)
+    if not scan.has_frames:
+        raise LogUnreadable(path)
+    aligned = scan.aligned
+    if aligned and scan.has_target:
+        target = None       # the live bridge planned with the log's own target, and so does the replay
     reader = TlogReader(path)
     ingest_ids = reader.ids(INGESTED)
     bridge_ids = reader.ids(FROM_BRIDGE)
@@ -178,7 +248,7 @@ def replay_log(path: Path | str, config: BridgeConfig, *, method: str | None = N
     live: dict[int, LiveCycle] = {}
     replans: list[Replan] = []
     open_jobs: dict[int, tuple[Job, PlanningProblem | None, PlanResult | None]] = {}
-    track: list[tuple[float, float, float]] = []
+    track = _Track()
     pending: dict[int, Frame] = {}
     flushed_t = -math.inf
     first_t: float | None = None
@@ -223,7 +293,7 @@ def replay_log(path: Path | str, config: BridgeConfig, *, method: str | None = N
         if frame.msg_id == fix_id and core.world.home is not None and core.world.vehicle is not None:
             v = core.world.vehicle
             e, n = core.world.home.to_enu(v.lat_deg, v.lon_deg)
-            track.append((frame.timestamp_s, float(e), float(n)))
+            track.add(frame.timestamp_s, float(e), float(n))
         if not aligned:
             job = core.poll(frame.timestamp_s)
             if job is not None:
@@ -305,7 +375,7 @@ def replay_log(path: Path | str, config: BridgeConfig, *, method: str | None = N
             seen.append((t_.key, float(e), float(n), t_.radius_m))
     return ReplayRun(method=cfg.planner.method, seed=cfg.planner.seed, aligned=aligned, replans=tuple(replans),
                      seconds=seconds, log_span_s=(last_t - first_t) if first_t is not None else 0.0,
-                     stats=reader.stats, rejected=dict(core.ingestor.rejected), track_en_m=tuple(track),
+                     stats=reader.stats, rejected=dict(core.ingestor.rejected), track_en_m=tuple(track.points),
                      threats_seen=tuple(seen))
 
 
@@ -313,3 +383,10 @@ def replay_methods(path: Path | str, config: BridgeConfig, methods: Sequence[str
                    ) -> list[ReplayRun]:
     """The same log replayed once per method, for a side-by-side comparison."""
     return [replay_log(path, config, method=m, **kwargs) for m in methods]
+
+
+def replay_method_task(task: tuple[str, BridgeConfig, str, int | None, TargetConfig | None, bool]) -> ReplayRun:
+    """``(path, config, method, seed, target, realtime)`` replayed: one method of a single-log replay
+    as a task of :func:`lavlink.parallel.map_tasks`."""
+    path, config, method, seed, target, realtime = task
+    return replay_log(path, config, method=method, seed=seed, target=target, realtime=realtime)

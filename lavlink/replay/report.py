@@ -26,7 +26,8 @@ def summary_rows(runs: Sequence[ReplayRun]) -> list[dict[str, object]]:
         costs = [r.cost for r in results]
         rows.append({
             "method": run.method, "seed": run.seed, "replans": len(run.replans),
-            "identical_to_live": matches.count("identical"), "different_from_live": matches.count("different"),
+            "identical_to_live": matches.count("identical"),
+            "nearly_identical": matches.count("nearly identical"), "different_from_live": matches.count("different"),
             "feasible_rate": float(np.mean([r.feasible for r in results])) if results else math.nan,
             "cost_median": float(np.median(costs)) if costs else math.nan,
             "planning_ms_median": float(np.median([r.planning_ms for r in run.replans])) if run.replans else math.nan,

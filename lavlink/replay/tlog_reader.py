@@ -5,7 +5,8 @@ keeps its link number in the low bits of the timestamp. Real logs end mid-frame,
 (radio noise, a crash while writing) and messages of dialects we do not know. This reader splits
 frames by their headers, decodes only the message ids asked for (decoding is most of the cost), and
 resynchronises after damage by looking for the next plausible ``[timestamp][start byte]``; what it
-skipped it counts, so a report can say how much of a log was unusable.
+skipped it counts, so a report can say how much of a log was unusable. It streams: a log is read a
+chunk at a time, never whole, so a replay's memory does not grow with the size of its log.
 """
 
 from __future__ import annotations
@@ -25,6 +26,10 @@ STX_V1, STX_V2 = 0xFE, 0xFD
 _STAMP = struct.Struct(">Q")
 SIGNATURE_LEN = 13
 MAX_SKEW_US = 86_400 * 10**6      # a timestamp more than a day from its neighbours is not one
+#: the longest record: timestamp, MAVLink 2 header, 255-byte payload, CRC, signature
+MAX_RECORD = 8 + 10 + 255 + 2 + SIGNATURE_LEN
+_WINDOW = MAX_RECORD + 16         # bytes kept ahead of the read position while the file goes on
+CHUNK_BYTES = 1 << 20
 
 
 @dataclass
@@ -80,8 +85,9 @@ class Frame:
 class TlogReader:
     """Frames of a tlog in file order, and decoding on demand (it is most of the cost)."""
 
-    def __init__(self, path: Path | str) -> None:
+    def __init__(self, path: Path | str, *, chunk_bytes: int = CHUNK_BYTES) -> None:
         self.path = Path(path)
+        self.chunk_bytes = max(1, chunk_bytes)
         self.mav = load()
         self.stats = ReadStats()
         self._parser = self.mav.MAVLink(None)
@@ -93,31 +99,66 @@ class TlogReader:
         return {msg_id for msg_id, name in self._names.items() if name in wanted}
 
     def frames(self) -> Iterator[Frame]:
-        """Every well-formed frame of a known message id (the rest is counted and skipped)."""
-        data = self.path.read_bytes()
+        """Every well-formed frame of a known message id (the rest is counted and skipped).
+
+        The file is read ``chunk_bytes`` at a time and only a window of at most one chunk and one
+        record is held, so memory does not grow with the log; frames, resynchronisation and counts
+        are those of reading the file whole.
+        """
         stats = self.stats
-        at, end, last_us = 0, len(data), None
-        while at + 8 < end:
-            stamp_us = _STAMP.unpack_from(data, at)[0]
-            length = _frame_length(data, at + 8)
-            if length is None or (last_us is not None and abs(stamp_us - last_us) >= MAX_SKEW_US):
-                nxt = _resync(data, at + 1, last_us)
-                stats.garbage_bytes += nxt - at
-                at = nxt
-                continue
-            if at + 8 + length > end:
-                stats.truncated_bytes += end - at
-                return
-            frame = data[at + 8: at + 8 + length]
-            at += 8 + length
-            last_us = stamp_us
-            stats.frames += 1
-            msg_id = _msgid(frame, 0)
-            if msg_id not in self._names:
-                stats.unknown += 1
-                continue
-            yield Frame(stamp_us / 1e6, msg_id, frame)
-        stats.truncated_bytes += max(0, end - at)
+        with self.path.open("rb") as fh:
+            buf, at, eof = b"", 0, False
+            last_us: int | None = None
+
+            def refill(keep_from: int) -> bool:
+                """Append the next chunk, dropping ``buf[:keep_from]``; False at the end of the file."""
+                nonlocal buf
+                chunk = fh.read(self.chunk_bytes)
+                if not chunk:
+                    return False
+                buf = buf[keep_from:] + chunk
+                return True
+
+            # bounded: every pass consumes a record or at least one byte, or reads a chunk
+            while True:
+                if not eof and len(buf) - at < _WINDOW:
+                    if refill(at):
+                        at = 0
+                    else:
+                        eof = True
+                    continue
+                end = len(buf)
+                if at + 8 >= end:
+                    break
+                stamp_us = _STAMP.unpack_from(buf, at)[0]
+                length = _frame_length(buf, at + 8)
+                if length is None or (last_us is not None and abs(stamp_us - last_us) >= MAX_SKEW_US):
+                    scan = at + 1
+                    while True:
+                        found, nxt = _resync(buf, scan, last_us, final=eof)
+                        if found:
+                            break
+                        stats.garbage_bytes += nxt - at       # ruled out; the scan goes on from nxt
+                        if refill(nxt):
+                            at = scan = 0
+                        else:
+                            eof, at, scan = True, nxt, nxt
+                    stats.garbage_bytes += nxt - at
+                    at = nxt
+                    continue
+                if at + 8 + length > end:      # only at the end of the file: the window holds a record
+                    stats.truncated_bytes += end - at
+                    return
+                frame = buf[at + 8: at + 8 + length]
+                at += 8 + length
+                last_us = stamp_us
+                stats.frames += 1
+                msg_id = _msgid(frame, 0)
+                if msg_id not in self._names:
+                    stats.unknown += 1
+                    continue
+                yield Frame(stamp_us / 1e6, msg_id, frame)
+            stats.truncated_bytes += max(0, len(buf) - at)
 
     def decode(self, frame: Frame) -> Any | None:
         """The message of a frame (with ``_timestamp``), or None if its CRC or payload is bad."""
@@ -135,15 +176,32 @@ class TlogReader:
         return msg
 
 
-def _resync(data: bytes, start: int, last_us: int | None) -> int:
-    """The next offset that looks like ``[timestamp near last_us][STX]``, or the end."""
+def _resync(data: bytes, start: int, last_us: int | None, *, final: bool = True) -> tuple[bool, int]:
+    """``(True, offset)`` of the next place from ``start`` that looks like ``[timestamp near
+    last_us][STX][header]``, or ``(True, len(data))`` when there is none and ``final``; without
+    ``final`` (more data follows), ``(False, offset)`` when the scan reached bytes it cannot judge
+    yet: it goes on from that offset once more data is appended."""
     end = len(data)
+    # a candidate needs 8 timestamp bytes and 3 header bytes; at the very end of the file the
+    # original rule (at + 9 < end) applies, the length check then rejecting a short header
+    limit = end - 9 if final else end - 10
     at = start
-    while at + 9 < end:
-        if data[at + 8] in (STX_V1, STX_V2):
-            stamp = _STAMP.unpack_from(data, at)[0]
-            if (last_us is None and 10**15 < stamp < 10**17) or (last_us is not None and abs(stamp - last_us) < MAX_SKEW_US):
-                if _frame_length(data, at + 8) is not None:
-                    return at
+    while at < limit:
+        stx = _next_stx(data, at + 8)
+        if stx < 0 or stx - 8 >= limit:
+            break
+        at = stx - 8
+        stamp = _STAMP.unpack_from(data, at)[0]
+        if (last_us is None and 10**15 < stamp < 10**17) or (last_us is not None and abs(stamp - last_us) < MAX_SKEW_US):
+            if _frame_length(data, at + 8) is not None:
+                return True, at
         at += 1
-    return end
+    return (True, end) if final else (False, max(start, limit))
+
+
+def _next_stx(data: bytes, start: int) -> int:
+    """The offset of the next MAVLink start byte at or after ``start``, or -1."""
+    v1, v2 = data.find(b"\xfe", start), data.find(b"\xfd", start)
+    if v1 < 0 or v2 < 0:
+        return max(v1, v2)
+    return min(v1, v2)

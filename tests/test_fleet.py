@@ -1,0 +1,227 @@
+"""Fleet replay and bench sweeps on Dask: the embedded LocalCluster, a real ``dask scheduler`` and
+``dask worker`` on 127.0.0.1, and both compared with the sequential run.
+
+The fleet is made in the test session: one flight recorded by the bridge (SITL vehicle, bridge,
+signed threat feed: :func:`lavlink.replay.record.record_one`), a damaged copy of it, a copy as a
+GCS would have logged it (no bridge messages, MAVProxy's link number in the timestamps), the real
+MAVProxy tlog of tests/data, an empty file and a text file.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import struct
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from lavlink.bridge.config import BridgeConfig, TargetConfig
+from lavlink.cli import main
+from lavlink.replay.fleet import FleetReplay, find_logs, fleet_tasks, replay_fleet, without_timing
+from lavlink.replay.fleet_report import write_fleet_report
+from lavlink.replay.record import RecordOptions, record_one
+from lavlink.replay.tlog_reader import TlogReader
+
+DATA = Path(__file__).resolve().parent / "data"
+MAVPROXY_TARGET = (47.8, 9.0)        # the target of tests/data/mavproxy-sitl.tlog (it holds none)
+_STAMP = struct.Struct(">Q")
+READY_S = 30.0                       # bound on every wait for a Dask process to be ready
+
+
+def _gcs_copy(src: Path, dst: Path) -> None:
+    """``src`` as a GCS would have logged it: no bridge messages, link number 1 in the low bits."""
+    reader = TlogReader(src)
+    out = bytearray()
+    for frame in reader.frames():
+        if frame.source == (1, 195):
+            continue
+        out += _STAMP.pack((int(round(frame.timestamp_s * 1e6)) & ~3) | 1) + frame.data
+    dst.write_bytes(bytes(out))
+
+
+def _damaged_copy(src: Path, dst: Path) -> None:
+    data = bytearray(src.read_bytes())
+    rng = np.random.default_rng(3)
+    for at in rng.integers(2000, len(data) - 2000, size=25):
+        data[at] ^= 0xFF
+    data[3000:3000] = b"\x00junk\xfd\xfe" * 10
+    dst.write_bytes(bytes(data[:-23]))
+
+
+@pytest.fixture(scope="module")
+def fleet_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    root = tmp_path_factory.mktemp("fleet")
+    logs = root / "logs"
+    recorded = logs / "bridge" / "flight-3.tlog"
+    rec = record_one(recorded, 3, RecordOptions(speedup=60.0, fly_s=10.0, quiet_s=0.5, wait_s=10.0), root)
+    assert rec.complete and rec.cycles >= 4, rec
+    _damaged_copy(recorded, logs / "bridge" / "flight-3-damaged.tlog")
+    (logs / "gcs").mkdir()
+    _gcs_copy(recorded, logs / "gcs" / "flight-3-gcs.tlog")
+    (logs / "gcs" / "mavproxy-sitl.tlog").write_bytes((DATA / "mavproxy-sitl.tlog").read_bytes())
+    (logs / "empty.tlog").write_bytes(b"")
+    (logs / "notes.tlog").write_text("flight notes: nothing recorded here\n" * 40)
+    return logs
+
+
+@pytest.fixture(scope="module")
+def config() -> BridgeConfig:
+    return BridgeConfig()      # the recorder flies the default planner settings
+
+
+@pytest.fixture(scope="module")
+def target(config: BridgeConfig) -> TargetConfig:
+    return TargetConfig(*MAVPROXY_TARGET, config.mission.altitude_m, config.mission.loiter_radius_m)
+
+
+@pytest.fixture(scope="module")
+def sequential(fleet_dir: Path, config: BridgeConfig, target: TargetConfig) -> FleetReplay:
+    return replay_fleet(fleet_tasks(find_logs([fleet_dir]), config, ["efwa-pk"], target=target), workers=0)
+
+
+def test_fleet_report_merges_every_log_and_reports_the_unreadable(sequential: FleetReplay, tmp_path: Path) -> None:
+    by_name = {lr.name: lr for lr in sequential.logs}
+    assert sorted(by_name) == ["bridge/flight-3-damaged.tlog", "bridge/flight-3.tlog", "empty.tlog",
+                               "gcs/flight-3-gcs.tlog", "gcs/mavproxy-sitl.tlog", "notes.tlog"]
+    assert by_name["empty.tlog"].error == by_name["notes.tlog"].error == "no MAVLink frames found"
+    clean = by_name["bridge/flight-3.tlog"]
+    rows = clean.methods[0].replans
+    assert clean.aligned and len(rows) >= 4
+    # same seed, same plans (a moving threat's prediction time may move a coordinate by 1e-7 deg)
+    assert {r["live_match"] for r in rows} <= {"identical", "nearly identical"}
+    assert sum(r["live_match"] == "identical" for r in rows) >= len(rows) - 1
+    damaged = by_name["bridge/flight-3-damaged.tlog"]
+    assert damaged.ok and damaged.damage["corrupt_frames"] + damaged.damage["garbage_bytes"] > 0
+    assert damaged.damage["truncated_bytes"] > 0
+    assert not by_name["gcs/flight-3-gcs.tlog"].aligned and by_name["gcs/flight-3-gcs.tlog"].methods[0].replans
+    assert by_name["gcs/mavproxy-sitl.tlog"].frames == 693
+
+    paths = write_fleet_report(tmp_path, sequential)
+    report = paths["report"].read_text()
+    assert "6 logs, 4 replayed, 2 unreadable" in report
+    assert "| empty.tlog | 0 | no MAVLink frames found |" in report
+    summary = json.loads(paths["json"].read_text())
+    method = summary["methods"][0]
+    assert method["method"] == "efwa-pk" and method["logs"] == 4
+    assert method["replans"] == sum(len(lr.methods[0].replans) for lr in sequential.logs if lr.ok)
+    assert method["identical_to_live"] + method["nearly_identical"] >= len(rows)
+    assert summary["overall"]["damaged_logs"] >= 1 and summary["overall"]["unreadable"] == 2
+    lines = paths["replans"].read_text().splitlines()
+    assert len(lines) == method["replans"] and json.loads(lines[0])["log"] == "bridge/flight-3-damaged.tlog"
+    assert paths["figure"].read_bytes()[:4] == b"\x89PNG"
+
+
+@pytest.mark.cluster
+def test_fleet_on_an_embedded_local_cluster_equals_the_sequential_replay(
+        fleet_dir: Path, config: BridgeConfig, target: TargetConfig, sequential: FleetReplay) -> None:
+    steps: list[int] = []
+    tasks = fleet_tasks(find_logs([fleet_dir]), config, ["efwa-pk"], target=target)
+    on_cluster = replay_fleet(tasks, workers=2, progress=lambda: steps.append(1))
+    assert without_timing(on_cluster) == without_timing(sequential)
+    assert len(steps) == len(tasks)
+    # replayed by the cluster's worker processes, not by this one
+    assert all(not lr.ran_on.endswith(f":{os.getpid()}") for lr in on_cluster.logs)
+    assert "LocalCluster, 2 worker processes" in on_cluster.engine
+
+
+class DaskProcesses:
+    """``dask scheduler`` and ``dask worker`` as separate processes on 127.0.0.1 (ephemeral ports),
+    ready when the worker has registered; both process groups ended on exit."""
+
+    def __init__(self, folder: Path, workers: int = 1) -> None:
+        self.folder, self.workers = folder, workers
+        self.procs: list[subprocess.Popen[bytes]] = []
+
+    def _start(self, name: str, *args: str) -> None:
+        out = (self.folder / f"{name}.log").open("wb")
+        # their own sessions: the whole group (the worker's nanny and its child) is ended together;
+        # idle/death timeouts end them even if this test process were killed
+        self.procs.append(subprocess.Popen([sys.executable, "-m", "dask", *args], stdout=out,
+                                           stderr=subprocess.STDOUT, start_new_session=True, cwd=self.folder))
+
+    def __enter__(self) -> str:
+        from distributed import Client
+
+        info = self.folder / "scheduler.json"
+        try:
+            self._start("scheduler", "scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard",
+                        "--scheduler-file", str(info), "--idle-timeout", "300s")
+            deadline = time.monotonic() + READY_S
+            while not (info.exists() and info.stat().st_size > 0):
+                assert time.monotonic() < deadline, "the dask scheduler wrote no address"
+                assert self.procs[0].poll() is None, (self.folder / "scheduler.log").read_text()
+                time.sleep(0.05)
+            address = json.loads(info.read_text())["address"]
+            self._start("worker", "worker", "--scheduler-file", str(info), "--nworkers", str(self.workers),
+                        "--nthreads", "1", "--host", "127.0.0.1", "--no-dashboard", "--death-timeout", "60s")
+            with Client(address, timeout=READY_S, set_as_default=False) as client:
+                client.wait_for_workers(self.workers, timeout=READY_S)
+            return str(address)
+        except BaseException:
+            self.__exit__()
+            raise
+
+    def __exit__(self, *exc: object) -> None:
+        for proc in self.procs:
+            if proc.poll() is None:
+                os.killpg(proc.pid, signal.SIGTERM)
+        for proc in self.procs:
+            try:
+                proc.wait(timeout=10.0)
+            except subprocess.TimeoutExpired:
+                os.killpg(proc.pid, signal.SIGKILL)
+                proc.wait(timeout=10.0)
+
+
+@pytest.fixture(scope="module")
+def dask_cluster(tmp_path_factory: pytest.TempPathFactory) -> Iterator[str]:
+    with DaskProcesses(tmp_path_factory.mktemp("dask")) as address:
+        yield address
+
+
+def _jsonl_without_timing(path: Path) -> list[dict[str, object]]:
+    return [{k: v for k, v in json.loads(line).items() if k != "planning_ms"}
+            for line in path.read_text().splitlines()]
+
+
+@pytest.mark.cluster
+def test_fleet_replay_through_a_dask_scheduler_and_worker_processes(
+        fleet_dir: Path, dask_cluster: str, sequential: FleetReplay, tmp_path: Path, capsys) -> None:  # type: ignore[no-untyped-def]
+    assert dask_cluster.startswith("tcp://127.0.0.1:")
+    out = tmp_path / "fleet"
+    assert main(["replay", str(fleet_dir), "--scheduler", dask_cluster, "--target", "%f,%f" % MAVPROXY_TARGET,
+                 "--out", str(out)]) == 0
+    assert f"Dask cluster at {dask_cluster}" in capsys.readouterr().out
+    expected = tmp_path / "sequential"
+    write_fleet_report(expected, sequential)
+    assert _jsonl_without_timing(out / "replans.jsonl") == _jsonl_without_timing(expected / "replans.jsonl")
+    report = json.loads((out / "fleet.json").read_text())
+    assert report["overall"]["replayed"] == 4 and report["overall"]["unreadable"] == 2
+    assert all(not row["ran_on"].endswith(f":{os.getpid()}") for row in report["logs"])
+
+
+TIMING_KEYS = ("seconds", "_ms", "reach_ratio")
+
+
+def _rows_without_timing(path: Path) -> list[dict[str, object]]:
+    return [{k: v for k, v in row.items() if not any(t in k for t in TIMING_KEYS)}
+            for row in json.loads(path.read_text())]
+
+
+@pytest.mark.cluster
+@pytest.mark.parametrize("experiment", ["table2", "static", "dynamic"])
+def test_bench_on_the_cluster_equals_the_sequential_run(experiment: str, dask_cluster: str, tmp_path: Path) -> None:
+    args = ["bench", experiment, "--seeds", "1", "--evals", "300", "--steps", "2"]
+    assert main([*args, "--out", str(tmp_path / "seq")]) == 0
+    assert main([*args, "--out", str(tmp_path / "dask"), "--scheduler", dask_cluster]) == 0
+    seq, on_cluster = _rows_without_timing(tmp_path / "seq" / "results.json"), \
+        _rows_without_timing(tmp_path / "dask" / "results.json")
+    assert seq and {"cost_median", "gap_median_pct", "feasible_rate", "nfev_median"} <= set(seq[0])
+    assert on_cluster == seq
