@@ -1,8 +1,8 @@
 """Fleet replay and bench sweeps on Dask: the embedded LocalCluster, a real ``dask scheduler`` and
 ``dask worker`` on 127.0.0.1, and both compared with the sequential run.
 
-The fleet is made in the test session: one flight recorded by the bridge (SITL vehicle, bridge,
-signed threat feed: :func:`lavlink.replay.record.record_one`), a damaged copy of it, a copy as a
+The fleet is made in the test session: two flights recorded by the bridge (SITL vehicle, bridge,
+signed threat feed: :func:`lavlink.replay.record.record_one`), a damaged copy of one, a copy as a
 GCS would have logged it (no bridge messages, MAVProxy's link number in the timestamps), the real
 MAVProxy tlog of tests/data, an empty file and a text file.
 """
@@ -60,8 +60,10 @@ def fleet_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
     root = tmp_path_factory.mktemp("fleet")
     logs = root / "logs"
     recorded = logs / "bridge" / "flight-3.tlog"
-    rec = record_one(recorded, 3, RecordOptions(speedup=60.0, fly_s=10.0, quiet_s=0.5, wait_s=10.0), root)
-    assert rec.complete and rec.cycles >= 4, rec
+    options = RecordOptions(speedup=60.0, fly_s=10.0, quiet_s=0.5, wait_s=10.0)
+    for seed in (3, 4):
+        rec = record_one(logs / "bridge" / f"flight-{seed}.tlog", seed, options, root)
+        assert rec.complete and rec.cycles >= 4, rec
     _damaged_copy(recorded, logs / "bridge" / "flight-3-damaged.tlog")
     (logs / "gcs").mkdir()
     _gcs_copy(recorded, logs / "gcs" / "flight-3-gcs.tlog")
@@ -88,8 +90,8 @@ def sequential(fleet_dir: Path, config: BridgeConfig, target: TargetConfig) -> F
 
 def test_fleet_report_merges_every_log_and_reports_the_unreadable(sequential: FleetReplay, tmp_path: Path) -> None:
     by_name = {lr.name: lr for lr in sequential.logs}
-    assert sorted(by_name) == ["bridge/flight-3-damaged.tlog", "bridge/flight-3.tlog", "empty.tlog",
-                               "gcs/flight-3-gcs.tlog", "gcs/mavproxy-sitl.tlog", "notes.tlog"]
+    assert sorted(by_name) == ["bridge/flight-3-damaged.tlog", "bridge/flight-3.tlog", "bridge/flight-4.tlog",
+                               "empty.tlog", "gcs/flight-3-gcs.tlog", "gcs/mavproxy-sitl.tlog", "notes.tlog"]
     assert by_name["empty.tlog"].error == by_name["notes.tlog"].error == "no MAVLink frames found"
     clean = by_name["bridge/flight-3.tlog"]
     rows = clean.methods[0].replans
@@ -105,11 +107,11 @@ def test_fleet_report_merges_every_log_and_reports_the_unreadable(sequential: Fl
 
     paths = write_fleet_report(tmp_path, sequential)
     report = paths["report"].read_text()
-    assert "6 logs, 4 replayed, 2 unreadable" in report
+    assert "7 logs, 5 replayed, 2 unreadable" in report
     assert "| empty.tlog | 0 | no MAVLink frames found |" in report
     summary = json.loads(paths["json"].read_text())
     method = summary["methods"][0]
-    assert method["method"] == "efwa-pk" and method["logs"] == 4
+    assert method["method"] == "efwa-pk" and method["logs"] == 5
     assert method["replans"] == sum(len(lr.methods[0].replans) for lr in sequential.logs if lr.ok)
     assert method["identical_to_live"] + method["nearly_identical"] >= len(rows)
     assert summary["overall"]["damaged_logs"] >= 1 and summary["overall"]["unreadable"] == 2
@@ -203,7 +205,7 @@ def test_fleet_replay_through_a_dask_scheduler_and_worker_processes(
     write_fleet_report(expected, sequential)
     assert _jsonl_without_timing(out / "replans.jsonl") == _jsonl_without_timing(expected / "replans.jsonl")
     report = json.loads((out / "fleet.json").read_text())
-    assert report["overall"]["replayed"] == 4 and report["overall"]["unreadable"] == 2
+    assert report["overall"]["replayed"] == 5 and report["overall"]["unreadable"] == 2
     assert all(not row["ran_on"].endswith(f":{os.getpid()}") for row in report["logs"])
 
 
@@ -225,3 +227,27 @@ def test_bench_on_the_cluster_equals_the_sequential_run(experiment: str, dask_cl
         _rows_without_timing(tmp_path / "dask" / "results.json")
     assert seq and {"cost_median", "gap_median_pct", "feasible_rate", "nfev_median"} <= set(seq[0])
     assert on_cluster == seq
+
+
+def test_a_log_of_two_bridge_sessions_replays_both(fleet_dir: Path, config: BridgeConfig, tmp_path: Path) -> None:
+    """A bridge restarted within one log counts its cycles from 1 again: the second session's job
+    marks are replayed and compared with that session's cycles, not taken for repeats of the first's."""
+    from lavlink.replay.bench import long_log
+    from lavlink.replay.replay import replay_log
+
+    first, second = fleet_dir / "bridge" / "flight-3.tlog", fleet_dir / "bridge" / "flight-4.tlog"
+    alone = replay_log(first, config)
+    both = tmp_path / "two-sessions.tlog"
+    info = long_log(both, [first, second], first.stat().st_size + second.stat().st_size)
+    assert info["copies"] == 2
+    run = replay_log(both, config)
+    n = len(alone.replans)
+    assert [rp.live_match for rp in run.replans[:n]] == [rp.live_match for rp in alone.replans]
+    later = run.replans[n:]
+    assert len(later) >= 3            # the carried-over world holds the first flight's threats: most marks replan
+    restart = later[0].live.marked_s  # type: ignore[union-attr]
+    assert later[0].live.cycle <= 2 and restart > alone.log_span_s  # type: ignore[union-attr]
+    assert all(rp.live is not None and rp.live.marked_s >= restart for rp in later)
+    assert [rp.live.cycle for rp in later] == sorted({rp.live.cycle for rp in later})  # type: ignore[union-attr]
+    # settled replans keep their comparison and results, not the problems and missions behind them
+    assert all(rp.problem is None and rp.mission is None and rp.result is not None for rp in run.replans)

@@ -247,6 +247,23 @@ def record_one(path: Path, seed: int, options: RecordOptions, key_dir: Path) -> 
                        no_replan=tuple(no_replan))
 
 
+def damaged_copy(src: Path, dst: Path, seed: int) -> dict[str, Any]:
+    """``src`` as radio noise and a crash leave a log: flipped bytes, junk between frames, the last
+    frame cut. Returns what was done (for the manifest)."""
+    data = bytearray(src.read_bytes())
+    rng = np.random.default_rng(seed)
+    flips = rng.integers(0, len(data), size=max(1, len(data) // 4000))
+    for at in flips:
+        data[at] ^= int(rng.integers(1, 256))
+    junk_at = int(rng.integers(0, len(data)))
+    junk = rng.integers(0, 256, size=int(rng.integers(50, 500)), dtype=np.uint8).tobytes()
+    data[junk_at:junk_at] = junk
+    cut = int(rng.integers(5, 40))
+    dst.write_bytes(bytes(data[:-cut]))
+    return {"path": dst.name, "from": src.name, "seed": seed, "flipped_bytes": len(flips),
+            "junk_bytes": len(junk), "cut_bytes": cut}
+
+
 def vehicle_profile(options: RecordOptions) -> dict[str, Any]:
     """What flew the logs: the SITL model and the options it ran with (for the manifest)."""
     from lavlink.bridge.config import BridgeConfig
@@ -259,8 +276,9 @@ def vehicle_profile(options: RecordOptions) -> dict[str, Any]:
 
 
 def record_fleet(out: Path, options: RecordOptions | None = None,
-                 progress: Callable[[str], Any] | None = None) -> list[RecordedLog]:
-    """Record ``options.count`` logs into ``out`` (``fleet-SEED.tlog``) and ``out/manifest.json``."""
+                 progress: Callable[[str], Any] | None = None, damaged: int = 0) -> list[RecordedLog]:
+    """Record ``options.count`` logs into ``out`` (``fleet-SEED.tlog``) and ``out/manifest.json``;
+    with ``damaged``, that many damaged copies of the first logs too (``damaged-SEED.tlog``)."""
     opts = options or RecordOptions()
     out.mkdir(parents=True, exist_ok=True)
     logs: list[RecordedLog] = []
@@ -270,8 +288,10 @@ def record_fleet(out: Path, options: RecordOptions | None = None,
             logs.append(record_one(out / f"fleet-{seed:03d}.tlog", seed, opts, Path(keys)))
             if progress is not None:
                 progress(f"seed {seed}: {logs[-1].cycles} cycles")
+    copies = [damaged_copy(out / logs[i].path, out / f"damaged-{logs[i].seed:03d}.tlog", logs[i].seed)
+              for i in range(min(damaged, len(logs)))]
     manifest = {"recorded_with": vehicle_profile(opts), "options": asdict(opts),
-                "logs": [asdict(r) for r in logs]}
+                "logs": [asdict(r) for r in logs], "damaged_copies": copies}
     (out / "manifest.json").write_text(json.dumps(manifest, indent=1) + "\n")
     return logs
 
@@ -285,13 +305,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--seed", type=int, default=RecordOptions.seed)
     p.add_argument("--speedup", type=float, default=RecordOptions.speedup)
     p.add_argument("--autopilot", choices=("ardupilot", "px4"), default=RecordOptions.autopilot)
+    p.add_argument("--damaged", type=int, default=0, help="also write damaged copies of the first N logs")
     args = p.parse_args(argv)
-    if args.logs < 1 or args.seed < 0 or not args.speedup > 0:
-        p.error("--logs must be >= 1, --seed >= 0 and --speedup > 0")
+    if args.logs < 1 or args.seed < 0 or not args.speedup > 0 or args.damaged < 0:
+        p.error("--logs must be >= 1, --seed >= 0, --speedup > 0 and --damaged >= 0")
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
     bar = Progress("record", args.logs)
     logs = record_fleet(args.out, RecordOptions(count=args.logs, seed=args.seed, speedup=args.speedup,
-                                                autopilot=args.autopilot), progress=bar.step)
+                                                autopilot=args.autopilot), progress=bar.step,
+                        damaged=args.damaged)
     incomplete = [r.path for r in logs if not r.complete or r.waits_timed_out]
     print(f"recorded {len(logs)} logs in {args.out} ({sum(r.bytes for r in logs) / 1e6:.1f} MB, "
           f"{sum(r.cycles for r in logs)} live cycles); manifest {args.out / 'manifest.json'}")

@@ -16,6 +16,13 @@ Position fixes, heartbeats and MISSION_CURRENT make up most of a log. In an alig
 latest of each before a mark matters: they are decoded at most every ``COALESCE_S`` of log time, and
 always before any other message is (the world then holds what it held live). An unaligned replay
 decodes every frame, since any of them may start the debounce.
+
+Memory does not grow with the log: the reader streams it, the track is thinned, and a replan is
+"settled" as soon as the log can tell nothing more about it (the next job mark; at once in an
+unaligned replay): its comparison with the live plan is fixed and its problem and missions dropped.
+What remains grows with the number of replans, a few kB each, and not with the bytes between them.
+A bridge that restarted within one log (its cycle count begins again) is a new session: its job
+marks are compared with its own cycles.
 """
 
 from __future__ import annotations
@@ -29,6 +36,8 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from lavlink.bridge.config import BridgeConfig, TargetConfig
 from lavlink.bridge.core import HOUSEKEEPING_S, BridgeCore, CycleOutcome, Job, PlanState, job_mission, plan_job
 from lavlink.bridge.problem import PlanningProblem
@@ -41,11 +50,30 @@ from lavlink.replay.tlog_reader import Frame, ReadStats, TlogReader
 log = logging.getLogger(__name__)
 
 COALESCE_S = 0.5
+SAME_MARK_S = 1.0       # a mark repeated within this is the same one, sent on the bridge's other link
+_EMPTY = np.zeros(0)
+_EMPTY.setflags(write=False)
 COALESCED = ("GLOBAL_POSITION_INT", "HEARTBEAT", "MISSION_CURRENT")
 INGESTED = ("HEARTBEAT", "GLOBAL_POSITION_INT", "HOME_POSITION", "MISSION_CURRENT", "LAV_THREAT",
             "LAV_TARGET", "ADSB_VEHICLE")
 FROM_BRIDGE = ("LAV_PLAN_STATUS", "STATUSTEXT", "MISSION_ITEM_INT", "MISSION_COUNT")
 _REASONS = re.compile(r"^replan (\d+): .*\(([^()]*)\)$")
+
+
+#: a mission as the replay keeps it: one row per item, the MISSION_ITEM_INT fields as numbers
+MISSION_COLUMNS = ("seq", "command", "lat_e7", "lon_e7", "alt_m", "param1", "param2", "param3", "param4",
+                   "frame", "current", "autocontinue", "mission_type")
+_LAT, _LON = MISSION_COLUMNS.index("lat_e7"), MISSION_COLUMNS.index("lon_e7")
+Mission = np.ndarray
+
+
+def compact_mission(items: Sequence[MissionItem]) -> Mission:
+    """``items`` as a read-only float64 array (exact: the ints fit, alt and params are float32): a
+    tenth of the memory of the MissionItem objects, which a long log's thousands of replans keep."""
+    rows = np.array([[float(getattr(it, c)) for c in MISSION_COLUMNS] for it in items], dtype=np.float64)
+    rows = rows.reshape(len(items), len(MISSION_COLUMNS))
+    rows.setflags(write=False)
+    return rows
 
 
 @dataclass
@@ -59,12 +87,24 @@ class LiveCycle:
     reasons: tuple[str, ...] | None = None
     items: dict[int, MissionItem] = field(default_factory=dict)
     count: int | None = None
+    _complete: Mission | None = None
+
+    def add_item(self, item: MissionItem) -> None:
+        self.items[item.seq] = item
+        if self.count is not None and len(self.items) >= self.count and \
+                all(s in self.items for s in range(self.count)):
+            self._complete = compact_mission([self.items[s] for s in range(self.count)])
+            self.items = {}         # kept compact from here on
+
+    def start_mission(self, count: int) -> None:
+        self.count, self.items, self._complete = count, {}, None
+        if count == 0:
+            self._complete = compact_mission([])
 
     @property
-    def mission(self) -> tuple[MissionItem, ...] | None:
-        if self.count is None or any(s not in self.items for s in range(self.count)):
-            return None
-        return tuple(self.items[s] for s in range(self.count))
+    def mission(self) -> Mission | None:
+        """The mission the bridge uploaded in this cycle (compact), once every item is in the log."""
+        return self._complete
 
 
 @dataclass(frozen=True, eq=False)
@@ -78,10 +118,12 @@ class Replan:
     threats: tuple[str, ...]
     problem: PlanningProblem | None
     result: PlanResult | None
-    mission: tuple[MissionItem, ...] | None
+    mission: Mission | None             # compact_mission() of the replayed plan's mission
     planning_ms: float
     note: str
     live: LiveCycle | None = None
+    unit_m: float | None = None           # metres per map unit of the problem (waypoints are in map units)
+    match: str | None = None              # live_match, fixed once the live cycle is over (settled)
 
     @property
     def live_match(self) -> str:
@@ -91,17 +133,31 @@ class Replan:
         A moving threat is predicted to the job's time, which the log does not hold: the replay
         takes the time of the bridge's job mark, a millisecond or so from the live one.
         """
+        if self.match is not None:
+            return self.match
         if self.live is None:
             return "no live plan"
         live = self.live.mission
         if live is None or self.mission is None:
             return "no live mission"
-        if live == self.mission:
+        if live.shape != self.mission.shape:
+            return "different"
+        if np.array_equal(live, self.mission):
             return "identical"
-        near = len(live) == len(self.mission) and all(
-            replace(a, lat_e7=b.lat_e7, lon_e7=b.lon_e7) == b and abs(a.lat_e7 - b.lat_e7) <= 1
-            and abs(a.lon_e7 - b.lon_e7) <= 1 for a, b in zip(live, self.mission))
+        diff = np.abs(live - self.mission)
+        others = [c for c in range(len(MISSION_COLUMNS)) if c not in (_LAT, _LON)]
+        near = not diff[:, others].any() and diff[:, [_LAT, _LON]].max() <= 1
         return "nearly identical" if near else "different"
+
+    def settled(self) -> Replan:
+        """This replan once its live cycle is over (the log holds nothing more about it): the
+        comparison with live fixed, and what only it needed dropped (the planning problem, both
+        missions, the result's bounds and ordinates), so that a long log's thousands of replans
+        keep a few kB each."""
+        r = self.result
+        return replace(self, match=self.live_match, problem=None, mission=None,
+                       result=replace(r, ordinates=_EMPTY, bounds=_EMPTY) if r is not None else None,
+                       live=replace(self.live, items={}, _complete=None) if self.live is not None else None)
 
     def to_json(self) -> dict[str, Any]:
         r = self.result
@@ -116,7 +172,7 @@ class Replan:
             "live_trigger": list(self.live.reasons) if self.live and self.live.reasons is not None else None,
             "live_match": self.live_match,
             "cost_diff": (r.cost - live_cost) if r is not None and math.isfinite(live_cost) else None,
-            "waypoints_m": (r.waypoints * self.problem.unit_m).tolist() if r and self.problem else None,
+            "waypoints_m": (r.waypoints * self.unit_m).tolist() if r and self.unit_m else None,
         }
 
 
@@ -249,6 +305,8 @@ def replay_log(path: Path | str, config: BridgeConfig, *, method: str | None = N
     replans: list[Replan] = []
     open_jobs: dict[int, tuple[Job, PlanningProblem | None, PlanResult | None]] = {}
     track = _Track()
+    settled_upto = 0
+    sessions = 1
     pending: dict[int, Frame] = {}
     flushed_t = -math.inf
     first_t: float | None = None
@@ -263,15 +321,22 @@ def replay_log(path: Path | str, config: BridgeConfig, *, method: str | None = N
         problem = None if isinstance(planned, str) else planned
         mission = None
         if problem is not None and result is not None and result.feasible:
-            mission = job_mission(job, problem, result, cfg).items
+            mission = compact_mission(job_mission(job, problem, result, cfg).items)
+        if result is not None:
+            # what the replay reports needs neither the convergence history nor the search space,
+            # and they are most of a result's memory: a long log keeps thousands of results
+            result = replace(result, history=_EMPTY, history_nfev=_EMPTY, history_seconds=_EMPTY, space=None)
         record = Replan(method=cfg.planner.method, index=len(replans) + 1, log_time_s=now - (first_t or now),
                         reasons=job.reasons, threats=tuple(t.key for t in job.world.threats),
                         problem=problem, result=result, mission=mission, planning_ms=ms,
                         note=planned if isinstance(planned, str) else "",
-                        live=live.get(live_cycle) if live_cycle is not None else None)
+                        live=live.get(live_cycle) if live_cycle is not None else None,
+                        unit_m=problem.unit_m if problem is not None else None)
         replans.append(record)
         if on_replan is not None:
             on_replan(record)
+        if not aligned:
+            settle()                # nothing in the log will be compared with it
         if aligned and live_cycle is not None:
             open_jobs[live_cycle] = (job, problem, result)       # its outcome comes with the live one
         else:
@@ -303,6 +368,23 @@ def replay_log(path: Path | str, config: BridgeConfig, *, method: str | None = N
         for frame in sorted(pending.values(), key=lambda f: f.timestamp_s):
             ingest(frame)
         pending.clear()
+
+    def settle() -> None:
+        """Every replan so far is final: the live cycles they compare with are over."""
+        nonlocal settled_upto
+        for i in range(settled_upto, len(replans)):
+            replans[i] = replans[i].settled()
+        settled_upto = len(replans)
+
+    def new_session(t: float) -> None:
+        """The bridge restarted (its cycle count began again): the cycles of the last session are
+        over. The replay's world carries on: a log shows a restart only at the new session's first
+        job mark, after that session's first messages were ingested."""
+        nonlocal live, open_jobs, sessions
+        settle()
+        live, open_jobs = {}, {}
+        sessions += 1
+        log.info("bridge session %d begins at %.1f s of the log", sessions, t - (first_t or t))
 
     for frame in reader.frames():
         t = frame.timestamp_s
@@ -339,15 +421,18 @@ def replay_log(path: Path | str, config: BridgeConfig, *, method: str | None = N
             kind = msg.get_type()
             if kind == "LAV_PLAN_STATUS":
                 if msg.state == PlanState.PLANNING and aligned:
-                    if msg.replan_count in live:
+                    count = msg.replan_count
+                    if live and (count < max(live) or (count == max(live) and t - live[count].marked_s > SAME_MARK_S)):
+                        new_session(t)
+                    elif count in live:
                         continue            # the same mark, sent on the other link too
-                    live[msg.replan_count] = LiveCycle(msg.replan_count, t)
+                    settle()                # a new job: the live cycles before it are over
+                    live[count] = LiveCycle(count, t)
                     job = core.poll(t, force=True)
                     if job is not None:
-                        run(job, t, msg.replan_count)
+                        run(job, t, count)
                     else:
-                        log.warning("live replan %d at %.3f s: the replay saw no trigger", msg.replan_count,
-                                    t - first_t)
+                        log.warning("live replan %d at %.3f s: the replay saw no trigger", count, t - first_t)
                 elif msg.replan_count in live:
                     cycle = live[msg.replan_count]
                     cycle.state, cycle.cost = msg.state, float(msg.cost)
@@ -362,10 +447,11 @@ def replay_log(path: Path | str, config: BridgeConfig, *, method: str | None = N
             elif kind in ("MISSION_COUNT", "MISSION_ITEM_INT") and live and msg.mission_type == 0:
                 cycle = live[max(live)]
                 if kind == "MISSION_COUNT":
-                    cycle.count, cycle.items = msg.count, {}
+                    cycle.start_mission(msg.count)
                 else:
-                    cycle.items[msg.seq] = MissionItem.from_message(msg)
+                    cycle.add_item(MissionItem.from_message(msg))
     flush()
+    settle()
     seconds = time.perf_counter() - started
     world = core.world
     seen = []

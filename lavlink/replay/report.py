@@ -17,6 +17,9 @@ from matplotlib.patches import Circle  # noqa: E402
 from lavlink.bench.report import markdown_table  # noqa: E402
 from lavlink.replay.replay import ReplayRun  # noqa: E402
 
+TABLE_ROWS = 500        # replans listed one by one in summary.md (all of them are in replans.jsonl)
+FIGURE_ROUTES = 300     # routes drawn per method
+
 
 def summary_rows(runs: Sequence[ReplayRun]) -> list[dict[str, object]]:
     rows = []
@@ -73,7 +76,9 @@ def write_report(out: Path, log_path: Path, runs: Sequence[ReplayRun]) -> dict[s
     comp = comparison_rows(runs)
     if comp:
         cols = list(dict.fromkeys(k for row in comp for k in row))
-        lines += ["## Replan by replan", "", markdown_table(comp, cols), ""]
+        lines += ["## Replan by replan", "", markdown_table(comp[:TABLE_ROWS], cols), ""]
+        if len(comp) > TABLE_ROWS:
+            lines += [f"… and {len(comp) - TABLE_ROWS} more replans, every one in {paths['replans'].name}.", ""]
     paths["summary"].write_text("\n".join(lines))
     _figure(runs, paths["figure"])
     return paths
@@ -85,8 +90,11 @@ def _figure(runs: Sequence[ReplayRun], out: Path) -> None:
     for _, e, n, r in first.threats_seen:
         ax.add_patch(Circle((e / 1000, n / 1000), r / 1000, facecolor="tab:red", alpha=0.2, edgecolor="darkred"))
     for run, color in zip(runs, ["tab:blue", "tab:orange", "tab:green", "tab:purple"]):
-        for i, rp in enumerate(run.replans):
-            if rp.result is not None and rp.problem is not None:
+        # a long log's thousands of routes would cost the figure far more memory than the replay:
+        # an even sample of them shows the same spread
+        step = max(1, math.ceil(len(run.replans) / FIGURE_ROUTES))
+        for i, rp in enumerate(run.replans[::step]):
+            if rp.result is not None:
                 wp = rp.result.waypoints
                 ax.plot(wp[:, 0], wp[:, 1], color=color, alpha=0.5, lw=0.9, label=run.method if i == 0 else None)
         t = [rp.log_time_s for rp in run.replans]
