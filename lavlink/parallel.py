@@ -9,7 +9,7 @@ Where the tasks run:
 
 - neither ``workers`` nor ``scheduler`` (or ``workers=0``): one after another in this process;
 - ``workers=N``: an embedded ``dask.distributed.LocalCluster`` of N worker processes (one thread
-  each, since the planner is CPU-bound Python and numpy), on 127.0.0.1, without a dashboard, started
+  each, since the planner is CPU-bound Python and numpy), on 127.0.0.1 and ephemeral ports, started
   for this call and stopped after it;
 - ``scheduler="tcp://HOST:8786"``: an existing Dask cluster (``dask scheduler`` and ``dask worker``
   processes with lavlink installed in the same version); ``workers`` is then ignored.
@@ -92,53 +92,92 @@ def dask_client(workers: int | None = None, scheduler: str | None = None, *,
         try:
             yield client
         finally:
-            client.close()
+            with _quiet_teardown():
+                client.close()
         return
     if not workers:
         raise ParallelError("an embedded cluster needs --workers >= 1")
-    # processes, one thread each: the planner holds the GIL; 127.0.0.1 and no dashboard, so the
-    # embedded cluster opens nothing to the network and needs no free fixed port
+    # processes, one thread each: the planner holds the GIL. Everything on 127.0.0.1 and ephemeral
+    # ports, the scheduler's HTTP endpoint too (Dask starts it even without a dashboard, by default
+    # on 8787): the embedded cluster opens nothing to the network and needs no free fixed port
     cluster = dd.LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
-                              dashboard_address=None, silence_logs=logging.WARNING)
+                              dashboard_address="127.0.0.1:0", silence_logs=logging.WARNING)
     try:
         client = dd.Client(cluster, set_as_default=False, timeout=timeout_s)
         try:
             yield client
         finally:
-            client.close()
+            with _quiet_teardown():
+                client.close()
     finally:
-        cluster.close()
+        with _quiet_teardown():
+            cluster.close()
+
+
+@contextmanager
+def _quiet_teardown() -> Iterator[None]:
+    """Dask's own loggers silenced while a client or cluster closes: under load a worker's last
+    heartbeat can race the shutdown and log a CommClosedError traceback, after every result is in."""
+    names = ["distributed", "tornado"] + [n for n in logging.root.manager.loggerDict
+                                          if n.startswith(("distributed.", "tornado."))]
+    loggers = [logging.getLogger(name) for name in names]
+    levels = [lg.level for lg in loggers]
+    for lg in loggers:
+        lg.setLevel(logging.CRITICAL)
+    try:
+        yield
+    finally:
+        for lg, level in zip(loggers, levels):
+            lg.setLevel(level)
 
 
 def map_on_client(client: Any, fn: Callable[[T], R], tasks: Sequence[T],
-                  progress: Callable[[], Any] | None = None) -> list[R]:
+                  progress: Callable[[], Any] | None = None,
+                  on_error: Callable[[T, BaseException], R] | None = None) -> list[R]:
     """``[fn(t) for t in tasks]`` on a connected Dask client, in task order.
 
-    A task that raises re-raises here (the remaining ones are cancelled).
+    A task that raises (or whose worker died, ``KilledWorker``) re-raises here and the remaining
+    ones are cancelled; with ``on_error``, its result is ``on_error(task, exception)`` instead.
     """
     dd = _distributed()
+    tasks = list(tasks)
     # pure=False: two equal tasks are still two runs (and two progress steps), never merged
-    futures = client.map(fn, list(tasks), pure=False)
+    futures = client.map(fn, tasks, pure=False)
+    index = {f.key: i for i, f in enumerate(futures)}
+    out: list[Any] = [None] * len(tasks)
     try:
         for future in dd.as_completed(futures, loop=client.loop):
+            i = index[future.key]
             if future.status == "error":
-                future.result()             # raises the task's own exception
+                if on_error is None:
+                    future.result()             # raises the task's own exception
+                out[i] = on_error(tasks[i], future.exception())
+            else:
+                out[i] = future.result()
             if progress is not None:
                 progress()
-        return list(client.gather(futures))
+        return out
     finally:
         client.cancel(futures)
 
 
 def map_tasks(fn: Callable[[T], R], tasks: Sequence[T], *, workers: int | None = None,
-              scheduler: str | None = None, progress: Callable[[], Any] | None = None) -> list[R]:
+              scheduler: str | None = None, progress: Callable[[], Any] | None = None,
+              on_error: Callable[[T, BaseException], R] | None = None) -> list[R]:
     """``[fn(t) for t in tasks]``: in this process, on an embedded cluster of ``workers`` processes,
-    or on the cluster at ``scheduler`` (see the module docstring)."""
+    or on the cluster at ``scheduler`` (see the module docstring). A task that raises re-raises
+    here, unless ``on_error(task, exception)`` gives its result."""
     check_engine(workers, scheduler)
     if is_sequential(workers, scheduler):
         out: list[R] = []
         for task in tasks:
-            out.append(fn(task))
+            if on_error is None:
+                out.append(fn(task))
+            else:
+                try:
+                    out.append(fn(task))
+                except Exception as exc:  # noqa: BLE001 - the caller asked to turn failures into results
+                    out.append(on_error(task, exc))
             if progress is not None:
                 progress()
         return out
@@ -146,4 +185,4 @@ def map_tasks(fn: Callable[[T], R], tasks: Sequence[T], *, workers: int | None =
         return []
     with dask_client(workers, scheduler) as client:
         log.debug("running %d tasks on %s", len(tasks), client)
-        return map_on_client(client, fn, tasks, progress)
+        return map_on_client(client, fn, tasks, progress, on_error)

@@ -140,6 +140,18 @@ class DaskProcesses:
     def __init__(self, folder: Path, workers: int = 1) -> None:
         self.folder, self.workers = folder, workers
         self.procs: list[subprocess.Popen[bytes]] = []
+        self.address = ""
+
+    def listening(self) -> set[str]:
+        """The addresses the scheduler, the worker and their children listen on."""
+        import psutil
+
+        out = set()
+        for proc in self.procs:
+            parent = psutil.Process(proc.pid)
+            for p in [parent, *parent.children(recursive=True)]:
+                out |= {c.laddr.ip for c in p.net_connections(kind="tcp") if c.status == psutil.CONN_LISTEN}
+        return out
 
     def _start(self, name: str, *args: str) -> None:
         out = (self.folder / f"{name}.log").open("wb")
@@ -148,13 +160,15 @@ class DaskProcesses:
         self.procs.append(subprocess.Popen([sys.executable, "-m", "dask", *args], stdout=out,
                                            stderr=subprocess.STDOUT, start_new_session=True, cwd=self.folder))
 
-    def __enter__(self) -> str:
+    def __enter__(self) -> DaskProcesses:
         from distributed import Client
 
         info = self.folder / "scheduler.json"
         try:
+            # their HTTP endpoints too on 127.0.0.1 (by default they listen on every interface)
             self._start("scheduler", "scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard",
-                        "--scheduler-file", str(info), "--idle-timeout", "300s")
+                        "--dashboard-address", "127.0.0.1:0", "--scheduler-file", str(info),
+                        "--idle-timeout", "300s")
             deadline = time.monotonic() + READY_S
             while not (info.exists() and info.stat().st_size > 0):
                 assert time.monotonic() < deadline, "the dask scheduler wrote no address"
@@ -162,10 +176,12 @@ class DaskProcesses:
                 time.sleep(0.05)
             address = json.loads(info.read_text())["address"]
             self._start("worker", "worker", "--scheduler-file", str(info), "--nworkers", str(self.workers),
-                        "--nthreads", "1", "--host", "127.0.0.1", "--no-dashboard", "--death-timeout", "60s")
+                        "--nthreads", "1", "--host", "127.0.0.1", "--no-dashboard", "--dashboard-address",
+                        "127.0.0.1:0", "--death-timeout", "60s")
             with Client(address, timeout=READY_S, set_as_default=False) as client:
                 client.wait_for_workers(self.workers, timeout=READY_S)
-            return str(address)
+            self.address = str(address)
+            return self
         except BaseException:
             self.__exit__()
             raise
@@ -183,9 +199,14 @@ class DaskProcesses:
 
 
 @pytest.fixture(scope="module")
-def dask_cluster(tmp_path_factory: pytest.TempPathFactory) -> Iterator[str]:
-    with DaskProcesses(tmp_path_factory.mktemp("dask")) as address:
-        yield address
+def dask_processes(tmp_path_factory: pytest.TempPathFactory) -> Iterator[DaskProcesses]:
+    with DaskProcesses(tmp_path_factory.mktemp("dask")) as procs:
+        yield procs
+
+
+@pytest.fixture(scope="module")
+def dask_cluster(dask_processes: DaskProcesses) -> str:
+    return dask_processes.address
 
 
 def _jsonl_without_timing(path: Path) -> list[dict[str, object]]:
@@ -195,8 +216,10 @@ def _jsonl_without_timing(path: Path) -> list[dict[str, object]]:
 
 @pytest.mark.cluster
 def test_fleet_replay_through_a_dask_scheduler_and_worker_processes(
-        fleet_dir: Path, dask_cluster: str, sequential: FleetReplay, tmp_path: Path, capsys) -> None:  # type: ignore[no-untyped-def]
+        fleet_dir: Path, dask_processes: DaskProcesses, sequential: FleetReplay, tmp_path: Path, capsys) -> None:  # type: ignore[no-untyped-def]
+    dask_cluster = dask_processes.address
     assert dask_cluster.startswith("tcp://127.0.0.1:")
+    assert dask_processes.listening() == {"127.0.0.1"}        # nothing open to the network
     out = tmp_path / "fleet"
     assert main(["replay", str(fleet_dir), "--scheduler", dask_cluster, "--target", "%f,%f" % MAVPROXY_TARGET,
                  "--out", str(out)]) == 0
@@ -218,11 +241,14 @@ def _rows_without_timing(path: Path) -> list[dict[str, object]]:
 
 
 @pytest.mark.cluster
-@pytest.mark.parametrize("experiment", ["table2", "static", "dynamic"])
-def test_bench_on_the_cluster_equals_the_sequential_run(experiment: str, dask_cluster: str, tmp_path: Path) -> None:
+@pytest.mark.parametrize(("experiment", "engine"), [("table2", "--workers"), ("static", "--scheduler"),
+                                                    ("dynamic", "--scheduler")])
+def test_bench_on_the_cluster_equals_the_sequential_run(experiment: str, engine: str, dask_cluster: str,
+                                                       tmp_path: Path) -> None:
     args = ["bench", experiment, "--seeds", "1", "--evals", "300", "--steps", "2"]
     assert main([*args, "--out", str(tmp_path / "seq")]) == 0
-    assert main([*args, "--out", str(tmp_path / "dask"), "--scheduler", dask_cluster]) == 0
+    where = ["--workers", "2"] if engine == "--workers" else ["--scheduler", dask_cluster]
+    assert main([*args, "--out", str(tmp_path / "dask"), *where]) == 0
     seq, on_cluster = _rows_without_timing(tmp_path / "seq" / "results.json"), \
         _rows_without_timing(tmp_path / "dask" / "results.json")
     assert seq and {"cost_median", "gap_median_pct", "feasible_rate", "nfev_median"} <= set(seq[0])

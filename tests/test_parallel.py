@@ -43,6 +43,9 @@ def test_sequential_map_keeps_order_and_counts_progress() -> None:
     assert map_tasks(math.factorial, [5, 0, 3], progress=lambda: steps.append(1)) == [120, 1, 6]
     assert map_tasks(math.factorial, [4], workers=0) == [24]      # 0 workers: in this process
     assert len(steps) == 3
+    with pytest.raises(ValueError, match="task three fails"):
+        map_tasks(_fails_on_three, [2, 3])
+    assert map_tasks(_fails_on_three, [2, 3], on_error=lambda t, e: -t) == [4, -3]
 
 
 def test_bad_workers_and_scheduler_are_one_line_errors() -> None:
@@ -85,6 +88,7 @@ def test_local_cluster_keeps_task_order_counts_progress_and_raises_a_task_error(
                              progress=lambda: steps.append(1)) == [1, 4, 9, 16, 25]
         with pytest.raises(ValueError, match="task three fails"):
             map_on_client(client, _fails_on_three, [1, 2, 3, 4])
+        assert map_on_client(client, _fails_on_three, [2, 3, 4], on_error=lambda t, e: -t) == [4, -3, 16]
     assert len(steps) == 5
 
 

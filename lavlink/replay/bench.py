@@ -104,11 +104,14 @@ def summarise_scaling(runs: dict[str, list[dict[str, Any]]], n_tasks: int, metho
                       workers: Sequence[int]) -> dict[str, Any]:
     med = statistics.median
     seq = runs["sequential"]
-    task_cost = med([med(r["task_s"]) for r in seq])
+    task_median = med([med(r["task_s"]) for r in seq])
     task_sum = med([sum(r["task_s"]) for r in seq])
+    task_cost = task_sum / n_tasks          # the mean: what n tasks cost in all
+    longest = med([max(r["task_s"]) for r in seq])
     rows = [{"engine": "sequential", "workers": 0, "wall_s": med([r["wall_s"] for r in seq]), "startup_s": 0.0,
-             "map_s": med([r["map_s"] for r in seq]), "speedup": 1.0, "overhead_ms_per_task": 0.0,
-             "noop_ms_per_task": None, "loads": [r["load"] for r in seq]}]
+             "map_s": med([r["map_s"] for r in seq]), "speedup": 1.0, "task_s_sum": task_sum,
+             "task_slowdown": 1.0, "overhead_ms_per_task": 0.0, "noop_ms_per_task": None,
+             "loads": [r["load"] for r in seq]}]
     for w in workers:
         rs = runs[f"{w} workers"]
         map_s = med([r["map_s"] for r in rs])
@@ -118,25 +121,37 @@ def summarise_scaling(runs: dict[str, list[dict[str, Any]]], n_tasks: int, metho
                      "startup_s": med([r["startup_s"] for r in rs]), "map_s": map_s,
                      "speedup": rows[0]["wall_s"] / med([r["wall_s"] for r in rs]),
                      "map_speedup": rows[0]["map_s"] / map_s,
+                     "task_s_sum": med([sum(r["task_s"]) for r in rs]),
+                     # the same tasks in a worker: a thread beside its event loop, one BLAS thread
+                     "task_slowdown": med([sum(r["task_s"]) for r in rs]) / task_sum,
                      "overhead_ms_per_task": 1000 * overhead,
                      "noop_ms_per_task": med([r["noop_ms"] for r in rs]), "loads": [r["load"] for r in rs]})
     noop_ms = min(r["noop_ms_per_task"] for r in rows[1:])
     startup = max(r["startup_s"] for r in rows[1:])
+    # a worker with a core of its own (1 worker here); 2 workers on these 2 shared cores also
+    # compete with the scheduler, this process and the machine's other users
+    slowdown = min(r["task_slowdown"] for r in rows[1:])
     predictions = []
     for n in (n_tasks, 1000):
         for w in (1, 2, 4, 8, 16, 32, 64, 128):
-            predictions.append({"logs": n, "workers": w, **predict(n, task_cost, w, startup, noop_ms / 1000)})
-    return {"tasks": n_tasks, "methods": list(methods), "task_s_median": task_cost, "task_s_sum": task_sum,
+            p = predict(n, task_cost * slowdown, w, startup, noop_ms / 1000, longest * slowdown)
+            # speed-up and efficiency against the sequential run in one process
+            p["speedup"] = n * task_cost / p["wall_s"]
+            p["efficiency"] = p["speedup"] / w
+            predictions.append({"logs": n, "workers": w, **p})
+    return {"tasks": n_tasks, "methods": list(methods), "task_s_median": task_median, "task_s_mean": task_cost,
+            "task_s_sum": task_sum, "task_s_max": longest,
+            "task_slowdown": slowdown,
             "rows": rows, "noop_ms_per_task": noop_ms, "startup_s": startup, "predictions": predictions,
             "cores": os.cpu_count()}
 
 
-def predict(n: int, task_s: float, workers: int, startup_s: float, serial_s_per_task: float) -> dict[str, float]:
-    """Wall time of ``n`` tasks of ``task_s`` on ``workers``: start-up, the tasks in ``ceil(n/w)``
-    rounds, and the scheduler's serial share per task (the no-op round trip), whichever bounds."""
-    compute = math.ceil(n / workers) * task_s
-    scheduler = n * serial_s_per_task
-    wall = startup_s + max(compute, scheduler) + serial_s_per_task * workers
+def predict(n: int, task_s: float, workers: int, startup_s: float, serial_s_per_task: float,
+            longest_s: float = 0.0) -> dict[str, float]:
+    """Wall time of ``n`` tasks of ``task_s`` (mean) on ``workers``: start-up, then whichever bounds
+    the rest: the tasks in ``ceil(n/w)`` rounds, the longest task alone, or the scheduler handing
+    out tasks one at a time (the no-op round trip per task)."""
+    wall = startup_s + max(math.ceil(n / workers) * task_s, longest_s, n * serial_s_per_task)
     return {"wall_s": wall, "speedup": (n * task_s) / wall, "efficiency": (n * task_s) / (wall * workers)}
 
 
@@ -144,15 +159,20 @@ def scaling_markdown(s: dict[str, Any]) -> str:
     from lavlink.bench.report import markdown_table
 
     head = (f"{s['tasks']} logs × methods {', '.join(s['methods'])}; one task per log, median task "
-            f"{s['task_s_median']:.2f} s, {s['task_s_sum']:.1f} s of tasks in all; {s['cores']} cores, shared "
+            f"{s['task_s_median']:.2f} s, mean {s['task_s_mean']:.2f} s, {s['task_s_sum']:.1f} s of tasks in all; "
+            f"{s['cores']} cores, shared "
             f"(load averages per run in scaling.json). Medians of the repeats, run side by side.")
     rows = [{**r, "loads": ", ".join(r["loads"])} for r in s["rows"]]
     table = markdown_table(rows, ["engine", "workers", "wall_s", "startup_s", "map_s", "speedup", "map_speedup",
-                                  "overhead_ms_per_task", "noop_ms_per_task", "loads"])
+                                  "task_s_sum", "task_slowdown", "overhead_ms_per_task", "noop_ms_per_task",
+                                  "loads"])
     pred = markdown_table([p for p in s["predictions"] if p["logs"] == 1000],
                           ["logs", "workers", "wall_s", "speedup", "efficiency"])
-    return (f"{head}\n\n{table}\n\nPredicted for 1000 such logs (start-up {s['startup_s']:.1f} s, scheduler "
-            f"{s['noop_ms_per_task']:.2f} ms per task, {s['task_s_median']:.2f} s per task):\n\n{pred}")
+    return (f"{head}\n\n{table}\n\nPredicted for 1000 such logs: start-up {s['startup_s']:.1f} s, then "
+            f"ceil(1000 / workers) rounds of {s['task_s_mean']:.2f} s × {s['task_slowdown']:.2f} (a task in a "
+            f"worker with a core of its own against one in this process), bounded below by the longest task "
+            f"({s['task_s_max']:.2f} s) and by the scheduler's {s['noop_ms_per_task']:.2f} ms per task; speed-up "
+            f"against the sequential run:\n\n{pred}")
 
 
 def scaling_figure(s: dict[str, Any], out: Path) -> None:
@@ -178,7 +198,7 @@ def scaling_figure(s: dict[str, Any], out: Path) -> None:
     for n, color in ((s["tasks"], "tab:blue"), (1000, "tab:orange")):
         ps = [p for p in s["predictions"] if p["logs"] == n]
         pr.plot([p["workers"] for p in ps], [p["wall_s"] for p in ps], "o-", color=color, label=f"{n} logs, predicted")
-        pr.plot([p["workers"] for p in ps], [n * s["task_s_median"] / p["workers"] + s["startup_s"] for p in ps],
+        pr.plot([p["workers"] for p in ps], [n * s["task_s_mean"] / p["workers"] for p in ps],
                 ":", color=color, lw=0.8, label=f"{n} logs, ideal")
     measured = [r for r in s["rows"] if r["workers"] > 0]
     pr.plot([r["workers"] for r in measured], [r["wall_s"] for r in measured], "k*", ms=11,

@@ -143,6 +143,11 @@ def replay_task(task: FleetTask) -> LogReplay:
                      seconds=time.perf_counter() - started, ran_on=ran_on)
 
 
+def _task_failed(task: FleetTask, exc: BaseException) -> LogReplay:
+    """A task that failed outside the replay (its worker died, say): reported like an unreadable log."""
+    return LogReplay(name=task.name, path=task.path, bytes=0, error=f"task failed: {type(exc).__name__}: {exc}")
+
+
 def engine_name(workers: int | None, scheduler: str | None) -> str:
     if scheduler is not None:
         return f"Dask cluster at {scheduler}"
@@ -155,7 +160,8 @@ def replay_fleet(tasks: Sequence[FleetTask], *, workers: int | None = None, sche
                  progress: Callable[[], Any] | None = None) -> FleetReplay:
     """Every task replayed (in this process, on an embedded cluster, or on ``scheduler``), in order."""
     started = time.perf_counter()
-    logs = map_tasks(replay_task, list(tasks), workers=workers, scheduler=scheduler, progress=progress)
+    logs = map_tasks(replay_task, list(tasks), workers=workers, scheduler=scheduler, progress=progress,
+                     on_error=_task_failed)
     methods = tasks[0].methods if tasks else ()
     return FleetReplay(logs=tuple(logs), methods=methods, seconds=time.perf_counter() - started,
                        engine=engine_name(workers, scheduler))
@@ -189,7 +195,7 @@ def _matches(rows: Sequence[dict[str, Any]]) -> dict[str, int]:
     kinds = [r["live_match"] for r in rows]
     compared = {"identical_to_live": kinds.count("identical"), "nearly_identical": kinds.count("nearly identical"),
                 "different_from_live": kinds.count("different")}
-    return {**compared, "no_live": len(kinds) - sum(compared.values())}
+    return {**compared, "not_compared": len(kinds) - sum(compared.values())}
 
 
 def method_rows(fleet: FleetReplay) -> list[dict[str, Any]]:

@@ -17,11 +17,11 @@ import numpy as np  # noqa: E402
 from lavlink.bench.report import markdown_table  # noqa: E402
 from lavlink.replay.fleet import FleetReplay, log_rows, method_rows, overall  # noqa: E402
 
-METHOD_COLUMNS = ["method", "logs", "replans", "identical_to_live", "nearly_identical", "different_from_live", "no_live",
-                  "feasible_rate", "cost_p5", "cost_median", "cost_p95", "cost_diff_median", "cost_diff_max",
-                  "planning_ms_median", "planning_ms_p95", "planning_ms_max"]
-LOG_COLUMNS = ["log", "method", "frames", "span_s", "aligned", "replans", "identical_to_live",
-               "nearly_identical", "different_from_live", "no_live", "cost_median", "planning_ms_median", "corrupt", "unknown",
+METHOD_COLUMNS = ["method", "logs", "replans", "identical_to_live", "nearly_identical", "different_from_live",
+                  "not_compared", "feasible_rate", "cost_p5", "cost_median", "cost_p95", "cost_diff_median",
+                  "cost_diff_max", "planning_ms_median", "planning_ms_p95", "planning_ms_max"]
+LOG_COLUMNS = ["log", "method", "frames", "span_s", "aligned", "replans", "identical_to_live", "nearly_identical",
+               "different_from_live", "not_compared", "cost_median", "planning_ms_median", "corrupt", "unknown",
                "garbage_b", "truncated_b", "rejected"]
 COLORS = ("tab:blue", "tab:orange", "tab:green", "tab:purple", "tab:brown")
 
@@ -63,8 +63,9 @@ def write_fleet_report(out: Path, fleet: FleetReplay) -> dict[str, Path]:
         "## Per method, all logs", "",
         "Costs in map units (km); `cost_diff` = replayed minus live cost of the same job "
         "(bridge logs only); `nearly_identical` = the live mission but for coordinates 1e-7° (about 1 cm) "
-        "apart, from a moving threat predicted to the time of the job mark; `no_live` = no live plan or "
-        "mission to compare with (a log not written by the bridge).", "",
+        "apart, from a moving threat predicted to the time of the job mark; `not_compared` = no live plan "
+        "(a log not written by the bridge), no complete live mission in the log, or no replayed mission "
+        "(infeasible).", "",
         markdown_table(methods, METHOD_COLUMNS), "",
         "## Per log", "",
         markdown_table([r for r in logs if "error" not in r], LOG_COLUMNS), "",
@@ -100,13 +101,14 @@ def figure(fleet: FleetReplay, out: Path) -> None:
     names = [lr.name for lr in fleet.logs]
     x = np.arange(len(names))
     first = fleet.methods[0] if fleet.methods else ""
-    stacks: dict[str, list[int]] = {"identical": [], "nearly identical": [], "different": [], "no live": []}
+    stacks: dict[str, list[int]] = {"identical": [], "nearly identical": [], "different": [], "not compared": []}
     for lr in fleet.logs:
         rows = next((m.replans for m in lr.methods if m.method == first), ())
         kinds = [r["live_match"] for r in rows]
         for kind in ("identical", "nearly identical", "different"):
             stacks[kind].append(kinds.count(kind))
-        stacks["no live"].append(len(kinds) - sum(stacks[k][-1] for k in ("identical", "nearly identical", "different")))
+        compared = sum(stacks[k][-1] for k in ("identical", "nearly identical", "different"))
+        stacks["not compared"].append(len(kinds) - compared)
     bottom = np.zeros(len(names))
     for (label, values), color in zip(stacks.items(), ("tab:green", "yellowgreen", "tab:orange", "tab:gray")):
         live_ax.bar(x, values, bottom=bottom, color=color, label=label)

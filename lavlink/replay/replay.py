@@ -127,7 +127,8 @@ class Replan:
 
     @property
     def live_match(self) -> str:
-        """identical / nearly identical / different / no live plan / no live mission.
+        """identical / nearly identical / different / no live plan / no live mission / no replayed
+        mission (the replayed plan is infeasible: nothing to upload).
 
         "nearly identical": every item equal but for coordinates one 1e-7° unit (about 1 cm) apart.
         A moving threat is predicted to the job's time, which the log does not hold: the replay
@@ -138,7 +139,9 @@ class Replan:
         if self.live is None:
             return "no live plan"
         live = self.live.mission
-        if live is None or self.mission is None:
+        if self.mission is None:
+            return "no replayed mission"
+        if live is None:
             return "no live mission"
         if live.shape != self.mission.shape:
             return "different"
