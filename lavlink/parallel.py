@@ -150,7 +150,7 @@ def map_on_client(client: Any, fn: Callable[[T], R], tasks: Sequence[T],
             i = index[future.key]
             if future.status == "error":
                 if on_error is None:
-                    future.result()             # raises the task's own exception
+                    raise future.exception()    # the task's own exception
                 out[i] = on_error(tasks[i], future.exception())
             else:
                 out[i] = future.result()

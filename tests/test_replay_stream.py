@@ -38,7 +38,8 @@ def whole_file_frames(data: bytes, known: set[int]) -> tuple[list[tuple[float, i
             at += 1
         return len(data)
 
-    out, frames, unknown, garbage, truncated = [], 0, 0, 0, 0
+    out: list[tuple[float, int, bytes]] = []
+    frames, unknown, garbage, truncated = 0, 0, 0, 0
     at, end, last_us = 0, len(data), None
     while at + 8 < end:
         stamp_us = _STAMP.unpack_from(data, at)[0]

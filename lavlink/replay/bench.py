@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
 import math
 import os
 import statistics
@@ -29,11 +30,12 @@ import subprocess
 import sys
 import tempfile
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
 _STAMP = struct.Struct(">Q")
+log = logging.getLogger(__name__)
 
 
 def load() -> str:
@@ -56,7 +58,11 @@ def _warm(_: int) -> str:
 
 
 def scaling(folder: Path, out: Path, *, methods: Sequence[str], workers: Sequence[int] = (1, 2),
-            repeats: int = 3, noop_tasks: int = 300, target: tuple[float, float] | None = None) -> dict[str, Any]:
+            repeats: int = 3, noop_tasks: int = 300, target: tuple[float, float] | None = None,
+            report: Callable[[str], Any] | None = None) -> dict[str, Any]:
+    """Measure the fleet replay of ``folder`` (see the module docstring); ``report`` receives one
+    line per measured run."""
+    say = report or (lambda text: log.info("%s", text))
     from lavlink.bridge.config import BridgeConfig, TargetConfig
     from lavlink.parallel import dask_client, map_on_client
     from lavlink.replay.fleet import find_logs, fleet_tasks, replay_task
@@ -73,7 +79,7 @@ def scaling(folder: Path, out: Path, *, methods: Sequence[str], workers: Sequenc
         runs["sequential"].append({"wall_s": time.perf_counter() - t0, "startup_s": 0.0,
                                    "map_s": time.perf_counter() - t0,
                                    "task_s": [lr.seconds for lr in logs], "load": load_before})
-        print(f"[scaling {rep + 1}/{repeats}] sequential {runs['sequential'][-1]['wall_s']:.1f} s ({load_before})")
+        say(f"[scaling {rep + 1}/{repeats}] sequential {runs['sequential'][-1]['wall_s']:.1f} s ({load_before})")
         for w in workers:
             load_before = load()
             t0 = time.perf_counter()
@@ -90,7 +96,7 @@ def scaling(folder: Path, out: Path, *, methods: Sequence[str], workers: Sequenc
                       "task_s": [lr.seconds for lr in logs], "noop_ms": 1000 * noop_s, "load": load_before,
                       "processes": len({lr.ran_on for lr in logs})}
             runs[f"{w} workers"].append(record)
-            print(f"[scaling {rep + 1}/{repeats}] {w} workers: start {record['startup_s']:.1f} s + map "
+            say(f"[scaling {rep + 1}/{repeats}] {w} workers: start {record['startup_s']:.1f} s + map "
                   f"{record['map_s']:.1f} s, no-op {record['noop_ms']:.2f} ms/task ({load_before})")
     result = summarise_scaling(runs, len(tasks), methods, workers)
     out.mkdir(parents=True, exist_ok=True)
@@ -262,8 +268,7 @@ def peak_rss(log: Path, *, code: Path | None = None, extra: Sequence[str] = ()) 
         load_before = load()
         t0 = time.perf_counter()
         proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, cwd=tmp)
-        assert proc.stdout is not None
-        stdout = proc.stdout.read().decode(errors="replace")
+        stdout = proc.stdout.read().decode(errors="replace") if proc.stdout is not None else ""
         _, status, usage = os.wait4(proc.pid, 0)
         proc.returncode = os.waitstatus_to_exitcode(status)
         wall = time.perf_counter() - t0
@@ -294,7 +299,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.what == "scaling":
         target = tuple(float(v) for v in args.target.split(",")) if args.target else None
         scaling(args.folder, args.out, methods=args.method.split(","), repeats=args.repeats,
-                target=target)  # type: ignore[arg-type]
+                target=target, report=print)  # type: ignore[arg-type]
         print((args.out / "scaling.md").read_text())
     elif args.what == "long-log":
         print(json.dumps(long_log(args.out, args.sources, int(args.size_mb * 1e6), gcs=args.gcs)))

@@ -227,10 +227,11 @@ def record_one(path: Path, seed: int, options: RecordOptions, key_dir: Path) -> 
         # the last outcome's status reaches the log just after the cycle is counted: wait for it there
         snap = bridge.snapshot()
         wanted = {o.job.cycle for o in snap.outcomes if o.state != PlanState.SUPERSEDED}
-        assert bridge.tlog is not None
+        writer = bridge.tlog       # the bridge was given a tlog path, so it has a writer
 
         def logged() -> bool:
-            bridge.tlog.flush()       # type: ignore[union-attr]
+            if writer is not None:
+                writer.flush()
             return wanted <= _logged_outcomes(path, config.ids.system, config.ids.component)
 
         complete = _wait(logged, 3.0, poll_s=0.1)
