@@ -277,3 +277,30 @@ def test_a_log_of_two_bridge_sessions_replays_both(fleet_dir: Path, config: Brid
     assert [rp.live.cycle for rp in later] == sorted({rp.live.cycle for rp in later})  # type: ignore[union-attr]
     # settled replans keep their comparison and results, not the problems and missions behind them
     assert all(rp.problem is None and rp.mission is None and rp.result is not None for rp in run.replans)
+
+
+def test_the_recorder_scripts_and_damage_are_seeded(tmp_path: Path) -> None:
+    from lavlink.replay.record import damaged_copy, flight_script
+
+    assert flight_script(7) == flight_script(7) and flight_script(7) != flight_script(8)
+    script = flight_script(7)
+    assert 25_000 <= float(np.hypot(*script.target_en)) <= 40_000 and 2 <= len(script.threats) <= 4
+    src = DATA / "mavproxy-sitl.tlog"
+    a, b = tmp_path / "a.tlog", tmp_path / "b.tlog"
+    done = damaged_copy(src, a, seed=5)
+    damaged_copy(src, b, seed=5)
+    assert a.read_bytes() == b.read_bytes() != src.read_bytes()
+    reader = TlogReader(a)
+    sum(1 for _ in reader.frames())
+    assert reader.stats.truncated_bytes > 0 and reader.stats.garbage_bytes > 0 and done["cut_bytes"] > 0
+
+
+def test_the_scaling_prediction_takes_its_three_bounds() -> None:
+    from lavlink.replay.bench import predict
+
+    # compute-bound: 100 tasks of 1 s on 10 workers, after 2 s of start-up
+    assert predict(100, 1.0, 10, 2.0, 0.001)["wall_s"] == pytest.approx(12.0)
+    # the longest task bounds a small fleet on many workers
+    assert predict(10, 1.0, 64, 0.0, 0.001, longest_s=3.0)["wall_s"] == pytest.approx(3.0)
+    # the scheduler bounds a huge fleet of tiny tasks
+    assert predict(100_000, 0.001, 1000, 0.0, 0.002)["wall_s"] == pytest.approx(200.0)
