@@ -304,3 +304,17 @@ def test_the_scaling_prediction_takes_its_three_bounds() -> None:
     assert predict(10, 1.0, 64, 0.0, 0.001, longest_s=3.0)["wall_s"] == pytest.approx(3.0)
     # the scheduler bounds a huge fleet of tiny tasks
     assert predict(100_000, 0.001, 1000, 0.0, 0.002)["wall_s"] == pytest.approx(200.0)
+
+
+def test_a_fleet_of_unreadable_logs_is_reported_and_exits_2(tmp_path: Path, capsys) -> None:  # type: ignore[no-untyped-def]
+    logs = tmp_path / "logs"
+    logs.mkdir()
+    (logs / "empty.tlog").write_bytes(b"")
+    (logs / "notes.tlog").write_text("no telemetry\n" * 50)
+    out = tmp_path / "out"
+    assert main(["replay", str(logs), "--workers", "0", "--out", str(out)]) == 2
+    captured = capsys.readouterr()
+    assert captured.err.strip().splitlines()[-1] == "lavlink: error: no log could be replayed"
+    assert "Traceback" not in captured.err
+    assert "2 logs, 0 replayed, 2 unreadable" in (out / "fleet.md").read_text()
+    assert (out / "fleet.png").read_bytes()[:4] == b"\x89PNG"

@@ -95,7 +95,8 @@ def figure(fleet: FleetReplay, out: Path) -> None:
     cost_ax.set_title(f"cost of every replan, {sum(len(c) for c in costs)} plans")
     ms_ax.boxplot(times, showfliers=True)
     ms_ax.set_xticks(range(1, len(labels) + 1), labels)
-    ms_ax.set_yscale("log")
+    if any(t > 0 for ts in times for t in ts):      # a fleet without a single replan has no scale to log
+        ms_ax.set_yscale("log")
     ms_ax.set_ylabel("planning time (ms)")
     ms_ax.set_title("planning time per replan")
     names = [lr.name for lr in fleet.logs]
