@@ -132,8 +132,8 @@ def test_replay_of_a_file_without_mavlink_is_one_line_and_exit_2(kind: str, tmp_
         replay_log(path, BridgeConfig())
     assert main(["replay", str(path), "--out", str(tmp_path / "out")]) == 2
     captured = capsys.readouterr()
-    assert captured.err.strip().splitlines()[-1] == f"lavlink: error: {path}: no MAVLink frames found"
-    assert "Traceback" not in captured.err and captured.out == ""
+    assert captured.err.strip() == f"lavlink: error: {path}: no MAVLink frames found"      # one line
+    assert captured.out == ""
     assert not (tmp_path / "out").exists()
 
 
