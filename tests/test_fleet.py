@@ -318,3 +318,45 @@ def test_a_fleet_of_unreadable_logs_is_reported_and_exits_2(tmp_path: Path, caps
     assert "Traceback" not in captured.err
     assert "2 logs, 0 replayed, 2 unreadable" in (out / "fleet.md").read_text()
     assert (out / "fleet.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def _records(path: Path) -> list[tuple[int, bytes, str, tuple[int, ...]]]:
+    """(µs, frame, type, key) of every frame: key = (replan_count, state) of a LAV_PLAN_STATUS."""
+    reader = TlogReader(path)
+    out = []
+    for f in reader.frames():
+        msg = reader.decode(f)
+        kind = msg.get_type() if msg is not None else ""
+        key = (msg.replan_count, msg.state) if kind == "LAV_PLAN_STATUS" else ()
+        out.append((int(round(f.timestamp_s * 1e6)), f.data, kind, key))
+    return out
+
+
+def test_an_upload_after_the_next_jobs_mark_belongs_to_its_own_cycle(fleet_dir: Path, config: BridgeConfig,
+                                                                    tmp_path: Path) -> None:
+    """The bridge's world thread marks a new job while the mission thread may still be uploading
+    the last one: that upload, and its outcome, belong to the cycle being uploaded."""
+    from lavlink.replay.replay import replay_log
+
+    src = fleet_dir / "bridge" / "flight-4.tlog"
+    recs = _records(src)
+    n = 2
+    count_at = next(i for i, r in enumerate(recs) if r[2] == "MISSION_COUNT" and
+                    any(q[3] == (n, 1) for q in recs[:i]))                  # cycle n's upload begins
+    mark_next = [i for i, r in enumerate(recs) if r[3] == (n + 1, 1)]       # n+1's marks (both links)
+    trigger = max(i for i, r in enumerate(recs[:mark_next[0]]) if r[2] == "LAV_THREAT")
+    assert count_at < trigger < mark_next[0]
+    moved = [recs[i] for i in (trigger, *mark_next)]
+    rest = [r for i, r in enumerate(recs) if i not in (trigger, *mark_next)]
+    at = rest.index(recs[count_at])
+    reordered = rest[:at] + moved + rest[at:]
+    out = tmp_path / "overlapping.tlog"
+    out.write_bytes(b"".join(_STAMP.pack(us) + data for us, data, _, _ in reordered))
+
+    before = replay_log(src, config)
+    after = replay_log(out, config)
+    assert len(after.replans) == len(before.replans)
+    assert after.replans[n - 1].live.cycle == n                             # type: ignore[union-attr]
+    assert after.replans[n - 1].live_match == before.replans[n - 1].live_match
+    assert after.replans[n - 1].live_match in ("identical", "nearly identical")
+    assert after.replans[n].live_match in ("identical", "nearly identical", "different")   # compared, not lost

@@ -96,6 +96,10 @@ class LiveCycle:
             self._complete = compact_mission([self.items[s] for s in range(self.count)])
             self.items = {}         # kept compact from here on
 
+    def take_upload(self, upload: LiveCycle) -> None:
+        """The mission of ``upload`` (collected as it went out) is this cycle's."""
+        self.count, self.items, self._complete = upload.count, dict(upload.items), upload._complete
+
     def start_mission(self, count: int) -> None:
         self.count, self.items, self._complete = count, {}, None
         if count == 0:
@@ -310,6 +314,8 @@ def replay_log(path: Path | str, config: BridgeConfig, *, method: str | None = N
     track = _Track()
     settled_upto = 0
     sessions = 1
+    last_mark: LiveCycle | None = None
+    upload = LiveCycle(-1, 0.0)             # the mission the bridge is uploading, until its outcome
     pending: dict[int, Frame] = {}
     flushed_t = -math.inf
     first_t: float | None = None
@@ -372,20 +378,26 @@ def replay_log(path: Path | str, config: BridgeConfig, *, method: str | None = N
             ingest(frame)
         pending.clear()
 
-    def settle() -> None:
-        """Every replan so far is final: the live cycles they compare with are over."""
+    def settle(before: int | None = None) -> None:
+        """The replans whose live cycle is over are final: those of the cycles before ``before``
+        (all of them when None). Replans come in cycle order, so these are a prefix."""
         nonlocal settled_upto
-        for i in range(settled_upto, len(replans)):
+        i = settled_upto
+        while i < len(replans):
+            live_ = replans[i].live
+            if before is not None and live_ is not None and live_.cycle >= before:
+                break
             replans[i] = replans[i].settled()
-        settled_upto = len(replans)
+            i += 1
+        settled_upto = i
 
     def new_session(t: float) -> None:
         """The bridge restarted (its cycle count began again): the cycles of the last session are
         over. The replay's world carries on: a log shows a restart only at the new session's first
         job mark, after that session's first messages were ingested."""
-        nonlocal live, open_jobs, sessions
+        nonlocal live, open_jobs, sessions, upload
         settle()
-        live, open_jobs = {}, {}
+        live, open_jobs, upload = {}, {}, LiveCycle(-1, t)
         sessions += 1
         log.info("bridge session %d begins at %.1f s of the log", sessions, t - (first_t or t))
 
@@ -423,37 +435,54 @@ def replay_log(path: Path | str, config: BridgeConfig, *, method: str | None = N
                 continue
             kind = msg.get_type()
             if kind == "LAV_PLAN_STATUS":
+                count = msg.replan_count
                 if msg.state == PlanState.PLANNING and aligned:
-                    count = msg.replan_count
-                    if live and (count < max(live) or (count == max(live) and t - live[count].marked_s > SAME_MARK_S)):
+                    if last_mark is not None and (count < last_mark.cycle or (
+                            count == last_mark.cycle and t - last_mark.marked_s > SAME_MARK_S)):
                         new_session(t)
                     elif count in live:
                         continue            # the same mark, sent on the other link too
-                    settle()                # a new job: the live cycles before it are over
-                    live[count] = LiveCycle(count, t)
+                    last_mark = live[count] = LiveCycle(count, t)
                     job = core.poll(t, force=True)
                     if job is not None:
                         run(job, t, count)
                     else:
                         log.warning("live replan %d at %.3f s: the replay saw no trigger", count, t - first_t)
-                elif msg.replan_count in live:
-                    cycle = live[msg.replan_count]
-                    cycle.state, cycle.cost = msg.state, float(msg.cost)
-                    pending_job = open_jobs.pop(msg.replan_count, None)
+                elif msg.state != PlanState.PLANNING:
+                    # the bridge's mission thread runs one cycle at a time, uploads before it reports,
+                    # and reports cycles in order; a new job's mark may come before that (the world
+                    # thread sends it), so an upload belongs to the outcome that follows it
+                    uploaded = msg.state in (PlanState.ACTIVE, PlanState.ERROR)
+                    cycle = live.get(count)
+                    if cycle is not None:
+                        cycle.state, cycle.cost = msg.state, float(msg.cost)
+                        if uploaded and upload.count is not None:
+                            cycle.take_upload(upload)
+                    if uploaded:
+                        upload = LiveCycle(-1, t)
+                    pending_job = open_jobs.pop(count, None)
                     if pending_job is not None:
                         job, problem, result = pending_job
                         core.on_outcome(CycleOutcome(job=job, state=msg.state, problem=problem, result=result))
+                    if cycle is not None:
+                        # everything about the cycles before this one is in the log now
+                        settle(before=count)
+                        for old in [c for c in live if c < count]:
+                            del live[old]
+                        for old in [c for c in open_jobs if c < count]:
+                            del open_jobs[old]      # superseded live: no outcome, as live
             elif kind == "STATUSTEXT":
                 text = texts.add(msg)
                 if text and (m := _REASONS.match(text)) and int(m.group(1)) in live:
                     live[int(m.group(1))].reasons = tuple(r.strip() for r in m.group(2).split(",") if r.strip())
             elif kind in ("MISSION_COUNT", "MISSION_ITEM_INT") and live and msg.mission_type == 0:
-                cycle = live[max(live)]
                 if kind == "MISSION_COUNT":
-                    cycle.start_mission(msg.count)
+                    upload.start_mission(msg.count)
                 else:
-                    cycle.add_item(MissionItem.from_message(msg))
+                    upload.add_item(MissionItem.from_message(msg))
     flush()
+    if last_mark is not None and last_mark.mission is None and upload.mission is not None:
+        last_mark.take_upload(upload)       # the log ends between an upload and its outcome
     settle()
     seconds = time.perf_counter() - started
     world = core.world
