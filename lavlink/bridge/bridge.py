@@ -540,7 +540,9 @@ class Bridge:
             raise PlannerTimeout("the planner is still busy with an abandoned cycle")
         box: dict[str, Any] = {}
         done = threading.Event()
-        now = self.clock()
+        # the world as of the job (moving threats predicted from then): the time its tlog mark was
+        # written, so that a replay predicts them alike
+        now = job.queued_s
 
         def run() -> None:
             try:
