@@ -215,4 +215,4 @@ def test_bridge_config_file_and_errors(tmp_path) -> None:  # type: ignore[no-unt
         load_bridge_config(bad)
     with pytest.raises(ScenarioError, match=r"target.lat: expected a value"):
         parse_bridge_config({"target": {"lon": 0.0}}, "x.toml")
-    assert math.isfinite(load_bridge_config(None).replan.debounce_s)
+    assert load_bridge_config(None) == BridgeConfig()          # no file: the documented defaults

@@ -63,7 +63,8 @@ def test_a_peer_that_never_stops_requesting_cannot_hold_a_transfer_forever() -> 
                     peer.send(peer.mav.MAVLink_mission_request_int_message(255, 190, 0, 0))
             result = future.result(timeout=10).result
             elapsed = time.monotonic() - started
-    assert result is MissionResult.TIMEOUT and elapsed < 5.0
+    # the hard bound of one operation, whatever the peer does (with slack for a loaded machine)
+    assert result is MissionResult.TIMEOUT and elapsed < MissionLink(gcs, 1, 1, cfg).limit_s(len(items)) + 2.0
 
 
 def test_two_links_feed_one_tagged_inbox() -> None:

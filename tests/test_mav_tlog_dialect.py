@@ -14,20 +14,37 @@ from lavlink.mavlink.link import MavLink
 from lavlink.mavlink.tlog import TlogWriter, read_tlog
 
 
-def test_dialect_messages_fields_and_free_ids() -> None:
+def test_dialect_ids_are_free_and_its_enums_are_the_ones_the_code_uses() -> None:
     mav = load()
     from pymavlink.dialects.v20 import all as everything
 
-    ids = {"LAV_THREAT": mav.MAVLINK_MSG_ID_LAV_THREAT, "LAV_TARGET": mav.MAVLINK_MSG_ID_LAV_TARGET, "LAV_PLAN_STATUS": mav.MAVLINK_MSG_ID_LAV_PLAN_STATUS}
-    for msgid in ids.values():
+    from lavlink.bridge.core import PlanState
+    from lavlink.bridge.ingest import ADD_OR_UPDATE, CLEAR_ALL, REMOVE
+
+    ids = [mav.MAVLINK_MSG_ID_LAV_THREAT, mav.MAVLINK_MSG_ID_LAV_TARGET, mav.MAVLINK_MSG_ID_LAV_PLAN_STATUS]
+    for msgid in ids:
         assert msgid > 255 and msgid not in everything.mavlink_map
-    assert mav.MAVLink_lav_threat_message.fieldnames == ["time_usec", "threat_id", "action", "lat", "lon", "radius", "degree", "vel_north", "vel_east"]
-    assert mav.MAVLink_lav_target_message.fieldnames == ["lat", "lon", "alt", "loiter_radius"]
-    assert mav.MAVLink_lav_plan_status_message.fieldnames == ["replan_count", "state", "cost", "planning_ms", "items", "feasible"]
-    assert (mav.LAV_THREAT_ACTION_ADD_OR_UPDATE, mav.LAV_THREAT_ACTION_REMOVE, mav.LAV_THREAT_ACTION_CLEAR_ALL) == (0, 1, 2)
-    states = ["IDLE", "PLANNING", "UPLOADING", "ACTIVE", "INFEASIBLE", "ERROR"]
-    assert [getattr(mav, f"LAV_PLAN_STATE_{s}") for s in states] == list(range(6))
+    assert (ADD_OR_UPDATE, REMOVE, CLEAR_ALL) == (mav.LAV_THREAT_ACTION_ADD_OR_UPDATE, mav.LAV_THREAT_ACTION_REMOVE,
+                                                  mav.LAV_THREAT_ACTION_CLEAR_ALL)
+    wire = {e.name.removeprefix("LAV_PLAN_STATE_").lower(): v for v, e in mav.enums["LAV_PLAN_STATE"].items()
+            if e.name != "LAV_PLAN_STATE_ENUM_END"}
+    assert wire == {name: i for i, name in enumerate(PlanState.NAMES)}
     assert mav.MAVLINK_MSG_ID_MISSION_ITEM_INT == 73  # common.xml is included
+
+
+def test_lavlink_messages_survive_the_wire_with_their_units() -> None:
+    """Every field of the three messages, set to a value its type can only just hold, comes back."""
+    mav = load()
+    sender, receiver = mav.MAVLink(None, srcSystem=250, srcComponent=190), mav.MAVLink(None)
+    messages = [
+        mav.MAVLink_lav_threat_message(2**64 - 1, 2**32 - 1, 2, -900_000_000, 1_800_000_000, 50_000.0, 100.0, -400.0, 400.0),
+        mav.MAVLink_lav_target_message(900_000_000, -1_800_000_000, 20_000.0, 50_000.0),
+        mav.MAVLink_lav_plan_status_message(2**32 - 1, 6, 1234.5, 0.25, 65535, 1),
+    ]
+    for msg in messages:
+        back = receiver.parse_buffer(bytes(msg.pack(sender)))
+        assert back and len(back) == 1 and back[0].get_type() == msg.get_type()
+        assert [getattr(back[0], f) for f in msg.fieldnames] == pytest.approx([getattr(msg, f) for f in msg.fieldnames])
 
 
 def test_dialect_loads_in_a_fresh_process_via_mavlink_connection(tmp_path) -> None:

@@ -12,6 +12,7 @@ import pytest
 
 from lavlink.bridge.config import BridgeConfig
 from lavlink.cli import main
+from lavlink.bridge.core import PlanState
 from lavlink.replay.replay import replay_log
 from lavlink.replay.tlog_reader import TlogReader
 from tests.bridge_helpers import geo, make_config, rig_context, wait_until
@@ -24,7 +25,7 @@ def record_flight(path: Path, config: BridgeConfig) -> list[tuple[int, tuple[str
 
     Returns the live (cycle, reasons) of every accepted cycle.
     """
-    with rig_context(config, target_en=None, speedup=20.0, tlog=path) as rig:
+    with rig_context(config, target_en=None, speedup=20.0, tlog=path) as rig, rig.feed.link.subscribe() as status:
         rig.feed.target(*geo(30_000.0, 0.0), 120.0, 300.0)
         assert rig.wait_accepted(1, 10.0)
         rig.threat(1, 12_000.0, 300.0, 2000.0)
@@ -36,7 +37,10 @@ def record_flight(path: Path, config: BridgeConfig) -> list[tuple[int, tuple[str
         rig.feed.remove(2)
         assert rig.wait_accepted(5)
         assert wait_until(lambda: rig.bridge.snapshot().cycles >= 5, 2.0)
-        time.sleep(0.3)  # let the last STATUSTEXT and status reach the log before the bridge stops
+        # the last cycle's status has reached the ground station, so it is in the log too (the
+        # bridge logs what it sends as it sends it)
+        assert status.wait(lambda m: m.get_type() == "LAV_PLAN_STATUS" and m.replan_count >= 5
+                           and m.state != PlanState.PLANNING, 3.0)
         return [(o.job.cycle, o.job.reasons) for o in rig.bridge.snapshot().outcomes]
 
 
@@ -86,7 +90,9 @@ def test_truncated_and_corrupted_log_replays_and_reports_the_damage(flight, tmp_
     run = replay_log(damaged, config)
     d = run.stats.damage()
     assert d["corrupt_frames"] > 0 and d["garbage_bytes"] > 0 and d["truncated_bytes"] > 0
-    assert run.stats.frames > 0.9 * TlogReader(path).stats.frames or run.stats.frames > 1000
+    whole = TlogReader(path)
+    intact = sum(1 for _ in whole.frames())
+    assert intact > 100 and 0.9 * intact < run.stats.frames < intact     # most frames survive, not all
     assert 1 <= len(run.replans) <= len(live) + 1
 
 

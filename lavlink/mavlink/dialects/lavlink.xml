@@ -42,6 +42,9 @@
       <entry value="5" name="LAV_PLAN_STATE_ERROR">
         <description>Planning or upload failed; the previous plan stays in force.</description>
       </entry>
+      <entry value="6" name="LAV_PLAN_STATE_HOLDING">
+        <description>An upload failed where the vehicle could have flown something unsafe next (a partial mission written in place, or a plan in force that no longer clears the threats): the bridge put the vehicle in its hold mode (ArduPlane LOITER, PX4 AUTO.LOITER) and keeps trying; the first upload that gets through resumes AUTO.</description>
+      </entry>
     </enum>
   </enums>
   <messages>
