@@ -3,6 +3,10 @@
 ``J = k J_t + (1 - k) J_f`` where ``J_f`` is the path length and ``J_t`` a five-point quadrature of
 ``t_k (R_k / d)^4`` along every segment that enters threat ``k``'s circle. A path is feasible when no
 segment enters any circle. Everything is computed in the line frame, where the abscissae are fixed.
+
+Two implementations compute the same numbers: the numpy one below (``backend="numpy"``, the test
+oracle) and the numba kernels of :mod:`lavlink.plan.kernels` (``backend="numba"``, the default: the
+populations are small, so per-call overhead dominates numpy's cost).
 """
 
 from __future__ import annotations
@@ -14,11 +18,13 @@ from functools import cached_property
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from lavlink.plan import kernels
 from lavlink.plan.geometry import Array, LineFrame
 from lavlink.scenario import Threat
 
 SAMPLE_FRACTIONS = np.array([0.1, 0.3, 0.5, 0.7, 0.9])
 DISTANCE_EPS = 1e-9
+BACKENDS = ("numba", "numpy")
 
 
 @dataclass(frozen=True, eq=False)
@@ -46,16 +52,39 @@ class PathObjective:
     radii: Array
     degrees: Array
     k: float = 0.5
+    backend: str = "numba"
 
     @classmethod
     def build(cls, start: ArrayLike, target: ArrayLike, threats: Sequence[Threat], n: int,
-              k: float = 0.5) -> PathObjective:
+              k: float = 0.5, backend: str = "numba") -> PathObjective:
+        if backend not in BACKENDS:
+            raise ValueError(f"unknown backend {backend!r}; expected one of {', '.join(BACKENDS)}")
         frame = LineFrame.between(start, target)
         centres = np.array([t.position for t in threats], dtype=float).reshape(-1, 2)
         along, cross = frame.to_frame(centres)
         return cls(frame=frame, n=n, centres_along=along, centres_cross=cross,
                    radii=np.array([t.radius for t in threats], dtype=float),
-                   degrees=np.array([t.degree for t in threats], dtype=float), k=k)
+                   degrees=np.array([t.degree for t in threats], dtype=float), k=k, backend=backend)
+
+    @cached_property
+    def table(self) -> PairTable:
+        """The (segment, threat) pairs that can touch, in the compiled kernels' CSR form."""
+        xs = self._xs
+        a, b = xs[:-1][:, None], xs[1:][:, None]
+        near = (self.centres_along + self.radii > a) & (self.centres_along - self.radii < b)
+        counts = near.sum(axis=1)
+        ptr = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
+        return PairTable(xs=np.ascontiguousarray(xs), ptr=ptr,
+                         thr=np.nonzero(near)[1].astype(np.int64),
+                         ca=np.ascontiguousarray(self.centres_along, dtype=float),
+                         cc=np.ascontiguousarray(self.centres_cross, dtype=float),
+                         r2=np.ascontiguousarray(self.radii**2, dtype=float),
+                         deg=np.ascontiguousarray(self.degrees, dtype=float), k=float(self.k))
+
+    def evaluate(self, ordinates: ArrayLike) -> tuple[Array, NDArray[np.bool_]]:
+        """(cost, infeasible) of a population: what feasibility-first optimisers rank by."""
+        parts = self.parts(ordinates)
+        return parts.cost, ~parts.feasible
 
     @cached_property
     def _xs(self) -> Array:
@@ -90,6 +119,8 @@ class PathObjective:
         y = np.atleast_2d(np.asarray(ordinates, dtype=float))
         if y.shape[-1] != self.n:
             raise ValueError(f"expected ordinates of length {self.n}, got shape {y.shape}")
+        if self.backend == "numba":
+            return self._parts_compiled(np.ascontiguousarray(y))
         ys = np.zeros((y.shape[0], self.n + 2))
         ys[:, 1:-1] = y
         threat_cost, length, gated = self._segments(self._all_pairs, ys[:, :-1], ys[:, 1:])
@@ -97,6 +128,15 @@ class PathObjective:
         threat_total = threat_cost.sum(axis=1)
         return CostParts(cost=self.k * threat_total + (1 - self.k) * fuel, threat_cost=threat_total,
                          fuel_cost=fuel, feasible=np.asarray(~gated.any(axis=1)))
+
+    def _parts_compiled(self, y: Array) -> CostParts:
+        t = self.table
+        p = y.shape[0]
+        cost, threat, fuel = np.empty(p), np.empty(p), np.empty(p)
+        infeasible = np.empty(p, dtype=np.bool_)
+        kernels.path_parts(y, t.xs, t.ptr, t.thr, t.ca, t.cc, t.r2, t.deg, t.k, cost, threat, fuel,
+                           infeasible)
+        return CostParts(cost=cost, threat_cost=threat, fuel_cost=fuel, feasible=~infeasible)
 
     def segment_parts(self, segments: ArrayLike, y_from: ArrayLike, y_to: ArrayLike
                       ) -> tuple[Array, Array, NDArray[np.bool_]]:
@@ -154,3 +194,17 @@ class _Pairs:
     r2: Array           # (M,) squared radius
     sx0: Array          # (M, 5) along-track offsets from the sample points to the centre
     degree: Array
+
+
+@dataclass(frozen=True, eq=False)
+class PairTable:
+    """What the compiled kernels need of an objective: abscissae, CSR pairs, threats, k."""
+
+    xs: Array                   # (n+2,) abscissae, start and target included
+    ptr: NDArray[np.int64]      # (n+2,) segment i's threats are thr[ptr[i]:ptr[i+1]]
+    thr: NDArray[np.int64]
+    ca: Array                   # (K,) along-track centres
+    cc: Array                   # (K,) cross-track centres
+    r2: Array                   # (K,) squared radii
+    deg: Array                  # (K,) threat degrees
+    k: float
