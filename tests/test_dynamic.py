@@ -36,7 +36,7 @@ def test_threats_move_by_their_velocity_and_each_plan_is_checked_against_its_own
     # every step is feasible where a feasible path exists at all (here a threat drifts over the
     # vehicle at step 6: the paper's replanning does not predict threat motion)
     for s in steps:
-        exact = plan(s.scenario, n=s.result.n, method="dp", dp_options=DPOptions(grid=61, refinements=2))
+        exact = plan(s.scenario, n=s.result.n, method="dp", dp_options=DPOptions(grid=61, max_passes=3))
         assert s.result.feasible or not exact.feasible
     assert sum(s.result.feasible for s in steps) >= 5
 

@@ -1,10 +1,24 @@
-"""The exact reference solver: dynamic programming over a grid of ordinates (``method="dp"``).
+"""The exact reference solver: dynamic programming over grids of ordinates (``method="dp"``).
 
 The objective is a sum of per-segment terms, each a function of two consecutive ordinates, so its
 minimum over a grid of ordinate values is a shortest path through a layered graph: O(n G² K) for G
-grid values and K threats. A coarse grid over the whole box is solved first; each refinement lays a
-finer grid in a band around the previous optimum; a bounded local search polishes the end result.
-It is deterministic, and the yardstick for every "gap %" the benchmarks print.
+grid values and K threats, solved exactly by :func:`grid_dp`. Feasibility comes first (SPEC §2.1):
+a feasible path's threat cost is 0, so the best feasible path is the shortest coded path that enters
+no circle, and dp first solves the grid problem with every circle-entering segment forbidden; only
+when no grid path is feasible does it minimise the full objective.
+
+Why it is exact (up to ``tol``), and what the earlier dp missed:
+
+- The first grid spans the whole box and also holds, at every abscissa a circle spans, the two
+  ordinates just outside the circle's chord there: the optimum hugs circle edges, and a narrow gap
+  between two circles can be narrower than the uniform grid's step.
+- Each refinement keeps *every* grid node that lies on a path within ``margin`` of the grid
+  optimum (forward value + backward value, one pass each way), and lays the next, finer grid over
+  the union of small intervals round those nodes. Two classes of paths (passing a threat on one
+  side or the other) within the grid's error of each other are therefore both refined; the earlier
+  dp refined round the single grid optimum and so once missed a feasible path 0.25 % better.
+- The margin shrinks with the grid step; passes repeat until the step is below ``tol`` of the
+  line's length. The grid optimum of each pass is kept in the next grid, so the cost never rises.
 """
 
 from __future__ import annotations
@@ -13,8 +27,8 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import minimize
 
+from lavlink.plan import kernels
 from lavlink.plan.geometry import Array
 from lavlink.plan.objective import PathObjective
 from lavlink.plan.optimize import OptimizeResult, as_bounds
@@ -22,76 +36,197 @@ from lavlink.plan.optimize import OptimizeResult, as_bounds
 
 @dataclass(frozen=True)
 class DPOptions:
-    """Grid size, refinement passes, and how wide each refined band is in grid steps."""
+    """Grid sizes, refinement and stopping rule (see the module docstring)."""
 
-    grid: int = 121
-    refinements: int = 4
-    band_steps: float = 3.0
-    polish: bool = True
+    grid: int = 121               # uniform points of the first grid over the box
+    refine_grid: int = 41         # points of every refined grid
+    band_steps: float = 3.0       # half-width, in steps of the previous grid, round each kept node
+    margin: float = 0.2           # first pass keeps nodes within margin × (1 - k) × its step
+    margin_decay: float = 0.25    # ... and each later pass a margin this much smaller
+    tol: float = 1e-6             # stop when every dimension's step is below tol * L ...
+    stall_tol: float = 1e-10      # ... or two passes in a row improved the cost by less than this
+    max_passes: int = 20
+    edge_offsets: tuple[float, ...] = (0.0, 0.5, 1.0, 2.0)   # in sagittas (see edge_ordinates)
+    backend: str = "numba"        # or "numpy" (the oracle)
 
 
-def grid_shortest_path(objective: PathObjective, grids: Array) -> tuple[Array, float]:
-    """The cheapest path whose ordinate j is one of ``grids[j]`` (shape (n, G)): (ordinates, cost)."""
-    n, g = grids.shape
+def grid_dp(objective: PathObjective, grids: Array, feasible_only: bool = False,
+            backend: str = "numba") -> tuple[Array, float, Array, Array]:
+    """The cheapest path whose ordinate j is one of ``grids[j]`` ((n, G)), exactly.
+
+    Returns (grid index of each ordinate, cost, forward values, backward values), where
+    ``forward[j, g] + backward[j, g]`` is the cost of the best grid path through node (j, g). With
+    ``feasible_only`` segments that enter a circle are forbidden (cost +inf everywhere if no grid
+    path is feasible).
+    """
+    grids = np.ascontiguousarray(grids, dtype=float)
+    if backend == "numba":
+        t = objective.table
+        idx, cost, fwd, bwd = kernels.grid_dp(grids, t.xs, t.ptr, t.thr, t.ca, t.cc, t.r2, t.deg, t.k,
+                                              feasible_only)
+        return idx, float(cost), fwd, bwd
+    return _grid_dp_numpy(objective, grids, feasible_only)
+
+
+def _layer(objective: PathObjective, i: int, a: Array, b: Array, feasible_only: bool) -> Array:
+    ya = np.repeat(a, b.size)[:, None]
+    yb = np.tile(b, a.size)[:, None]
+    threat, length, gated = objective.segment_parts([i], ya, yb)
     k = objective.k
-    layers = [np.zeros(1), *grids, np.zeros(1)]      # start and target sit on the line
-    value = np.zeros(1)
-    back: list[np.ndarray] = []
-    for i in range(n + 1):
-        a, b = layers[i], layers[i + 1]
-        ya = np.repeat(a, b.size)[:, None]
-        yb = np.tile(b, a.size)[:, None]
-        threat, length, _ = objective.segment_parts([i], ya, yb)
-        cost = (k * threat[:, 0] + (1 - k) * length[:, 0]).reshape(a.size, b.size)
-        total = value[:, None] + cost
-        best = np.argmin(total, axis=0)
-        back.append(best)
-        value = total[best, np.arange(b.size)]
-    # walk back from the target
-    idx = np.zeros(n + 2, dtype=int)
-    for i in range(n, -1, -1):
-        idx[i] = back[i][idx[i + 1]]
-    ordinates = np.array([grids[j, idx[j + 1]] for j in range(n)])
-    return ordinates, float(value[0])
+    if feasible_only:
+        cost = np.where(gated[:, 0], np.inf, (1 - k) * length[:, 0])
+    else:
+        cost = k * threat[:, 0] + (1 - k) * length[:, 0]
+    return cost.reshape(a.size, b.size)
+
+
+def _grid_dp_numpy(objective: PathObjective, grids: Array, feasible_only: bool
+                   ) -> tuple[Array, float, Array, Array]:
+    n, g = grids.shape
+    zero = np.zeros(1)
+    costs = [_layer(objective, 0, zero, grids[0], feasible_only)]
+    costs += [_layer(objective, i, grids[i - 1], grids[i], feasible_only) for i in range(1, n)]
+    costs.append(_layer(objective, n, grids[n - 1], zero, feasible_only))
+    forward = np.empty((n, g))
+    back = np.zeros((n, g), dtype=np.int64)
+    forward[0] = costs[0][0]
+    for i in range(1, n):
+        total = forward[i - 1][:, None] + costs[i]
+        back[i] = np.argmin(total, axis=0)
+        forward[i] = total[back[i], np.arange(g)]
+    backward = np.empty((n, g))
+    backward[n - 1] = costs[n][:, 0]
+    for i in range(n - 1, 0, -1):
+        backward[i - 1] = (costs[i] + backward[i][None, :]).min(axis=1)
+    final = forward[n - 1] + costs[n][:, 0]
+    idx = np.empty(n, dtype=np.int64)
+    idx[n - 1] = int(np.argmin(final))
+    for i in range(n - 1, 0, -1):
+        idx[i - 1] = back[i, idx[i]]
+    return idx, float(final[idx[n - 1]]), forward, backward
+
+
+def grid_shortest_path(objective: PathObjective, grids: Array, feasible_only: bool = False,
+                       backend: str = "numba") -> tuple[Array, float]:
+    """The cheapest grid path: (ordinates, cost)."""
+    idx, cost, _, _ = grid_dp(objective, grids, feasible_only, backend)
+    return np.asarray(grids)[np.arange(len(idx)), idx], cost
+
+
+def edge_ordinates(objective: PathObjective, offsets: Array) -> list[Array]:
+    """Per dimension, ordinates just outside each chord of a circle spanning its abscissa.
+
+    ``offsets`` are in units of the sagitta ``ΔL² / (8 R)``: how far outside the circle two
+    waypoints one step apart must be for the segment between them not to cut it. Both ends of
+    every chord get every offset (plus a hair, 1e-6 L, so that offset 0 is outside the circle).
+    """
+    xs = objective.frame.abscissae(objective.n)
+    delta = objective.frame.length / (objective.n + 1)
+    dx = xs[:, None] - objective.centres_along[None, :]
+    r = objective.radii[None, :]
+    spans = np.abs(dx) < r
+    half = np.sqrt(np.maximum(r**2 - dx**2, 0.0))
+    sagitta = delta**2 / (8 * objective.radii)
+    hair = 1e-6 * objective.frame.length
+    cross = objective.centres_cross
+    out = []
+    for j in range(objective.n):
+        s = np.nonzero(spans[j])[0]
+        reach = half[j, s][:, None] + hair + sagitta[s][:, None] * offsets[None, :]
+        out.append(np.concatenate([(cross[s][:, None] + reach).ravel(), (cross[s][:, None] - reach).ravel()]))
+    return out
+
+
+def _pack(columns: list[Array]) -> Array:
+    """(n, G) grids from per-dimension value sets of different sizes (padded with repeats)."""
+    g = max(len(c) for c in columns)
+    out = np.empty((len(columns), g))
+    for j, c in enumerate(columns):
+        out[j] = np.concatenate([c, np.full(g - len(c), c[-1])])
+    return out
+
+
+def _refined_column(kept: Array, half: float, lo: float, hi: float, points: int, best: float
+                    ) -> tuple[Array, float]:
+    """``points`` values spread evenly over the union of [v - half, v + half] for v in ``kept``,
+    inside [lo, hi], plus ``best`` itself; and their step."""
+    kept = np.unique(kept)
+    a = np.maximum(kept - half, lo)
+    b = np.minimum(kept + half, hi)
+    # merge overlapping intervals
+    starts, ends = [a[0]], [b[0]]
+    for s, e in zip(a[1:], b[1:]):
+        if s <= ends[-1]:
+            ends[-1] = max(ends[-1], e)
+        else:
+            starts.append(s)
+            ends.append(e)
+    widths = np.array(ends) - np.array(starts)
+    total = widths.sum()
+    if total <= 0:
+        return np.array([best]), 0.0
+    pos = np.linspace(0.0, total, points)
+    cum = np.concatenate([[0.0], np.cumsum(widths)])
+    which = np.clip(np.searchsorted(cum, pos, side="right") - 1, 0, len(widths) - 1)
+    values = np.array(starts)[which] + (pos - cum[which])
+    return np.unique(np.concatenate([values, [best]])), float(total / max(points - 1, 1))
 
 
 def dp(objective: PathObjective, bounds: Array, options: DPOptions | None = None) -> OptimizeResult:
-    """Minimise ``objective`` over ``bounds`` by grid DP, refinement and a local polish."""
+    """Minimise ``objective`` over ``bounds``, feasibility first, by refined grid DP."""
     opts = options or DPOptions()
     started = time.perf_counter()
     lo, hi = as_bounds(bounds)
     n = lo.size
-    grids = np.linspace(lo, hi, opts.grid).T                  # (n, G)
-    history: list[float] = []
-    history_nfev: list[int] = []
-    history_seconds: list[float] = []
-    nfev = 0
-    per_pass = opts.grid**2          # (n + 1) G² segments: G² paths' worth of evaluations
-    best_y, best_f = grids[:, opts.grid // 2], np.inf
-    for _ in range(opts.refinements + 1):
-        y, f = grid_shortest_path(objective, grids)
-        nfev += per_pass
-        if f < best_f:
-            best_y, best_f = y, f
-        history.append(best_f)
-        history_nfev.append(nfev)
-        history_seconds.append(time.perf_counter() - started)
-        step = (grids[:, -1] - grids[:, 0]) / (opts.grid - 1)
+    length = objective.frame.length
+    columns = [np.linspace(lo[j], hi[j], opts.grid) for j in range(n)]
+    step = (hi - lo) / max(opts.grid - 1, 1)
+    if opts.edge_offsets:
+        for j, extra in enumerate(edge_ordinates(objective, np.array(opts.edge_offsets))):
+            extra = extra[(extra >= lo[j]) & (extra <= hi[j])]
+            columns[j] = np.unique(np.concatenate([columns[j], extra]))
+    grids = _pack(columns)
+    feasible_only = True
+    idx, best_f, fwd, bwd = grid_dp(objective, grids, True, opts.backend)
+    if not np.isfinite(best_f):
+        # no feasible grid path: minimise the objective itself (SPEC: lower objective wins)
+        feasible_only = False
+        idx, best_f, fwd, bwd = grid_dp(objective, grids, False, opts.backend)
+    per_pass = grids.shape[1] ** 2
+    nfev = per_pass
+    best_y = grids[np.arange(n), idx]
+    history, history_nfev, history_seconds = [best_f], [nfev], [time.perf_counter() - started]
+    passes = 1
+    stalled = 0
+    margin = opts.margin * (1 - objective.k) * float(step.max())
+    while passes < opts.max_passes and float(step.max()) > opts.tol * length and stalled < 2:
+        through = fwd + bwd
+        keep = through <= best_f + margin + 1e-12
         half = opts.band_steps * step
-        grids = np.linspace(np.maximum(best_y - half, lo), np.minimum(best_y + half, hi), opts.grid).T
-    reason = "grid"
-    if opts.polish:
-        step = (grids[:, -1] - grids[:, 0]) / (opts.grid - 1)
-        box = list(zip(np.maximum(best_y - 4 * step, lo), np.minimum(best_y + 4 * step, hi)))
-        res = minimize(lambda v: float(objective(v[None, :])[0]), best_y, method="Powell", bounds=box,
-                       options={"xtol": 1e-9, "ftol": 1e-12, "maxfev": 200 * n})
-        nfev += int(res.nfev)
-        if res.fun < best_f:
-            best_y, best_f, reason = np.asarray(res.x, dtype=float), float(res.fun), "polished"
+        if opts.backend == "numba":
+            grids, step = kernels.refine_grids(grids, keep, best_y, half, lo, hi, opts.refine_grid)
+        else:
+            refined = [_refined_column(grids[j][keep[j]] if keep[j].any() else best_y[j:j + 1],
+                                       half[j], lo[j], hi[j], opts.refine_grid, best_y[j])
+                       for j in range(n)]
+            step = np.array([st for _, st in refined])
+            grids = _pack([c for c, _ in refined])
+        idx, f, fwd, bwd = grid_dp(objective, grids, feasible_only, opts.backend)
+        nfev += grids.shape[1] ** 2
+        passes += 1
+        # the grid's own error shrinks with its step: so does the margin of the kept nodes
+        margin *= opts.margin_decay
+        stalled = stalled + 1 if best_f - f <= opts.stall_tol * abs(best_f) else 0
+        if f <= best_f:
+            best_f, best_y = f, grids[np.arange(n), idx]
         history.append(best_f)
         history_nfev.append(nfev)
         history_seconds.append(time.perf_counter() - started)
-    return OptimizeResult(x=best_y, fun=best_f, nfev=nfev, nit=opts.refinements + 1,
+    # the reported cost is the objective's own figure for the path (same numbers, summed as it sums)
+    cost, infeasible = objective.evaluate(best_y[None, :])
+    return OptimizeResult(x=best_y, fun=float(cost[0]), nfev=nfev, nit=passes,
                           history=np.array(history), history_nfev=np.array(history_nfev),
-                          history_seconds=np.array(history_seconds), reason=reason,
-                          seconds=time.perf_counter() - started)
+                          history_seconds=np.array(history_seconds),
+                          reason="grid" if feasible_only else "grid (no feasible grid path)",
+                          seconds=time.perf_counter() - started, feasible=not bool(infeasible[0]),
+                          history_feasible=np.full(len(history), feasible_only))

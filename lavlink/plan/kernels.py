@@ -39,32 +39,21 @@ def _exposure(cx: float, cy: float, dx: float, dy: float, r2: float) -> float:
     return acc
 
 
-@njit(cache=True, inline="always")
-def _segment(xa: float, xb: float, ya: float, yb: float, ptr_a: int, ptr_b: int, thr: np.ndarray,
-             ca: np.ndarray, cc: np.ndarray, r2: np.ndarray, deg: np.ndarray,
-             with_threat: bool) -> tuple[float, float, bool]:
-    """(threat cost, length, gated) of one segment; the quadrature only when ``with_threat``."""
-    dx = xb - xa
-    dy = yb - ya
-    len2_raw = dx * dx + dy * dy
-    seg = np.sqrt(len2_raw)
-    len2 = max(len2_raw, DISTANCE_EPS)
-    threat = 0.0
-    gated = False
-    for q in range(ptr_a, ptr_b):
-        t = thr[q]
-        cx = ca[t] - xa
-        cy = cc[t] - ya
-        u = (cx * dx + cy * dy) / len2
-        u = min(max(u, 0.0), 1.0)
-        ex = cx - u * dx
-        ey = cy - u * dy
-        if ex * ex + ey * ey < r2[t]:
-            gated = True
-            if not with_threat:
-                break
-            threat += _exposure(cx, cy, dx, dy, r2[t]) * deg[t] * seg
-    return threat / 5.0, seg, gated
+@njit(cache=True)
+def _pair_gate(xa: float, ya: float, dx: float, dy: float, len2: float, y_min: float, y_max: float,
+               ca: float, cc: float, r2: float) -> bool:
+    """Does the segment (xa, ya) + s (dx, dy), s in [0, 1], enter the circle (ca, cc, sqrt(r2))?"""
+    r = np.sqrt(r2)
+    # exact quick reject: a segment whose ordinates all lie beyond the circle never enters it
+    if y_max <= cc - r or y_min >= cc + r:
+        return False
+    cx = ca - xa
+    cy = cc - ya
+    u = (cx * dx + cy * dy) / max(len2, DISTANCE_EPS)
+    u = min(max(u, 0.0), 1.0)
+    ex = cx - u * dx
+    ey = cy - u * dy
+    return ex * ex + ey * ey < r2
 
 
 @njit(cache=True)
@@ -81,11 +70,21 @@ def path_parts(y: np.ndarray, xs: np.ndarray, ptr: np.ndarray, thr: np.ndarray, 
         ya = 0.0
         for i in range(n + 1):
             yb = y[p, i] if i < n else 0.0
-            th, seg, gated = _segment(xs[i], xs[i + 1], ya, yb, ptr[i], ptr[i + 1], thr, ca, cc, r2,
-                                      deg, True)
-            total_threat += th
+            xa = xs[i]
+            dx = xs[i + 1] - xa
+            dy = yb - ya
+            len2 = dx * dx + dy * dy
+            seg = np.sqrt(len2)
             total_len += seg
-            bad = bad or gated
+            y_min = min(ya, yb)
+            y_max = max(ya, yb)
+            seg_threat = 0.0
+            for q in range(ptr[i], ptr[i + 1]):
+                t = thr[q]
+                if _pair_gate(xa, ya, dx, dy, len2, y_min, y_max, ca[t], cc[t], r2[t]):
+                    bad = True
+                    seg_threat += _exposure(ca[t] - xa, cc[t] - ya, dx, dy, r2[t]) * deg[t] * seg
+            total_threat += seg_threat / 5.0
             ya = yb
         threat_cost[p] = total_threat
         fuel[p] = total_len
@@ -102,14 +101,30 @@ def layer_costs(i: int, ga: np.ndarray, gb: np.ndarray, xs: np.ndarray, ptr: np.
     With ``feasible_only`` a segment that enters a circle costs +inf and its quadrature is skipped
     (a feasible path's threat cost is 0, so only the length is needed).
     """
+    xa = xs[i]
+    dx = xs[i + 1] - xa
     for a in range(ga.size):
+        ya = ga[a]
         for b in range(gb.size):
-            th, seg, gated = _segment(xs[i], xs[i + 1], ga[a], gb[b], ptr[i], ptr[i + 1], thr, ca, cc,
-                                      r2, deg, not feasible_only)
+            yb = gb[b]
+            dy = yb - ya
+            len2 = dx * dx + dy * dy
+            seg = np.sqrt(len2)
+            y_min = min(ya, yb)
+            y_max = max(ya, yb)
+            gated = False
+            threat = 0.0
+            for q in range(ptr[i], ptr[i + 1]):
+                t = thr[q]
+                if _pair_gate(xa, ya, dx, dy, len2, y_min, y_max, ca[t], cc[t], r2[t]):
+                    gated = True
+                    if feasible_only:
+                        break
+                    threat += _exposure(ca[t] - xa, cc[t] - ya, dx, dy, r2[t]) * deg[t] * seg
             if feasible_only:
                 out[a, b] = np.inf if gated else (1.0 - k) * seg
             else:
-                out[a, b] = k * th + (1.0 - k) * seg
+                out[a, b] = k * (threat / 5.0) + (1.0 - k) * seg
 
 
 @njit(cache=True)
@@ -228,3 +243,261 @@ def efwa_sparks(fireworks: np.ndarray, counts: np.ndarray, amps: np.ndarray, bes
             if out[s, d] < lo[d] or out[s, d] > hi[d]:
                 out[s, d] = lo[d] + mapping[s, d] * (hi[d] - lo[d])
     return out
+
+
+@njit(cache=True)
+def _seg_clear(ax: float, ay: float, bx: float, by: float, centres: np.ndarray, radii: np.ndarray,
+               tol: float) -> bool:
+    dx = bx - ax
+    dy = by - ay
+    len2 = max(dx * dx + dy * dy, 1e-300)
+    for k in range(radii.size):
+        cx = centres[k, 0] - ax
+        cy = centres[k, 1] - ay
+        t = min(max((cx * dx + cy * dy) / len2, 0.0), 1.0)
+        ex = cx - t * dx
+        ey = cy - t * dy
+        if np.sqrt(ex * ex + ey * ey) < radii[k] - tol:
+            return False
+    return True
+
+
+@njit(cache=True)
+def visibility_graph(ps: np.ndarray, pf: np.ndarray, centres: np.ndarray, radii: np.ndarray,
+                     tol: float) -> tuple[float, np.ndarray, np.ndarray, np.ndarray]:
+    """Shortest threat-free path from ``ps`` to ``pf`` around circles on the tangent visibility
+    graph (see :mod:`lavlink.plan.visibility`).
+
+    Returns (length, node chain start->target, node points (V, 2), node circle (V,), -1 for the
+    start and target); the length is inf (and the chain empty) when no threat-free path exists.
+    """
+    k_count = radii.size
+    cap = 2 + 4 * k_count + 4 * k_count * max(k_count - 1, 0)
+    pts = np.empty((cap, 2))
+    circ = np.full(cap, -1, dtype=np.int64)
+    seg_a = np.empty(cap, dtype=np.int64)
+    seg_b = np.empty(cap, dtype=np.int64)
+    pts[0] = ps
+    pts[1] = pf
+    v = 2
+    m = 0
+    seg_a[m] = 0
+    seg_b[m] = 1
+    m += 1
+    for i in range(k_count):
+        cx, cy, r = centres[i, 0], centres[i, 1], radii[i]
+        for end in range(2):
+            px, py = pts[end, 0], pts[end, 1]
+            rx, ry = px - cx, py - cy
+            d = np.sqrt(rx * rx + ry * ry)
+            if d < r:
+                continue
+            cos_b = r / d
+            sin_b = np.sqrt(max(1.0 - cos_b * cos_b, 0.0))
+            ex, ey = rx / d, ry / d
+            for s in (1.0, -1.0):
+                nx = cos_b * ex - s * sin_b * ey
+                ny = cos_b * ey + s * sin_b * ex
+                pts[v, 0] = cx + r * nx
+                pts[v, 1] = cy + r * ny
+                circ[v] = i
+                seg_a[m] = end
+                seg_b[m] = v
+                v += 1
+                m += 1
+    for i in range(k_count):
+        for j in range(i + 1, k_count):
+            rx = centres[j, 0] - centres[i, 0]
+            ry = centres[j, 1] - centres[i, 1]
+            d = np.sqrt(rx * rx + ry * ry)
+            r1, r2 = radii[i], radii[j]
+            if d <= abs(r1 - r2) or d == 0.0:
+                continue
+            ex, ey = rx / d, ry / d
+            for sign_r in (1.0, -1.0):
+                cos_f = (r1 - sign_r * r2) / d
+                if abs(cos_f) > 1.0:
+                    continue
+                sin_f = np.sqrt(max(1.0 - cos_f * cos_f, 0.0))
+                for s in (1.0, -1.0):
+                    nx = cos_f * ex - s * sin_f * ey
+                    ny = cos_f * ey + s * sin_f * ex
+                    pts[v, 0] = centres[i, 0] + r1 * nx
+                    pts[v, 1] = centres[i, 1] + r1 * ny
+                    circ[v] = i
+                    pts[v + 1, 0] = centres[j, 0] + sign_r * r2 * nx
+                    pts[v + 1, 1] = centres[j, 1] + sign_r * r2 * ny
+                    circ[v + 1] = j
+                    seg_a[m] = v
+                    seg_b[m] = v + 1
+                    v += 2
+                    m += 1
+    # usable nodes: not inside another circle
+    ok = np.ones(v, dtype=np.bool_)
+    for q in range(v):
+        for k in range(k_count):
+            if k == circ[q]:
+                continue
+            dx = pts[q, 0] - centres[k, 0]
+            dy = pts[q, 1] - centres[k, 1]
+            if np.sqrt(dx * dx + dy * dy) < radii[k] - tol:
+                ok[q] = False
+                break
+    w = np.full((v, v), np.inf)
+    for e in range(m):
+        a, b = seg_a[e], seg_b[e]
+        if ok[a] and ok[b] and _seg_clear(pts[a, 0], pts[a, 1], pts[b, 0], pts[b, 1], centres, radii, tol):
+            length = np.sqrt((pts[b, 0] - pts[a, 0]) ** 2 + (pts[b, 1] - pts[a, 1]) ** 2)
+            if length < w[a, b]:
+                w[a, b] = length
+                w[b, a] = length
+    two_pi = 2.0 * np.pi
+    for i in range(k_count):
+        cx, cy, r = centres[i, 0], centres[i, 1], radii[i]
+        members = np.empty(v, dtype=np.int64)
+        cnt = 0
+        for q in range(v):
+            if circ[q] == i and ok[q]:
+                members[cnt] = q
+                cnt += 1
+        if cnt < 2:
+            continue
+        members = members[:cnt]
+        ang = np.empty(cnt)
+        for q in range(cnt):
+            ang[q] = np.arctan2(pts[members[q], 1] - cy, pts[members[q], 0] - cx)
+        order = np.argsort(ang)
+        members = members[order]
+        ang = ang[order]
+        barriers = np.empty(2 * k_count)
+        nb = 0
+        for j in range(k_count):
+            if j == i:
+                continue
+            dx = centres[j, 0] - cx
+            dy = centres[j, 1] - cy
+            d = np.sqrt(dx * dx + dy * dy)
+            rj = radii[j]
+            if d >= r + rj or d <= abs(r - rj):
+                continue
+            half = np.arccos(min(max((r * r + d * d - rj * rj) / (2.0 * r * d), -1.0), 1.0))
+            mid = np.arctan2(dy, dx)
+            barriers[nb] = mid - half
+            barriers[nb + 1] = mid + half
+            nb += 2
+        for q in range(cnt):
+            u = members[q]
+            nxt = members[(q + 1) % cnt]
+            a0 = ang[q]
+            span = (ang[(q + 1) % cnt] - a0) % two_pi
+            if u == nxt or span == 0.0:
+                continue
+            blocked = False
+            for bq in range(nb):
+                rel = (barriers[bq] - a0) % two_pi
+                if rel > 0.0 and rel < span:
+                    blocked = True
+                    break
+            if not blocked:
+                mx = cx + r * np.cos(a0 + span / 2)
+                my = cy + r * np.sin(a0 + span / 2)
+                for k in range(k_count):
+                    if k == i:
+                        continue
+                    dx = mx - centres[k, 0]
+                    dy = my - centres[k, 1]
+                    if np.sqrt(dx * dx + dy * dy) < radii[k] - tol:
+                        blocked = True
+                        break
+            if not blocked:
+                length = r * span
+                if length < w[u, nxt]:
+                    w[u, nxt] = length
+                    w[nxt, u] = length
+    # dense Dijkstra from the start
+    dist = np.full(v, np.inf)
+    pred = np.full(v, -1, dtype=np.int64)
+    done = np.zeros(v, dtype=np.bool_)
+    dist[0] = 0.0
+    for _ in range(v):
+        best = np.inf
+        u = -1
+        for q in range(v):
+            if not done[q] and dist[q] < best:
+                best = dist[q]
+                u = q
+        if u < 0 or u == 1:
+            break
+        done[u] = True
+        for q in range(v):
+            nd = best + w[u, q]
+            if nd < dist[q]:
+                dist[q] = nd
+                pred[q] = u
+    if not np.isfinite(dist[1]):
+        return np.inf, np.zeros(0, dtype=np.int64), pts[:v].copy(), circ[:v].copy()
+    chain = np.empty(v, dtype=np.int64)
+    c = 0
+    q = 1
+    while q != -1:
+        chain[c] = q
+        c += 1
+        q = pred[q]
+    return dist[1], chain[:c][::-1].copy(), pts[:v].copy(), circ[:v].copy()
+
+
+@njit(cache=True)
+def refine_grids(grids: np.ndarray, keep: np.ndarray, best: np.ndarray, half: np.ndarray,
+                 lo: np.ndarray, hi: np.ndarray, points: int) -> tuple[np.ndarray, np.ndarray]:
+    """dp's next grids: per dimension, ``points`` values spread evenly over the union of
+    [v - half, v + half] (inside [lo, hi]) for the kept values v, plus the best path's value.
+
+    Mirrors :func:`lavlink.plan.dp._refined_column` (the oracle). Returns (grids (n, points + 1),
+    step of each dimension); a dimension with nothing kept is refined round ``best``.
+    """
+    n, g = grids.shape
+    out = np.empty((n, points + 1))
+    steps = np.empty(n)
+    vals = np.empty(g)
+    starts = np.empty(g)
+    ends = np.empty(g)
+    for j in range(n):
+        m = 0
+        for q in range(g):
+            if keep[j, q]:
+                vals[m] = grids[j, q]
+                m += 1
+        if m == 0:
+            vals[0] = best[j]
+            m = 1
+        v = np.sort(vals[:m])
+        # merged intervals
+        c = 0
+        for q in range(m):
+            a = max(v[q] - half[j], lo[j])
+            b = min(v[q] + half[j], hi[j])
+            if c > 0 and a <= ends[c - 1]:
+                ends[c - 1] = max(ends[c - 1], b)
+            else:
+                starts[c] = a
+                ends[c] = b
+                c += 1
+        total = 0.0
+        for q in range(c):
+            total += ends[q] - starts[q]
+        if total <= 0.0:
+            for q in range(points + 1):
+                out[j, q] = best[j]
+            steps[j] = 0.0
+            continue
+        w = 0
+        acc = 0.0
+        for q in range(points):
+            pos = total * q / (points - 1) if points > 1 else 0.0
+            while w < c - 1 and pos > acc + (ends[w] - starts[w]):
+                acc += ends[w] - starts[w]
+                w += 1
+            out[j, q] = min(starts[w] + (pos - acc), ends[w])
+        out[j, points] = best[j]
+        steps[j] = total / max(points - 1, 1)
+    return out, steps

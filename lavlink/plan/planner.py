@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, replace
 
@@ -15,6 +16,7 @@ from lavlink.plan.geometry import Array
 from lavlink.plan.objective import PathObjective
 from lavlink.plan.optimize import OptimizeResult
 from lavlink.plan.prior import SearchSpace, ThreatInFrame, prior_space
+from lavlink.plan.visibility import FreePath, shortest_free_path
 from lavlink.scenario import Scenario
 
 METHODS: tuple[str, ...] = ("efwa-pk", "efwa", "facpso", "dp")
@@ -34,8 +36,49 @@ PATH_EFWA = EFWAOptions(fireworks=3, amplitude_init_frac=0.15)
 
 
 @dataclass(frozen=True, eq=False)
+class Certificate:
+    """What is known about the optimum without optimising (SPEC §2.1): the threat-free bound.
+
+    ``free_path_length`` is the exact shortest threat-free length (visibility graph over the
+    circles; inf when none exists); ``lower_bound = (1 - k) × free_path_length`` bounds the cost of
+    every feasible path from below (NaN when no threat-free path exists).
+    """
+
+    free_path_length: float
+    lower_bound: float
+
+    @property
+    def free_path_exists(self) -> bool:
+        return math.isfinite(self.free_path_length)
+
+
+def certificate(scenario: Scenario, k: float) -> Certificate:
+    """The certificate of a scenario: one visibility-graph shortest path (about 0.15 ms)."""
+    return _certificate(free_path(scenario), k)
+
+
+def free_path(scenario: Scenario) -> FreePath:
+    centres = np.array([t.position for t in scenario.threats], dtype=float).reshape(-1, 2)
+    radii = np.array([t.radius for t in scenario.threats], dtype=float)
+    return shortest_free_path(scenario.start, scenario.target, centres, radii)
+
+
+def _certificate(path: FreePath, k: float) -> Certificate:
+    bound = (1 - k) * path.length if path.exists else math.nan
+    return Certificate(free_path_length=path.length, lower_bound=bound)
+
+
+@dataclass(frozen=True, eq=False)
 class PlanResult:
-    """A planned path and how it was found. Waypoints are in map units, start and target included."""
+    """A planned path and how it was found. Waypoints are in map units, start and target included.
+
+    The certificate: ``lower_bound`` = (1 - k) × the shortest threat-free length, a lower bound on
+    the cost of every feasible path (NaN when no threat-free path exists); ``gap_to_bound_pct`` =
+    how far above it this plan's cost lies (NaN without a bound; for a feasible plan it bounds the
+    plan's gap to the true optimum); ``free_path_exists`` = a threat-free path from start to target
+    exists at all. ``infeasible_but_free_path_exists`` flags the plan the bridge must not fly
+    although a threat-free path exists (the planner failed, not the world).
+    """
 
     method: str
     n: int
@@ -56,6 +99,14 @@ class PlanResult:
     history_seconds: Array
     reason: str
     space: SearchSpace | None = None
+    lower_bound: float = math.nan
+    gap_to_bound_pct: float = math.nan
+    free_path_exists: bool = False
+    free_path_length: float = math.inf
+
+    @property
+    def infeasible_but_free_path_exists(self) -> bool:
+        return self.free_path_exists and not self.feasible
 
 
 def threats_in_frame(objective: PathObjective) -> list[ThreatInFrame]:
@@ -70,9 +121,12 @@ def naive_bounds(length: float, n: int) -> Array:
 
 
 def _result(method: str, seed: int, objective: PathObjective, opt: OptimizeResult, bounds: Array,
-            started: float, opt_started: float, space: SearchSpace | None, extra_nfev: int = 0
-            ) -> PlanResult:
+            started: float, opt_started: float, space: SearchSpace | None, cert: Certificate,
+            extra_nfev: int = 0) -> PlanResult:
     parts = objective.parts(opt.x[None, :])
+    cost = float(parts.cost[0])
+    gap = 100.0 * (cost / cert.lower_bound - 1.0) if cert.free_path_exists and cert.lower_bound > 0 \
+        else math.nan
     return PlanResult(
         method=method, n=objective.n, seed=seed, k=objective.k,
         waypoints=objective.frame.decode(opt.x), ordinates=opt.x.copy(),
@@ -80,7 +134,9 @@ def _result(method: str, seed: int, objective: PathObjective, opt: OptimizeResul
         fuel_cost=float(parts.fuel_cost[0]), feasible=bool(parts.feasible[0]),
         bounds=bounds, nfev=opt.nfev + extra_nfev, nit=opt.nit, seconds=time.perf_counter() - started,
         history=opt.history, history_nfev=opt.history_nfev + extra_nfev,
-        history_seconds=opt.history_seconds + (opt_started - started), reason=opt.reason, space=space)
+        history_seconds=opt.history_seconds + (opt_started - started), reason=opt.reason, space=space,
+        lower_bound=cert.lower_bound, gap_to_bound_pct=gap, free_path_exists=cert.free_path_exists,
+        free_path_length=cert.free_path_length)
 
 
 def plan(scenario: Scenario, n: int | None = None, method: str | None = None,
@@ -109,6 +165,7 @@ def plan(scenario: Scenario, n: int | None = None, method: str | None = None,
     rng = np.random.default_rng(seed)
     started = time.perf_counter()
     objective = PathObjective.build(scenario.start, scenario.target, scenario.threats, n, k)
+    cert = certificate(scenario, k)
     warm: Array | None = None if x0 is None else np.atleast_2d(np.asarray(x0, dtype=float))
 
     space = None
@@ -131,4 +188,4 @@ def plan(scenario: Scenario, n: int | None = None, method: str | None = None,
         # The candidate spaces' mid-seeds count against the budget: ``evaluations`` is the total.
         opts = replace(options or PATH_EFWA, max_evaluations=max(1, budget - extra))
         opt = efwa(objective, bounds, opts, rng, x0=seeds)
-    return _result(method, seed, objective, opt, bounds, started, opt_started, space, extra)
+    return _result(method, seed, objective, opt, bounds, started, opt_started, space, cert, extra)
