@@ -2,7 +2,8 @@
 
 Its equations could not be recovered; this is a reconstruction from its three named mechanisms, and
 outputs label it so: logistic-map chaotic numbers in place of every uniform draw, rank-power fitness
-scaling, and an inertia weight that adapts per particle to its scaled fitness.
+scaling, and an inertia weight that adapts per particle to its scaled fitness. Like every lavlink
+optimiser it ranks feasibility first (Deb's rule) for personal and global bests and the ranks.
 """
 
 from __future__ import annotations
@@ -14,7 +15,15 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from lavlink.plan.geometry import Array
-from lavlink.plan.optimize import Objective, OptimizeResult, as_bounds
+from lavlink.plan.optimize import (
+    Objective,
+    OptimizeResult,
+    as_bounds,
+    best_index,
+    evaluate,
+    feasibility_ranked,
+)
+from lavlink.plan.optimize import better as better_than
 
 LABEL = "FAC-PSO (reconstruction, SPEC §5)"
 # The logistic map's fixed points and the preimages that fall onto them within a few steps.
@@ -85,15 +94,17 @@ def facpso(objective: Objective, bounds: ArrayLike, options: FACPSOOptions | Non
         seeds = np.clip(np.atleast_2d(np.asarray(x0, dtype=float)), lo, hi)[:p]
         x[: len(seeds)] = seeds
     v = (chaos.next()[0] * 2 - 1) * vmax
-    f = np.asarray(objective(x), dtype=float)
+    f, bad = evaluate(objective, x)
     nfev = p
-    pbest, pbest_f = x.copy(), f.copy()
-    g = int(np.argmin(f))
-    gbest, gbest_f = x[g].copy(), float(f[g])
+    pbest, pbest_f, pbest_bad = x.copy(), f.copy(), bad.copy()
+    g = best_index(f, bad)
+    gbest, gbest_f, gbest_bad = x[g].copy(), float(f[g]), bool(bad[g])
     history, history_nfev, history_seconds = [gbest_f], [nfev], [time.perf_counter() - started]
+    history_bad = [gbest_bad]
     nit = 0
     while nfev < budget:
-        scaled = rank_scaled_fitness(f, opts.scaling_power)
+        # ranks in Deb's order: any feasible particle ranks above any infeasible one
+        scaled = rank_scaled_fitness(feasibility_ranked(f, bad), opts.scaling_power)
         w = (opts.w_max - opts.w_span * scaled)[:, None]
         r = chaos.next()
         v = w * v + opts.c1 * r[0] * (pbest - x) + opts.c2 * r[1] * (gbest - x)
@@ -103,18 +114,23 @@ def facpso(objective: Objective, bounds: ArrayLike, options: FACPSOOptions | Non
         x = np.clip(x, lo, hi)
         v[outside] = 0.0
         take = min(p, budget - nfev)
-        f_new = np.asarray(objective(x[:take]), dtype=float)
+        f_new, bad_new = evaluate(objective, x[:take])
         f = np.concatenate([f_new, f[take:]]) if take < p else f_new
+        bad = np.concatenate([bad_new, bad[take:]]) if take < p else bad_new
         nfev += take
         nit += 1
-        better = f[:take] < pbest_f[:take]
+        # Deb's rule: feasible beats infeasible; otherwise the lower objective
+        better = np.where(bad[:take] == pbest_bad[:take], f[:take] < pbest_f[:take], ~bad[:take])
         pbest[:take][better], pbest_f[:take][better] = x[:take][better], f[:take][better]
-        g = int(np.argmin(pbest_f))
-        if pbest_f[g] < gbest_f:
-            gbest, gbest_f = pbest[g].copy(), float(pbest_f[g])
+        pbest_bad[:take][better] = bad[:take][better]
+        g = best_index(pbest_f, pbest_bad)
+        if better_than(float(pbest_f[g]), bool(pbest_bad[g]), gbest_f, gbest_bad):
+            gbest, gbest_f, gbest_bad = pbest[g].copy(), float(pbest_f[g]), bool(pbest_bad[g])
         history.append(gbest_f)
         history_nfev.append(nfev)
         history_seconds.append(time.perf_counter() - started)
+        history_bad.append(gbest_bad)
     return OptimizeResult(x=gbest, fun=gbest_f, nfev=nfev, nit=nit, history=np.array(history),
                           history_nfev=np.array(history_nfev), history_seconds=np.array(history_seconds),
-                          reason="evaluations", seconds=time.perf_counter() - started)
+                          reason="evaluations", seconds=time.perf_counter() - started,
+                          feasible=not gbest_bad, history_feasible=~np.array(history_bad))
