@@ -229,16 +229,19 @@ def efwa(objective: Objective, bounds: ArrayLike, options: EFWAOptions | None = 
         if opts.max_seconds is not None and time.perf_counter() - started >= opts.max_seconds:
             reason = "time"
             break
-        ranked = feasibility_ranked(fit, bad)
-        counts = spark_counts(ranked, opts.sparks, opts.a, opts.b)
-        amps = np.maximum(amplitudes(ranked, a_hat), minimal_amplitude(nfev, budget, a_init, a_final))
+        a_min = minimal_amplitude(nfev, budget, a_init, a_final)
+        if compiled:
+            counts, amps = kernels.efwa_allocate(fit, bad, opts.sparks, opts.a, opts.b, a_hat, a_min)
+        else:
+            ranked = feasibility_ranked(fit, bad)
+            counts = spark_counts(ranked, opts.sparks, opts.a, opts.b)
+            amps = np.maximum(amplitudes(ranked, a_hat), a_min)
         explosion = int(counts.sum())
         keep = min(opts.fireworks, len(fireworks) + explosion + opts.gaussian_sparks) - 1
         draws = Draws.draw(gen, explosion, opts.gaussian_sparks, dims, max(keep, 0))
         if compiled:
-            new = kernels.efwa_sparks(fireworks, counts.astype(np.int64), amps, best_x, lo, hi, draws.z,
-                                      draws.keys, draws.offsets, draws.base, draws.normals,
-                                      draws.mapping)
+            new = kernels.efwa_sparks(fireworks, counts, amps, best_x, lo, hi, draws.z, draws.keys,
+                                      draws.offsets, draws.base, draws.normals, draws.mapping)
         else:
             new = generation_sparks(fireworks, counts, amps, best_x, lo, hi, draws)
         new = new[: budget - nfev]
@@ -246,8 +249,11 @@ def efwa(objective: Objective, bounds: ArrayLike, options: EFWAOptions | None = 
         nfev += len(new)
         nit += 1
         pool_fit, pool_bad = np.concatenate([fit, new_fit]), np.concatenate([bad, new_bad])
-        idx = _selection(pool_fit, pool_bad, opts.fireworks, draws.selection)
-        fireworks = np.vstack([fireworks, new])[idx]
+        if compiled:
+            idx = kernels.efwa_select(pool_fit, pool_bad, opts.fireworks, draws.selection)
+        else:
+            idx = _selection(pool_fit, pool_bad, opts.fireworks, draws.selection)
+        fireworks = np.concatenate([fireworks, new])[idx]
         fit, bad = pool_fit[idx], pool_bad[idx]
         # Deb's rule for "improved": becoming feasible is an improvement of any size
         gained_feasibility = best_bad and not bool(bad[0])

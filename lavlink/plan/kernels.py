@@ -501,3 +501,83 @@ def refine_grids(grids: np.ndarray, keep: np.ndarray, best: np.ndarray, half: np
         out[j, points] = best[j]
         steps[j] = total / max(points - 1, 1)
     return out, steps
+
+
+@njit(cache=True)
+def efwa_allocate(fit: np.ndarray, bad: np.ndarray, m: int, a: float, b: float, a_hat: np.ndarray,
+                  a_min: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Spark counts and amplitudes of the fireworks, feasibility first.
+
+    Mirrors, in one call, :func:`lavlink.plan.optimize.feasibility_ranked`,
+    :func:`lavlink.plan.efwa.spark_counts`, :func:`lavlink.plan.efwa.amplitudes` and the
+    minimal-amplitude floor (the oracles).
+    """
+    nf = fit.size
+    ranked = fit.copy()
+    n_bad = 0
+    worst_feasible = -np.inf
+    best_infeasible = np.inf
+    for i in range(nf):
+        if bad[i]:
+            n_bad += 1
+            best_infeasible = min(best_infeasible, fit[i])
+        else:
+            worst_feasible = max(worst_feasible, fit[i])
+    if 0 < n_bad < nf:
+        shift = worst_feasible - best_infeasible + max(abs(worst_feasible), 1.0) * 1e-9
+        shift = max(shift, 0.0)
+        for i in range(nf):
+            if bad[i]:
+                ranked[i] = fit[i] + shift
+    worst = ranked.max()
+    best = ranked.min()
+    sum_worst = 0.0
+    sum_best = 0.0
+    for i in range(nf):
+        sum_worst += worst - ranked[i]
+        sum_best += ranked[i] - best
+    eps = np.finfo(np.float64).eps
+    counts = np.empty(nf, dtype=np.int64)
+    amps = np.empty((nf, a_hat.size))
+    for i in range(nf):
+        s = m * (worst - ranked[i] + eps) / (sum_worst + eps)
+        counts[i] = int(np.rint(min(max(s, a * m), b * m)))
+        share = (ranked[i] - best + eps) / (sum_best + eps)
+        for d in range(a_hat.size):
+            amps[i, d] = max(share * a_hat[d], a_min[d])
+    return counts, amps
+
+
+@njit(cache=True)
+def efwa_select(pool_fit: np.ndarray, pool_bad: np.ndarray, keep: int, u: np.ndarray) -> np.ndarray:
+    """Elitism-random selection, feasibility first: the best, then ``keep - 1`` others by Floyd's
+    algorithm on the uniforms ``u`` (mirrors :func:`lavlink.plan.efwa._selection`)."""
+    size = pool_fit.size
+    best = -1
+    any_feasible = False
+    for i in range(size):
+        if not pool_bad[i]:
+            any_feasible = True
+            break
+    for i in range(size):
+        if any_feasible and pool_bad[i]:
+            continue
+        if best < 0 or pool_fit[i] < pool_fit[best]:
+            best = i
+    others = min(keep - 1, size - 1)
+    idx = np.empty(others + 1, dtype=np.int64)
+    idx[0] = best
+    n = size - 1
+    c = 0
+    for j in range(n - others, n):
+        v = min(int(u[c] * (j + 1)), j)
+        for q in range(c):
+            if idx[1 + q] == v:
+                v = j
+                break
+        idx[1 + c] = v
+        c += 1
+    for q in range(others):
+        if idx[1 + q] >= best:
+            idx[1 + q] += 1
+    return idx

@@ -83,6 +83,18 @@ class PathObjective:
 
     def evaluate(self, ordinates: ArrayLike) -> tuple[Array, NDArray[np.bool_]]:
         """(cost, infeasible) of a population: what feasibility-first optimisers rank by."""
+        if self.backend == "numba":
+            # the optimisers' hot path: straight to the kernel, no CostParts
+            y = np.ascontiguousarray(np.atleast_2d(ordinates), dtype=float)
+            if y.shape[-1] != self.n:
+                raise ValueError(f"expected ordinates of length {self.n}, got shape {y.shape}")
+            t = self.table
+            p = y.shape[0]
+            cost, threat, fuel = np.empty(p), np.empty(p), np.empty(p)
+            infeasible = np.empty(p, dtype=np.bool_)
+            kernels.path_parts(y, t.xs, t.ptr, t.thr, t.ca, t.cc, t.r2, t.deg, t.k, cost, threat, fuel,
+                               infeasible)
+            return cost, infeasible
         parts = self.parts(ordinates)
         return parts.cost, ~parts.feasible
 

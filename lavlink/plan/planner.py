@@ -12,10 +12,10 @@ from numpy.typing import ArrayLike
 from lavlink.plan.dp import DPOptions, dp
 from lavlink.plan.efwa import EFWAOptions, efwa
 from lavlink.plan.facpso import FACPSOOptions, facpso
-from lavlink.plan.geometry import Array
+from lavlink.plan.geometry import Array, LineFrame
 from lavlink.plan.objective import PathObjective
 from lavlink.plan.optimize import OptimizeResult
-from lavlink.plan.prior import SearchSpace, ThreatInFrame, prior_space
+from lavlink.plan.prior import SearchSpace, ThreatInFrame, free_path_space, prior_space
 from lavlink.plan.visibility import FreePath, shortest_free_path
 from lavlink.scenario import Scenario
 
@@ -34,6 +34,11 @@ DEFAULT_EVALUATIONS: dict[str, int] = {"efwa-pk": 10_000, "efwa": 10_000, "facps
 #:   1.21 % to 0.86 %. The floor is what moves the best firework, whose own amplitude is ~0.
 PATH_EFWA = EFWAOptions(fireworks=3, amplitude_init_frac=0.15)
 
+#: efwa-pk's spaces: the band round the shortest threat-free path, or the paper's candidates.
+BANDS: tuple[str, ...] = ("free-path", "paper")
+#: Half-width of the free-path band in ΔL (see docs/planner-decisions.md, D2).
+FREE_PATH_BAND_STEPS = 1.0
+
 
 @dataclass(frozen=True, eq=False)
 class Certificate:
@@ -46,6 +51,7 @@ class Certificate:
 
     free_path_length: float
     lower_bound: float
+    path: FreePath | None = None
 
     @property
     def free_path_exists(self) -> bool:
@@ -54,7 +60,9 @@ class Certificate:
 
 def certificate(scenario: Scenario, k: float) -> Certificate:
     """The certificate of a scenario: one visibility-graph shortest path (about 0.15 ms)."""
-    return _certificate(free_path(scenario), k)
+    path = free_path(scenario)
+    bound = (1 - k) * path.length if path.exists else math.nan
+    return Certificate(free_path_length=path.length, lower_bound=bound, path=path)
 
 
 def free_path(scenario: Scenario) -> FreePath:
@@ -63,9 +71,16 @@ def free_path(scenario: Scenario) -> FreePath:
     return shortest_free_path(scenario.start, scenario.target, centres, radii)
 
 
-def _certificate(path: FreePath, k: float) -> Certificate:
-    bound = (1 - k) * path.length if path.exists else math.nan
-    return Certificate(free_path_length=path.length, lower_bound=bound)
+def waypoints_to_ordinates(waypoints: ArrayLike, start: ArrayLike, target: ArrayLike, n: int) -> Array:
+    """A polyline (map units) as ``n`` ordinates of the line start→target: the part of it ahead of
+    ``start`` interpolated at the coded abscissae (a previous plan re-expressed for a warm start)."""
+    frame = LineFrame.between(start, target)
+    along, cross = frame.to_frame(np.asarray(waypoints, dtype=float))
+    ahead = along > 1e-9 * frame.length
+    along = np.concatenate([[0.0], along[ahead]])
+    cross = np.concatenate([[0.0], cross[ahead]])
+    order = np.maximum.accumulate(along)       # np.interp needs increasing abscissae
+    return np.interp(frame.abscissae(n), order, cross)
 
 
 @dataclass(frozen=True, eq=False)
@@ -142,15 +157,26 @@ def _result(method: str, seed: int, objective: PathObjective, opt: OptimizeResul
 def plan(scenario: Scenario, n: int | None = None, method: str | None = None,
          evaluations: int | None = None, seed: int | None = None, k: float | None = None,
          options: EFWAOptions | None = None, x0: ArrayLike | None = None,
-         prior_rule: str = "chord", dp_options: DPOptions | None = None) -> PlanResult:
+         prior_rule: str = "chord", dp_options: DPOptions | None = None,
+         warm_start: ArrayLike | None = None, band: str = "free-path") -> PlanResult:
     """Plan a path from ``scenario.start`` to ``scenario.target`` around its threats.
 
     Unset arguments come from the scenario's ``[planner]`` table. ``method`` is one of
     :data:`METHODS`: ``"efwa-pk"`` searches the prior-knowledge space (SPEC §4) seeded with its
-    mid-seed (``prior_rule`` "chord", or "spec" for SPEC §4.3's rows as printed); ``"efwa"`` and
-    ``"facpso"`` (the SPEC §5 reconstruction) search the naive box; ``"dp"`` is the exact grid
-    solver over the naive box (deterministic; it ignores ``seed`` and ``evaluations``).
-    ``x0`` adds warm-start fireworks or particles (ordinates).
+    mid-seed; ``"efwa"`` and ``"facpso"`` (the SPEC §5 reconstruction) search the naive box;
+    ``"dp"`` is the exact grid solver over the naive box (deterministic; it ignores ``seed`` and
+    ``evaluations``).
+
+    efwa-pk's space (``band``): ``"free-path"`` (default) is the band round the shortest threat-free
+    path (:func:`lavlink.plan.prior.free_path_space`), falling back to the paper's candidate spaces
+    where no threat-free path exists or it turns back; ``"paper"`` is always the paper's candidate
+    spaces (SPEC §4 with lavlink's chord rows, ``prior_rule`` "chord" or "spec"), the cheapest
+    mid-seed winning.
+
+    Warm start: ``warm_start`` is the previous plan's waypoints in map units (start and target
+    included, as :attr:`PlanResult.waypoints`); the part of it ahead of the new start is
+    re-expressed on the new line and becomes one firework. ``x0`` adds fireworks or particles as
+    ordinates of this line directly.
     """
     settings = scenario.planner
     n = settings.n if n is None else n
@@ -167,13 +193,23 @@ def plan(scenario: Scenario, n: int | None = None, method: str | None = None,
     objective = PathObjective.build(scenario.start, scenario.target, scenario.threats, n, k)
     cert = certificate(scenario, k)
     warm: Array | None = None if x0 is None else np.atleast_2d(np.asarray(x0, dtype=float))
+    if warm_start is not None:
+        previous = waypoints_to_ordinates(warm_start, scenario.start, scenario.target, n)[None, :]
+        warm = previous if warm is None else np.vstack([warm, previous])
+    if band not in BANDS:
+        raise ValueError(f"unknown band {band!r}; expected one of {', '.join(BANDS)}")
 
     space = None
     extra = 0
     if method == "efwa-pk":
-        space, candidates, _ = prior_space(threats_in_frame(objective), objective.frame.length, n, objective,
-                                           rule=prior_rule)
-        extra = len(candidates)
+        threats = threats_in_frame(objective)
+        length = objective.frame.length
+        if band == "free-path" and cert.path is not None and cert.free_path_exists:
+            along, cross = objective.frame.to_frame(cert.path.points)
+            space = free_path_space(along, cross, length, n, FREE_PATH_BAND_STEPS, threats)
+        if space is None:
+            space, candidates, _ = prior_space(threats, length, n, objective, rule=prior_rule)
+            extra = len(candidates)
         bounds = space.bounds
         seeds: Array | None = space.mid_seed[None, :] if warm is None else np.vstack([space.mid_seed, warm])
     else:

@@ -69,6 +69,7 @@ class SearchSpace:
     sides: tuple[int, ...]          # P_PD of each sub-line, in order from Ps
     splits: tuple[int, ...]         # pinned dimensions (1-based), empty for the unsplit space
     rows: tuple[LimitRow, ...]      # the B^I rows of all sub-lines, x along the main line
+    centre: Array | None = None     # the seed when it is not the middle of the band
 
     @property
     def bounds(self) -> Array:
@@ -76,7 +77,7 @@ class SearchSpace:
 
     @property
     def mid_seed(self) -> Array:
-        return (self.lo + self.hi) / 2
+        return (self.lo + self.hi) / 2 if self.centre is None else self.centre
 
 
 def segment_area(h: float, radius: float) -> float:
@@ -359,3 +360,26 @@ def prior_space(threats: Sequence[ThreatInFrame], length: float, n: int,
         spaces += side_assignment_spaces(threats, length, n)
     costs = np.asarray(cost(np.array([s.mid_seed for s in spaces])), dtype=float)
     return spaces[int(np.argmin(costs))], spaces, costs
+
+
+def free_path_space(along: Array, cross: Array, length: float, n: int, width_steps: float,
+                    threats: Sequence[ThreatInFrame] = ()) -> SearchSpace | None:
+    """The band that follows the shortest threat-free path: its ordinate ± ``width_steps`` ΔL.
+
+    ``along``/``cross`` sample the path in the line frame (start to target). Beyond the paper:
+    the exact shortest threat-free path (the certificate's visibility graph) already says on which
+    side of every threat the optimum passes, which eq. 7 and the Fig. 9 splits only guess; on
+    every one of 120 tuning worlds the optimum lay inside this band at ±0.5 ΔL (see
+    ``docs/planner-decisions.md``). ``None`` when the path turns back along the line (a coded
+    path, whose abscissae increase, cannot follow it); the caller then uses :func:`prior_space`.
+    ``sides`` gives, per threat within 3 R of the line and alongside it, the side the path takes.
+    """
+    if len(along) < 2 or np.any(np.diff(along) < -1e-9 * length):
+        return None
+    delta = length / (n + 1)
+    xs = np.arange(1, n + 1) * delta
+    centre = np.interp(xs, along, cross)
+    lo, hi = centre - width_steps * delta, centre + width_steps * delta
+    sides = tuple(UPPER if np.interp(t.x, along, cross) >= t.d else LOWER for t in threats
+                  if 0 < t.x < length and abs(t.d) <= INFLUENCE_RADII * t.radius)
+    return SearchSpace(lo=lo, hi=hi, sides=sides, splits=(), rows=(), centre=centre)
