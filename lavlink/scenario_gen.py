@@ -1,7 +1,9 @@
 """Random static scenarios (paper §4.2, SPEC §6), drawn from ``configs/random-static.toml``.
 
 Every draw takes a seed. A draw whose start or target lies inside a threat is redrawn, and the number
-of redraws is kept so that reports can say so.
+of redraws is kept so that reports can say so. Two disjoint seed ranges: the reporting seeds
+(``first_seed``…, what ``bench static`` reports on, never looked at while tuning) and the tuning
+seeds (``tuning_first_seed``…, what ``bench tune`` measures the planner's settings on).
 """
 
 from __future__ import annotations
@@ -39,6 +41,9 @@ class GeneratorSettings:
     target: Point = (100.0, 100.0)
     units_m: float = 1000.0
     scenarios: int = 200
+    first_seed: int = 0                 # the reporting seeds: first_seed, first_seed + 1, ...
+    tuning_first_seed: int = 10_000     # the tuning seeds (``bench tune``), disjoint from those
+    tuning_scenarios: int = 60
     planner: PlannerSettings = PlannerSettings(n=30)
 
 
@@ -73,6 +78,9 @@ def load_generator(path: str | Path) -> GeneratorSettings:
         target=g.point("target", list(d.target)),
         units_m=g.number("units_m", d.units_m, positive=True),
         scenarios=g.integer("scenarios", d.scenarios, minimum=1),
+        first_seed=g.integer("first_seed", d.first_seed, minimum=0),
+        tuning_first_seed=g.integer("tuning_first_seed", d.tuning_first_seed, minimum=0),
+        tuning_scenarios=g.integer("tuning_scenarios", d.tuning_scenarios, minimum=1),
         planner=parse_planner(TableReader(source, "planner", data.get("planner", {}))),
     )
 
@@ -93,7 +101,20 @@ def draw_scenario(settings: GeneratorSettings, seed: int) -> DrawnScenario:
     raise ScenarioError(settings.name, "generator", "ranges that leave start and target outside threats")
 
 
-def draw_scenarios(settings: GeneratorSettings, count: int | None = None, first_seed: int = 0
+def draw_scenarios(settings: GeneratorSettings, count: int | None = None, first_seed: int | None = None
                    ) -> list[DrawnScenario]:
-    """``count`` scenarios (default: the settings' ``scenarios``) with seeds first_seed, first_seed+1…"""
-    return [draw_scenario(settings, first_seed + i) for i in range(count or settings.scenarios)]
+    """``count`` scenarios (default: the settings' ``scenarios``) with seeds first_seed, first_seed+1…
+    (default: the settings' reporting seeds)."""
+    first = settings.first_seed if first_seed is None else first_seed
+    return [draw_scenario(settings, first + i) for i in range(count or settings.scenarios)]
+
+
+def tuning_seeds(settings: GeneratorSettings, count: int | None = None) -> list[int]:
+    """The seeds ``bench tune`` tunes on; a check refuses any overlap with the reporting seeds."""
+    seeds = list(range(settings.tuning_first_seed,
+                       settings.tuning_first_seed + (count or settings.tuning_scenarios)))
+    reporting = range(settings.first_seed, settings.first_seed + settings.scenarios)
+    if set(seeds) & set(reporting):
+        raise ScenarioError(settings.name, "generator.tuning_first_seed",
+                            "tuning seeds disjoint from the reporting seeds", seeds[0])
+    return seeds

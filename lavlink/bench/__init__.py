@@ -19,6 +19,7 @@ EXPERIMENTS: dict[str, str] = {
     "bridge": "bridge",
     "fuzz": "fuzz",
     "soak": "soak",
+    "tune": "tune",
 }
 ALL: tuple[str, ...] = ("table2", "static", "dynamic")
 

@@ -16,8 +16,12 @@ WITHIN = 0.001
 
 
 def reach(result: PlanResult, target: float) -> tuple[float, float]:
-    """(seconds, evaluations) at the first generation whose best is within ``target``; NaN if never."""
-    hit = np.nonzero(result.history <= target)[0]
+    """(seconds, evaluations) at the first generation whose best is feasible and within ``target``;
+    NaN if never."""
+    ok = result.history <= target
+    if result.history_feasible is not None:
+        ok &= result.history_feasible
+    hit = np.nonzero(ok)[0]
     if hit.size == 0:
         return float("nan"), float("nan")
     return float(result.history_seconds[hit[0]]), float(result.history_nfev[hit[0]])

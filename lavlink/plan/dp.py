@@ -230,3 +230,22 @@ def dp(objective: PathObjective, bounds: Array, options: DPOptions | None = None
                           reason="grid" if feasible_only else "grid (no feasible grid path)",
                           seconds=time.perf_counter() - started, feasible=not bool(infeasible[0]),
                           history_feasible=np.full(len(history), feasible_only))
+
+
+def band_seed(objective: PathObjective, bounds: Array, grid: int = 15) -> tuple[Array, bool, int]:
+    """The best feasible path on one coarse grid inside ``bounds`` (one pass, no refinement).
+
+    efwa-pk's in-band check and seed: (ordinates, feasible, work in path evaluations). A band
+    whose coarse grid holds no feasible path returns the objective's grid minimum instead.
+    """
+    lo, hi = as_bounds(bounds)
+    columns = [np.linspace(lo[j], hi[j], grid) for j in range(lo.size)]
+    for j, extra in enumerate(edge_ordinates(objective, np.array(DPOptions().edge_offsets))):
+        extra = extra[(extra >= lo[j]) & (extra <= hi[j])]
+        columns[j] = np.unique(np.concatenate([columns[j], extra]))
+    grids = _pack(columns)
+    idx, cost, _, _ = grid_dp(objective, grids, True, objective.backend)
+    feasible = bool(np.isfinite(cost))
+    if not feasible:
+        idx, cost, _, _ = grid_dp(objective, grids, False, objective.backend)
+    return grids[np.arange(lo.size), idx], feasible, grids.shape[1] ** 2 * (1 if feasible else 2)

@@ -7,9 +7,9 @@ import time
 from dataclasses import dataclass, replace
 
 import numpy as np
-from numpy.typing import ArrayLike
+from numpy.typing import ArrayLike, NDArray
 
-from lavlink.plan.dp import DPOptions, dp
+from lavlink.plan.dp import DPOptions, band_seed, dp
 from lavlink.plan.efwa import EFWAOptions, efwa
 from lavlink.plan.facpso import FACPSOOptions, facpso
 from lavlink.plan.geometry import Array, LineFrame
@@ -36,8 +36,25 @@ PATH_EFWA = EFWAOptions(fireworks=3, amplitude_init_frac=0.15)
 
 #: efwa-pk's spaces: the band round the shortest threat-free path, or the paper's candidates.
 BANDS: tuple[str, ...] = ("free-path", "paper")
-#: Half-width of the free-path band in ΔL (see docs/planner-decisions.md, D2).
-FREE_PATH_BAND_STEPS = 1.0
+
+
+@dataclass(frozen=True)
+class PriorOptions:
+    """How efwa-pk builds its space (docs/planner-decisions.md, D2 and D3; ``lavlink bench tune``).
+
+    ``band``: "free-path" (the band round the shortest threat-free path, ``band_steps`` ΔL either
+    side) or "paper" (SPEC §4's candidate spaces with ``rule``'s rows, cheapest mid-seed).
+    ``seed_grid``: points of the coarse in-band grid whose best feasible path is one more firework
+    (0: none); its work counts against the evaluation budget.
+    """
+
+    band: str = "free-path"
+    band_steps: float = 1.0
+    seed_grid: int = 15
+    rule: str = "chord"
+
+
+PRIOR = PriorOptions()
 
 
 @dataclass(frozen=True, eq=False)
@@ -118,6 +135,7 @@ class PlanResult:
     gap_to_bound_pct: float = math.nan
     free_path_exists: bool = False
     free_path_length: float = math.inf
+    history_feasible: NDArray[np.bool_] | None = None   # was each history entry feasible?
 
     @property
     def infeasible_but_free_path_exists(self) -> bool:
@@ -151,14 +169,14 @@ def _result(method: str, seed: int, objective: PathObjective, opt: OptimizeResul
         history=opt.history, history_nfev=opt.history_nfev + extra_nfev,
         history_seconds=opt.history_seconds + (opt_started - started), reason=opt.reason, space=space,
         lower_bound=cert.lower_bound, gap_to_bound_pct=gap, free_path_exists=cert.free_path_exists,
-        free_path_length=cert.free_path_length)
+        free_path_length=cert.free_path_length, history_feasible=opt.history_feasible)
 
 
 def plan(scenario: Scenario, n: int | None = None, method: str | None = None,
          evaluations: int | None = None, seed: int | None = None, k: float | None = None,
          options: EFWAOptions | None = None, x0: ArrayLike | None = None,
-         prior_rule: str = "chord", dp_options: DPOptions | None = None,
-         warm_start: ArrayLike | None = None, band: str = "free-path") -> PlanResult:
+         prior_rule: str | None = None, dp_options: DPOptions | None = None,
+         warm_start: ArrayLike | None = None, prior: PriorOptions | None = None) -> PlanResult:
     """Plan a path from ``scenario.start`` to ``scenario.target`` around its threats.
 
     Unset arguments come from the scenario's ``[planner]`` table. ``method`` is one of
@@ -167,11 +185,11 @@ def plan(scenario: Scenario, n: int | None = None, method: str | None = None,
     ``"dp"`` is the exact grid solver over the naive box (deterministic; it ignores ``seed`` and
     ``evaluations``).
 
-    efwa-pk's space (``band``): ``"free-path"`` (default) is the band round the shortest threat-free
-    path (:func:`lavlink.plan.prior.free_path_space`), falling back to the paper's candidate spaces
-    where no threat-free path exists or it turns back; ``"paper"`` is always the paper's candidate
-    spaces (SPEC §4 with lavlink's chord rows, ``prior_rule`` "chord" or "spec"), the cheapest
-    mid-seed winning.
+    efwa-pk's space (``prior``, :class:`PriorOptions`): by default the band round the shortest
+    threat-free path (:func:`lavlink.plan.prior.free_path_space`) plus a coarse in-band grid
+    optimum as a firework, falling back to the paper's candidate spaces where no threat-free path
+    exists or it turns back; ``band="paper"`` is always the paper's candidate spaces (SPEC §4 with
+    lavlink's chord rows, or ``prior_rule="spec"`` for the printed rows), cheapest mid-seed winning.
 
     Warm start: ``warm_start`` is the previous plan's waypoints in map units (start and target
     included, as :attr:`PlanResult.waypoints`); the part of it ahead of the new start is
@@ -196,22 +214,32 @@ def plan(scenario: Scenario, n: int | None = None, method: str | None = None,
     if warm_start is not None:
         previous = waypoints_to_ordinates(warm_start, scenario.start, scenario.target, n)[None, :]
         warm = previous if warm is None else np.vstack([warm, previous])
-    if band not in BANDS:
-        raise ValueError(f"unknown band {band!r}; expected one of {', '.join(BANDS)}")
+    pk = prior or PRIOR
+    if prior_rule is not None:
+        pk = replace(pk, rule=prior_rule)
+    if pk.band not in BANDS:
+        raise ValueError(f"unknown band {pk.band!r}; expected one of {', '.join(BANDS)}")
 
     space = None
     extra = 0
     if method == "efwa-pk":
         threats = threats_in_frame(objective)
         length = objective.frame.length
-        if band == "free-path" and cert.path is not None and cert.free_path_exists:
+        if pk.band == "free-path" and cert.path is not None and cert.free_path_exists:
             along, cross = objective.frame.to_frame(cert.path.points)
-            space = free_path_space(along, cross, length, n, FREE_PATH_BAND_STEPS, threats)
+            space = free_path_space(along, cross, length, n, pk.band_steps, threats)
         if space is None:
-            space, candidates, _ = prior_space(threats, length, n, objective, rule=prior_rule)
+            space, candidates, _ = prior_space(threats, length, n, objective, rule=pk.rule)
             extra = len(candidates)
         bounds = space.bounds
-        seeds: Array | None = space.mid_seed[None, :] if warm is None else np.vstack([space.mid_seed, warm])
+        seeds: Array | None = space.mid_seed[None, :]
+        if pk.band == "free-path" and pk.seed_grid:
+            # the band's coarse in-band optimum: a feasible firework wherever the coarse grid has one
+            y_seed, _, work = band_seed(objective, bounds, pk.seed_grid)
+            seeds = np.vstack([seeds, y_seed])
+            extra += work
+        if warm is not None:
+            seeds = np.vstack([warm, seeds])
     else:
         bounds = naive_bounds(objective.frame.length, n)
         seeds = warm
