@@ -1,8 +1,11 @@
-"""``lavlink bench static``: paper §4.2, random static threats, n = 30.
+"""``lavlink bench static``: paper §4.2, random static threats, n = 20 and 30, on held-out seeds.
 
-Scenarios come from ``configs/random-static.toml`` (seeded; redraws counted). Per method: feasible
-rate, feasible rate where dp found a feasible path, median and 95th-percentile gap to dp, median
-time. The figure shows six scenarios as the paper's Fig. 11 does.
+Scenarios come from ``configs/random-static.toml``'s reporting seeds (``first_seed``…; no planner
+setting was tuned on them, see ``bench tune``); redraws are counted. Per method and n: feasible
+rate, feasible rate where dp found a feasible path, median, 95th-percentile and worst gap to dp,
+how many plans were infeasible although a threat-free path exists, the median gap to the
+certificate's lower bound, median time. ``efwa-pk (paper bands)`` is issue 3's planner (the
+paper's candidate spaces) for comparison. The figure shows six scenarios as the paper's Fig. 11.
 """
 
 from __future__ import annotations
@@ -20,58 +23,83 @@ from lavlink.bench.common import RANDOM_STATIC, gap_pct  # noqa: E402
 from lavlink.bench.report import markdown_table, write_results  # noqa: E402
 from lavlink.parallel import map_tasks  # noqa: E402
 from lavlink.progress import Progress  # noqa: E402
-from lavlink.plan import PlanResult, plan  # noqa: E402
+from lavlink.plan import PlanResult, PriorOptions, plan  # noqa: E402
+from lavlink.plan.efwa import EFWAOptions  # noqa: E402
 from lavlink.plot import draw_plan, draw_threats, finish_axes  # noqa: E402
 from lavlink.scenario_gen import DrawnScenario, draw_scenarios, load_generator  # noqa: E402
 
-METHODS = ("efwa-pk", "efwa", "facpso")
-COLUMNS = ["method", "n", "seeds", "feasible_rate", "feasible_where_dp_rate", "gap_median_pct",
-           "gap_p95_pct", "cost_median", "seconds_median", "nfev_median"]
+SIZES = (20, 30)
+METHODS = ("efwa-pk", "efwa-pk (paper bands)", "efwa", "facpso")
+PAPER_BANDS = PriorOptions(band="paper", seed_grid=0)
+#: issue 3's EFWA settings, which went with the paper bands
+PAPER_BANDS_EFWA = EFWAOptions(fireworks=3, amplitude_init_frac=0.15)
+COLUMNS = ["method", "n", "seeds", "feasible_rate", "feasible_where_dp_rate", "infeasible_but_free",
+           "gap_median_pct", "gap_p95_pct", "gap_max_pct", "bound_gap_median_pct", "cost_median",
+           "seconds_median", "nfev_median"]
 
 
 def run(options: BenchOptions) -> list[dict[str, Any]]:
     settings = load_generator(RANDOM_STATIC)
     count = options.seeds or (20 if options.quick else settings.scenarios)
-    n = settings.planner.n
     drawn = draw_scenarios(settings, count)
-    progress = Progress("static", count)
-    per_scenario = map_tasks(plan_scenario, [(d, n, options.evaluations) for d in drawn],
-                             workers=options.workers, scheduler=options.scheduler, progress=progress.step)
-    results: dict[str, list[PlanResult]] = {m: [r[m] for r in per_scenario] for m in (*METHODS, "dp")}
-    dp_cost = np.array([r.cost for r in results["dp"]])
-    dp_ok = np.array([r.feasible for r in results["dp"]])
+    tasks = [(d, n, options.evaluations) for d in drawn for n in SIZES]
+    progress = Progress("static", len(tasks))
+    per_task = map_tasks(plan_scenario, tasks, workers=options.workers, scheduler=options.scheduler,
+                         progress=progress.step)
     rows = []
-    for method in (*METHODS, "dp"):
-        rs = results[method]
-        gaps = np.array([gap_pct(r.cost, c) for r, c in zip(rs, dp_cost)])
-        feasible = np.array([r.feasible for r in rs])
-        rows.append({
-            "experiment": "static", "method": method, "n": n, "seeds": count,
-            "redraws": int(sum(d.redraws for d in drawn)),
-            "dp_feasible_rate": float(dp_ok.mean()),
-            "feasible_rate": float(feasible.mean()),
-            "feasible_where_dp_rate": float(feasible[dp_ok].mean()) if dp_ok.any() else float("nan"),
-            "gap_median_pct": float(np.median(gaps)), "gap_p95_pct": float(np.percentile(gaps, 95)),
-            "cost_median": float(np.median([r.cost for r in rs])),
-            "seconds_median": float(np.median([r.seconds for r in rs])),
-            "nfev_median": float(np.median([r.nfev for r in rs])),
-        })
-    title = (f"## static: {count} random scenarios (paper §4.2), n = {n}; dp found a feasible path in "
-             f"{int(dp_ok.sum())}; {rows[0]['redraws']} draws redrawn (start or target inside a "
-             f"threat); gaps to dp\n\n")
+    figure_results: dict[str, list[PlanResult]] = {}
+    for n in SIZES:
+        per_scenario = [r for (_, size, _), r in zip(tasks, per_task) if size == n]
+        results: dict[str, list[PlanResult]] = {m: [r[m] for r in per_scenario] for m in (*METHODS, "dp")}
+        if n == SIZES[-1]:
+            figure_results = results
+        dp_cost = np.array([r.cost for r in results["dp"]])
+        dp_ok = np.array([r.feasible for r in results["dp"]])
+        for method in (*METHODS, "dp"):
+            rs = results[method]
+            gaps = np.array([gap_pct(r.cost, c) for r, c in zip(rs, dp_cost)])
+            feasible = np.array([r.feasible for r in rs])
+            bound_gaps = [r.gap_to_bound_pct for r in rs if r.feasible and np.isfinite(r.gap_to_bound_pct)]
+            # gaps where both are feasible (an infeasible plan's cost says nothing about quality)
+            both = feasible & dp_ok
+            rows.append({
+                "experiment": "static", "method": method, "n": n, "seeds": count,
+                "first_seed": drawn[0].seed, "redraws": int(sum(d.redraws for d in drawn)),
+                "dp_feasible_rate": float(dp_ok.mean()),
+                "feasible_rate": float(feasible.mean()),
+                "feasible_where_dp_rate": float(feasible[dp_ok].mean()) if dp_ok.any() else float("nan"),
+                "infeasible_but_free": int(sum(r.infeasible_but_free_path_exists for r in rs)),
+                "gap_median_pct": float(np.median(gaps[both])) if both.any() else float("nan"),
+                "gap_p95_pct": float(np.percentile(gaps[both], 95)) if both.any() else float("nan"),
+                "gap_max_pct": float(gaps[both].max()) if both.any() else float("nan"),
+                "bound_gap_median_pct": float(np.median(bound_gaps)) if bound_gaps else float("nan"),
+                "cost_median": float(np.median([r.cost for r in rs])),
+                "seconds_median": float(np.median([r.seconds for r in rs])),
+                "nfev_median": float(np.median([r.nfev for r in rs])),
+            })
+    dp_rows = [r for r in rows if r["method"] == "dp"]
+    title = (f"## static: {count} held-out random scenarios (paper §4.2, seeds {drawn[0].seed}-"
+             f"{drawn[-1].seed}), n = {' and '.join(map(str, SIZES))}; dp found a feasible path in "
+             f"{', '.join(str(round(r['dp_feasible_rate'] * count)) for r in dp_rows)}; "
+             f"{rows[0]['redraws']} draws redrawn (start or target inside a threat); gaps to dp where "
+             f"both are feasible; bound gap = above the certificate's lower bound\n\n")
     table = markdown_table(rows, COLUMNS)
     print(title + table)
     write_results(options.out, rows, title + table)
-    _figure(drawn[:6], results, options.out / "static-scenarios.png")
+    _figure(drawn[:6], figure_results, options.out / "static-scenarios.png")
     return rows
 
 
 def plan_scenario(task: tuple[DrawnScenario, int, int | None]) -> dict[str, PlanResult]:
-    """One drawn scenario planned by dp and by every method (one task of the experiment)."""
+    """One drawn scenario at one n, planned by dp and by every method (one task of the experiment)."""
     d, n, evaluations = task
     out = {"dp": plan(d.scenario, n=n, method="dp")}
     for method in METHODS:
-        out[method] = plan(d.scenario, n=n, method=method, seed=d.seed, evaluations=evaluations)
+        if method == "efwa-pk (paper bands)":
+            out[method] = plan(d.scenario, n=n, method="efwa-pk", seed=d.seed, evaluations=evaluations,
+                               prior=PAPER_BANDS, options=PAPER_BANDS_EFWA)
+        else:
+            out[method] = plan(d.scenario, n=n, method=method, seed=d.seed, evaluations=evaluations)
     return out
 
 
@@ -81,7 +109,7 @@ def _figure(drawn: list[DrawnScenario], results: dict[str, list[PlanResult]], ou
         draw_threats(ax, d.scenario.threats)
         draw_plan(ax, d.scenario, results["efwa-pk"][i], band=True, color="tab:blue")
         draw_plan(ax, d.scenario, results["dp"][i], band=False, color="tab:purple")
-        finish_axes(ax, d.scenario, f"{d.scenario.name}")
+        finish_axes(ax, d.scenario, f"{d.scenario.name}, n = {results['dp'][i].n}")
     out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(out, dpi=90, bbox_inches="tight")
     plt.close(fig)

@@ -9,7 +9,8 @@ Two parts, both through :func:`lavlink.parallel.map_tasks` (one task per world a
 
 - **bands** (D2): how much worse the best path inside a band is than the global optimum (dp over
   the naive box), for the paper's candidate spaces (chosen by mid-seed, best by in-band optimum,
-  chosen and widened by 2 ΔL) and for the band round the shortest threat-free path (±0.5, 1, 2 ΔL).
+  chosen and widened by 2 ΔL), for the band round the shortest threat-free path (±0.5, 1, 2 ΔL),
+  round the free path of circles grown by a step's sagitta, and for the planner's choice.
 - **settings** (D3): efwa-pk with each candidate setting, one factor at a time round the default,
   at the bridge's budget of 4000 evaluations: median and p95 gap to the optimum, feasible rate,
   and the evaluations needed to come within 0.1 % (feasible).
@@ -30,7 +31,15 @@ from lavlink.plan import PlanResult, PriorOptions, plan
 from lavlink.plan.dp import DPOptions, dp
 from lavlink.plan.efwa import EFWAOptions
 from lavlink.plan.objective import PathObjective
-from lavlink.plan.planner import PATH_EFWA, PRIOR, free_path, naive_bounds, threats_in_frame
+from lavlink.plan.planner import (
+    PATH_EFWA,
+    PRIOR,
+    efwa_pk_space,
+    certificate,
+    free_path,
+    naive_bounds,
+    threats_in_frame,
+)
 from lavlink.plan.prior import free_path_space, prior_space
 from lavlink.progress import Progress
 from lavlink.scenario import Scenario, load_scenario
@@ -42,7 +51,8 @@ PAPER_RUN_SEEDS = range(1000, 1016)
 IN_BAND = DPOptions(grid=41)
 
 BAND_VARIANTS = ("paper: cheapest mid-seed", "paper: best in-band optimum", "paper: mid-seed, +-2 dL",
-                 "free path +-0.5 dL", "free path +-1 dL", "free path +-2 dL")
+                 "free path +-0.5 dL", "free path +-1 dL", "free path +-2 dL",
+                 "free path, grown circles, +-1 dL", "planner: ranked free-path bands")
 
 
 @dataclass(frozen=True)
@@ -72,7 +82,8 @@ SETTINGS: tuple[Setting, ...] = (
     Setting("band +-0.5 dL", replace(PRIOR, band_steps=0.5), PATH_EFWA),
     Setting("band +-1 dL", replace(PRIOR, band_steps=1.0), PATH_EFWA),
     Setting("band +-2 dL", replace(PRIOR, band_steps=2.0), PATH_EFWA),
-    Setting("no in-band seed", replace(PRIOR, seed_grid=0), PATH_EFWA),
+    Setting("no grown-circle band", replace(PRIOR, grow=False), PATH_EFWA),
+    Setting("no in-band seed (first free-path band)", replace(PRIOR, seed_grid=0), PATH_EFWA),
     Setting("in-band seed grid 9", replace(PRIOR, seed_grid=9), PATH_EFWA),
     Setting("in-band seed grid 25", replace(PRIOR, seed_grid=25), PATH_EFWA),
 )
@@ -113,6 +124,13 @@ def band_task(task: tuple[int, int]) -> dict[str, Any]:
     for w in (0.5, 1, 2):
         space = free_path_space(along, cross, length, n, w) if path.exists else None
         bands[f"free path +-{w:g} dL"] = None if space is None else space.bounds
+    grown = free_path(scenario, n)
+    space = None
+    if grown.exists:
+        space = free_path_space(*objective.frame.to_frame(grown.points), length, n, PRIOR.band_steps)
+    bands["free path, grown circles, +-1 dL"] = None if space is None else space.bounds
+    chosen_band, _, _ = efwa_pk_space(scenario, objective, certificate(scenario, objective.k), PRIOR)
+    bands["planner: ranked free-path bands"] = chosen_band.bounds
     losses: dict[str, tuple[float, bool]] = {}
     for name, bounds in bands.items():
         losses[name] = in_band(bounds) if bounds is not None else (np.inf, False)

@@ -14,7 +14,7 @@ from lavlink.plan.efwa import EFWAOptions, efwa
 from lavlink.plan.facpso import FACPSOOptions, facpso
 from lavlink.plan.geometry import Array, LineFrame
 from lavlink.plan.objective import PathObjective
-from lavlink.plan.optimize import OptimizeResult
+from lavlink.plan.optimize import OptimizeResult, better
 from lavlink.plan.prior import SearchSpace, ThreatInFrame, free_path_space, prior_space
 from lavlink.plan.visibility import FreePath, shortest_free_path
 from lavlink.scenario import Scenario
@@ -51,6 +51,7 @@ class PriorOptions:
     band: str = "free-path"
     band_steps: float = 1.0
     seed_grid: int = 15
+    grow: bool = True          # first try the free path round circles grown by one step's sagitta
     rule: str = "chord"
 
 
@@ -82,9 +83,19 @@ def certificate(scenario: Scenario, k: float) -> Certificate:
     return Certificate(free_path_length=path.length, lower_bound=bound, path=path)
 
 
-def free_path(scenario: Scenario) -> FreePath:
+def free_path(scenario: Scenario, n: int | None = None) -> FreePath:
+    """The shortest threat-free path; with ``n``, round circles grown by the sagitta of one coded step.
+
+    A coded path's segments are chords at least ΔL long: to pass a circle of radius R without
+    cutting it, its waypoints must stay about ``ΔL² / (8 R)`` outside it, so a gap narrower than
+    that is open to the exact free path but closed to every coded path. The grown path avoids such
+    gaps (it is prior knowledge for the band; the certificate uses the exact path).
+    """
     centres = np.array([t.position for t in scenario.threats], dtype=float).reshape(-1, 2)
     radii = np.array([t.radius for t in scenario.threats], dtype=float)
+    if n is not None:
+        delta = scenario.length / (n + 1)
+        radii = radii + delta**2 / (8 * radii)
     return shortest_free_path(scenario.start, scenario.target, centres, radii)
 
 
@@ -172,6 +183,54 @@ def _result(method: str, seed: int, objective: PathObjective, opt: OptimizeResul
         free_path_length=cert.free_path_length, history_feasible=opt.history_feasible)
 
 
+def efwa_pk_space(scenario: Scenario, objective: PathObjective, cert: Certificate, pk: PriorOptions
+                   ) -> tuple[SearchSpace, Array, int]:
+    """efwa-pk's space, its seed fireworks and the work spent choosing them (in evaluations).
+
+    Free-path bands (docs/planner-decisions.md, D2): round the free path of grown circles and round
+    the exact one, ranked by their coarse in-band optimum (feasibility first); the winner's grid
+    optimum is a firework. When neither does, the paper's candidate spaces are ranked by
+    their own coarse in-band optimum (feasibility first). With ``band="paper"`` (or no seed grid):
+    the paper's candidates, cheapest mid-seed.
+    """
+    n, length = objective.n, objective.frame.length
+    threats = threats_in_frame(objective)
+    bands: list[SearchSpace] = []
+    if pk.band == "free-path":
+        paths = [free_path(scenario, n) if pk.grow else None, cert.path]
+        for path in paths:
+            if path is not None and path.exists:
+                along, cross = objective.frame.to_frame(path.points)
+                space = free_path_space(along, cross, length, n, pk.band_steps, threats)
+                if space is not None and not any(np.array_equal(space.lo, b.lo) for b in bands):
+                    bands.append(space)
+    if pk.band == "paper" or not pk.seed_grid:
+        if bands:
+            return bands[0], bands[0].mid_seed[None, :], 0
+        chosen, candidates, _ = prior_space(threats, length, n, objective, rule=pk.rule)
+        return chosen, chosen.mid_seed[None, :], len(candidates)
+    work = 0
+    best: tuple[SearchSpace, Array, bool, float] | None = None
+
+    def consider(spaces: list[SearchSpace]) -> None:
+        nonlocal work, best
+        for space in spaces:
+            y, feasible, spent = band_seed(objective, space.bounds, pk.seed_grid)
+            work += spent
+            cost = float(objective(y[None, :])[0])
+            if best is None or better(cost, not feasible, best[3], not best[2]):
+                best = (space, y, feasible, cost)
+
+    consider(bands)
+    if best is None or not best[2]:
+        _, candidates, _ = prior_space(threats, length, n, objective, rule=pk.rule)
+        consider(candidates)
+    assert best is not None
+    space, y, _, _ = best
+    # most promising first: EFWA keeps only as many seeds as it has fireworks
+    return space, np.vstack([y, space.mid_seed]), work
+
+
 def plan(scenario: Scenario, n: int | None = None, method: str | None = None,
          evaluations: int | None = None, seed: int | None = None, k: float | None = None,
          options: EFWAOptions | None = None, x0: ArrayLike | None = None,
@@ -222,22 +281,10 @@ def plan(scenario: Scenario, n: int | None = None, method: str | None = None,
 
     space = None
     extra = 0
+    seeds: Array | None
     if method == "efwa-pk":
-        threats = threats_in_frame(objective)
-        length = objective.frame.length
-        if pk.band == "free-path" and cert.path is not None and cert.free_path_exists:
-            along, cross = objective.frame.to_frame(cert.path.points)
-            space = free_path_space(along, cross, length, n, pk.band_steps, threats)
-        if space is None:
-            space, candidates, _ = prior_space(threats, length, n, objective, rule=pk.rule)
-            extra = len(candidates)
+        space, seeds, extra = efwa_pk_space(scenario, objective, cert, pk)
         bounds = space.bounds
-        seeds: Array | None = space.mid_seed[None, :]
-        if pk.band == "free-path" and pk.seed_grid:
-            # the band's coarse in-band optimum: a feasible firework wherever the coarse grid has one
-            y_seed, _, work = band_seed(objective, bounds, pk.seed_grid)
-            seeds = np.vstack([seeds, y_seed])
-            extra += work
         if warm is not None:
             seeds = np.vstack([warm, seeds])
     else:
@@ -249,7 +296,8 @@ def plan(scenario: Scenario, n: int | None = None, method: str | None = None,
     elif method == "facpso":
         opt = facpso(objective, bounds, FACPSOOptions(max_evaluations=budget), rng, x0=seeds)
     else:
-        # The candidate spaces' mid-seeds count against the budget: ``evaluations`` is the total.
+        # Choosing the space (mid-seeds, in-band grids) counts against the budget: ``evaluations``
+        # is the total.
         opts = replace(options or PATH_EFWA, max_evaluations=max(1, budget - extra))
         opt = efwa(objective, bounds, opts, rng, x0=seeds)
     return _result(method, seed, objective, opt, bounds, started, opt_started, space, cert, extra)
