@@ -1,8 +1,18 @@
-"""``lavlink bench dynamic``: paper §4.3, moving threats, 20 steps, n = 20.
+"""``lavlink bench dynamic``: moving threats, warm-started replans against cold ones, paired.
 
-Each seed gives the paper's threats random constant velocities; the vehicle replans at every step
-(warm-started from the previous plan, and cold for comparison), each plan checked against the
-threats where they are at its own step and compared with the dp optimum of that step.
+Two parts, each seed giving the paper's threats random constant velocities:
+
+- **paper §4.3**: 20 steps, n = 20 shrinking by one dimension a step, 3000 evaluations a replan.
+- **bridge**: what the bridge does on every world change: n stays 20, 4000 evaluations.
+
+The vehicle flies the warm plans; at every step the same world is also planned cold, the two back
+to back in alternating order (:func:`lavlink.plan.dynamic.replan_paired`), and each is checked
+against the dp optimum of that world. Issue 3's version flew warm and cold as separate tasks on
+separate paths; with 3 seeds (``--quick``) a burst of load from another process during one task
+moved a variant's median (15.6 against 11.9 ms) although re-runs and paired runs showed no
+difference: pairing on one world and alternating the order removes both the load and the world
+from the comparison. Every task also plans once before timing anything (the first call in a
+process loads the compiled kernels).
 """
 
 from __future__ import annotations
@@ -21,81 +31,109 @@ from lavlink.bench.report import markdown_table, write_results  # noqa: E402
 from lavlink.parallel import map_tasks  # noqa: E402
 from lavlink.progress import Progress  # noqa: E402
 from lavlink.plan import PlanResult, plan  # noqa: E402
-from lavlink.plan.dynamic import DynamicStep, replan_dynamic, with_random_velocities  # noqa: E402
+from lavlink.plan.dynamic import PairedStep, replan_paired, with_random_velocities  # noqa: E402
 from lavlink.plot import draw_plan, draw_threats, finish_axes  # noqa: E402
 from lavlink.scenario import load_scenario  # noqa: E402
 
 STEPS, N = 20, 20
-EVALUATIONS = 3000
+#: part -> (evaluations per replan, dimensions shrink by one a step)
+PARTS = {"paper §4.3": (3000, True), "bridge": (4000, False)}
 MAX_SPEED = 1.0   # map units per step
 #: The paper's Table 3 (seconds per step, MATLAB, Pentium 4).
 PAPER_STEP_SECONDS = (3.0, 2.7, 2.9, 2.7, 2.6, 2.3, 2.1, 1.9, 1.8, 1.7,
                       1.5, 1.4, 1.3, 1.6, 1.4, 1.4, 1.0, 0.8, 0.6, 0.5)
-COLUMNS = ["variant", "seeds", "steps", "feasible_rate", "dp_feasible_rate", "gap_median_pct",
-           "gap_p95_pct", "seconds_median", "seconds_p95", "nfev_median"]
+COLUMNS = ["part", "variant", "seeds", "replans", "feasible_rate", "dp_feasible_rate", "infeasible_but_free",
+           "gap_median_pct", "gap_p95_pct", "seconds_median", "seconds_p95", "nfev_median"]
+PAIRED_COLUMNS = ["part", "replans", "warm_minus_cold_ms_median", "warm_faster_rate",
+                  "warm_minus_cold_gap_median_pct", "warm_better_rate", "warm_worse_by_over_0.1pct"]
 STEP_COLUMNS = ["step", "dims", "warm_ms_median", "cold_ms_median", "warm_gap_median_pct",
                 "cold_gap_median_pct", "paper_seconds"]
 
 
-def fly_task(task: tuple[int, str, int, int]) -> tuple[list[DynamicStep], list[PlanResult]]:
-    """One task of the experiment: ``(seed, variant, steps, evaluations)`` flown, and the dp
-    optimum of every step's world (the worlds differ: each variant flies its own path)."""
-    seed, variant, steps_count, budget = task
+def fly_task(task: tuple[str, int, int, int]) -> tuple[list[PairedStep], list[PlanResult]]:
+    """One task: ``(part, seed, steps, evaluations)`` flown with paired warm/cold replans, and
+    the dp optimum of every step's world."""
+    part, seed, steps_count, budget = task
+    _, shrink = PARTS[part]
     scenario = with_random_velocities(load_scenario(PAPER), seed, MAX_SPEED)
-    steps = replan_dynamic(scenario, steps_count, N, seed=seed, evaluations=budget, warm=variant == "warm")
-    return steps, [plan(s.scenario, n=s.result.n, method="dp") for s in steps]
+    plan(scenario, n=N, seed=seed, evaluations=budget)          # warm-up: nothing timed includes it
+    steps = replan_paired(scenario, steps_count, N, seed=seed, evaluations=budget, shrink=shrink)
+    return steps, [plan(s.scenario, n=s.warm.n, method="dp") for s in steps]
 
 
 def run(options: BenchOptions) -> list[dict[str, Any]]:
     seeds = options.seeds or (3 if options.quick else 10)
     steps_count = min(options.steps or STEPS, N)
-    budget = options.evaluations or EVALUATIONS
-    tasks = [(seed, variant, steps_count, budget) for seed in range(seeds) for variant in ("warm", "cold")]
+    tasks = [(part, seed, steps_count, options.evaluations or budget)
+             for seed in range(seeds) for part, (budget, _) in PARTS.items()]
     progress = Progress("dynamic", len(tasks))
     done = map_tasks(fly_task, tasks, workers=options.workers, scheduler=options.scheduler,
                      progress=progress.step)
-    runs: dict[str, list[list[DynamicStep]]] = {"warm": [], "cold": []}
-    optimum: dict[str, list[PlanResult]] = {"warm": [], "cold": []}
-    for (_, variant, _, _), (steps, optima) in zip(tasks, done):
-        runs[variant].append(steps)
-        optimum[variant].extend(optima)
     rows: list[dict[str, Any]] = []
-    for variant, all_steps in runs.items():
-        steps = [s for run_ in all_steps for s in run_]
-        gaps = [gap_pct(s.result.cost, o.cost) for s, o in zip(steps, optimum[variant])]
-        seconds = np.array([s.result.seconds for s in steps])
-        rows.append({
-            "experiment": "dynamic", "method": "efwa-pk", "variant": variant, "n": N, "seeds": seeds,
-            "steps": steps_count, "feasible_rate": float(np.mean([s.result.feasible for s in steps])),
-            "dp_feasible_rate": float(np.mean([o.feasible for o in optimum[variant]])),
-            "gap_median_pct": float(np.median(gaps)), "gap_p95_pct": float(np.percentile(gaps, 95)),
-            "cost_median": float(np.median([s.result.cost for s in steps])),
-            "gap_by_step": [float(np.median(gaps[i::steps_count])) for i in range(steps_count)],
-            "seconds_median": float(np.median(seconds)), "seconds_p95": float(np.percentile(seconds, 95)),
-            "nfev_median": float(np.median([s.result.nfev for s in steps])),
+    paired_rows: list[dict[str, Any]] = []
+    per_step: list[dict[str, Any]] = []
+    first_paper_run: list[PairedStep] = []
+    for part in PARTS:
+        runs = [(steps, optima) for (p, _, _, _), (steps, optima) in zip(tasks, done) if p == part]
+        if part == "paper §4.3" and runs:
+            first_paper_run = runs[0][0]
+        steps = [s for run_, _ in runs for s in run_]
+        optima = [o for _, run_ in runs for o in run_]
+        gaps = {v: np.array([gap_pct(getattr(s, v).cost, o.cost) for s, o in zip(steps, optima)])
+                for v in ("warm", "cold")}
+        for variant in ("warm", "cold"):
+            results = [getattr(s, variant) for s in steps]
+            seconds = np.array([r.seconds for r in results])
+            rows.append({
+                "experiment": "dynamic", "part": part, "method": "efwa-pk", "variant": variant, "n": N,
+                "seeds": seeds, "replans": len(results),
+                "feasible_rate": float(np.mean([r.feasible for r in results])),
+                "dp_feasible_rate": float(np.mean([o.feasible for o in optima])),
+                "infeasible_but_free": int(sum(r.infeasible_but_free_path_exists for r in results)),
+                "gap_median_pct": float(np.median(gaps[variant])),
+                "gap_p95_pct": float(np.percentile(gaps[variant], 95)),
+                "seconds_median": float(np.median(seconds)), "seconds_p95": float(np.percentile(seconds, 95)),
+                "nfev_median": float(np.median([r.nfev for r in results])),
+            })
+        dt = np.array([s.warm.seconds - s.cold.seconds for s in steps])
+        dgap = gaps["warm"] - gaps["cold"]
+        paired_rows.append({
+            "experiment": "dynamic", "part": part, "variant": "paired", "replans": len(steps),
+            "warm_minus_cold_ms_median": 1000 * float(np.median(dt)),
+            "warm_faster_rate": float(np.mean(dt < 0)),
+            "warm_minus_cold_gap_median_pct": float(np.median(dgap)),
+            "warm_better_rate": float(np.mean(dgap < 0)),
+            "warm_worse_by_over_0.1pct": int(np.sum(dgap > 0.1)),
         })
-    per_step = []
-    for i in range(steps_count):
-        per_step.append({
-            "step": i + 1, "dims": N - i,
-            "warm_ms_median": 1000 * float(np.median([r[i].result.seconds for r in runs["warm"]])),
-            "cold_ms_median": 1000 * float(np.median([r[i].result.seconds for r in runs["cold"]])),
-            "warm_gap_median_pct": rows[0]["gap_by_step"][i],
-            "cold_gap_median_pct": rows[1]["gap_by_step"][i],
-            "paper_seconds": PAPER_STEP_SECONDS[i],
-        })
-    title = (f"## dynamic: paper §4.3, {seeds} seeds x {steps_count} steps, n = {N}, {budget} "
-             f"evaluations per replan, threat speeds U[0, {MAX_SPEED}] units/step; gaps to the dp "
-             f"optimum of each step\n\n")
-    md = title + markdown_table(rows, COLUMNS) + "\n\nPer step (Table 3 shape):\n\n" + \
-        markdown_table(per_step, STEP_COLUMNS)
+        if part == "paper §4.3":
+            for i in range(steps_count):
+                at = [(s, o) for run_, opt in runs for s, o in zip(run_, opt) if s.step == i + 1]
+                if not at:
+                    continue
+                per_step.append({
+                    "step": i + 1, "dims": N - i,
+                    "warm_ms_median": 1000 * float(np.median([s.warm.seconds for s, _ in at])),
+                    "cold_ms_median": 1000 * float(np.median([s.cold.seconds for s, _ in at])),
+                    "warm_gap_median_pct": float(np.median([gap_pct(s.warm.cost, o.cost) for s, o in at])),
+                    "cold_gap_median_pct": float(np.median([gap_pct(s.cold.cost, o.cost) for s, o in at])),
+                    "paper_seconds": PAPER_STEP_SECONDS[i],
+                })
+    title = (f"## dynamic: moving threats, {seeds} seeds x {steps_count} steps, n = {N}; paper §4.3 "
+             f"(dimensions shrink, {PARTS['paper §4.3'][0]} evaluations) and bridge replans (n stays "
+             f"{N}, {PARTS['bridge'][0]} evaluations); threat speeds U[0, {MAX_SPEED}] units/step; warm "
+             f"and cold planned on the same world back to back (alternating order); gaps to the dp "
+             f"optimum of each world\n\n")
+    md = (title + markdown_table(rows, COLUMNS) + "\n\nPaired (warm - cold, same world):\n\n"
+          + markdown_table(paired_rows, PAIRED_COLUMNS) + "\n\nPer step, paper §4.3 (Table 3 shape):\n\n"
+          + markdown_table(per_step, STEP_COLUMNS))
     print(md)
-    write_results(options.out, rows, md)
-    _figure(runs["warm"][0], options.out / "dynamic-steps.png")
-    return rows
+    write_results(options.out, rows + paired_rows, md)
+    if first_paper_run:
+        _figure(first_paper_run, options.out / "dynamic-steps.png")
+    return rows + paired_rows
 
 
-def _figure(steps: list[DynamicStep], out) -> None:  # type: ignore[no-untyped-def]
+def _figure(steps: list[PairedStep], out) -> None:  # type: ignore[no-untyped-def]
     fig, axes = plt.subplots(1, 4, figsize=(20, 5.4))
     flown = np.array([s.scenario.start for s in steps])
     for ax, index in zip(axes, [i for i in (0, 5, 10, 15) if i < len(steps)] or [0]):
@@ -103,9 +141,9 @@ def _figure(steps: list[DynamicStep], out) -> None:  # type: ignore[no-untyped-d
         draw_threats(ax, s.scenario.threats)
         for t in s.scenario.threats:
             ax.arrow(*t.position, *(3 * np.array(t.velocity)), head_width=1.2, color="darkred")
-        draw_plan(ax, s.scenario, s.result, band=True)
+        draw_plan(ax, s.scenario, s.warm, band=True)
         ax.plot(flown[: index + 1, 0], flown[: index + 1, 1], "k-", lw=2, label="flown")
-        finish_axes(ax, s.scenario, f"step {s.step}: {s.result.n} dims, {1000 * s.result.seconds:.0f} ms")
+        finish_axes(ax, s.scenario, f"step {s.step}: {s.warm.n} dims, {1000 * s.warm.seconds:.1f} ms")
     out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(out, dpi=85, bbox_inches="tight")
     plt.close(fig)

@@ -70,17 +70,16 @@ BEFORE = Setting("before (issue 3: paper bands, 3 fw, A_init 15 %)",
 DEFAULT = Setting("default", PRIOR, PATH_EFWA)
 SETTINGS: tuple[Setting, ...] = (
     BEFORE,
-    Setting("SPEC EFWA (5 fw, A_init 2 %)", PRIOR, EFWAOptions()),
     DEFAULT,
+    Setting("issue 3's EFWA (3 fw, A_init 15 %)", PRIOR,
+            replace(PATH_EFWA, fireworks=3, amplitude_init_frac=0.15)),
     Setting("fireworks 2", PRIOR, replace(PATH_EFWA, fireworks=2)),
     Setting("fireworks 3", PRIOR, replace(PATH_EFWA, fireworks=3)),
-    Setting("fireworks 5", PRIOR, replace(PATH_EFWA, fireworks=5)),
-    Setting("A_init 2 %", PRIOR, replace(PATH_EFWA, amplitude_init_frac=0.02)),
+    Setting("fireworks 8", PRIOR, replace(PATH_EFWA, fireworks=8)),
+    Setting("A_init 1 %", PRIOR, replace(PATH_EFWA, amplitude_init_frac=0.01)),
     Setting("A_init 5 %", PRIOR, replace(PATH_EFWA, amplitude_init_frac=0.05)),
     Setting("A_init 15 %", PRIOR, replace(PATH_EFWA, amplitude_init_frac=0.15)),
-    Setting("A_init 30 %", PRIOR, replace(PATH_EFWA, amplitude_init_frac=0.30)),
     Setting("band +-0.5 dL", replace(PRIOR, band_steps=0.5), PATH_EFWA),
-    Setting("band +-1 dL", replace(PRIOR, band_steps=1.0), PATH_EFWA),
     Setting("band +-2 dL", replace(PRIOR, band_steps=2.0), PATH_EFWA),
     Setting("no grown-circle band", replace(PRIOR, grow=False), PATH_EFWA),
     Setting("no in-band seed (first free-path band)", replace(PRIOR, seed_grid=0), PATH_EFWA),
@@ -138,7 +137,12 @@ def band_task(task: tuple[int, int]) -> dict[str, Any]:
     results = [in_band(c.bounds) for c in candidates]
     feasible = [f for f, ok in results if ok]
     losses["paper: best in-band optimum"] = (min(feasible), True) if feasible else (np.inf, False)
+    deviation = float("nan")
+    if path.exists:
+        centre = np.interp(objective.frame.abscissae(n), along, cross)
+        deviation = float(np.abs(best.x - centre).max() / delta)
     return {"seed": seed, "n": n, "optimum": best.fun, "optimum_feasible": best.feasible,
+            "deviation_steps": deviation,
             "bands": {k: (float(v[0]), bool(v[1])) for k, v in losses.items()}}
 
 
@@ -184,6 +188,11 @@ def run(options: BenchOptions) -> list[dict[str, Any]]:
                          "worlds_losing_over_0.01pct": int(np.sum(loss > 0.01)),
                          "no_feasible_in_band": int(np.sum(~np.isfinite(loss)))})
 
+    for n in SIZES:
+        dev = np.array([b["deviation_steps"] for b in bands if b["n"] == n and b["optimum_feasible"]])
+        rows.append({"experiment": "tune", "part": "deviation", "n": n, "worlds": len(dev),
+                     "median_dl": float(np.nanmedian(dev)), "p95_dl": float(np.nanpercentile(dev, 95)),
+                     "max_dl": float(np.nanmax(dev))})
     run_seeds = tuple(range(2 if options.quick else 3))
     paper = load_scenario(PAPER)
     paper_opt = dp(PathObjective.build(paper.start, paper.target, paper.threats, 20),
@@ -217,6 +226,10 @@ def run(options: BenchOptions) -> list[dict[str, Any]]:
              f"gaps to dp over the naive box; reach = feasible and within {100 * WITHIN:g} %\n\n")
     md = (title + "Band loss (best path inside the band vs the optimum):\n\n"
           + markdown_table([r for r in rows if r["part"] == "bands"], BAND_COLUMNS)
+          + "\n\nHow far the optimum's ordinates lie from the free path's, in ΔL (largest over the "
+          "dimensions of a world):\n\n"
+          + markdown_table([r for r in rows if r["part"] == "deviation"], ["n", "worlds", "median_dl",
+                                                                          "p95_dl", "max_dl"])
           + "\n\nSettings, one factor at a time round the default "
           f"({_describe(DEFAULT)}):\n\n"
           + markdown_table([r for r in rows if r["part"] == "settings"], SETTING_COLUMNS))

@@ -137,6 +137,29 @@ def edge_ordinates(objective: PathObjective, offsets: Array) -> list[Array]:
     return out
 
 
+def edge_matrix(objective: PathObjective, offsets: Array, lo: Array, hi: Array) -> Array:
+    """:func:`edge_ordinates` inside [lo, hi] as one (n, E) array, vectorised.
+
+    Rows are padded with ``lo`` (a duplicate grid value changes no grid optimum).
+    """
+    xs = objective.frame.abscissae(objective.n)
+    delta = objective.frame.length / (objective.n + 1)
+    dx = xs[:, None] - objective.centres_along[None, :]                       # (n, K)
+    r = objective.radii[None, :]
+    half = np.sqrt(np.maximum(r**2 - dx**2, 0.0))
+    reach = (half + 1e-6 * objective.frame.length)[:, :, None] + \
+        (delta**2 / (8 * objective.radii))[None, :, None] * np.asarray(offsets)[None, None, :]
+    cross = objective.centres_cross[None, :, None]
+    values = np.concatenate([cross + reach, cross - reach], axis=2).reshape(objective.n, -1)
+    spans = np.repeat(np.abs(dx) < r, 2 * len(offsets), axis=1)
+    ok = spans & (values >= lo[:, None]) & (values <= hi[:, None])
+    values = np.where(ok, values, np.inf)
+    values.sort(axis=1)
+    width = int(ok.sum(axis=1).max()) if ok.size else 0
+    values = values[:, :width]
+    return np.where(np.isfinite(values), values, lo[:, None])
+
+
 def _pack(columns: list[Array]) -> Array:
     """(n, G) grids from per-dimension value sets of different sizes (padded with repeats)."""
     g = max(len(c) for c in columns)
@@ -236,14 +259,12 @@ def band_seed(objective: PathObjective, bounds: Array, grid: int = 15) -> tuple[
     """The best feasible path on one coarse grid inside ``bounds`` (one pass, no refinement).
 
     efwa-pk's in-band check and seed: (ordinates, feasible, work in path evaluations). A band
-    whose coarse grid holds no feasible path returns the objective's grid minimum instead.
+    whose coarse grid holds no feasible path returns the objective's grid minimum instead. The grid
+    is ``grid`` even points per dimension plus the chord-edge ordinates inside the band.
     """
     lo, hi = as_bounds(bounds)
-    columns = [np.linspace(lo[j], hi[j], grid) for j in range(lo.size)]
-    for j, extra in enumerate(edge_ordinates(objective, np.array(DPOptions().edge_offsets))):
-        extra = extra[(extra >= lo[j]) & (extra <= hi[j])]
-        columns[j] = np.unique(np.concatenate([columns[j], extra]))
-    grids = _pack(columns)
+    grids = np.concatenate([np.linspace(lo, hi, grid, axis=1),
+                            edge_matrix(objective, np.array(DPOptions().edge_offsets), lo, hi)], axis=1)
     idx, cost, _, _ = grid_dp(objective, grids, True, objective.backend)
     feasible = bool(np.isfinite(cost))
     if not feasible:

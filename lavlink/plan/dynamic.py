@@ -3,7 +3,11 @@
 At step s (1-based) the threats have moved s - 1 steps at their constant velocities, the vehicle
 stands on the first waypoint of the previous step's plan, and the planner replans from there to the
 target with n - s + 1 dimensions. A warm start seeds each replan with the remainder of the previous
-plan, re-expressed on the new line (one firework).
+plan, re-expressed on the new line (one firework; ``plan(warm_start=previous.waypoints)``).
+
+:func:`replan_paired` is the fair comparison of warm and cold: it flies the warm plans and, at
+every step, also plans cold on the very same world, the two back to back in alternating order,
+so that machine load and the world's difficulty hit both alike.
 """
 
 from __future__ import annotations
@@ -46,21 +50,62 @@ def remainder_ordinates(previous: PlanResult, start: Array, target: Array, n: in
     return np.interp(frame.abscissae(n), along, cross)
 
 
+@dataclass(frozen=True, eq=False)
+class PairedStep:
+    """One step of :func:`replan_paired`: the world, and the warm and cold plans made for it."""
+
+    step: int
+    scenario: Scenario
+    warm: PlanResult
+    cold: PlanResult
+    warm_first: bool            # which of the two ran first (they alternate)
+
+
+def replan_paired(scenario: Scenario, steps: int = 20, n: int = 20, seed: int = 0,
+                  evaluations: int | None = None, shrink: bool = True,
+                  on_step: Callable[[PairedStep], None] | None = None) -> list[PairedStep]:
+    """Fly the warm plans; at every step plan warm and cold on the same world (same seed).
+
+    ``shrink`` (the paper's §4.3): step s has n - s + 1 dimensions; without it every replan keeps
+    n dimensions (what the bridge does).
+    """
+    out: list[PairedStep] = []
+    position = np.asarray(scenario.start, dtype=float)
+    previous: PlanResult | None = None
+    for step in range(1, (min(steps, n) if shrink else steps) + 1):
+        dims = n - step + 1 if shrink else n
+        world = replace(scenario.moved(step - 1), start=(float(position[0]), float(position[1])))
+        warm_start = None if previous is None else previous.waypoints
+        warm_first = step % 2 == 1
+        runs: dict[str, PlanResult] = {}
+        for variant in (("warm", "cold") if warm_first else ("cold", "warm")):
+            runs[variant] = plan(world, n=dims, method="efwa-pk", seed=seed + step, evaluations=evaluations,
+                                 warm_start=warm_start if variant == "warm" else None)
+        record = PairedStep(step=step, scenario=world, warm=runs["warm"], cold=runs["cold"],
+                            warm_first=warm_first)
+        out.append(record)
+        if on_step is not None:
+            on_step(record)
+        previous = runs["warm"]
+        position = previous.waypoints[1]
+        if np.allclose(position, scenario.target):
+            break
+    return out
+
+
 def replan_dynamic(scenario: Scenario, steps: int = 20, n: int = 20, method: str = "efwa-pk",
                    seed: int = 0, evaluations: int | None = None, warm: bool = True,
                    on_step: Callable[[DynamicStep], None] | None = None) -> list[DynamicStep]:
     """Run ``steps`` replans (at most n: one dimension is used up per step)."""
     out: list[DynamicStep] = []
     position = np.asarray(scenario.start, dtype=float)
-    target = np.asarray(scenario.target, dtype=float)
     previous: PlanResult | None = None
     for step in range(1, min(steps, n) + 1):
         dims = n - step + 1
         world = replace(scenario.moved(step - 1), start=(float(position[0]), float(position[1])))
-        x0 = None
-        if warm and previous is not None:
-            x0 = remainder_ordinates(previous, position, target, dims)
-        result = plan(world, n=dims, method=method, seed=seed + step, evaluations=evaluations, x0=x0)
+        warm_start = previous.waypoints if warm and previous is not None else None
+        result = plan(world, n=dims, method=method, seed=seed + step, evaluations=evaluations,
+                      warm_start=warm_start)
         record = DynamicStep(step=step, scenario=world, result=result)
         out.append(record)
         if on_step is not None:

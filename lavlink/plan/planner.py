@@ -24,15 +24,15 @@ METHODS: tuple[str, ...] = ("efwa-pk", "efwa", "facpso", "dp")
 #: Evaluation budget when neither the caller nor the scenario names one (see the README's bench table).
 DEFAULT_EVALUATIONS: dict[str, int] = {"efwa-pk": 10_000, "efwa": 10_000, "facpso": 10_000, "dp": 0}
 
-#: EFWA as the planner runs it: SPEC §3's defaults but for two measured changes (paper-table1,
-#: 10 000 evaluations, 16 seeds; "reach" = evaluations to come within 0.1 % of J*, median):
-#: - 3 fireworks instead of 5: with SPEC's amplitudes the n = 20 gap falls from 0.131 % to 0.059 %.
-#:   Fewer fireworks give the best one more sparks, which a path hugging circle edges needs.
-#: - the minimal-amplitude floor starts at 15 % of the band width, not 2 % (SPEC: "a best
-#:   recollection; keep them configurable"): reach at n = 20 falls from 5556 to 2341 evaluations and
-#:   the gap from 0.062 % to 0.014 %; on 30 random §4.2 scenarios the median gap to dp falls from
-#:   1.21 % to 0.86 %. The floor is what moves the best firework, whose own amplitude is ~0.
-PATH_EFWA = EFWAOptions(fireworks=3, amplitude_init_frac=0.15)
+#: EFWA as the planner runs it: SPEC §3's defaults (5 fireworks, A_init 2 %). Issue 2 ran 3
+#: fireworks and A_init 15 % to make up for bands that missed the optimum; in the free-path band
+#: with its in-band seed the SPEC's values are better on every tuning figure (median, p95 and
+#: worst gap, paper-table1 and random n = 20, 30; docs/planner-decisions.md D3, ``bench tune``).
+PATH_EFWA = EFWAOptions()
+
+#: The bridge's warm replans: stop after 10 generations without improvement (a warm start is
+#: already near the optimum; ``bench dynamic``'s bridge part measures it against cold replans).
+WARM_REPLAN = replace(PATH_EFWA, stall_generations=10)
 
 #: efwa-pk's spaces: the band round the shortest threat-free path, or the paper's candidates.
 BANDS: tuple[str, ...] = ("free-path", "paper")
