@@ -18,6 +18,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from lavlink.plan.efwa import EFWAOptions
 from lavlink.plan.geometry import Array, LineFrame
 from lavlink.plan.planner import PlanResult, plan
 from lavlink.scenario import Scenario
@@ -52,42 +53,58 @@ def remainder_ordinates(previous: PlanResult, start: Array, target: Array, n: in
 
 @dataclass(frozen=True, eq=False)
 class PairedStep:
-    """One step of :func:`replan_paired`: the world, and the warm and cold plans made for it."""
+    """One step of :func:`replan_paired`: the world, and each variant's plan for it."""
 
     step: int
     scenario: Scenario
-    warm: PlanResult
-    cold: PlanResult
-    warm_first: bool            # which of the two ran first (they alternate)
+    results: dict[str, PlanResult]
+    order: tuple[str, ...]      # the order the variants ran in (it rotates from step to step)
+
+    @property
+    def warm(self) -> PlanResult:
+        return self.results["warm"]
+
+    @property
+    def cold(self) -> PlanResult:
+        return self.results["cold"]
+
+
+#: name -> (warm-started?, EFWA options or None for the planner's default)
+Variants = dict[str, tuple[bool, EFWAOptions | None]]
+WARM_COLD: Variants = {"warm": (True, None), "cold": (False, None)}
 
 
 def replan_paired(scenario: Scenario, steps: int = 20, n: int = 20, seed: int = 0,
-                  evaluations: int | None = None, shrink: bool = True,
+                  evaluations: int | None = None, shrink: bool = True, variants: Variants | None = None,
                   on_step: Callable[[PairedStep], None] | None = None) -> list[PairedStep]:
-    """Fly the warm plans; at every step plan warm and cold on the same world (same seed).
+    """Fly the first variant's plans; at every step plan every variant on the same world.
 
-    ``shrink`` (the paper's §4.3): step s has n - s + 1 dimensions; without it every replan keeps
-    n dimensions (what the bridge does).
+    Variants run back to back with the same seed, in an order that rotates from step to step.
+    A warm variant starts from its own previous plan. ``shrink`` (the paper's §4.3): step s has
+    n - s + 1 dimensions; without it every replan keeps n dimensions (what the bridge does).
     """
+    chosen = variants or WARM_COLD
+    names = list(chosen)
     out: list[PairedStep] = []
     position = np.asarray(scenario.start, dtype=float)
-    previous: PlanResult | None = None
+    previous: dict[str, PlanResult] = {}
     for step in range(1, (min(steps, n) if shrink else steps) + 1):
         dims = n - step + 1 if shrink else n
         world = replace(scenario.moved(step - 1), start=(float(position[0]), float(position[1])))
-        warm_start = None if previous is None else previous.waypoints
-        warm_first = step % 2 == 1
-        runs: dict[str, PlanResult] = {}
-        for variant in (("warm", "cold") if warm_first else ("cold", "warm")):
-            runs[variant] = plan(world, n=dims, method="efwa-pk", seed=seed + step, evaluations=evaluations,
-                                 warm_start=warm_start if variant == "warm" else None)
-        record = PairedStep(step=step, scenario=world, warm=runs["warm"], cold=runs["cold"],
-                            warm_first=warm_first)
+        shift = (step - 1) % len(names)
+        order = tuple(names[shift:] + names[:shift])
+        results: dict[str, PlanResult] = {}
+        for name in order:
+            warm, options = chosen[name]
+            start_from = previous[name].waypoints if warm and name in previous else None
+            results[name] = plan(world, n=dims, method="efwa-pk", seed=seed + step, evaluations=evaluations,
+                                 warm_start=start_from, options=options)
+        record = PairedStep(step=step, scenario=world, results=results, order=order)
         out.append(record)
         if on_step is not None:
             on_step(record)
-        previous = runs["warm"]
-        position = previous.waypoints[1]
+        previous = results
+        position = results[names[0]].waypoints[1]
         if np.allclose(position, scenario.target):
             break
     return out

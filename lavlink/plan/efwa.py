@@ -47,6 +47,7 @@ class EFWAOptions:
     max_seconds: float | None = None
     stall_generations: int | None = None
     stall_tol: float = 0.0
+    stall_rel_tol: float = 0.0   # an improvement below this fraction of the best cost is a stall
     backend: str = "numba"   # the generation step: compiled kernel, or "numpy" (the oracle)
 
 
@@ -196,7 +197,8 @@ def efwa(objective: Objective, bounds: ArrayLike, options: EFWAOptions | None = 
 
     ``x0`` (k, D) are placed among the initial fireworks (the prior-knowledge mid-seed, or a warm start);
     the rest are drawn uniformly. Stops at the evaluation budget (never exceeded), the time budget, or
-    after ``stall_generations`` without an improvement larger than ``stall_tol``. Fireworks are ranked
+    after ``stall_generations`` without an improvement larger than ``stall_tol`` (absolute) or
+    ``stall_rel_tol`` (relative to the best cost). Fireworks are ranked
     by Deb's rule (:mod:`lavlink.plan.optimize`): any feasible spark beats any infeasible one.
     """
     opts = options or EFWAOptions()
@@ -265,7 +267,7 @@ def efwa(objective: Objective, bounds: ArrayLike, options: EFWAOptions | None = 
         history_nfev.append(nfev)
         history_seconds.append(time.perf_counter() - started)
         history_bad.append(best_bad)
-        stall = 0 if improved > opts.stall_tol else stall + 1
+        stall = 0 if improved > max(opts.stall_tol, opts.stall_rel_tol * abs(best_f)) else stall + 1
         if opts.stall_generations is not None and stall >= opts.stall_generations:
             reason = "stall"
             break

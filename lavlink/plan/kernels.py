@@ -24,6 +24,7 @@ from numba import njit
 S0, S1, S2, S3, S4 = 0.1, 0.3, 0.5, 0.7, 0.9
 DISTANCE_EPS = 1e-9
 DISTANCE_EPS2 = DISTANCE_EPS * DISTANCE_EPS
+FLOAT_EPS = float(np.finfo(np.float64).eps)
 
 
 @njit(cache=True, inline="always")
@@ -246,204 +247,15 @@ def efwa_sparks(fireworks: np.ndarray, counts: np.ndarray, amps: np.ndarray, bes
 
 
 @njit(cache=True)
-def _seg_clear(ax: float, ay: float, bx: float, by: float, centres: np.ndarray, radii: np.ndarray,
-               tol: float) -> bool:
-    dx = bx - ax
-    dy = by - ay
-    len2 = max(dx * dx + dy * dy, 1e-300)
-    for k in range(radii.size):
-        cx = centres[k, 0] - ax
-        cy = centres[k, 1] - ay
-        t = min(max((cx * dx + cy * dy) / len2, 0.0), 1.0)
-        ex = cx - t * dx
-        ey = cy - t * dy
-        if np.sqrt(ex * ex + ey * ey) < radii[k] - tol:
-            return False
-    return True
-
-
-@njit(cache=True)
-def visibility_graph(ps: np.ndarray, pf: np.ndarray, centres: np.ndarray, radii: np.ndarray,
-                     tol: float) -> tuple[float, np.ndarray, np.ndarray, np.ndarray]:
-    """Shortest threat-free path from ``ps`` to ``pf`` around circles on the tangent visibility
-    graph (see :mod:`lavlink.plan.visibility`).
-
-    Returns (length, node chain start->target, node points (V, 2), node circle (V,), -1 for the
-    start and target); the length is inf (and the chain empty) when no threat-free path exists.
-    """
-    k_count = radii.size
-    cap = 2 + 4 * k_count + 4 * k_count * max(k_count - 1, 0)
-    pts = np.empty((cap, 2))
-    circ = np.full(cap, -1, dtype=np.int64)
-    seg_a = np.empty(cap, dtype=np.int64)
-    seg_b = np.empty(cap, dtype=np.int64)
-    pts[0] = ps
-    pts[1] = pf
-    v = 2
-    m = 0
-    seg_a[m] = 0
-    seg_b[m] = 1
-    m += 1
-    for i in range(k_count):
-        cx, cy, r = centres[i, 0], centres[i, 1], radii[i]
-        for end in range(2):
-            px, py = pts[end, 0], pts[end, 1]
-            rx, ry = px - cx, py - cy
-            d = np.sqrt(rx * rx + ry * ry)
-            if d < r:
-                continue
-            cos_b = r / d
-            sin_b = np.sqrt(max(1.0 - cos_b * cos_b, 0.0))
-            ex, ey = rx / d, ry / d
-            for s in (1.0, -1.0):
-                nx = cos_b * ex - s * sin_b * ey
-                ny = cos_b * ey + s * sin_b * ex
-                pts[v, 0] = cx + r * nx
-                pts[v, 1] = cy + r * ny
-                circ[v] = i
-                seg_a[m] = end
-                seg_b[m] = v
-                v += 1
-                m += 1
-    for i in range(k_count):
-        for j in range(i + 1, k_count):
-            rx = centres[j, 0] - centres[i, 0]
-            ry = centres[j, 1] - centres[i, 1]
-            d = np.sqrt(rx * rx + ry * ry)
-            r1, r2 = radii[i], radii[j]
-            if d <= abs(r1 - r2) or d == 0.0:
-                continue
-            ex, ey = rx / d, ry / d
-            for sign_r in (1.0, -1.0):
-                cos_f = (r1 - sign_r * r2) / d
-                if abs(cos_f) > 1.0:
-                    continue
-                sin_f = np.sqrt(max(1.0 - cos_f * cos_f, 0.0))
-                for s in (1.0, -1.0):
-                    nx = cos_f * ex - s * sin_f * ey
-                    ny = cos_f * ey + s * sin_f * ex
-                    pts[v, 0] = centres[i, 0] + r1 * nx
-                    pts[v, 1] = centres[i, 1] + r1 * ny
-                    circ[v] = i
-                    pts[v + 1, 0] = centres[j, 0] + sign_r * r2 * nx
-                    pts[v + 1, 1] = centres[j, 1] + sign_r * r2 * ny
-                    circ[v + 1] = j
-                    seg_a[m] = v
-                    seg_b[m] = v + 1
-                    v += 2
-                    m += 1
-    # usable nodes: not inside another circle
-    ok = np.ones(v, dtype=np.bool_)
-    for q in range(v):
-        for k in range(k_count):
-            if k == circ[q]:
-                continue
-            dx = pts[q, 0] - centres[k, 0]
-            dy = pts[q, 1] - centres[k, 1]
-            if np.sqrt(dx * dx + dy * dy) < radii[k] - tol:
-                ok[q] = False
-                break
-    w = np.full((v, v), np.inf)
-    for e in range(m):
-        a, b = seg_a[e], seg_b[e]
-        if ok[a] and ok[b] and _seg_clear(pts[a, 0], pts[a, 1], pts[b, 0], pts[b, 1], centres, radii, tol):
-            length = np.sqrt((pts[b, 0] - pts[a, 0]) ** 2 + (pts[b, 1] - pts[a, 1]) ** 2)
-            if length < w[a, b]:
-                w[a, b] = length
-                w[b, a] = length
-    two_pi = 2.0 * np.pi
-    for i in range(k_count):
-        cx, cy, r = centres[i, 0], centres[i, 1], radii[i]
-        members = np.empty(v, dtype=np.int64)
-        cnt = 0
-        for q in range(v):
-            if circ[q] == i and ok[q]:
-                members[cnt] = q
-                cnt += 1
-        if cnt < 2:
-            continue
-        members = members[:cnt]
-        ang = np.empty(cnt)
-        for q in range(cnt):
-            ang[q] = np.arctan2(pts[members[q], 1] - cy, pts[members[q], 0] - cx)
-        order = np.argsort(ang)
-        members = members[order]
-        ang = ang[order]
-        barriers = np.empty(2 * k_count)
-        nb = 0
-        for j in range(k_count):
-            if j == i:
-                continue
-            dx = centres[j, 0] - cx
-            dy = centres[j, 1] - cy
-            d = np.sqrt(dx * dx + dy * dy)
-            rj = radii[j]
-            if d >= r + rj or d <= abs(r - rj):
-                continue
-            half = np.arccos(min(max((r * r + d * d - rj * rj) / (2.0 * r * d), -1.0), 1.0))
-            mid = np.arctan2(dy, dx)
-            barriers[nb] = mid - half
-            barriers[nb + 1] = mid + half
-            nb += 2
-        for q in range(cnt):
-            u = members[q]
-            nxt = members[(q + 1) % cnt]
-            a0 = ang[q]
-            span = (ang[(q + 1) % cnt] - a0) % two_pi
-            if u == nxt or span == 0.0:
-                continue
-            blocked = False
-            for bq in range(nb):
-                rel = (barriers[bq] - a0) % two_pi
-                if rel > 0.0 and rel < span:
-                    blocked = True
-                    break
-            if not blocked:
-                mx = cx + r * np.cos(a0 + span / 2)
-                my = cy + r * np.sin(a0 + span / 2)
-                for k in range(k_count):
-                    if k == i:
-                        continue
-                    dx = mx - centres[k, 0]
-                    dy = my - centres[k, 1]
-                    if np.sqrt(dx * dx + dy * dy) < radii[k] - tol:
-                        blocked = True
-                        break
-            if not blocked:
-                length = r * span
-                if length < w[u, nxt]:
-                    w[u, nxt] = length
-                    w[nxt, u] = length
-    # dense Dijkstra from the start
-    dist = np.full(v, np.inf)
-    pred = np.full(v, -1, dtype=np.int64)
-    done = np.zeros(v, dtype=np.bool_)
-    dist[0] = 0.0
-    for _ in range(v):
-        best = np.inf
-        u = -1
-        for q in range(v):
-            if not done[q] and dist[q] < best:
-                best = dist[q]
-                u = q
-        if u < 0 or u == 1:
-            break
-        done[u] = True
-        for q in range(v):
-            nd = best + w[u, q]
-            if nd < dist[q]:
-                dist[q] = nd
-                pred[q] = u
-    if not np.isfinite(dist[1]):
-        return np.inf, np.zeros(0, dtype=np.int64), pts[:v].copy(), circ[:v].copy()
-    chain = np.empty(v, dtype=np.int64)
-    c = 0
-    q = 1
-    while q != -1:
-        chain[c] = q
-        c += 1
-        q = pred[q]
-    return dist[1], chain[:c][::-1].copy(), pts[:v].copy(), circ[:v].copy()
+def _insertion_sort(v: np.ndarray) -> None:
+    """In place (numba's np.sort costs more than a second of compilation; these rows are short)."""
+    for i in range(1, v.size):
+        x = v[i]
+        j = i - 1
+        while j >= 0 and v[j] > x:
+            v[j + 1] = v[j]
+            j -= 1
+        v[j + 1] = x
 
 
 @njit(cache=True)
@@ -470,7 +282,8 @@ def refine_grids(grids: np.ndarray, keep: np.ndarray, best: np.ndarray, half: np
         if m == 0:
             vals[0] = best[j]
             m = 1
-        v = np.sort(vals[:m])
+        v = vals[:m]
+        _insertion_sort(v)
         # merged intervals
         c = 0
         for q in range(m):
@@ -536,7 +349,7 @@ def efwa_allocate(fit: np.ndarray, bad: np.ndarray, m: int, a: float, b: float, 
     for i in range(nf):
         sum_worst += worst - ranked[i]
         sum_best += ranked[i] - best
-    eps = np.finfo(np.float64).eps
+    eps = FLOAT_EPS
     counts = np.empty(nf, dtype=np.int64)
     amps = np.empty((nf, a_hat.size))
     for i in range(nf):
@@ -581,3 +394,35 @@ def efwa_select(pool_fit: np.ndarray, pool_bad: np.ndarray, keep: int, u: np.nda
         if idx[1 + q] >= best:
             idx[1 + q] += 1
     return idx
+
+
+@njit(cache=True)
+def dense_dijkstra(v: int, rows: np.ndarray, cols: np.ndarray, weights: np.ndarray, source: int,
+                   target: int) -> tuple[np.ndarray, np.ndarray]:
+    """Shortest distances and predecessors from ``source`` over directed edges rows -> cols (the
+    shortest of parallel edges counts), stopping once ``target`` is settled: with the visibility
+    graph's few hundred nodes a dense matrix beats building a scipy sparse graph."""
+    w = np.full((v, v), np.inf)
+    for e in range(rows.size):
+        if weights[e] < w[rows[e], cols[e]]:
+            w[rows[e], cols[e]] = weights[e]
+    dist = np.full(v, np.inf)
+    pred = np.full(v, -1, dtype=np.int64)
+    done = np.zeros(v, dtype=np.bool_)
+    dist[source] = 0.0
+    for _ in range(v):
+        best = np.inf
+        u = -1
+        for q in range(v):
+            if not done[q] and dist[q] < best:
+                best = dist[q]
+                u = q
+        if u < 0 or u == target:
+            break
+        done[u] = True
+        for q in range(v):
+            nd = best + w[u, q]
+            if nd < dist[q]:
+                dist[q] = nd
+                pred[q] = u
+    return dist, pred

@@ -30,9 +30,10 @@ DEFAULT_EVALUATIONS: dict[str, int] = {"efwa-pk": 10_000, "efwa": 10_000, "facps
 #: worst gap, paper-table1 and random n = 20, 30; docs/planner-decisions.md D3, ``bench tune``).
 PATH_EFWA = EFWAOptions()
 
-#: The bridge's warm replans: stop after 10 generations without improvement (a warm start is
-#: already near the optimum; ``bench dynamic``'s bridge part measures it against cold replans).
-WARM_REPLAN = replace(PATH_EFWA, stall_generations=10)
+#: The bridge's warm replans: stop after 10 generations that improve the best cost by less than
+#: 1e-5 of it (a warm start is already near the optimum); ``bench dynamic``'s bridge part
+#: measures it against cold replans on the same worlds.
+WARM_REPLAN = replace(PATH_EFWA, stall_generations=10, stall_rel_tol=1e-5)
 
 #: efwa-pk's spaces: the band round the shortest threat-free path, or the paper's candidates.
 BANDS: tuple[str, ...] = ("free-path", "paper")

@@ -10,7 +10,8 @@ The shortest path around disjoint or overlapping disks runs along straight segme
 circles and arcs of circles between tangent points (the "tangent visibility graph"): nodes are the
 start, the target and the tangent points of every bitangent and point tangent that enters no circle;
 edges are those segments and the arcs between angularly consecutive nodes of one circle that no
-other circle covers. Dijkstra on it is exact. A path may touch a circle (the objective's gate is
+other circle covers. Dijkstra on it is exact. The graph is built with vectorised numpy (a plain
+loop-by-loop version is kept as the test oracle) and searched by a small compiled Dijkstra. A path may touch a circle (the objective's gate is
 strict), and the tolerance errs on the permissive side, which keeps the bound a bound.
 """
 
@@ -98,17 +99,120 @@ def _segments_clear(a: Array, b: Array, centres: Array, radii: Array, tol: float
 
 def shortest_free_path(start: Sequence[float], target: Sequence[float], centres: Array,
                        radii: Array) -> FreePath:
-    """The shortest path from ``start`` to ``target`` that enters no circle (compiled kernel)."""
+    """The shortest path from ``start`` to ``target`` that enters no circle (vectorised numpy)."""
     ps = np.asarray(start, dtype=float)
     pf = np.asarray(target, dtype=float)
-    centres = np.ascontiguousarray(np.asarray(centres, dtype=float).reshape(-1, 2))
-    radii = np.ascontiguousarray(np.asarray(radii, dtype=float).reshape(-1))
+    centres = np.asarray(centres, dtype=float).reshape(-1, 2)
+    radii = np.asarray(radii, dtype=float).reshape(-1)
     tol = TOLERANCE * _scale(ps, pf, centres)
     if _endpoint_inside(ps, pf, centres, radii, tol):
         return FreePath(length=math.inf, points=np.zeros((0, 2)))
-    length, chain, pts, circle = kernels.visibility_graph(ps, pf, centres, radii, tol)
+    k = len(radii)
+    if k == 0:
+        return FreePath(length=float(np.hypot(*(pf - ps))), points=np.array([ps, pf]))
+    # --- nodes: start, target, point tangents (2 per end and circle), bitangents (4 per pair)
+    ends = np.array([ps, pf])                                           # (2, 2)
+    rel = ends[:, None, :] - centres[None, :, :]                        # (2, K, 2)
+    d = np.hypot(rel[..., 0], rel[..., 1])
+    cos_b = np.clip(radii[None, :] / d, -1.0, 1.0)
+    sin_b = np.sqrt(1.0 - cos_b**2)
+    e = rel / d[..., None]
+    perp = np.stack([-e[..., 1], e[..., 0]], axis=-1)
+    tangent = []
+    for sgn in (1.0, -1.0):
+        normal = cos_b[..., None] * e + sgn * sin_b[..., None] * perp
+        tangent.append(centres[None] + radii[None, :, None] * normal)  # (2, K, 2)
+    pt_nodes = np.stack(tangent, axis=2).reshape(-1, 2)                 # (end, circle, sign)
+    pt_circle = np.tile(np.repeat(np.arange(k), 2), 2)
+    pt_end = np.repeat([0, 1], 2 * k)
+    i_idx, j_idx = np.triu_indices(k, 1)
+    rel = centres[j_idx] - centres[i_idx]
+    dd = np.hypot(rel[:, 0], rel[:, 1])
+    ok_pair = dd > np.abs(radii[i_idx] - radii[j_idx])
+    i_idx, j_idx, rel, dd = i_idx[ok_pair], j_idx[ok_pair], rel[ok_pair], dd[ok_pair]
+    e = rel / dd[:, None]
+    perp = np.stack([-e[:, 1], e[:, 0]], axis=1)
+    bt_a, bt_b, bt_ci, bt_cj = [], [], [], []
+    for sign_r in (1.0, -1.0):
+        cos_f = (radii[i_idx] - sign_r * radii[j_idx]) / dd
+        usable = np.abs(cos_f) <= 1.0
+        sin_f = np.sqrt(np.maximum(1.0 - cos_f**2, 0.0))
+        for sgn in (1.0, -1.0):
+            normal = cos_f[:, None] * e + sgn * sin_f[:, None] * perp
+            bt_a.append((centres[i_idx] + radii[i_idx, None] * normal)[usable])
+            bt_b.append((centres[j_idx] + sign_r * radii[j_idx, None] * normal)[usable])
+            bt_ci.append(i_idx[usable])
+            bt_cj.append(j_idx[usable])
+    bt_a_pts, bt_b_pts = np.concatenate(bt_a), np.concatenate(bt_b)
+    m = len(bt_a_pts)
+    pts = np.concatenate([ends, pt_nodes, bt_a_pts, bt_b_pts])
+    circle = np.concatenate([[-1, -1], pt_circle, np.concatenate(bt_ci), np.concatenate(bt_cj)])
+    first_bt = 2 + len(pt_nodes)
+    seg_a = np.concatenate([[0], pt_end, first_bt + np.arange(m)])
+    seg_b = np.concatenate([[1], 2 + np.arange(len(pt_nodes)), first_bt + m + np.arange(m)])
+    # point tangents from an end inside a circle do not exist
+    valid_seg = np.concatenate([[True], (d.reshape(-1) >= radii[np.tile(np.arange(k), 2)]).repeat(2),
+                                np.ones(m, dtype=bool)])
+    # --- usable nodes: not inside another circle
+    dist_nodes = np.hypot(*(pts[:, None, :] - centres[None, :, :]).transpose(2, 0, 1))   # (V, K)
+    inside = dist_nodes < radii[None, :] - tol
+    own = circle >= 0
+    inside[np.nonzero(own)[0], circle[own]] = False
+    node_ok = ~inside.any(axis=1)
+    keep = valid_seg & node_ok[seg_a] & node_ok[seg_b]
+    keep[keep] = _segments_clear(pts[seg_a[keep]], pts[seg_b[keep]], centres, radii, tol)
+    e_a, e_b = seg_a[keep], seg_b[keep]
+    e_w = np.hypot(*(pts[e_b] - pts[e_a]).T)
+    # --- arcs between angularly consecutive usable nodes of each circle
+    members = np.nonzero(own & node_ok)[0]
+    ang = np.arctan2(pts[members, 1] - centres[circle[members], 1], pts[members, 0] - centres[circle[members], 0])
+    order = np.lexsort((ang, circle[members]))
+    members, ang, mc = members[order], ang[order], circle[members][order]
+    nxt = np.arange(1, len(members) + 1)
+    last = np.r_[mc[1:] != mc[:-1], True]                 # last member of its circle wraps to its first
+    first_of = np.r_[0, np.nonzero(mc[1:] != mc[:-1])[0] + 1]
+    first_idx = np.repeat(first_of, np.diff(np.r_[first_of, len(members)]))
+    nxt = np.where(last, first_idx, nxt)
+    nxt = np.minimum(nxt, len(members) - 1) if len(members) else nxt
+    span = np.mod(ang[nxt] - ang, 2 * math.pi)
+    arc_ok = (members != members[nxt]) & (span > 0)
+    if len(members):
+        # barriers: where another circle's boundary crosses this one
+        cj = centres[None, :, :] - centres[mc][:, None, :]                       # (A, K, 2)
+        dj = np.hypot(cj[..., 0], cj[..., 1])
+        r_i = radii[mc][:, None]
+        r_j = radii[None, :]
+        crossing = (dj < r_i + r_j) & (dj > np.abs(r_i - r_j)) & (np.arange(k)[None, :] != mc[:, None])
+        with np.errstate(invalid="ignore", divide="ignore"):
+            half = np.arccos(np.clip((r_i**2 + dj**2 - r_j**2) / (2 * r_i * dj), -1.0, 1.0))
+        mid = np.arctan2(cj[..., 1], cj[..., 0])
+        barriers = np.concatenate([mid - half, mid + half], axis=1)              # (A, 2K)
+        rel_b = np.mod(barriers - ang[:, None], 2 * math.pi)
+        blocked = np.any(np.concatenate([crossing, crossing], axis=1) & (rel_b > 0) & (rel_b < span[:, None]),
+                         axis=1)
+        mid_ang = ang + span / 2
+        mid_pt = centres[mc] + radii[mc][:, None] * np.column_stack([np.cos(mid_ang), np.sin(mid_ang)])
+        dm = np.hypot(*(mid_pt[:, None, :] - centres[None, :, :]).transpose(2, 0, 1))
+        covered = (dm < radii[None, :] - tol) & (np.arange(k)[None, :] != mc[:, None])
+        arc_ok &= ~blocked & ~covered.any(axis=1)
+    a_u, a_v = members[arc_ok], members[nxt][arc_ok]
+    a_w = radii[mc][arc_ok] * span[arc_ok]
+    rows = np.concatenate([e_a, a_u, e_b, a_v])
+    cols = np.concatenate([e_b, a_v, e_a, a_u])
+    weights = np.concatenate([e_w, a_w, e_w, a_w])
+    dist, pred = kernels.dense_dijkstra(len(pts), rows, cols, weights, 0, 1)
+    length = float(dist[1])
     if not math.isfinite(length):
         return FreePath(length=math.inf, points=np.zeros((0, 2)))
+    chain = [1]
+    while chain[-1] != 0:
+        chain.append(int(pred[chain[-1]]))
+    chain.reverse()
+    return FreePath(length=length, points=_sample(chain, pts, circle, centres, radii))
+
+
+def _sample(chain: list[int], pts: Array, circle: Array, centres: Array, radii: Array) -> Array:
+    """The path through ``chain``'s nodes in map units, arcs sampled every ~2 degrees."""
     out = [pts[0]]
     for u, v in zip(chain, chain[1:]):
         if circle[u] >= 0 and circle[u] == circle[v] and u != v:
@@ -122,7 +226,7 @@ def shortest_free_path(start: Sequence[float], target: Sequence[float], centres:
             out += list(c + r * np.column_stack([np.cos(th), np.sin(th)]))
         else:
             out.append(pts[v])
-    return FreePath(length=float(length), points=np.array(out))
+    return np.array(out)
 
 
 def _scale(ps: Array, pf: Array, centres: Array) -> float:
@@ -138,7 +242,7 @@ def _endpoint_inside(ps: Array, pf: Array, centres: Array, radii: Array, tol: fl
 
 def shortest_free_path_reference(start: Sequence[float], target: Sequence[float], centres: Array,
                        radii: Array) -> FreePath:
-    """The same in numpy and plain Python (the test oracle of the compiled kernel)."""
+    """The same, node by node and arc by arc in plain Python (the test oracle)."""
     ps = np.asarray(start, dtype=float)
     pf = np.asarray(target, dtype=float)
     centres = np.asarray(centres, dtype=float).reshape(-1, 2)
