@@ -17,9 +17,20 @@ def test_bench_all_writes_results_and_figures(tmp_path: Path, capsys) -> None:  
                  "--out", str(out)]) == 0
     rows = json.loads((out / "results.json").read_text())
     assert {r["experiment"] for r in rows} == {"table2", "static", "dynamic"}
-    for row in rows:
+    results = [r for r in rows if "feasible_rate" in r or r["experiment"] != "dynamic"]
+    for row in results:
         assert REQUIRED <= set(row), row
         assert 0.0 <= row["feasible_rate"] <= 1.0
+    # dynamic: the paired comparison and the cold start have rows of their own
+    paired = [r for r in rows if str(r.get("variant", "")).endswith(" - cold")]
+    assert {r["part"] for r in paired} == {"paper §4.3", "bridge"}
+    assert all(0.0 <= r["warm_faster_rate"] <= 1.0 for r in paired)
+    cold = [r for r in rows if r.get("part") == "cold start"]
+    assert cold and all(r["first_plan_s_median"] > 0 for r in cold)
+    # static: both sizes, and the certificate columns
+    static = [r for r in rows if r["experiment"] == "static"]
+    assert {r["n"] for r in static} == {20, 30}
+    assert all("infeasible_but_free" in r and "bound_gap_median_pct" in r for r in static)
     table2 = [r for r in rows if r["experiment"] == "table2"]
     assert {(r["method"], r["n"]) for r in table2} == {(m, n) for m in ("efwa-pk", "efwa", "facpso", "dp")
                                                       for n in (10, 15, 20)}
@@ -29,3 +40,15 @@ def test_bench_all_writes_results_and_figures(tmp_path: Path, capsys) -> None:  
     for fig in ("table2-convergence.png", "static-scenarios.png", "dynamic-steps.png"):
         assert (out / fig).read_bytes()[:4] == b"\x89PNG"
     assert "table2" in capsys.readouterr().out
+
+
+def test_bench_tune_reproduces_its_tables_on_tuning_seeds(tmp_path: Path) -> None:
+    out = tmp_path / "tune"
+    assert main(["bench", "tune", "--quick", "--seeds", "1", "--evals", "300", "--out", str(out)]) == 0
+    rows = json.loads((out / "results.json").read_text())
+    bands = [r for r in rows if r["part"] == "bands"]
+    assert {r["n"] for r in bands} == {20, 30} and all(r["worlds"] == 1 for r in bands)
+    settings = [r for r in rows if r["part"] == "settings"]
+    assert {r["group"] for r in settings} == {"paper-table1 n=20", "random n=20", "random n=30"}
+    assert any(r["setting"] == "default" for r in settings)
+    assert "## tune" in (out / "results.md").read_text()

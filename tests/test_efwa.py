@@ -128,3 +128,44 @@ def test_efwa_is_deterministic_per_seed_and_honours_x0_and_stall() -> None:
     stalled = E.efwa(lambda x: np.zeros(len(x)), bounds,
                      E.EFWAOptions(max_evaluations=10_000, stall_generations=3), rng=1)
     assert stalled.reason == "stall" and stalled.nit == 3
+
+
+class Walled:
+    """A toy constrained problem: minimise |x|² subject to x_0 >= 1 (infeasible below)."""
+
+    def __call__(self, x: np.ndarray) -> np.ndarray:
+        return self.evaluate(x)[0]
+
+    def evaluate(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return (x**2).sum(axis=1), x[:, 0] < 1.0
+
+
+def test_feasibility_first_helpers_order_as_debs_rule() -> None:
+    from lavlink.plan.optimize import best_index, better, feasibility_ranked
+
+    rng = np.random.default_rng(9)
+    for _ in range(200):
+        f = rng.normal(size=8)
+        bad = rng.random(8) < 0.5
+        ranked = feasibility_ranked(f, bad)
+        deb = np.lexsort((f, bad))                 # infeasible last, then by cost
+        assert np.array_equal(np.argsort(ranked, kind="stable"), deb) or \
+            np.allclose(ranked[np.argsort(ranked, kind="stable")], ranked[deb])
+        assert best_index(f, bad) == deb[0]
+    assert better(5.0, False, 1.0, True) and not better(1.0, True, 5.0, False)
+    assert better(1.0, True, 2.0, True)
+
+
+def test_efwa_and_facpso_return_the_feasible_optimum_not_the_cheaper_infeasible_one() -> None:
+    from lavlink.plan.facpso import facpso
+
+    bounds = [(-5, 5)] * 3
+    res = E.efwa(Walled(), bounds, E.EFWAOptions(max_evaluations=6000), rng=2)
+    assert res.feasible and res.x[0] >= 1.0
+    assert res.fun == pytest.approx(1.0, abs=0.02)
+    assert res.history_feasible is not None and res.history_feasible[-1]
+    pso = facpso(Walled(), bounds, rng=2)
+    assert pso.feasible and pso.x[0] >= 1.0 and pso.fun < 1.2
+    # an infeasible start point never beats a feasible one found later
+    seeded = E.efwa(Walled(), bounds, E.EFWAOptions(max_evaluations=3000), rng=3, x0=[[0.0, 0.0, 0.0]])
+    assert seeded.feasible and seeded.fun >= 1.0 - 1e-12

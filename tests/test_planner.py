@@ -83,3 +83,58 @@ def test_unknown_method_and_bad_n_are_refused(paper: Scenario) -> None:
         plan(paper, method="astar")
     with pytest.raises(ValueError, match="n must be"):
         plan(paper, n=0)
+
+
+def test_warm_start_is_a_firework_so_the_replan_is_never_worse(paper: Scenario) -> None:
+    from lavlink.plan.planner import waypoints_to_ordinates
+
+    first = plan(paper, n=20, seed=0, evaluations=2000)
+    moved = paper.moved(1.0)
+    again = plan(moved, n=20, seed=1, evaluations=600, warm_start=first.waypoints)
+    obj = PathObjective.build(moved.start, moved.target, moved.threats, 20)
+    start_from = waypoints_to_ordinates(first.waypoints, moved.start, moved.target, 20)
+    cost, infeasible = obj.evaluate(start_from[None, :])
+    assert again.feasible or infeasible[0]
+    if not infeasible[0]:
+        assert again.cost <= cost[0] + 1e-9
+    # re-expressing a plan on its own line gives back its ordinates
+    np.testing.assert_allclose(waypoints_to_ordinates(first.waypoints, paper.start, paper.target, 20),
+                               first.ordinates, atol=1e-9)
+
+
+def test_the_band_follows_the_free_path_and_the_paper_bands_remain(paper: Scenario) -> None:
+    from lavlink.plan import PriorOptions
+
+    r = plan(paper, n=20, seed=0, evaluations=2000)
+    assert r.space is not None and r.space.splits == ()
+    width = r.bounds[:, 1] - r.bounds[:, 0]
+    np.testing.assert_allclose(width, 2 * paper.length / 21)          # +-1 dL round the path
+    old = plan(paper, n=20, seed=0, evaluations=2000, prior=PriorOptions(band="paper", seed_grid=0))
+    assert not np.allclose(old.bounds, r.bounds)
+    with pytest.raises(ValueError, match="unknown band"):
+        plan(paper, prior=PriorOptions(band="nope"))
+
+
+def test_no_threat_free_path_falls_back_to_the_paper_bands() -> None:
+    sc = Scenario(name="defended", start=(0.0, 0.0), target=(100.0, 0.0),
+                  threats=(Threat(1, (100.0, 0.0), 10.0), Threat(2, (50.0, 3.0), 8.0)))
+    r = plan(sc, n=10, seed=0, evaluations=1000)
+    assert not r.free_path_exists and r.space is not None and r.nfev == 1000
+
+
+def test_free_path_space_refuses_a_path_that_turns_back() -> None:
+    from lavlink.plan.prior import free_path_space
+
+    along = np.array([0.0, 5.0, 3.0, 10.0])
+    cross = np.array([0.0, 2.0, 4.0, 0.0])
+    assert free_path_space(along, cross, 10.0, 5, 1.0) is None
+    space = free_path_space(np.array([0.0, 5.0, 10.0]), np.array([0.0, 2.0, 0.0]), 10.0, 4, 1.0)
+    assert space is not None
+    np.testing.assert_allclose(space.mid_seed, [0.8, 1.6, 1.6, 0.8])
+    np.testing.assert_allclose(space.hi - space.lo, 2 * 10.0 / 5)
+
+
+def test_warm_up_loads_the_kernels() -> None:
+    from lavlink.plan import warm_up
+
+    assert warm_up() >= 0.0

@@ -148,6 +148,7 @@ def run(options: BenchOptions) -> list[dict[str, Any]]:
                 "infeasible_but_free": int(sum(r.infeasible_but_free_path_exists for r in results)),
                 "gap_median_pct": float(np.median(gaps[variant])),
                 "gap_p95_pct": float(np.percentile(gaps[variant], 95)),
+                "cost_median": float(np.median([r.cost for r in results])),
                 "seconds_median": float(np.median(seconds)), "seconds_p95": float(np.percentile(seconds, 95)),
                 "nfev_median": float(np.median([r.nfev for r in results])),
             })
@@ -175,12 +176,13 @@ def run(options: BenchOptions) -> list[dict[str, Any]]:
                     "cold_gap_median_pct": float(np.median([gap_pct(s.cold.cost, o.cost) for s, o in at])),
                     "paper_seconds": PAPER_STEP_SECONDS[i],
                 })
-    repeats = 2 if options.quick else 5
-    cold_tasks = [(cache, i) for i in range(repeats) for cache in ("on disk", "empty")]
+    # --quick (the smoke test): one run with the cache on disk; compiling everything takes seconds
+    caches = ("on disk",) if options.quick else ("on disk", "empty")
+    cold_tasks = [(cache, i) for i in range(1 if options.quick else 5) for cache in caches]
     cold = map_tasks(cold_start_task, cold_tasks, workers=options.workers, scheduler=options.scheduler,
                      progress=Progress("dynamic: cold start", len(cold_tasks)).step)
     cold_rows = []
-    for cache in ("on disk", "empty"):
+    for cache in caches:
         sel = [c for c in cold if c["cache"] == cache]
         cold_rows.append({"experiment": "dynamic", "part": "cold start", "variant": f"cache {cache}",
                           "cache": cache, "runs": len(sel),

@@ -3,7 +3,9 @@
 For n = 10, 15, 20, the methods efwa-pk, efwa, facpso (SPEC §5 reconstruction) and dp run in one
 process, seeds interleaved. Per method: median and worst cost, gap to the dp optimum, feasible rate,
 median wall time and evaluations, and the time and evaluations needed to come within 0.1 % of the dp
-optimum (from each run's convergence history), with time ratios against efwa-pk.
+optimum with a feasible path (from each run's convergence history, the time spent choosing the band
+included), with time ratios against efwa-pk; and the certificate: the lower bound and how far above
+it the plans lie. Seeds 0-19 (``bench tune`` tunes on 1000+).
 """
 
 from __future__ import annotations
@@ -31,8 +33,9 @@ PAPER_SECONDS = {("facpso", 10): 10.2, ("facpso", 15): 11.3, ("facpso", 20): 13.
                  ("efwa-pk", 10): 0.8, ("efwa-pk", 15): 1.2, ("efwa-pk", 20): 1.5}
 
 COLUMNS = ["method", "n", "seeds", "cost_median", "cost_worst", "gap_median_pct", "gap_worst_pct",
-           "feasible_rate", "seconds_median", "nfev_median", "reach_rate", "reach_seconds_median",
-           "reach_nfev_median", "reach_ratio", "paper_seconds", "paper_ratio"]
+           "feasible_rate", "lower_bound", "bound_gap_median_pct", "seconds_median", "nfev_median",
+           "reach_rate", "reach_seconds_median", "reach_nfev_median", "reach_ratio", "paper_seconds",
+           "paper_ratio"]
 
 
 def summarise(experiment: str, method: str, n: int, results: list[PlanResult], optimum: float
@@ -46,6 +49,8 @@ def summarise(experiment: str, method: str, n: int, results: list[PlanResult], o
         "gap_median_pct": gap_pct(float(np.median(costs)), optimum),
         "gap_worst_pct": gap_pct(float(costs.max()), optimum),
         "feasible_rate": float(np.mean([r.feasible for r in results])),
+        "lower_bound": results[0].lower_bound,
+        "bound_gap_median_pct": float(np.median([r.gap_to_bound_pct for r in results])),
         "seconds_median": float(np.median([r.seconds for r in results])),
         "nfev_median": float(np.median([r.nfev for r in results])),
         "reach_rate": float(np.mean([np.isfinite(s) for s, _ in reached])),
@@ -59,6 +64,7 @@ def plan_task(task: tuple[int, int | None, int | None]) -> dict[str, PlanResult]
     interleaved, so that machine noise hits all alike), or by dp alone when ``seed`` is None."""
     n, seed, evaluations = task
     scenario = load_scenario(PAPER)
+    plan(scenario, n=n, seed=0, evaluations=100)     # warm-up: no timed plan pays a first call
     if seed is None:
         return {"dp": plan(scenario, n=n, method="dp")}
     return {m: plan(scenario, n=n, method=m, seed=seed, evaluations=evaluations) for m in METHODS}
@@ -96,8 +102,9 @@ def run(options: BenchOptions) -> list[dict[str, Any]]:
                 row["paper_seconds"] = PAPER_SECONDS[(method, n)]
                 row["paper_ratio"] = PAPER_SECONDS[(method, n)] / PAPER_SECONDS[("efwa-pk", n)]
             rows.append(row)
-    title = (f"## table2: paper-table1, {seeds} seeds, gap to the dp optimum; reach = within "
-             f"{100 * WITHIN:g} % of it; ratios against efwa-pk (facpso = SPEC §5 reconstruction)\n\n")
+    title = (f"## table2: paper-table1, {seeds} seeds, gap to the dp optimum; reach = feasible and within "
+             f"{100 * WITHIN:g} % of it; ratios against efwa-pk (facpso = SPEC §5 reconstruction); "
+             f"bound = (1 - k) x the shortest threat-free length\n\n")
     table = markdown_table(rows, COLUMNS)
     print(title + table)
     write_results(options.out, rows, title + table)

@@ -255,18 +255,24 @@ def dp(objective: PathObjective, bounds: Array, options: DPOptions | None = None
                           history_feasible=np.full(len(history), feasible_only))
 
 
-def band_seed(objective: PathObjective, bounds: Array, grid: int = 15) -> tuple[Array, bool, int]:
+def band_seed(objective: PathObjective, bounds: Array, grid: int = 15, max_work: float = np.inf
+              ) -> tuple[Array, bool, int] | None:
     """The best feasible path on one coarse grid inside ``bounds`` (one pass, no refinement).
 
     efwa-pk's in-band check and seed: (ordinates, feasible, work in path evaluations). A band
     whose coarse grid holds no feasible path returns the objective's grid minimum instead. The grid
-    is ``grid`` even points per dimension plus the chord-edge ordinates inside the band.
+    is ``grid`` even points per dimension plus the chord-edge ordinates inside the band. ``None``
+    when the work (G² path evaluations' worth per pass, two passes without a feasible path)
+    could exceed ``max_work``.
     """
     lo, hi = as_bounds(bounds)
     grids = np.concatenate([np.linspace(lo, hi, grid, axis=1),
                             edge_matrix(objective, np.array(DPOptions().edge_offsets), lo, hi)], axis=1)
+    per_pass = grids.shape[1] ** 2
+    if per_pass > max_work:
+        return None
     idx, cost, _, _ = grid_dp(objective, grids, True, objective.backend)
     feasible = bool(np.isfinite(cost))
     if not feasible:
         idx, cost, _, _ = grid_dp(objective, grids, False, objective.backend)
-    return grids[np.arange(lo.size), idx], feasible, grids.shape[1] ** 2 * (1 if feasible else 2)
+    return grids[np.arange(lo.size), idx], feasible, per_pass * (1 if feasible else 2)

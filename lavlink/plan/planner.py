@@ -17,7 +17,7 @@ from lavlink.plan.objective import PathObjective
 from lavlink.plan.optimize import OptimizeResult, better
 from lavlink.plan.prior import SearchSpace, ThreatInFrame, free_path_space, prior_space
 from lavlink.plan.visibility import FreePath, shortest_free_path
-from lavlink.scenario import Scenario
+from lavlink.scenario import Scenario, Threat
 
 METHODS: tuple[str, ...] = ("efwa-pk", "efwa", "facpso", "dp")
 
@@ -184,15 +184,17 @@ def _result(method: str, seed: int, objective: PathObjective, opt: OptimizeResul
         free_path_length=cert.free_path_length, history_feasible=opt.history_feasible)
 
 
-def efwa_pk_space(scenario: Scenario, objective: PathObjective, cert: Certificate, pk: PriorOptions
-                   ) -> tuple[SearchSpace, Array, int]:
+def efwa_pk_space(scenario: Scenario, objective: PathObjective, cert: Certificate, pk: PriorOptions,
+                  budget: int | None = None) -> tuple[SearchSpace, Array, int]:
     """efwa-pk's space, its seed fireworks and the work spent choosing them (in evaluations).
 
     Free-path bands (docs/planner-decisions.md, D2): round the free path of grown circles and round
     the exact one, ranked by their coarse in-band optimum (feasibility first); the winner's grid
-    optimum is a firework. When neither does, the paper's candidate spaces are ranked by
-    their own coarse in-band optimum (feasibility first). With ``band="paper"`` (or no seed grid):
-    the paper's candidates, cheapest mid-seed.
+    optimum is a firework. When neither holds a feasible grid path, the paper's candidate spaces
+    are ranked the same way, cheapest mid-seed first, while the work stays within half of
+    ``budget``; the rest by mid-seed. A budget too small for any grid keeps the first free-path
+    band with its mid-seed. Without a threat-free path, with ``band="paper"`` or with no seed grid: the
+    paper's candidates, cheapest mid-seed (SPEC §4.5).
     """
     n, length = objective.n, objective.frame.length
     threats = threats_in_frame(objective)
@@ -205,27 +207,40 @@ def efwa_pk_space(scenario: Scenario, objective: PathObjective, cert: Certificat
                 space = free_path_space(along, cross, length, n, pk.band_steps, threats)
                 if space is not None and not any(np.array_equal(space.lo, b.lo) for b in bands):
                     bands.append(space)
-    if pk.band == "paper" or not pk.seed_grid:
+    if not bands or not pk.seed_grid:
         if bands:
             return bands[0], bands[0].mid_seed[None, :], 0
         chosen, candidates, _ = prior_space(threats, length, n, objective, rule=pk.rule)
         return chosen, chosen.mid_seed[None, :], len(candidates)
     work = 0
     best: tuple[SearchSpace, Array, bool, float] | None = None
+    allowance = math.inf if budget is None else budget / 2
 
-    def consider(spaces: list[SearchSpace]) -> None:
-        nonlocal work, best
-        for space in spaces:
-            y, feasible, spent = band_seed(objective, space.bounds, pk.seed_grid)
+    def consider(space: SearchSpace) -> None:
+        nonlocal best, work
+        seeded = band_seed(objective, space.bounds, pk.seed_grid, allowance - work)
+        if seeded is None:       # out of allowance: judge the space by its mid-seed
+            y = space.mid_seed
+            cost_a, bad = objective.evaluate(y[None, :])
+            work += 1
+            cost, feasible = float(cost_a[0]), not bool(bad[0])
+        else:
+            y, feasible, spent = seeded
             work += spent
             cost = float(objective(y[None, :])[0])
-            if best is None or better(cost, not feasible, best[3], not best[2]):
-                best = (space, y, feasible, cost)
+        if best is None or better(cost, not feasible, best[3], not best[2]):
+            best = (space, y, feasible, cost)
 
-    consider(bands)
+    for space in bands:
+        consider(space)
+    if work == len(bands):
+        # no band could afford its grid: the free-path band still beats the paper's guesses
+        return bands[0], bands[0].mid_seed[None, :], work
     if best is None or not best[2]:
-        _, candidates, _ = prior_space(threats, length, n, objective, rule=pk.rule)
-        consider(candidates)
+        _, candidates, mids = prior_space(threats, length, n, objective, rule=pk.rule)
+        work += len(candidates)
+        for i in np.argsort(mids, kind="stable"):
+            consider(candidates[i])
     assert best is not None
     space, y, _, _ = best
     # most promising first: EFWA keeps only as many seeds as it has fireworks
@@ -284,7 +299,7 @@ def plan(scenario: Scenario, n: int | None = None, method: str | None = None,
     extra = 0
     seeds: Array | None
     if method == "efwa-pk":
-        space, seeds, extra = efwa_pk_space(scenario, objective, cert, pk)
+        space, seeds, extra = efwa_pk_space(scenario, objective, cert, pk, budget)
         bounds = space.bounds
         if warm is not None:
             seeds = np.vstack([warm, seeds])
@@ -302,3 +317,16 @@ def plan(scenario: Scenario, n: int | None = None, method: str | None = None,
         opts = replace(options or PATH_EFWA, max_evaluations=max(1, budget - extra))
         opt = efwa(objective, bounds, opts, rng, x0=seeds)
     return _result(method, seed, objective, opt, bounds, started, opt_started, space, cert, extra)
+
+
+def warm_up() -> float:
+    """Load (or, on a clean checkout, compile) every compiled kernel with one tiny plan of each
+    kind; returns the seconds it took. A long-running process (the bridge) calls it at start so
+    that its first real replan pays no loading (about 0.2 s with numba's cache on disk, several
+    seconds without)."""
+    started = time.perf_counter()
+    scenario = Scenario(name="warm-up", start=(0.0, 0.0), target=(40.0, 0.0),
+                        threats=(Threat(1, (20.0, 1.0), 5.0),))
+    plan(scenario, n=4, method="efwa-pk", evaluations=200, seed=0)
+    plan(scenario, n=4, method="dp", dp_options=DPOptions(grid=11, refine_grid=7, max_passes=2))
+    return time.perf_counter() - started
