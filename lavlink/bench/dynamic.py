@@ -101,13 +101,16 @@ COLD_COLUMNS = ["cache", "runs", "import_s_median", "first_plan_s_median", "seco
 
 
 def cold_start_task(task: tuple[str, int]) -> dict[str, Any]:
-    """One fresh process: ``(cache, repeat)`` with cache "on disk" (filled by an untimed run first)
-    or "empty" (a new NUMBA_CACHE_DIR, so every kernel compiles)."""
-    cache, _ = task
+    """One fresh process: ``(cache, repeat)``. "on disk": numba's own cache, filled first by an
+    untimed run (``repeat`` < 0: trust that it is filled, as after any plan on this machine);
+    "empty": a new NUMBA_CACHE_DIR, so every kernel compiles."""
+    cache, repeat = task
     code = _COLD_START.format(paper=str(PAPER))
     with tempfile.TemporaryDirectory() as tmp:
-        env = {**os.environ, "NUMBA_CACHE_DIR": tmp}
-        if cache == "on disk":
+        env = dict(os.environ)
+        if cache == "empty":
+            env["NUMBA_CACHE_DIR"] = tmp
+        elif repeat >= 0:
             subprocess.run([sys.executable, "-c", code], env=env, check=True, capture_output=True)
         done = subprocess.run([sys.executable, "-c", code], env=env, check=True, capture_output=True,
                               text=True)
@@ -178,7 +181,7 @@ def run(options: BenchOptions) -> list[dict[str, Any]]:
                 })
     # --quick (the smoke test): one run with the cache on disk; compiling everything takes seconds
     caches = ("on disk",) if options.quick else ("on disk", "empty")
-    cold_tasks = [(cache, i) for i in range(1 if options.quick else 5) for cache in caches]
+    cold_tasks = [("on disk", -1)] if options.quick else [(c, i) for i in range(5) for c in caches]
     cold = map_tasks(cold_start_task, cold_tasks, workers=options.workers, scheduler=options.scheduler,
                      progress=Progress("dynamic: cold start", len(cold_tasks)).step)
     cold_rows = []
