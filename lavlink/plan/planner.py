@@ -53,6 +53,9 @@ class PriorOptions:
     band_steps: float = 1.0
     seed_grid: int = 15
     grow: bool = True          # first try the free path round circles grown by one step's sagitta
+    #: when the chosen band's grid optimum lies this far (%) above the certificate's bound, try
+    #: more spaces (less-grown circles, then the paper's); None: never
+    suspect_gap_pct: float | None = 1.0
     rule: str = "chord"
 
 
@@ -84,19 +87,20 @@ def certificate(scenario: Scenario, k: float) -> Certificate:
     return Certificate(free_path_length=path.length, lower_bound=bound, path=path)
 
 
-def free_path(scenario: Scenario, n: int | None = None) -> FreePath:
+def free_path(scenario: Scenario, n: int | None = None, grow: float = 1.0) -> FreePath:
     """The shortest threat-free path; with ``n``, round circles grown by the sagitta of one coded step.
 
     A coded path's segments are chords at least ΔL long: to pass a circle of radius R without
     cutting it, its waypoints must stay about ``ΔL² / (8 R)`` outside it, so a gap narrower than
     that is open to the exact free path but closed to every coded path. The grown path avoids such
-    gaps (it is prior knowledge for the band; the certificate uses the exact path).
+    gaps (it is prior knowledge for the band; the certificate uses the exact path). ``grow``
+    scales the sagitta (a segment tangent to a circle between two waypoints needs no margin there).
     """
     centres = np.array([t.position for t in scenario.threats], dtype=float).reshape(-1, 2)
     radii = np.array([t.radius for t in scenario.threats], dtype=float)
     if n is not None:
         delta = scenario.length / (n + 1)
-        radii = radii + delta**2 / (8 * radii)
+        radii = radii + grow * delta**2 / (8 * radii)
     return shortest_free_path(scenario.start, scenario.target, centres, radii)
 
 
@@ -190,8 +194,11 @@ def efwa_pk_space(scenario: Scenario, objective: PathObjective, cert: Certificat
 
     Free-path bands (docs/planner-decisions.md, D2): round the free path of grown circles and round
     the exact one, ranked by their coarse in-band optimum (feasibility first); the winner's grid
-    optimum is a firework. When neither holds a feasible grid path, the paper's candidate spaces
-    are ranked the same way, cheapest mid-seed first, while the work stays within half of
+    optimum is a firework. When that optimum lies more than ``suspect_gap_pct`` above the
+    certificate's lower bound, bands round circles grown by a half and a quarter sagitta are
+    ranked too. When no band holds a
+    feasible grid path, or the best one is still that far above the bound, the paper's candidate
+    spaces are ranked the same way, cheapest mid-seed first, while the work stays within half of
     ``budget``; the rest by mid-seed. A budget too small for any grid keeps the first free-path
     band with its mid-seed. Without a threat-free path, with ``band="paper"`` or with no seed grid: the
     paper's candidates, cheapest mid-seed (SPEC §4.5).
@@ -236,7 +243,20 @@ def efwa_pk_space(scenario: Scenario, objective: PathObjective, cert: Certificat
     if work == len(bands):
         # no band could afford its grid: the free-path band still beats the paper's guesses
         return bands[0], bands[0].mid_seed[None, :], work
-    if best is None or not best[2]:
+    if pk.suspect_gap_pct is not None and best is not None and best[2] and cert.free_path_exists and \
+            best[3] > cert.lower_bound * (1 + pk.suspect_gap_pct / 100):
+        # The certificate says the band's best lies unusually far above the bound: the growth may
+        # have closed a gap that coded paths can use. Try less growth, then the paper's spaces.
+        for grow in (0.5, 0.25):
+            path = free_path(scenario, n, grow)
+            space = free_path_space(*objective.frame.to_frame(path.points), length, n, pk.band_steps,
+                                    threats) if path.exists else None
+            if space is not None:
+                consider(space)
+        suspect = best[3] > cert.lower_bound * (1 + pk.suspect_gap_pct / 100)
+    else:
+        suspect = False
+    if best is None or not best[2] or suspect:
         _, candidates, mids = prior_space(threats, length, n, objective, rule=pk.rule)
         work += len(candidates)
         for i in np.argsort(mids, kind="stable"):
