@@ -138,3 +138,18 @@ def test_warm_up_loads_the_kernels() -> None:
     from lavlink.plan import warm_up
 
     assert warm_up() >= 0.0
+
+
+def test_the_certificate_catches_a_band_the_grown_circles_got_wrong() -> None:
+    # world 20001 (a retired reporting seed), n = 20: the exact free path threads a gap no coded
+    # path fits through, and growing the circles by a whole sagitta also closes the gap the optimum
+    # uses; the chosen band's grid optimum lies > 1 % above the bound, so less-grown bands and the
+    # paper's spaces are ranked too (without that rule: 4.6 % above the optimum)
+    from lavlink.plan import PriorOptions
+
+    sc = draw_scenario(GeneratorSettings(), 20001).scenario
+    best = plan(sc, n=20, method="dp")
+    r = plan(sc, n=20, seed=1, evaluations=4000)
+    assert r.feasible and r.cost <= best.cost * 1.001
+    blind = plan(sc, n=20, seed=1, evaluations=4000, prior=PriorOptions(suspect_gap_pct=None))
+    assert blind.cost > best.cost * 1.02

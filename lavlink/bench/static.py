@@ -46,7 +46,7 @@ def run(options: BenchOptions) -> list[dict[str, Any]]:
     progress = Progress("static", len(tasks))
     per_task = map_tasks(plan_scenario, tasks, workers=options.workers, scheduler=options.scheduler,
                          progress=progress.step)
-    rows = []
+    rows: list[dict[str, Any]] = []
     figure_results: dict[str, list[PlanResult]] = {}
     for n in SIZES:
         per_scenario = [r for (_, size, _), r in zip(tasks, per_task) if size == n]

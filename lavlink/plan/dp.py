@@ -27,6 +27,7 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import NDArray
 
 from lavlink.plan import kernels
 from lavlink.plan.geometry import Array
@@ -51,7 +52,7 @@ class DPOptions:
 
 
 def grid_dp(objective: PathObjective, grids: Array, feasible_only: bool = False,
-            backend: str = "numba") -> tuple[Array, float, Array, Array]:
+            backend: str = "numba") -> tuple[NDArray[np.int64], float, Array, Array]:
     """The cheapest path whose ordinate j is one of ``grids[j]`` ((n, G)), exactly.
 
     Returns (grid index of each ordinate, cost, forward values, backward values), where
@@ -81,7 +82,7 @@ def _layer(objective: PathObjective, i: int, a: Array, b: Array, feasible_only: 
 
 
 def _grid_dp_numpy(objective: PathObjective, grids: Array, feasible_only: bool
-                   ) -> tuple[Array, float, Array, Array]:
+                   ) -> tuple[NDArray[np.int64], float, Array, Array]:
     n, g = grids.shape
     zero = np.zeros(1)
     costs = [_layer(objective, 0, zero, grids[0], feasible_only)]
@@ -255,12 +256,13 @@ def dp(objective: PathObjective, bounds: Array, options: DPOptions | None = None
                           history_feasible=np.full(len(history), feasible_only))
 
 
-def band_seed(objective: PathObjective, bounds: Array, grid: int = 15, max_work: float = np.inf
-              ) -> tuple[Array, bool, int] | None:
+def band_seed(objective: PathObjective, bounds: Array, grid: int = 15, max_work: float = np.inf,
+              fallback: bool = True) -> tuple[Array, bool, int] | None:
     """The best feasible path on one coarse grid inside ``bounds`` (one pass, no refinement).
 
     efwa-pk's in-band check and seed: (ordinates, feasible, work in path evaluations). A band
-    whose coarse grid holds no feasible path returns the objective's grid minimum instead. The grid
+    whose coarse grid holds no feasible path returns the objective's grid minimum instead (a second
+    pass; with ``fallback=False`` the band's middle, unevaluated). The grid
     is ``grid`` even points per dimension plus the chord-edge ordinates inside the band. ``None``
     when the work (G² path evaluations' worth per pass, two passes without a feasible path)
     could exceed ``max_work``.
@@ -274,5 +276,7 @@ def band_seed(objective: PathObjective, bounds: Array, grid: int = 15, max_work:
     idx, cost, _, _ = grid_dp(objective, grids, True, objective.backend)
     feasible = bool(np.isfinite(cost))
     if not feasible:
+        if not fallback:
+            return (lo + hi) / 2, False, per_pass
         idx, cost, _, _ = grid_dp(objective, grids, False, objective.backend)
     return grids[np.arange(lo.size), idx], feasible, per_pass * (1 if feasible else 2)

@@ -223,9 +223,12 @@ def efwa_pk_space(scenario: Scenario, objective: PathObjective, cert: Certificat
     best: tuple[SearchSpace, Array, bool, float] | None = None
     allowance = math.inf if budget is None else budget / 2
 
+    gridded = 0
+
     def consider(space: SearchSpace) -> None:
-        nonlocal best, work
-        seeded = band_seed(objective, space.bounds, pk.seed_grid, allowance - work)
+        nonlocal best, work, gridded
+        # an infeasible band loses to any feasible one whatever its cost: no second grid pass
+        seeded = band_seed(objective, space.bounds, pk.seed_grid, allowance - work, fallback=False)
         if seeded is None:       # out of allowance: judge the space by its mid-seed
             y = space.mid_seed
             cost_a, bad = objective.evaluate(y[None, :])
@@ -233,21 +236,22 @@ def efwa_pk_space(scenario: Scenario, objective: PathObjective, cert: Certificat
             cost, feasible = float(cost_a[0]), not bool(bad[0])
         else:
             y, feasible, spent = seeded
-            work += spent
+            gridded += 1
+            work += spent + 1
             cost = float(objective(y[None, :])[0])
         if best is None or better(cost, not feasible, best[3], not best[2]):
             best = (space, y, feasible, cost)
 
     for space in bands:
         consider(space)
-    if work == len(bands):
+    if not gridded:
         # no band could afford its grid: the free-path band still beats the paper's guesses
         return bands[0], bands[0].mid_seed[None, :], work
     if pk.suspect_gap_pct is not None and best is not None and best[2] and cert.free_path_exists and \
             best[3] > cert.lower_bound * (1 + pk.suspect_gap_pct / 100):
         # The certificate says the band's best lies unusually far above the bound: the growth may
         # have closed a gap that coded paths can use. Try less growth, then the paper's spaces.
-        for grow in (0.5, 0.25):
+        for grow in (0.25, 0.5):
             path = free_path(scenario, n, grow)
             space = free_path_space(*objective.frame.to_frame(path.points), length, n, pk.band_steps,
                                     threats) if path.exists else None

@@ -300,8 +300,8 @@ def shortest_free_path_reference(start: Sequence[float], target: Sequence[float]
         if key not in edges or length < edges[key][0]:
             edges[key] = (length, arc)
 
-    for u, v in zip(a_idx[clear], b_idx[clear]):
-        connect(int(u), int(v), float(math.hypot(*(pts[v] - pts[u]))), None)
+    for a_node, b_node in zip(a_idx[clear], b_idx[clear]):
+        connect(int(a_node), int(b_node), float(math.hypot(*(pts[b_node] - pts[a_node]))), None)
 
     # Arcs: between angularly consecutive usable nodes of each circle, unless another circle covers
     # part of the arc (one of its crossings with this circle lies between them, or the arc's
@@ -327,10 +327,10 @@ def shortest_free_path_reference(start: Sequence[float], target: Sequence[float]
         barrier_angles = np.array(barriers)
         others = np.arange(len(centres)) != i
         for q in range(len(members)):
-            u, v = int(members[q]), int(members[(q + 1) % len(members)])
+            u, w = int(members[q]), int(members[(q + 1) % len(members)])
             a0 = float(angles[q])
             span = float((angles[(q + 1) % len(members)] - a0) % (2 * math.pi))
-            if u == v or span == 0:
+            if u == w or span == 0:
                 continue
             rel_b = np.mod(barrier_angles - a0, 2 * math.pi)
             if np.any((rel_b > 0) & (rel_b < span)):
@@ -338,7 +338,7 @@ def shortest_free_path_reference(start: Sequence[float], target: Sequence[float]
             mid_pt = c + r * np.array([math.cos(a0 + span / 2), math.sin(a0 + span / 2)])
             if others.any() and np.any(np.hypot(*(centres[others] - mid_pt).T) < radii[others] - tol):
                 continue
-            connect(u, v, r * span, (i, a0, span))
+            connect(u, w, r * span, (i, a0, span))
     keys = list(edges)
     weights = np.array([max(edges[e][0], 1e-300) for e in keys])
     graph = csr_matrix((weights, ([e[0] for e in keys], [e[1] for e in keys])), shape=(len(pts),) * 2)
