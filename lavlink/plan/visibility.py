@@ -326,10 +326,10 @@ def shortest_free_path_reference(start: Sequence[float], target: Sequence[float]
         members, angles = members[order], angles[order]
         barrier_angles = np.array(barriers)
         others = np.arange(len(centres)) != i
-        for q in range(len(members)):
-            u, w = int(members[q]), int(members[(q + 1) % len(members)])
-            a0 = float(angles[q])
-            span = float((angles[(q + 1) % len(members)] - a0) % (2 * math.pi))
+        for m_i in range(len(members)):
+            u, w = int(members[m_i]), int(members[(m_i + 1) % len(members)])
+            a0 = float(angles[m_i])
+            span = float((angles[(m_i + 1) % len(members)] - a0) % (2 * math.pi))
             if u == w or span == 0:
                 continue
             rel_b = np.mod(barrier_angles - a0, 2 * math.pi)
