@@ -8,7 +8,7 @@ seeds (``tuning_first_seed``…, what ``bench tune`` measures the planner's sett
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -118,3 +118,34 @@ def tuning_seeds(settings: GeneratorSettings, count: int | None = None) -> list[
         raise ScenarioError(settings.name, "generator.tuning_first_seed",
                             "tuning seeds disjoint from the reporting seeds", seeds[0])
     return seeds
+
+
+def transformed_variants(scenario: Scenario) -> list[Scenario]:
+    """Hand-made variants of a scenario that no setting was tuned on: mirrored across the line
+    start→target (every threat changes side), flown the other way (start and target swapped),
+    both, and rotated by 90° about the start (a different heading, same geometry)."""
+    sx, sy = scenario.start
+    tx, ty = scenario.target
+    ux, uy = tx - sx, ty - sy
+    norm2 = ux * ux + uy * uy
+
+    def mirror(p: Point) -> Point:
+        # reflect across the line through start along (ux, uy)
+        px, py = p[0] - sx, p[1] - sy
+        along = (px * ux + py * uy) / norm2
+        fx, fy = along * ux, along * uy
+        return (sx + 2 * fx - px, sy + 2 * fy - py)
+
+    def rotate(p: Point) -> Point:
+        px, py = p[0] - sx, p[1] - sy
+        return (sx - py, sy + px)
+
+    def moved(f, name: str, swap: bool = False) -> Scenario:  # type: ignore[no-untyped-def]
+        threats = tuple(replace(t, position=f(t.position)) for t in scenario.threats)
+        start, target = f(scenario.start), f(scenario.target)
+        if swap:
+            start, target = target, start
+        return replace(scenario, name=f"{scenario.name}-{name}", start=start, target=target, threats=threats)
+
+    return [moved(mirror, "mirrored"), moved(lambda p: p, "reversed", swap=True),
+            moved(mirror, "mirrored-reversed", swap=True), moved(rotate, "rotated")]

@@ -17,7 +17,8 @@ def test_bench_all_writes_results_and_figures(tmp_path: Path, capsys) -> None:  
                  "--out", str(out)]) == 0
     rows = json.loads((out / "results.json").read_text())
     assert {r["experiment"] for r in rows} == {"table2", "static", "dynamic"}
-    results = [r for r in rows if "feasible_rate" in r or r["experiment"] != "dynamic"]
+    results = [r for r in rows if ("feasible_rate" in r or r["experiment"] != "dynamic")
+               and r.get("part") != "variants"]
     for row in results:
         assert REQUIRED <= set(row), row
         assert 0.0 <= row["feasible_rate"] <= 1.0
@@ -28,7 +29,9 @@ def test_bench_all_writes_results_and_figures(tmp_path: Path, capsys) -> None:  
     cold = [r for r in rows if r.get("part") == "cold start"]
     assert cold and all(r["first_plan_s_median"] > 0 for r in cold)
     # static: both sizes, and the certificate columns
-    static = [r for r in rows if r["experiment"] == "static"]
+    variants = [r for r in rows if r.get("part") == "variants"]
+    assert {r["world"] for r in variants} >= {"paper-table1", "paper-table1-mirrored", "paper-table1-reversed"}
+    static = [r for r in rows if r["experiment"] == "static" and r.get("part") != "variants"]
     assert {r["n"] for r in static} == {20, 30}
     assert all("infeasible_but_free" in r and "bound_gap_median_pct" in r for r in static)
     table2 = [r for r in rows if r["experiment"] == "table2"]

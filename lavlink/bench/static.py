@@ -26,13 +26,22 @@ from lavlink.progress import Progress  # noqa: E402
 from lavlink.plan import PlanResult, PriorOptions, plan  # noqa: E402
 from lavlink.plan.efwa import EFWAOptions  # noqa: E402
 from lavlink.plot import draw_plan, draw_threats, finish_axes  # noqa: E402
-from lavlink.scenario_gen import DrawnScenario, draw_scenarios, load_generator  # noqa: E402
+from lavlink.bench.common import PAPER  # noqa: E402
+from lavlink.scenario import Scenario, load_scenario  # noqa: E402
+from lavlink.scenario_gen import (  # noqa: E402
+    DrawnScenario,
+    draw_scenarios,
+    load_generator,
+    transformed_variants,
+)
 
 SIZES = (20, 30)
 METHODS = ("efwa-pk", "efwa-pk (paper bands)", "efwa", "facpso")
 PAPER_BANDS = PriorOptions(band="paper", seed_grid=0)
 #: issue 3's EFWA settings, which went with the paper bands
 PAPER_BANDS_EFWA = EFWAOptions(fireworks=3, amplitude_init_frac=0.15)
+VARIANT_COLUMNS = ["world", "n", "runs", "dp_cost", "lower_bound", "feasible_rate", "gap_median_pct",
+                   "gap_max_pct"]
 COLUMNS = ["method", "n", "seeds", "feasible_rate", "feasible_where_dp_rate", "infeasible_but_free",
            "gap_median_pct", "gap_p95_pct", "gap_max_pct", "bound_gap_median_pct", "cost_median",
            "seconds_median", "nfev_median"]
@@ -77,17 +86,44 @@ def run(options: BenchOptions) -> list[dict[str, Any]]:
                 "seconds_median": float(np.median([r.seconds for r in rs])),
                 "nfev_median": float(np.median([r.nfev for r in rs])),
             })
+    # paper-table1 and hand-made variants of it (mirrored, reversed, rotated): the same optimum
+    # whatever the frame, which a planner tuned on one orientation might miss
+    paper = load_scenario(PAPER)
+    variant_tasks = [(v, n, options.evaluations, seed) for v in (paper, *transformed_variants(paper))
+                     for n in SIZES for seed in range(2 if options.quick else 5)]
+    variant_runs = map_tasks(plan_variant, variant_tasks, workers=options.workers,
+                             scheduler=options.scheduler, progress=Progress("static: variants",
+                                                                            len(variant_tasks)).step)
+    variant_rows: list[dict[str, Any]] = []
+    for v in (paper, *transformed_variants(paper)):
+        for n in SIZES:
+            sel = [r for (sc, size, _, _), r in zip(variant_tasks, variant_runs) if sc.name == v.name and size == n]
+            v_gaps = [gap_pct(r["efwa-pk"].cost, r["dp"].cost) for r in sel]
+            variant_rows.append({"experiment": "static", "part": "variants", "world": v.name, "n": n,
+                                 "runs": len(sel), "dp_cost": sel[0]["dp"].cost,
+                                 "feasible_rate": float(np.mean([r["efwa-pk"].feasible for r in sel])),
+                                 "gap_median_pct": float(np.median(v_gaps)),
+                                 "gap_max_pct": float(np.max(v_gaps)),
+                                 "lower_bound": sel[0]["dp"].lower_bound})
     dp_rows = [r for r in rows if r["method"] == "dp"]
     title = (f"## static: {count} held-out random scenarios (paper §4.2, seeds {drawn[0].seed}-"
              f"{drawn[-1].seed}), n = {' and '.join(map(str, SIZES))}; dp found a feasible path in "
              f"{', '.join(str(round(r['dp_feasible_rate'] * count)) for r in dp_rows)}; "
              f"{rows[0]['redraws']} draws redrawn (start or target inside a threat); gaps to dp where "
              f"both are feasible; bound gap = above the certificate's lower bound\n\n")
-    table = markdown_table(rows, COLUMNS)
+    table = (markdown_table(rows, COLUMNS) + "\n\nefwa-pk on paper-table1 and hand-made variants of it "
+             "(seeds 0-4; gaps to dp):\n\n" + markdown_table(variant_rows, VARIANT_COLUMNS))
     print(title + table)
-    write_results(options.out, rows, title + table)
+    write_results(options.out, rows + variant_rows, title + table)
     _figure(drawn[:6], figure_results, options.out / "static-scenarios.png")
     return rows
+
+
+def plan_variant(task: tuple[Scenario, int, int | None, int]) -> dict[str, PlanResult]:
+    """One hand-made world at one n and seed: efwa-pk and dp."""
+    scenario, n, evaluations, seed = task
+    return {"dp": plan(scenario, n=n, method="dp"),
+            "efwa-pk": plan(scenario, n=n, seed=seed, evaluations=evaluations)}
 
 
 def plan_scenario(task: tuple[DrawnScenario, int, int | None]) -> dict[str, PlanResult]:
