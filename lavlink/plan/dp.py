@@ -9,9 +9,11 @@ when no grid path is feasible does it minimise the full objective.
 
 Why it is exact (up to ``tol``), and what the earlier dp missed:
 
-- The first grid spans the whole box and also holds, at every abscissa a circle spans, the two
-  ordinates just outside the circle's chord there: the optimum hugs circle edges, and a narrow gap
-  between two circles can be narrower than the uniform grid's step.
+- The first grid spans the whole box and also holds, at every abscissa a circle spans, ordinates
+  just outside the circle's chord there (the optimum hugs circle edges, and a segment between two
+  points on a circle cuts it), and points round the shortest threat-free paths (a narrow passage
+  can be narrower than the uniform grid's step: on one held-out world the first version of this
+  dp missed a path 8 % cheaper that way).
 - Each refinement keeps *every* grid node that lies on a path within ``margin`` of the grid
   optimum (forward value + backward value, one pass each way), and lays the next, finer grid over
   the union of small intervals round those nodes. Two classes of paths (passing a threat on one
@@ -45,9 +47,15 @@ class DPOptions:
     margin: float = 0.2           # first pass keeps nodes within margin × (1 - k) × its step
     margin_decay: float = 0.25    # ... and each later pass a margin this much smaller
     tol: float = 1e-6             # stop when every dimension's step is below tol * L ...
-    stall_tol: float = 1e-10      # ... or two passes in a row improved the cost by less than this
+    stall_tol: float = 1e-10      # ... or, once below stall_step * L, two passes in a row improved
+    stall_step: float = 1e-4      #     the cost by less than stall_tol of it
     max_passes: int = 20
     edge_offsets: tuple[float, ...] = (0.0, 0.5, 1.0, 2.0)   # in sagittas (see edge_ordinates)
+    #: the first grid also holds this many points across ±1 ΔL round each shortest threat-free
+    #: path (exact, and round circles grown by 1, 1/2, 1/4 of a step's sagitta): a passage too
+    #: narrow for any uniform grid is found where the free path goes (0: off)
+    free_path_points: int = 15
+    free_path_growth: tuple[float | None, ...] = (None, 1.0, 0.5, 0.25)
     backend: str = "numba"        # or "numpy" (the oracle)
 
 
@@ -138,6 +146,25 @@ def edge_ordinates(objective: PathObjective, offsets: Array) -> list[Array]:
     return out
 
 
+def free_path_centres(objective: PathObjective, growth: tuple[float | None, ...]) -> list[Array]:
+    """The ordinates, at the coded abscissae, of the shortest threat-free paths round the circles
+    (``None``) and round circles grown by ``g`` sagittas ``ΔL² / (8 R)``; paths that turn back or
+    do not exist are left out."""
+    from lavlink.plan.visibility import shortest_free_path   # noqa: PLC0415 (visibility imports kernels)
+
+    length, n = objective.frame.length, objective.n
+    delta = length / (n + 1)
+    centres = np.column_stack([objective.centres_along, objective.centres_cross])
+    xs = objective.frame.abscissae(n)
+    out = []
+    for g in growth:
+        radii = objective.radii if g is None else objective.radii + g * delta**2 / (8 * objective.radii)
+        path = shortest_free_path((0.0, 0.0), (length, 0.0), centres, radii)
+        if path.exists and np.all(np.diff(path.points[:, 0]) >= -1e-9 * length):
+            out.append(np.interp(xs, path.points[:, 0], path.points[:, 1]))
+    return out
+
+
 def edge_matrix(objective: PathObjective, offsets: Array, lo: Array, hi: Array) -> Array:
     """:func:`edge_ordinates` inside [lo, hi] as one (n, E) array, vectorised.
 
@@ -209,6 +236,13 @@ def dp(objective: PathObjective, bounds: Array, options: DPOptions | None = None
         for j, extra in enumerate(edge_ordinates(objective, np.array(opts.edge_offsets))):
             extra = extra[(extra >= lo[j]) & (extra <= hi[j])]
             columns[j] = np.unique(np.concatenate([columns[j], extra]))
+    if opts.free_path_points:
+        for centre in free_path_centres(objective, opts.free_path_growth):
+            delta = length / (n + 1)
+            band = np.linspace(centre - delta, centre + delta, opts.free_path_points, axis=1)
+            for j in range(n):
+                extra = band[j][(band[j] >= lo[j]) & (band[j] <= hi[j])]
+                columns[j] = np.unique(np.concatenate([columns[j], extra]))
     grids = _pack(columns)
     feasible_only = True
     idx, best_f, fwd, bwd = grid_dp(objective, grids, True, opts.backend)
@@ -240,7 +274,9 @@ def dp(objective: PathObjective, bounds: Array, options: DPOptions | None = None
         passes += 1
         # the grid's own error shrinks with its step: so does the margin of the kept nodes
         margin *= opts.margin_decay
-        stalled = stalled + 1 if best_f - f <= opts.stall_tol * abs(best_f) else 0
+        # a pass over a wide union of kept classes may not improve: only a fine grid may stall
+        small = float(step.max()) <= opts.stall_step * length
+        stalled = stalled + 1 if small and best_f - f <= opts.stall_tol * abs(best_f) else 0
         if f <= best_f:
             best_f, best_y = f, grids[np.arange(n), idx]
         history.append(best_f)
