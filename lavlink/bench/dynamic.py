@@ -40,7 +40,7 @@ from lavlink.bench.common import PAPER, gap_pct  # noqa: E402
 from lavlink.bench.report import markdown_table, write_results  # noqa: E402
 from lavlink.parallel import map_tasks  # noqa: E402
 from lavlink.progress import Progress  # noqa: E402
-from lavlink.plan import PlanResult, plan  # noqa: E402
+from lavlink.plan import PlanResult, plan, warm_up  # noqa: E402
 from lavlink.plan.dynamic import (  # noqa: E402
     WARM_COLD,
     PairedStep,
@@ -77,7 +77,7 @@ def fly_task(task: tuple[str, int, int, int]) -> tuple[list[PairedStep], list[Pl
     part, seed, steps_count, budget = task
     _, shrink, variants = PARTS[part]
     scenario = with_random_velocities(load_scenario(PAPER), seed, MAX_SPEED)
-    plan(scenario, n=N, seed=seed, evaluations=budget)          # warm-up: nothing timed includes it
+    warm_up()                # nothing timed pays for loading the compiled kernels
     steps = replan_paired(scenario, steps_count, N, seed=seed, evaluations=budget, shrink=shrink,
                           variants=variants)
     return steps, [plan(s.scenario, n=s.warm.n, method="dp") for s in steps]

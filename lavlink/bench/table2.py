@@ -23,7 +23,7 @@ from lavlink.bench.common import PAPER, WITHIN, gap_pct, median_reached, reach  
 from lavlink.bench.report import markdown_table, write_results  # noqa: E402
 from lavlink.parallel import map_tasks  # noqa: E402
 from lavlink.progress import Progress  # noqa: E402
-from lavlink.plan import PlanResult, plan  # noqa: E402
+from lavlink.plan import PlanResult, plan, warm_up  # noqa: E402
 from lavlink.scenario import load_scenario  # noqa: E402
 
 SIZES = (10, 15, 20)
@@ -64,7 +64,7 @@ def plan_task(task: tuple[int, int | None, int | None]) -> dict[str, PlanResult]
     interleaved, so that machine noise hits all alike), or by dp alone when ``seed`` is None."""
     n, seed, evaluations = task
     scenario = load_scenario(PAPER)
-    plan(scenario, n=n, seed=0, evaluations=100)     # warm-up: no timed plan pays a first call
+    warm_up()                # no timed plan pays for loading the compiled kernels
     if seed is None:
         return {"dp": plan(scenario, n=n, method="dp")}
     return {m: plan(scenario, n=n, method=m, seed=seed, evaluations=evaluations) for m in METHODS}
