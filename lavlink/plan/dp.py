@@ -150,16 +150,17 @@ def free_path_centres(objective: PathObjective, growth: tuple[float | None, ...]
     """The ordinates, at the coded abscissae, of the shortest threat-free paths round the circles
     (``None``) and round circles grown by ``g`` sagittas ``ΔL² / (8 R)``; paths that turn back or
     do not exist are left out."""
-    from lavlink.plan.visibility import shortest_free_path   # noqa: PLC0415 (visibility imports kernels)
+    from lavlink.plan.visibility import shortest_free_paths   # noqa: PLC0415 (visibility imports kernels)
 
     length, n = objective.frame.length, objective.n
     delta = length / (n + 1)
     centres = np.column_stack([objective.centres_along, objective.centres_cross])
     xs = objective.frame.abscissae(n)
+    radii = objective.radii
+    sets = np.array([radii if g is None else radii + g * delta**2 / (8 * radii) for g in growth]
+                    ).reshape(len(growth), -1)
     out = []
-    for g in growth:
-        radii = objective.radii if g is None else objective.radii + g * delta**2 / (8 * objective.radii)
-        path = shortest_free_path((0.0, 0.0), (length, 0.0), centres, radii)
+    for path in shortest_free_paths((0.0, 0.0), (length, 0.0), centres, sets):
         if path.exists and np.all(np.diff(path.points[:, 0]) >= -1e-9 * length):
             out.append(np.interp(xs, path.points[:, 0], path.points[:, 1]))
     return out

@@ -16,7 +16,7 @@ from lavlink.plan.geometry import Array, LineFrame
 from lavlink.plan.objective import PathObjective
 from lavlink.plan.optimize import OptimizeResult, better
 from lavlink.plan.prior import SearchSpace, ThreatInFrame, free_path_space, prior_space
-from lavlink.plan.visibility import FreePath, shortest_free_path
+from lavlink.plan.visibility import FreePath, shortest_free_paths
 from lavlink.scenario import Scenario, Threat
 
 METHODS: tuple[str, ...] = ("efwa-pk", "efwa", "facpso", "dp")
@@ -80,9 +80,10 @@ class Certificate:
         return math.isfinite(self.free_path_length)
 
 
-def certificate(scenario: Scenario, k: float) -> Certificate:
-    """The certificate of a scenario: one visibility-graph shortest path (about 0.15 ms)."""
-    path = free_path(scenario)
+def certificate(scenario: Scenario, k: float, path: FreePath | None = None) -> Certificate:
+    """The certificate of a scenario: one visibility-graph shortest path (about 1 ms), or ``path``
+    when the caller has it already."""
+    path = free_path(scenario) if path is None else path
     bound = (1 - k) * path.length if path.exists else math.nan
     return Certificate(free_path_length=path.length, lower_bound=bound, path=path)
 
@@ -96,12 +97,17 @@ def free_path(scenario: Scenario, n: int | None = None, grow: float = 1.0) -> Fr
     gaps (it is prior knowledge for the band; the certificate uses the exact path). ``grow``
     scales the sagitta (a segment tangent to a circle between two waypoints needs no margin there).
     """
+    return free_paths(scenario, n, (None if n is None else grow,))[0]
+
+
+def free_paths(scenario: Scenario, n: int | None, growths: tuple[float | None, ...]) -> list[FreePath]:
+    """:func:`free_path` for several growths (``None``: the exact circles) in one graph pass."""
     centres = np.array([t.position for t in scenario.threats], dtype=float).reshape(-1, 2)
     radii = np.array([t.radius for t in scenario.threats], dtype=float)
-    if n is not None:
-        delta = scenario.length / (n + 1)
-        radii = radii + grow * delta**2 / (8 * radii)
-    return shortest_free_path(scenario.start, scenario.target, centres, radii)
+    delta = scenario.length / ((n or 1) + 1)
+    sets = np.array([radii if g is None else radii + g * delta**2 / (8 * radii) for g in growths]
+                    ).reshape(len(growths), -1)
+    return shortest_free_paths(scenario.start, scenario.target, centres, sets)
 
 
 def waypoints_to_ordinates(waypoints: ArrayLike, start: ArrayLike, target: ArrayLike, n: int) -> Array:
@@ -189,7 +195,8 @@ def _result(method: str, seed: int, objective: PathObjective, opt: OptimizeResul
 
 
 def efwa_pk_space(scenario: Scenario, objective: PathObjective, cert: Certificate, pk: PriorOptions,
-                  budget: int | None = None) -> tuple[SearchSpace, Array, int]:
+                  budget: int | None = None, grown: FreePath | None = None
+                  ) -> tuple[SearchSpace, Array, int]:
     """efwa-pk's space, its seed fireworks and the work spent choosing them (in evaluations).
 
     Free-path bands (docs/planner-decisions.md, D2): round the free path of grown circles and round
@@ -207,7 +214,9 @@ def efwa_pk_space(scenario: Scenario, objective: PathObjective, cert: Certificat
     threats = threats_in_frame(objective)
     bands: list[SearchSpace] = []
     if pk.band == "free-path":
-        paths = [free_path(scenario, n) if pk.grow else None, cert.path]
+        if pk.grow and grown is None:
+            grown = free_path(scenario, n)
+        paths = [grown if pk.grow else None, cert.path]
         for path in paths:
             if path is not None and path.exists:
                 along, cross = objective.frame.to_frame(path.points)
@@ -245,14 +254,14 @@ def efwa_pk_space(scenario: Scenario, objective: PathObjective, cert: Certificat
     for space in bands:
         consider(space)
     if not gridded:
-        # no band could afford its grid: the free-path band still beats the paper's guesses
-        return bands[0], bands[0].mid_seed[None, :], work
+        # no band could afford its grid: the free-path bands still beat the paper's guesses
+        assert best is not None
+        return best[0], np.vstack([best[1], *(b.mid_seed for b in bands if b is not best[0])]), work
     if pk.suspect_gap_pct is not None and best is not None and best[2] and cert.free_path_exists and \
             best[3] > cert.lower_bound * (1 + pk.suspect_gap_pct / 100):
         # The certificate says the band's best lies unusually far above the bound: the growth may
         # have closed a gap that coded paths can use. Try less growth, then the paper's spaces.
-        for grow in (0.25, 0.5):
-            path = free_path(scenario, n, grow)
+        for path in free_paths(scenario, n, (0.25, 0.5)):
             space = free_path_space(*objective.frame.to_frame(path.points), length, n, pk.band_steps,
                                     threats) if path.exists else None
             if space is not None:
@@ -308,7 +317,13 @@ def plan(scenario: Scenario, n: int | None = None, method: str | None = None,
     rng = np.random.default_rng(seed)
     started = time.perf_counter()
     objective = PathObjective.build(scenario.start, scenario.target, scenario.threats, n, k)
-    cert = certificate(scenario, k)
+    grown: FreePath | None = None
+    if method == "efwa-pk" and (prior or PRIOR).grow:
+        # the certificate's exact free path and the band's grown one in one graph pass
+        exact, grown = free_paths(scenario, n, (None, 1.0))
+        cert = certificate(scenario, k, exact)
+    else:
+        cert = certificate(scenario, k)
     warm: Array | None = None if x0 is None else np.atleast_2d(np.asarray(x0, dtype=float))
     if warm_start is not None:
         previous = waypoints_to_ordinates(warm_start, scenario.start, scenario.target, n)[None, :]
@@ -323,7 +338,7 @@ def plan(scenario: Scenario, n: int | None = None, method: str | None = None,
     extra = 0
     seeds: Array | None
     if method == "efwa-pk":
-        space, seeds, extra = efwa_pk_space(scenario, objective, cert, pk, budget)
+        space, seeds, extra = efwa_pk_space(scenario, objective, cert, pk, budget, grown)
         bounds = space.bounds
         if warm is not None:
             seeds = np.vstack([warm, seeds])

@@ -22,6 +22,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import NDArray
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
@@ -100,115 +101,151 @@ def _segments_clear(a: Array, b: Array, centres: Array, radii: Array, tol: float
 def shortest_free_path(start: Sequence[float], target: Sequence[float], centres: Array,
                        radii: Array) -> FreePath:
     """The shortest path from ``start`` to ``target`` that enters no circle (vectorised numpy)."""
+    return shortest_free_paths(start, target, centres, np.asarray(radii, dtype=float)[None, :])[0]
+
+
+def shortest_free_paths(start: Sequence[float], target: Sequence[float], centres: Array,
+                        radii_sets: Array) -> list[FreePath]:
+    """:func:`shortest_free_path` for several radii of the same circles at once ((R, K) radii).
+
+    The graph has the same nodes and candidate edges for every set of radii (what differs is which
+    exist and which are clear), so one pass of array operations serves all R: the numpy calls,
+    not their size, are what one graph costs.
+    """
     ps = np.asarray(start, dtype=float)
     pf = np.asarray(target, dtype=float)
     centres = np.asarray(centres, dtype=float).reshape(-1, 2)
-    radii = np.asarray(radii, dtype=float).reshape(-1)
-    tol = TOLERANCE * _scale(ps, pf, centres)
-    if _endpoint_inside(ps, pf, centres, radii, tol):
-        return FreePath(length=math.inf, points=np.zeros((0, 2)))
-    k = len(radii)
+    radii_sets = np.atleast_2d(np.asarray(radii_sets, dtype=float))
+    n_sets, k = radii_sets.shape
     if k == 0:
-        return FreePath(length=float(np.hypot(*(pf - ps))), points=np.array([ps, pf]))
-    # --- nodes: start, target, point tangents (2 per end and circle), bitangents (4 per pair)
-    ends = np.array([ps, pf])                                           # (2, 2)
-    rel = ends[:, None, :] - centres[None, :, :]                        # (2, K, 2)
-    d = np.hypot(rel[..., 0], rel[..., 1])
-    cos_b = np.clip(radii[None, :] / d, -1.0, 1.0)
-    sin_b = np.sqrt(1.0 - cos_b**2)
-    e = rel / d[..., None]
+        return [FreePath(length=float(np.hypot(*(pf - ps))), points=np.array([ps, pf]))] * n_sets
+    tol = TOLERANCE * _scale(ps, pf, centres)
+    ends = np.array([ps, pf])                                                  # (2, 2)
+    end_rel = ends[:, None, :] - centres[None, :, :]                           # (2, K, 2)
+    end_d = np.hypot(end_rel[..., 0], end_rel[..., 1])                         # (2, K)
+    blocked_end: NDArray[np.bool_] = np.asarray(
+        (end_d[None] < radii_sets[:, None, :] - tol).any(axis=(1, 2)))        # (R,)
+    # --- nodes, the same layout for every set: start, target, point tangents, bitangents
+    with np.errstate(invalid="ignore", divide="ignore"):     # an end on a centre: no tangents
+        e = end_rel / end_d[..., None]
+        cos_b = np.clip(radii_sets[:, None, :] / end_d[None], -1.0, 1.0)      # (R, 2, K)
     perp = np.stack([-e[..., 1], e[..., 0]], axis=-1)
-    tangent = []
-    for sgn in (1.0, -1.0):
-        normal = cos_b[..., None] * e + sgn * sin_b[..., None] * perp
-        tangent.append(centres[None] + radii[None, :, None] * normal)  # (2, K, 2)
-    pt_nodes = np.stack(tangent, axis=2).reshape(-1, 2)                 # (end, circle, sign)
+    sin_b = np.sqrt(1.0 - cos_b**2)
+    pt = np.stack([centres[None, None] + radii_sets[:, None, :, None]
+                   * (cos_b[..., None] * e[None] + sgn * sin_b[..., None] * perp[None])
+                   for sgn in (1.0, -1.0)], axis=3)                            # (R, 2, K, 2, 2)
+    pt_nodes = pt.reshape(n_sets, -1, 2)                                       # (end, circle, sign)
+    pt_valid = np.repeat((end_d[None] >= radii_sets[:, None, :]).reshape(n_sets, -1), 2, axis=1)
     pt_circle = np.tile(np.repeat(np.arange(k), 2), 2)
     pt_end = np.repeat([0, 1], 2 * k)
-    i_idx, j_idx = np.triu_indices(k, 1)
+    upper = np.triu(np.ones((k, k), dtype=bool), 1)
+    i_idx, j_idx = np.nonzero(upper)
     rel = centres[j_idx] - centres[i_idx]
     dd = np.hypot(rel[:, 0], rel[:, 1])
-    ok_pair = dd > np.abs(radii[i_idx] - radii[j_idx])
-    i_idx, j_idx, rel, dd = i_idx[ok_pair], j_idx[ok_pair], rel[ok_pair], dd[ok_pair]
-    e = rel / dd[:, None]
-    perp = np.stack([-e[:, 1], e[:, 0]], axis=1)
-    bt_a, bt_b, bt_ci, bt_cj = [], [], [], []
+    with np.errstate(invalid="ignore", divide="ignore"):
+        ue = rel / dd[:, None]
+    uperp = np.stack([-ue[:, 1], ue[:, 0]], axis=1)
+    r_i, r_j = radii_sets[:, i_idx], radii_sets[:, j_idx]                      # (R, P)
+    pair_ok = dd[None] > np.abs(r_i - r_j)
+    bt_a, bt_b, bt_ok = [], [], []
     for sign_r in (1.0, -1.0):
-        cos_f = (radii[i_idx] - sign_r * radii[j_idx]) / dd
-        usable = np.abs(cos_f) <= 1.0
+        with np.errstate(invalid="ignore", divide="ignore"):
+            cos_f = (r_i - sign_r * r_j) / dd[None]
+        usable = pair_ok & (np.abs(cos_f) <= 1.0)
+        cos_f = np.where(usable, cos_f, 0.0)
         sin_f = np.sqrt(np.maximum(1.0 - cos_f**2, 0.0))
         for sgn in (1.0, -1.0):
-            normal = cos_f[:, None] * e + sgn * sin_f[:, None] * perp
-            bt_a.append((centres[i_idx] + radii[i_idx, None] * normal)[usable])
-            bt_b.append((centres[j_idx] + sign_r * radii[j_idx, None] * normal)[usable])
-            bt_ci.append(i_idx[usable])
-            bt_cj.append(j_idx[usable])
-    bt_a_pts, bt_b_pts = np.concatenate(bt_a), np.concatenate(bt_b)
-    m = len(bt_a_pts)
-    pts = np.concatenate([ends, pt_nodes, bt_a_pts, bt_b_pts])
-    circle = np.concatenate([[-1, -1], pt_circle, np.concatenate(bt_ci), np.concatenate(bt_cj)])
-    first_bt = 2 + len(pt_nodes)
+            normal = cos_f[..., None] * ue[None] + sgn * sin_f[..., None] * uperp[None]   # (R, P, 2)
+            bt_a.append(centres[i_idx][None] + r_i[..., None] * normal)
+            bt_b.append(centres[j_idx][None] + sign_r * r_j[..., None] * normal)
+            bt_ok.append(usable)
+    m = 4 * len(i_idx)
+    pts = np.concatenate([np.broadcast_to(ends, (n_sets, 2, 2)), pt_nodes,
+                          np.concatenate(bt_a, axis=1), np.concatenate(bt_b, axis=1)], axis=1)  # (R, V, 2)
+    bt_valid = np.concatenate(bt_ok, axis=1)
+    valid = np.concatenate([np.ones((n_sets, 2), dtype=bool), pt_valid, bt_valid, bt_valid], axis=1)
+    circle = np.concatenate([[-1, -1], pt_circle, np.tile(i_idx, 4), np.tile(j_idx, 4)])
+    first_bt = 2 + 4 * k
     seg_a = np.concatenate([[0], pt_end, first_bt + np.arange(m)])
-    seg_b = np.concatenate([[1], 2 + np.arange(len(pt_nodes)), first_bt + m + np.arange(m)])
-    # point tangents from an end inside a circle do not exist
-    valid_seg = np.concatenate([[True], (d.reshape(-1) >= radii[np.tile(np.arange(k), 2)]).repeat(2),
-                                np.ones(m, dtype=bool)])
-    # --- usable nodes: not inside another circle
-    dist_nodes = np.hypot(*(pts[:, None, :] - centres[None, :, :]).transpose(2, 0, 1))   # (V, K)
-    inside = dist_nodes < radii[None, :] - tol
+    seg_b = np.concatenate([[1], 2 + np.arange(4 * k), first_bt + m + np.arange(m)])
+    # --- usable nodes: valid and not inside another circle
+    diff = pts[:, :, None, :] - centres[None, None, :, :]                      # (R, V, K, 2)
+    inside = np.hypot(diff[..., 0], diff[..., 1]) < radii_sets[:, None, :] - tol
     own = circle >= 0
-    inside[np.nonzero(own)[0], circle[own]] = False
-    node_ok = ~inside.any(axis=1)
-    keep = valid_seg & node_ok[seg_a] & node_ok[seg_b]
-    keep[keep] = _segments_clear(pts[seg_a[keep]], pts[seg_b[keep]], centres, radii, tol)
-    e_a, e_b = seg_a[keep], seg_b[keep]
-    e_w = np.hypot(*(pts[e_b] - pts[e_a]).T)
-    # --- arcs between angularly consecutive usable nodes of each circle
-    members = np.nonzero(own & node_ok)[0]
-    ang = np.arctan2(pts[members, 1] - centres[circle[members], 1], pts[members, 0] - centres[circle[members], 0])
-    order = np.lexsort((ang, circle[members]))
-    members, ang, mc = members[order], ang[order], circle[members][order]
-    nxt = np.arange(1, len(members) + 1)
-    last = np.r_[mc[1:] != mc[:-1], True]                 # last member of its circle wraps to its first
-    first_of = np.r_[0, np.nonzero(mc[1:] != mc[:-1])[0] + 1]
-    first_idx = np.repeat(first_of, np.diff(np.r_[first_of, len(members)]))
-    nxt = np.where(last, first_idx, nxt)
-    nxt = np.minimum(nxt, len(members) - 1) if len(members) else nxt
-    span = np.mod(ang[nxt] - ang, 2 * math.pi)
-    arc_ok = (members != members[nxt]) & (span > 0)
-    if len(members):
-        # barriers: where another circle's boundary crosses this one
-        cj = centres[None, :, :] - centres[mc][:, None, :]                       # (A, K, 2)
+    inside[:, np.nonzero(own)[0], circle[own]] = False
+    node_ok = valid & ~inside.any(axis=2)                                       # (R, V)
+    # --- straight edges: both ends usable and no circle's interior entered
+    a_pts, b_pts = pts[:, seg_a], pts[:, seg_b]                                 # (R, S, 2)
+    ab = b_pts - a_pts
+    len2 = np.maximum((ab * ab).sum(axis=2), 1e-300)
+    ac = centres[None, None] - a_pts[:, :, None, :]                             # (R, S, K, 2)
+    t = np.clip((ac * ab[:, :, None, :]).sum(axis=3) / len2[..., None], 0.0, 1.0)
+    off = ac - t[..., None] * ab[:, :, None, :]
+    clear = (np.hypot(off[..., 0], off[..., 1]) >= radii_sets[:, None, :] - tol).all(axis=2)
+    keep: NDArray[np.bool_] = node_ok[:, seg_a] & node_ok[:, seg_b] & clear   # (R, S)
+    seg_w = np.sqrt(len2)
+    # --- arcs between angularly consecutive usable nodes of one circle (per set)
+    member = own[None] & node_ok
+    set_of, node = np.nonzero(member)
+    mc = circle[node]
+    cx = centres[mc]
+    ang = np.arctan2(pts[set_of, node, 1] - cx[:, 1], pts[set_of, node, 0] - cx[:, 0])
+    order = np.lexsort((ang, mc, set_of))
+    set_of, node, mc, ang = set_of[order], node[order], mc[order], ang[order]
+    group = set_of * k + mc
+    count = len(node)
+    new_group = np.r_[True, group[1:] != group[:-1]] if count else np.zeros(0, dtype=bool)
+    first_of = np.nonzero(new_group)[0]
+    first_idx = np.repeat(first_of, np.diff(np.r_[first_of, count]))
+    last = np.r_[group[1:] != group[:-1], True] if count else np.zeros(0, dtype=bool)
+    nxt = np.where(last, first_idx, np.arange(1, count + 1)) if count else np.zeros(0, dtype=int)
+    span = np.mod(ang[nxt] - ang, 2 * math.pi) if count else np.zeros(0)
+    arc_ok = (node != node[nxt]) & (span > 0) if count else np.zeros(0, dtype=bool)
+    if count:
+        r_own = radii_sets[set_of, mc][:, None]                                 # (A, 1)
+        r_all = radii_sets[set_of]                                              # (A, K)
+        cj = centres[None, :, :] - centres[mc][:, None, :]                      # (A, K, 2)
         dj = np.hypot(cj[..., 0], cj[..., 1])
-        r_i = radii[mc][:, None]
-        r_j = radii[None, :]
-        crossing = (dj < r_i + r_j) & (dj > np.abs(r_i - r_j)) & (np.arange(k)[None, :] != mc[:, None])
+        other = np.arange(k)[None, :] != mc[:, None]
+        crossing = (dj < r_own + r_all) & (dj > np.abs(r_own - r_all)) & other
         with np.errstate(invalid="ignore", divide="ignore"):
-            half = np.arccos(np.clip((r_i**2 + dj**2 - r_j**2) / (2 * r_i * dj), -1.0, 1.0))
+            half = np.arccos(np.clip((r_own**2 + dj**2 - r_all**2) / (2 * r_own * dj), -1.0, 1.0))
+        half = np.where(crossing, half, 0.0)      # no NaN: np.mod is slow on them
         mid = np.arctan2(cj[..., 1], cj[..., 0])
-        barriers = np.concatenate([mid - half, mid + half], axis=1)              # (A, 2K)
-        rel_b = np.mod(barriers - ang[:, None], 2 * math.pi)
+        rel_b = np.concatenate([mid - half, mid + half], axis=1) - ang[:, None]
+        rel_b -= 2 * math.pi * np.floor(rel_b / (2 * math.pi))
         blocked = np.any(np.concatenate([crossing, crossing], axis=1) & (rel_b > 0) & (rel_b < span[:, None]),
                          axis=1)
         mid_ang = ang + span / 2
-        mid_pt = centres[mc] + radii[mc][:, None] * np.column_stack([np.cos(mid_ang), np.sin(mid_ang)])
+        mid_pt = centres[mc] + r_own * np.column_stack([np.cos(mid_ang), np.sin(mid_ang)])
         dm = np.hypot(*(mid_pt[:, None, :] - centres[None, :, :]).transpose(2, 0, 1))
-        covered = (dm < radii[None, :] - tol) & (np.arange(k)[None, :] != mc[:, None])
+        covered = (dm < r_all - tol) & other
         arc_ok &= ~blocked & ~covered.any(axis=1)
-    a_u, a_v = members[arc_ok], members[nxt][arc_ok]
-    a_w = radii[mc][arc_ok] * span[arc_ok]
-    rows = np.concatenate([e_a, a_u, e_b, a_v])
-    cols = np.concatenate([e_b, a_v, e_a, a_u])
-    weights = np.concatenate([e_w, a_w, e_w, a_w])
-    dist, pred = kernels.dense_dijkstra(len(pts), rows, cols, weights, 0, 1)
-    length = float(dist[1])
-    if not math.isfinite(length):
-        return FreePath(length=math.inf, points=np.zeros((0, 2)))
-    chain = [1]
-    while chain[-1] != 0:
-        chain.append(int(pred[chain[-1]]))
-    chain.reverse()
-    return FreePath(length=length, points=_sample(chain, pts, circle, centres, radii))
+    arc_w = radii_sets[set_of, mc] * span if count else np.zeros(0)
+    out = []
+    v_count = pts.shape[1]
+    for r in range(n_sets):
+        if blocked_end[r]:
+            out.append(FreePath(length=math.inf, points=np.zeros((0, 2))))
+            continue
+        ks = keep[r]
+        sel = arc_ok & (set_of == r)
+        u, w = node[sel], node[nxt][sel]
+        e_a, e_b = seg_a[ks], seg_b[ks]
+        rows = np.concatenate([e_a, u, e_b, w])
+        cols = np.concatenate([e_b, w, e_a, u])
+        weights = np.concatenate([seg_w[r][ks], arc_w[sel], seg_w[r][ks], arc_w[sel]])
+        dist, pred = kernels.dense_dijkstra(v_count, rows, cols, weights, 0, 1)
+        length = float(dist[1])
+        if not math.isfinite(length):
+            out.append(FreePath(length=math.inf, points=np.zeros((0, 2))))
+            continue
+        chain = [1]
+        while chain[-1] != 0:
+            chain.append(int(pred[chain[-1]]))
+        chain.reverse()
+        out.append(FreePath(length=length, points=_sample(chain, pts[r], circle, centres, radii_sets[r])))
+    return out
 
 
 def _sample(chain: list[int], pts: Array, circle: Array, centres: Array, radii: Array) -> Array:
