@@ -1,4 +1,11 @@
-"""The planning facade: ``plan(scenario, …)`` runs one method end to end and returns a PlanResult."""
+"""The planning facade: ``plan(scenario, …)`` runs one method end to end and returns a PlanResult.
+
+Every result carries its certificate (the visibility-graph lower bound, SPEC §2.1). For efwa-pk
+this module also chooses the search space (:func:`efwa_pk_space`: bands round the shortest
+threat-free paths, checked by the certificate, the paper's spaces as the fallback) and holds the
+settings behind it (:data:`PATH_EFWA`, :data:`PRIOR`, :data:`WARM_REPLAN`), each measured by
+``lavlink bench tune`` (docs/planner-decisions.md).
+"""
 
 from __future__ import annotations
 

@@ -1,4 +1,8 @@
-"""The prior-knowledge search space of paper §3 / SPEC §4.
+"""The prior-knowledge search spaces: paper §3 / SPEC §4, and the band round the free path.
+
+Since issue 15 efwa-pk's default space is :func:`free_path_space`, the band round the shortest
+threat-free path (docs/planner-decisions.md, D2); the paper's spaces below remain its fallback and
+``PriorOptions(band="paper")``.
 
 From the threats alone (no optimisation) it predicts on which side of the line Ps→Pf the optimal path
 runs and builds per-dimension bounds ``[lo_j, hi_j]`` that hug the threats' edges on that side. The
