@@ -82,6 +82,7 @@ SETTINGS: tuple[Setting, ...] = (
     Setting("band +-0.5 dL", replace(PRIOR, band_steps=0.5), PATH_EFWA),
     Setting("band +-2 dL", replace(PRIOR, band_steps=2.0), PATH_EFWA),
     Setting("no grown-circle band", replace(PRIOR, grow=False), PATH_EFWA),
+    Setting("no certificate check", replace(PRIOR, suspect_gap_pct=None), PATH_EFWA),
     Setting("no in-band seed (first free-path band)", replace(PRIOR, seed_grid=0), PATH_EFWA),
     Setting("in-band seed grid 9", replace(PRIOR, seed_grid=9), PATH_EFWA),
     Setting("in-band seed grid 25", replace(PRIOR, seed_grid=25), PATH_EFWA),
@@ -128,8 +129,14 @@ def band_task(task: tuple[int, int]) -> dict[str, Any]:
     if grown.exists:
         space = free_path_space(*objective.frame.to_frame(grown.points), length, n, PRIOR.band_steps)
     bands["free path, grown circles, +-1 dL"] = None if space is None else space.bounds
-    chosen_band, _, _ = efwa_pk_space(scenario, objective, certificate(scenario, objective.k), PRIOR)
+    cert = certificate(scenario, objective.k)
+    chosen_band, _, _ = efwa_pk_space(scenario, objective, cert, PRIOR)
     bands["planner: ranked free-path bands"] = chosen_band.bounds
+    # would the certificate check fire (the free-path bands' best grid path > 1 % above the bound)?
+    _, unchecked, _ = efwa_pk_space(scenario, objective, cert, replace(PRIOR, suspect_gap_pct=None))
+    seed_cost, seed_bad = objective.evaluate(unchecked[:1])
+    suspect = bool(cert.free_path_exists and PRIOR.suspect_gap_pct is not None and not seed_bad[0]
+                   and seed_cost[0] > cert.lower_bound * (1 + PRIOR.suspect_gap_pct / 100))
     losses: dict[str, tuple[float, bool]] = {}
     for name, bounds in bands.items():
         losses[name] = in_band(bounds) if bounds is not None else (np.inf, False)
@@ -142,7 +149,7 @@ def band_task(task: tuple[int, int]) -> dict[str, Any]:
         centre = np.interp(objective.frame.abscissae(n), along, cross)
         deviation = float(np.abs(best.x - centre).max() / delta)
     return {"seed": seed, "n": n, "optimum": best.fun, "optimum_feasible": best.feasible,
-            "deviation_steps": deviation,
+            "deviation_steps": deviation, "suspect": suspect,
             "bands": {k: (float(v[0]), bool(v[1])) for k, v in losses.items()}}
 
 
@@ -192,7 +199,8 @@ def run(options: BenchOptions) -> list[dict[str, Any]]:
         dev = np.array([b["deviation_steps"] for b in bands if b["n"] == n and b["optimum_feasible"]])
         rows.append({"experiment": "tune", "part": "deviation", "n": n, "worlds": len(dev),
                      "median_dl": float(np.nanmedian(dev)), "p95_dl": float(np.nanpercentile(dev, 95)),
-                     "max_dl": float(np.nanmax(dev))})
+                     "max_dl": float(np.nanmax(dev)),
+                     "certificate_check_fires": int(sum(b["suspect"] for b in bands if b["n"] == n))})
     run_seeds = tuple(range(2 if options.quick else 3))
     paper = load_scenario(PAPER)
     paper_opt = dp(PathObjective.build(paper.start, paper.target, paper.threats, 20),
@@ -227,9 +235,9 @@ def run(options: BenchOptions) -> list[dict[str, Any]]:
     md = (title + "Band loss (best path inside the band vs the optimum):\n\n"
           + markdown_table([r for r in rows if r["part"] == "bands"], BAND_COLUMNS)
           + "\n\nHow far the optimum's ordinates lie from the free path's, in ΔL (largest over the "
-          "dimensions of a world):\n\n"
-          + markdown_table([r for r in rows if r["part"] == "deviation"], ["n", "worlds", "median_dl",
-                                                                          "p95_dl", "max_dl"])
+          "dimensions of a world), and in how many worlds the certificate check fires:\n\n"
+          + markdown_table([r for r in rows if r["part"] == "deviation"],
+                           ["n", "worlds", "median_dl", "p95_dl", "max_dl", "certificate_check_fires"])
           + "\n\nSettings, one factor at a time round the default "
           f"({_describe(DEFAULT)}):\n\n"
           + markdown_table([r for r in rows if r["part"] == "settings"], SETTING_COLUMNS))
