@@ -232,7 +232,7 @@ def test_fleet_replay_through_a_dask_scheduler_and_worker_processes(
     assert all(not row["ran_on"].endswith(f":{os.getpid()}") for row in report["logs"])
 
 
-TIMING_KEYS = ("seconds", "_ms", "reach_ratio")
+TIMING_KEYS = ("seconds", "_ms", "_s_", "reach_ratio", "faster")   # measured times, and what is derived from them
 
 
 def _rows_without_timing(path: Path) -> list[dict[str, object]]:
@@ -245,7 +245,7 @@ def _rows_without_timing(path: Path) -> list[dict[str, object]]:
                                                     ("dynamic", "--scheduler")])
 def test_bench_on_the_cluster_equals_the_sequential_run(experiment: str, engine: str, dask_cluster: str,
                                                        tmp_path: Path) -> None:
-    args = ["bench", experiment, "--seeds", "1", "--evals", "300", "--steps", "2"]
+    args = ["bench", experiment, "--quick", "--seeds", "1", "--evals", "300", "--steps", "2"]
     assert main([*args, "--out", str(tmp_path / "seq")]) == 0
     where = ["--workers", "2"] if engine == "--workers" else ["--scheduler", dask_cluster]
     assert main([*args, "--out", str(tmp_path / "dask"), *where]) == 0

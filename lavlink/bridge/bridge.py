@@ -73,6 +73,7 @@ from lavlink.mavlink.tlog import TlogWriter
 from lavlink.mavlink.transfer import TransferConfig
 from lavlink.mavlink.worker import Worker
 from lavlink.missionize import Mission
+from lavlink.plan import PlanResult, warm_up
 from lavlink.scenario import ScenarioError
 from lavlink.security import SigningConfig, SigningKeyError, SigningStats, load_key
 
@@ -290,6 +291,7 @@ class Bridge:
         self._kept, self._saved_at = picture, now
 
     def start(self) -> Bridge:
+        warm_up()                     # the planner's compiled kernels, before the first replan needs them
         self.vehicle_link.start()
         self.listen_link.start()
         self._subs = [self.vehicle_link.subscribe(into=self._inbox, tag="vehicle"),
@@ -763,10 +765,13 @@ class Bridge:
             self.stats.state = state
 
     def _send_status(self, cycle: int, state: int, cost: float, planning_ms: float, items: int,
-                     feasible: bool) -> None:
+                     feasible: bool, result: PlanResult | None = None) -> None:
         mav = self.vehicle_link.mav
+        bound = result.lower_bound if result is not None else math.nan
+        gap = result.gap_to_bound_pct if result is not None else math.nan
+        free = int(result.free_path_exists) if result is not None else 0
         self._send_both([mav.MAVLink_lav_plan_status_message(cycle, state, float(cost), float(planning_ms),
-                                                             items, int(feasible))])
+                                                             items, int(feasible), float(bound), float(gap), free)])
 
     def _report(self, outcome: CycleOutcome) -> None:
         good = self.last_good
@@ -774,7 +779,7 @@ class Bridge:
         cost = r.cost if r is not None else (good.result.cost if good is not None and good.result else math.nan)
         items = len(good.mission.items) if good is not None and good.mission is not None else 0
         self._send_status(outcome.job.cycle, outcome.state, cost, outcome.planning_ms, items,
-                          bool(r is not None and r.feasible))
+                          bool(r is not None and r.feasible), r)
         threats = len(outcome.job.world.threats)
         head = f"replan {outcome.job.cycle}:"
         if outcome.note.startswith("restored"):
@@ -782,7 +787,8 @@ class Bridge:
         elif outcome.state in (PlanState.ACTIVE, PlanState.HOLDING) and r is not None and outcome.mission is not None \
                 and outcome.on_vehicle:
             m = outcome.mission
-            text = (f"{head} {threats} threats, cost {r.cost:.1f}, {outcome.planning_ms:.0f} ms, {len(m.items)} items "
+            bound = f" (bound +{r.gap_to_bound_pct:.1f} %)" if math.isfinite(r.gap_to_bound_pct) else ""
+            text = (f"{head} {threats} threats, cost {r.cost:.1f}{bound}, {outcome.planning_ms:.0f} ms, {len(m.items)} items "
                     f"({m.coded_points + m.first_seq} coded) ACCEPTED")
             if outcome.note:
                 text += f"; {outcome.note}"
@@ -792,6 +798,8 @@ class Bridge:
                 return           # said a moment ago (LAV_PLAN_STATUS above still goes out every cycle)
             self._infeasible_said_s = self.clock()
             text, severity = f"{head} {threats} threats, INFEASIBLE, last plan kept", MAV_SEVERITY_WARNING
+            if r is not None and r.infeasible_but_free_path_exists:
+                text += f"; a threat-free path exists (bound {r.lower_bound:.1f}): the planner missed it"
         elif outcome.state == PlanState.HOLDING:
             text, severity = f"{head} {outcome.note}", MAV_SEVERITY_CRITICAL
         elif outcome.state == PlanState.ERROR:

@@ -35,7 +35,7 @@ from lavlink.missionize import Mission, mission_from_route, simplify_route
 from lavlink.mavlink.autopilot import AUTOPILOTS, Autopilot, detect
 from lavlink.mavlink.result import MissionResult
 from lavlink.plan import PlanResult, plan
-from lavlink.plan.planner import PATH_EFWA
+from lavlink.plan.planner import PATH_EFWA, WARM_REPLAN
 
 log = logging.getLogger(__name__)
 
@@ -65,6 +65,7 @@ class Job:
     reasons: tuple[str, ...]
     queued_s: float
     resync: bool = False        # the vehicle link came back: check the vehicle's mission first
+    previous: PlanResult | None = None   # the plan in force, in this world's map frame: a warm start
 
 
 @dataclass(frozen=True, eq=False)
@@ -110,6 +111,7 @@ class BridgeCore:
         self._resync_due = False
         self._checked: tuple[int, float | None] = (-1, None)
         self._checked_at = -math.inf
+        self._previous: tuple[PlanningProblem, PlanResult] | None = None
 
     # --- inputs --------------------------------------------------------------------------------------
 
@@ -147,6 +149,7 @@ class BridgeCore:
         if outcome.on_vehicle and outcome.problem is not None and outcome.mission is not None:
             route = np.vstack([start_en_m(outcome.problem), outcome.mission.route_en_m])
             self.basis = PlanBasis(home=w.home, target=w.target, threats=w.threats, route_en_m=route)
+            self._previous = (outcome.problem, outcome.result) if outcome.result is not None else None
         elif self.basis is None and outcome.state in (PlanState.INFEASIBLE, PlanState.ERROR):
             # nothing in force yet: remember the world that failed, so that only a change replans
             route = np.vstack([w.home.point_en(w.vehicle.lat_deg, w.vehicle.lon_deg),
@@ -219,6 +222,9 @@ class BridgeCore:
         return None
 
     def _submit(self, job: Job) -> Job:
+        prev = self._previous
+        if prev is not None and prev[0].home == job.world.home and prev[0].unit_m == self.config.planner.unit_m:
+            job = replace(job, previous=prev[1])       # the same map frame: its waypoints can seed the next
         self.in_flight = job
         return job
 
@@ -242,8 +248,10 @@ def plan_job(job: Job, config: BridgeConfig, now: float) -> tuple[PlanningProble
     if isinstance(problem, str):
         return problem, None
     p = config.planner
+    warm = job.previous
+    options = replace(WARM_REPLAN if warm is not None else PATH_EFWA, max_seconds=p.timeout_s)
     result = plan(problem.scenario, n=p.n, method=p.method, evaluations=p.evaluations, seed=p.seed, k=p.k,
-                  options=replace(PATH_EFWA, max_seconds=p.timeout_s))
+                  options=options, warm_start=None if warm is None else warm.waypoints)
     return problem, result
 
 

@@ -51,6 +51,8 @@ def comparison_rows(runs: Sequence[ReplayRun]) -> list[dict[str, object]]:
                 row.setdefault("log_time_s", round(rp.log_time_s, 2))
                 row.setdefault("trigger", ", ".join(rp.reasons))
                 row[f"{run.method} cost"] = rp.result.cost if rp.result else None
+                row[f"{run.method} above bound"] = (f"{rp.result.gap_to_bound_pct:.2f} %" if rp.result
+                                                    and math.isfinite(rp.result.gap_to_bound_pct) else None)
                 row[f"{run.method} ms"] = rp.planning_ms
                 row[f"{run.method} live"] = rp.live_match
         rows.append(row)

@@ -75,6 +75,10 @@
       <field type="float" name="planning_ms" units="ms">Duration of the last planning cycle.</field>
       <field type="uint16_t" name="items">Number of mission items of the current plan.</field>
       <field type="uint8_t" name="feasible">1 if the current plan avoids every threat, else 0.</field>
+      <extensions/>
+      <field type="float" name="lower_bound">The cycle's certificate: (1 - k) times the shortest threat-free path length, a lower bound on the cost of every feasible path (NaN if no threat-free path exists).</field>
+      <field type="float" name="gap_to_bound_pct" units="%">How far the plan's cost lies above the lower bound (NaN without a bound).</field>
+      <field type="uint8_t" name="free_path_exists">1 if a threat-free path exists; with feasible = 0 the planner missed it.</field>
     </message>
   </messages>
 </mavlink>
