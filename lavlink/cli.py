@@ -121,6 +121,8 @@ def build_parser() -> argparse.ArgumentParser:
     add_mission_parser(sub)
     add_bridge_parser(sub)
     add_replay_parser(sub)
+    from lavlink.operator.cli import add_operator_parsers   # issue 12: threat, target, status
+    add_operator_parsers(sub)
 
     d = sub.add_parser("demo", help="the main job, end to end")
     d.add_argument("--out", default="demo-out")

@@ -21,7 +21,8 @@ def test_dialect_messages_fields_and_free_ids() -> None:
     ids = {"LAV_THREAT": mav.MAVLINK_MSG_ID_LAV_THREAT, "LAV_TARGET": mav.MAVLINK_MSG_ID_LAV_TARGET, "LAV_PLAN_STATUS": mav.MAVLINK_MSG_ID_LAV_PLAN_STATUS}
     for msgid in ids.values():
         assert msgid > 255 and msgid not in everything.mavlink_map
-    assert mav.MAVLink_lav_threat_message.fieldnames == ["time_usec", "threat_id", "action", "lat", "lon", "radius", "degree", "vel_north", "vel_east"]
+    # ttl: a MAVLink 2 extension field (issue 12), outside the CRC: frames without it still parse
+    assert mav.MAVLink_lav_threat_message.fieldnames == ["time_usec", "threat_id", "action", "lat", "lon", "radius", "degree", "vel_north", "vel_east", "ttl"]
     assert mav.MAVLink_lav_target_message.fieldnames == ["lat", "lon", "alt", "loiter_radius"]
     assert mav.MAVLink_lav_plan_status_message.fieldnames == ["replan_count", "state", "cost", "planning_ms", "items", "feasible"]
     assert (mav.LAV_THREAT_ACTION_ADD_OR_UPDATE, mav.LAV_THREAT_ACTION_REMOVE, mav.LAV_THREAT_ACTION_CLEAR_ALL) == (0, 1, 2)

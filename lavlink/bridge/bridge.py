@@ -60,6 +60,7 @@ from lavlink.bridge.core import (
     vehicle_autopilot,
 )
 from lavlink.bridge.cycle import CycleDone, CycleResult, UploadCycle
+from lavlink.bridge.desk_runtime import DeskRuntime
 from lavlink.bridge.guard import cycle_plan
 from lavlink.bridge.ingest import SourceRateLimiter, fence_threats
 from lavlink.bridge.problem import PlanningProblem, build_problem, route_clear, start_en_m
@@ -203,6 +204,7 @@ class Bridge:
         self._world_worker = Worker(self._world_loop, "bridge-world")
         self._mission_worker = Worker(self._mission_loop, "bridge-mission")
         self._subs: list[Any] = []
+        self.desk = DeskRuntime(self)       # issue 12: answers to operator tools, the local listen link
 
     # --- lifetime ------------------------------------------------------------------------------------
 
@@ -242,6 +244,7 @@ class Bridge:
         self.listen_link.start()
         self._subs = [self.vehicle_link.subscribe(into=self._inbox, tag="vehicle"),
                       self.listen_link.subscribe(into=self._inbox, tag="listen", accept=self._listen_filter)]
+        self.desk.start()                   # issue 12
         interval = self.config.mission.check_interval_s
         self._next_check = self.clock() + interval if interval > 0 else math.inf
         self._world_worker.start()
@@ -251,6 +254,7 @@ class Bridge:
     def stop(self) -> None:
         self._mission_worker.stop()
         self._world_worker.stop()
+        self.desk.stop()                    # issue 12
         s = self.snapshot()
         log.info("bridge stopped: %d cycles, %d uploads accepted, %d failed, %d errors, %d mission restores; "
                  "rejected %s; dropped %s; signing %s", s.cycles, s.uploads_accepted, s.uploads_failed, s.errors,
@@ -375,16 +379,20 @@ class Bridge:
 
     def _world_input(self, tag: str, item: Any, now: float) -> None:
         core = self.core
-        if tag in ("vehicle", "listen"):
+        self.desk.tick(now)                 # issue 12: after the last poll
+        if tag in ("vehicle", "listen", "local"):
             if self.tlog is not None:
                 self.tlog.write_message(item)
-            core.on_message(item, now)
+            before = core.world
+            ingested = core.on_message(item, now)
+            self.desk.message(tag, item, ingested, before, now)      # issue 12
             if tag == "vehicle" and item.get_type() == "MISSION_CURRENT":
                 self._watch_mission(item, now)
             elif tag == "vehicle" and item.get_type() == "HEARTBEAT":
                 self._note_autopilot()
         elif tag == "outcome":
             core.on_outcome(item)
+            self.desk.outcome(item, now)    # issue 12
         elif tag == "fence":
             core.on_update(item)
         elif tag == "replan":
@@ -689,6 +697,7 @@ class Bridge:
     def _send_both(self, msgs: list[Any]) -> None:
         self.vehicle_link.send_all(msgs)
         self.listen_link.send_all(msgs)
+        self.desk.send_local(msgs)          # issue 12
 
     def _set_state(self, state: int) -> None:
         with self._lock:

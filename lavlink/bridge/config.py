@@ -79,6 +79,17 @@ class AdsbConfig:
 @dataclass(frozen=True)
 class FenceConfig:
     enabled: bool = True
+    mirror: bool = False                # issue 12: copy the threat picture into the vehicle's fence (fence_mirror.py)
+
+
+@dataclass(frozen=True)
+class DeskConfig:
+    """Answers to operator tools (issue 12, :mod:`lavlink.bridge.desk`)."""
+
+    answer: bool = True                 # LAV_ACK/LAV_CYCLE for commands, answers to list/status requests
+    report_wait_s: float = 120.0        # an accepted command whose cycle has not ended after this: NO_RESULT
+    recent_cycles: int = 5              # cycles in a status answer
+    request_interval_s: float = 0.2     # list/status requests answered at most this often per requester
 
 
 @dataclass(frozen=True)
@@ -90,6 +101,7 @@ class SecurityConfig:
     unsigned_ids: tuple[int, ...] = ()  # message ids accepted unsigned on signed links (e.g. 109 RADIO_STATUS)
     sources: tuple[int, ...] = ()       # system ids allowed to send LAV_THREAT/LAV_TARGET/ADSB_VEHICLE; () = any
     state_dir: str = ""                 # where signing timestamps persist ("": beside the key file)
+    local_listen: str = ""              # issue 12: an UNSIGNED second listen link, udpin on 127.0.0.1 only
 
 
 @dataclass(frozen=True)
@@ -122,6 +134,7 @@ class BridgeConfig:
     security: SecurityConfig = field(default_factory=SecurityConfig)
     limits: LimitsConfig = field(default_factory=LimitsConfig)
     target: TargetConfig | None = None
+    desk: DeskConfig = field(default_factory=DeskConfig)
 
     def __post_init__(self) -> None:
         if self.planner.watchdog_s <= self.planner.timeout_s:
@@ -143,7 +156,8 @@ _POSITIVE = {("planner", "n"), ("planner", "evaluations"), ("planner", "unit_m")
              ("threats", "max_speed_mps"), ("adsb", "radius_m"), ("adsb", "degree"), ("adsb", "stale_s"),
              ("ids", "system"), ("ids", "component"), ("ids", "vehicle_system"), ("planner", "watchdog_s"),
              ("limits", "source_rate_hz"), ("limits", "source_burst"), ("limits", "inbox"),
-             ("limits", "mission_items"), ("limits", "outcomes_kept"), ("limits", "peers")}
+             ("limits", "mission_items"), ("limits", "outcomes_kept"), ("limits", "peers"),
+             ("desk", "report_wait_s"), ("desk", "recent_cycles")}
 _RANGES = {("planner", "k"): (0.0, 1.0), ("target", "lat"): (-90.0, 90.0), ("target", "lon"): (-180.0, 180.0),
            ("ids", "system"): (1, 255), ("ids", "component"): (0, 255), ("ids", "vehicle_system"): (1, 255),
            ("ids", "vehicle_component"): (0, 255), ("security", "sources"): (1, 255),
@@ -194,7 +208,7 @@ def _section(source: str, name: str, cls: type, table: Any) -> Any:
 
 _SECTIONS = {"ids": Ids, "planner": PlannerConfig, "mission": MissionConfig, "replan": ReplanConfig,
              "threats": ThreatLimits, "adsb": AdsbConfig, "fence": FenceConfig, "security": SecurityConfig,
-             "limits": LimitsConfig}
+             "limits": LimitsConfig, "desk": DeskConfig}
 
 
 def parse_bridge_config(data: dict[str, Any], source: str = "<bridge config>") -> BridgeConfig:

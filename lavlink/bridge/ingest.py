@@ -17,7 +17,7 @@ from __future__ import annotations
 import logging
 import math
 from collections import Counter
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 from lavlink.bridge.config import BridgeConfig
@@ -42,6 +42,8 @@ from lavlink.geo import LocalFrame
 log = logging.getLogger(__name__)
 
 ADD_OR_UPDATE, REMOVE, CLEAR_ALL = 0, 1, 2
+MOVE = 3                        # issue 12: move a threat, keeping its radius, degree, velocity and expiry
+MAX_TTL_S = 7 * 24 * 3600.0     # LAV_THREAT.ttl (an extension field) at most a week
 ADSB_FLAGS_VALID_COORDS, ADSB_FLAGS_VALID_HEADING, ADSB_FLAGS_VALID_VELOCITY = 1, 4, 8
 MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION = 5004
 MAX_ALTITUDE_M = 20_000.0
@@ -160,11 +162,16 @@ class Ingestor:
             return ThreatsClear("lav", f"lav:{msg.get_srcSystem()}:")
         if msg.action == REMOVE:
             return ThreatRemove(key)
+        if msg.action == MOVE:      # issue 12 (lavlink threat move)
+            return self._move_lav_threat(msg, world.threat(key), now_s)
         if msg.action != ADD_OR_UPDATE:
             return Rejected("unknown action", "LAV_THREAT")
         pos = _latlon(msg.lat, msg.lon)
         if isinstance(pos, str):
             return Rejected(pos, "LAV_THREAT")
+        ttl = getattr(msg, "ttl", 0.0)      # the extension field: 0 from senders without it
+        if not _finite(ttl) or not 0.0 <= ttl <= MAX_TTL_S:
+            return Rejected("ttl out of range", "LAV_THREAT")
         if not _finite(msg.radius, msg.degree, msg.vel_north, msg.vel_east):
             return Rejected("non-finite field", "LAV_THREAT")
         if not 0.0 < msg.radius <= limits.max_radius_m:
@@ -179,6 +186,14 @@ class Ingestor:
                                         radius_m=float(msg.radius), degree=float(msg.degree),
                                         vel_north_mps=float(msg.vel_north), vel_east_mps=float(msg.vel_east),
                                         stamp_s=now_s))
+
+    def _move_lav_threat(self, msg: Any, track: ThreatTrack | None, now_s: float) -> Outcome:
+        if track is None:
+            return Rejected("unknown threat id", "LAV_THREAT")
+        pos = _latlon(msg.lat, msg.lon)
+        if isinstance(pos, str):
+            return Rejected(pos, "LAV_THREAT")
+        return ThreatUpsert(replace(track, lat_deg=pos[0], lon_deg=pos[1], stamp_s=now_s))
 
     def _on_lav_target(self, msg: Any, world: World, now_s: float) -> Outcome:
         pos = _latlon(msg.lat, msg.lon)

@@ -96,6 +96,10 @@ def add_keygen_parser(subparsers: Any) -> argparse.ArgumentParser:
     k = subparsers.add_parser("keygen", help="create a MAVLink 2 signing key file (32 random bytes, mode 0600)")
     k.add_argument("file", type=Path, metavar="FILE")
     k.add_argument("--force", action="store_true", help="replace an existing key file")
+    # issue 12: the key MAVProxy's `signing key PASSPHRASE` uses (lavlink.operator.keys)
+    k.add_argument("--passphrase", nargs="?", const="", default=None, metavar="WORD",
+                   help="derive the key from a passphrase as MAVProxy does (SHA-256 of the ASCII word); "
+                        "without WORD it is read from the terminal or from one line of stdin")
     k.set_defaults(func=run_keygen)
     return k
 
@@ -103,6 +107,10 @@ def add_keygen_parser(subparsers: Any) -> argparse.ArgumentParser:
 def run_keygen(args: argparse.Namespace) -> int:
     from lavlink.security import generate_key
 
+    if args.passphrase is not None:         # issue 12
+        from lavlink.operator.cli import run_keygen_passphrase
+
+        return run_keygen_passphrase(args)
     try:
         generate_key(args.file, force=args.force)
     except FileExistsError:

@@ -1,9 +1,25 @@
 <?xml version="1.0"?>
 <!--
-  The lavlink dialect: common.xml plus the three messages the lavlink bridge exchanges with a
-  ground station. Message ids 43000-43002 sit in a block that no dialect shipped with pymavlink
-  uses (checked against pymavlink's `all` dialect); 43003-43099 are kept for later lavlink messages.
+  The lavlink dialect: common.xml plus the messages the lavlink bridge exchanges with ground stations
+  and operator tools. Message ids 43000-43099 sit in a block that no dialect shipped with pymavlink
+  uses (checked against pymavlink's `all` dialect): 43000-43002 are the threat, target and plan status,
+  43003-43009 the operator's side (issue 12: answers to commands, the threat picture and the bridge's
+  status on request); 43010-43099 are kept for later lavlink messages.
   A peer without this dialect sees these frames as BAD_DATA (CRC) and routers still forward them.
+
+  The operator's side, in short (lavlink/bridge/desk.py answers, lavlink/operator/ asks):
+  - every LAV_THREAT and LAV_TARGET that reaches the bridge's world thread (its signature checked,
+    within the rate limit) is answered at once with LAV_ACK (accepted, or rejected with a reason), and,
+    once accepted, with one LAV_CYCLE: the planning cycle the change led to (whether the vehicle
+    ACCEPTED the new plan), or why no cycle followed. Frames that fail the signature check are never
+    answered: an answer would tell a forger what the bridge holds.
+  - LAV_THREAT_LIST_REQUEST is answered with LAV_THREAT_ITEMs (the threat picture);
+    LAV_STATUS_REQUEST with LAV_STATUS, then LAV_CYCLEs (the recent cycles) and LAV_COUNTERs
+    (rejection, drop and signing counters).
+  - Answers are addressed (target_system/target_component) to the requester and carry its
+    correlation: the answered frame's message id, sequence number and threat_id for commands, the
+    request_id for requests. Over UDP they may be lost: a requester asks again (every request is
+    idempotent; re-sending a command re-applies the same change, which changes nothing).
 -->
 <mavlink>
   <include>common.xml</include>
@@ -20,6 +36,9 @@
       </entry>
       <entry value="2" name="LAV_THREAT_ACTION_CLEAR_ALL">
         <description>Remove every threat this sender (system id) reported; the other fields are ignored.</description>
+      </entry>
+      <entry value="3" name="LAV_THREAT_ACTION_MOVE">
+        <description>Move the threat with this threat_id (reported by this sender) to lat/lon, keeping its radius, degree, velocity and expiry; the other fields are ignored. An unknown threat_id is rejected (LAV_REASON_UNKNOWN_THREAT).</description>
       </entry>
     </enum>
     <enum name="LAV_PLAN_STATE">
@@ -42,6 +61,99 @@
       <entry value="5" name="LAV_PLAN_STATE_ERROR">
         <description>Planning or upload failed; the previous plan stays in force.</description>
       </entry>
+      <entry value="6" name="LAV_PLAN_STATE_HOLDING">
+        <description>The bridge put the vehicle in its hold mode (LOITER on ArduPilot, HOLD on PX4): an upload failed, or the plan was ACCEPTED but its current item could not be set.</description>
+      </entry>
+    </enum>
+    <enum name="LAV_RESULT">
+      <description>What the bridge did with a command (LAV_ACK.result).</description>
+      <entry value="0" name="LAV_RESULT_ACCEPTED">
+        <description>The command was valid and applied to the threat picture or the target (it may have changed nothing: LAV_ACK.changed).</description>
+      </entry>
+      <entry value="1" name="LAV_RESULT_REJECTED">
+        <description>The command was refused and changed nothing; LAV_ACK.reason says why.</description>
+      </entry>
+    </enum>
+    <enum name="LAV_REASON">
+      <description>Why a command was rejected (LAV_ACK.reason).</description>
+      <entry value="0" name="LAV_REASON_NONE">
+        <description>Not rejected.</description>
+      </entry>
+      <entry value="1" name="LAV_REASON_SOURCE_NOT_ALLOWED">
+        <description>The sender's system id is not in the bridge's security.sources allow-list.</description>
+      </entry>
+      <entry value="2" name="LAV_REASON_POSITION">
+        <description>Latitude or longitude not integer degE7 or out of range.</description>
+      </entry>
+      <entry value="3" name="LAV_REASON_NOT_FINITE">
+        <description>A field is NaN or infinite.</description>
+      </entry>
+      <entry value="4" name="LAV_REASON_RADIUS">
+        <description>Radius not in (0, threats.max_radius_m], or a loiter radius out of range.</description>
+      </entry>
+      <entry value="5" name="LAV_REASON_DEGREE">
+        <description>Threat degree not in (0, threats.max_degree].</description>
+      </entry>
+      <entry value="6" name="LAV_REASON_SPEED">
+        <description>Threat speed above threats.max_speed_mps.</description>
+      </entry>
+      <entry value="7" name="LAV_REASON_TOO_MANY">
+        <description>The bridge already holds threats.max_count threats.</description>
+      </entry>
+      <entry value="8" name="LAV_REASON_ACTION">
+        <description>Unknown LAV_THREAT action.</description>
+      </entry>
+      <entry value="9" name="LAV_REASON_ALTITUDE">
+        <description>Target altitude not in (0, 20000] m.</description>
+      </entry>
+      <entry value="10" name="LAV_REASON_TTL">
+        <description>ttl negative, not finite, or longer than the bridge allows.</description>
+      </entry>
+      <entry value="11" name="LAV_REASON_UNKNOWN_THREAT">
+        <description>LAV_THREAT_ACTION_MOVE of a threat_id this sender never reported (or that expired).</description>
+      </entry>
+      <entry value="255" name="LAV_REASON_OTHER">
+        <description>Another reason; LAV_ACK.text names it.</description>
+      </entry>
+    </enum>
+    <enum name="LAV_CYCLE_KIND">
+      <description>What a LAV_CYCLE reports.</description>
+      <entry value="0" name="LAV_CYCLE_KIND_CYCLE">
+        <description>A planning cycle that ended (state, upload, on_vehicle say how).</description>
+      </entry>
+      <entry value="1" name="LAV_CYCLE_KIND_NO_REPLAN">
+        <description>The command changed nothing the planner acts on (nothing changed, or the change is far from the route): the plan in force stays; no cycle follows.</description>
+      </entry>
+      <entry value="2" name="LAV_CYCLE_KIND_NOT_READY">
+        <description>The bridge cannot plan yet (no vehicle heartbeat, home position or target): the change is held and planned for once it can.</description>
+      </entry>
+      <entry value="3" name="LAV_CYCLE_KIND_NO_RESULT">
+        <description>No cycle carrying the change ended within the bridge's wait (desk.report_wait_s); the change is still in force.</description>
+      </entry>
+    </enum>
+    <enum name="LAV_THREAT_SOURCE">
+      <description>Where a threat of the bridge's picture came from (LAV_THREAT_ITEM.source).</description>
+      <entry value="0" name="LAV_THREAT_SOURCE_LAV">
+        <description>A LAV_THREAT from system source_system.</description>
+      </entry>
+      <entry value="1" name="LAV_THREAT_SOURCE_ADSB">
+        <description>An ADSB_VEHICLE track (threat_id is the ICAO address).</description>
+      </entry>
+      <entry value="2" name="LAV_THREAT_SOURCE_FENCE">
+        <description>An exclusion circle of the vehicle's geofence (threat_id is its fence item seq).</description>
+      </entry>
+    </enum>
+    <enum name="LAV_COUNTER_GROUP">
+      <description>What a LAV_COUNTER counts.</description>
+      <entry value="0" name="LAV_COUNTER_GROUP_REJECTED">
+        <description>Messages ingestion rejected, by reason.</description>
+      </entry>
+      <entry value="1" name="LAV_COUNTER_GROUP_DROPPED">
+        <description>Frames dropped before ingestion (rate limit, spoofed vehicle ids, inbox full), by reason.</description>
+      </entry>
+      <entry value="2" name="LAV_COUNTER_GROUP_SIGNING">
+        <description>Signature checks on one link ("listen good", "listen wrong_key", ...).</description>
+      </entry>
     </enum>
   </enums>
   <messages>
@@ -56,6 +168,8 @@
       <field type="float" name="degree">Threat degree (severity weight, dimensionless).</field>
       <field type="float" name="vel_north" units="m/s">Velocity of the threat centre, north.</field>
       <field type="float" name="vel_east" units="m/s">Velocity of the threat centre, east.</field>
+      <extensions/>
+      <field type="float" name="ttl" units="s">The threat expires this long after the bridge received it (0: never). A MAVLink 2 extension: senders without it send 0.</field>
     </message>
     <message id="43001" name="LAV_TARGET">
       <description>The target the vehicle must reach and loiter at.</description>
@@ -72,6 +186,124 @@
       <field type="float" name="planning_ms" units="ms">Duration of the last planning cycle.</field>
       <field type="uint16_t" name="items">Number of mission items of the current plan.</field>
       <field type="uint8_t" name="feasible">1 if the current plan avoids every threat, else 0.</field>
+    </message>
+    <message id="43003" name="LAV_ACK">
+      <description>The bridge's immediate answer to a LAV_THREAT or LAV_TARGET that passed its signature check: accepted or rejected (with the reason). An accepted command is followed by one LAV_CYCLE with the same command, seq and threat_id.</description>
+      <field type="uint8_t" name="target_system">System id of the command's sender.</field>
+      <field type="uint8_t" name="target_component">Component id of the command's sender.</field>
+      <field type="uint32_t" name="command">Message id of the answered command (43000 LAV_THREAT, 43001 LAV_TARGET).</field>
+      <field type="uint8_t" name="seq">MAVLink sequence number of the answered frame (the sender's correlation).</field>
+      <field type="uint32_t" name="threat_id">threat_id of the answered LAV_THREAT (0 for LAV_TARGET).</field>
+      <field type="uint8_t" name="action" enum="LAV_THREAT_ACTION">action of the answered LAV_THREAT (0 for LAV_TARGET).</field>
+      <field type="uint8_t" name="result" enum="LAV_RESULT">Accepted or rejected.</field>
+      <field type="uint8_t" name="reason" enum="LAV_REASON">Why it was rejected (LAV_REASON_NONE if accepted).</field>
+      <field type="uint8_t" name="changed">1 if the command changed the bridge's threat picture or target, else 0.</field>
+      <field type="char[50]" name="text">What happened, for people: "threat lav:255:7 added", "radius out of range".</field>
+    </message>
+    <message id="43004" name="LAV_CYCLE">
+      <description>One planning cycle, or why none followed a command. Sent after an accepted command (command, seq, threat_id as in its LAV_ACK; request_id 0), and after LAV_STATUS for the recent cycles (request_id of the LAV_STATUS_REQUEST; index/count).</description>
+      <field type="uint8_t" name="target_system">System id of the requester.</field>
+      <field type="uint8_t" name="target_component">Component id of the requester.</field>
+      <field type="uint32_t" name="command">Message id of the command this reports on (0 in a status answer).</field>
+      <field type="uint8_t" name="seq">Sequence number of the command's frame (0 in a status answer).</field>
+      <field type="uint32_t" name="threat_id">threat_id of the command (0 otherwise).</field>
+      <field type="uint16_t" name="request_id">request_id of the LAV_STATUS_REQUEST answered (0 after a command).</field>
+      <field type="uint8_t" name="index">Position of this cycle in a status answer, oldest first (0 after a command).</field>
+      <field type="uint8_t" name="count">Number of cycles in a status answer (1 after a command).</field>
+      <field type="uint8_t" name="kind" enum="LAV_CYCLE_KIND">A cycle, or why there was none.</field>
+      <field type="uint32_t" name="cycle">Cycle number (as in LAV_PLAN_STATUS.replan_count and the STATUSTEXT "replan N:"); 0 if kind is not CYCLE.</field>
+      <field type="uint8_t" name="state" enum="LAV_PLAN_STATE">How the cycle ended.</field>
+      <field type="uint8_t" name="upload" enum="MAV_MISSION_RESULT">The vehicle's answer to the upload (255: no upload in this cycle).</field>
+      <field type="uint8_t" name="on_vehicle">1 if the vehicle holds this cycle's plan (it ACCEPTED the upload), else 0.</field>
+      <field type="uint16_t" name="items">Mission items of this cycle's plan (0 if none).</field>
+      <field type="uint16_t" name="threats">Threats in the world this cycle planned for.</field>
+      <field type="float" name="cost">Cost of the cycle's plan (NaN if none).</field>
+      <field type="float" name="planning_ms" units="ms">Planning time (NaN if it did not plan).</field>
+      <field type="float" name="upload_ms" units="ms">Upload time, current item included (NaN if no upload).</field>
+      <field type="float" name="age" units="s">How long ago the cycle ended.</field>
+      <field type="char[80]" name="text">The cycle's report line for people, with its triggers (as in the bridge's STATUSTEXT, cut to 80 characters).</field>
+    </message>
+    <message id="43005" name="LAV_THREAT_LIST_REQUEST">
+      <description>Ask the bridge for its threat picture; answered with LAV_THREAT_ITEMs.</description>
+      <field type="uint8_t" name="target_system">System id of the bridge.</field>
+      <field type="uint8_t" name="target_component">Component id of the bridge.</field>
+      <field type="uint16_t" name="request_id">Chosen by the requester, echoed in the answer.</field>
+    </message>
+    <message id="43006" name="LAV_THREAT_ITEM">
+      <description>One threat of the bridge's picture, in answer to LAV_THREAT_LIST_REQUEST. An empty picture is one LAV_THREAT_ITEM with count 0 (its other fields mean nothing).</description>
+      <field type="uint8_t" name="target_system">System id of the requester.</field>
+      <field type="uint8_t" name="target_component">Component id of the requester.</field>
+      <field type="uint16_t" name="request_id">request_id of the request answered.</field>
+      <field type="uint16_t" name="index">Position in the picture (0 .. count-1, ordered by source and id).</field>
+      <field type="uint16_t" name="count">Number of threats in the picture.</field>
+      <field type="uint32_t" name="threat_id">The sender's threat_id (LAV), ICAO address (ADSB) or fence item seq (FENCE).</field>
+      <field type="uint8_t" name="source" enum="LAV_THREAT_SOURCE">Where the threat came from.</field>
+      <field type="uint8_t" name="source_system">System id of the LAV_THREAT's sender (0 for other sources).</field>
+      <field type="int32_t" name="lat" units="degE7">Latitude of the centre when last observed.</field>
+      <field type="int32_t" name="lon" units="degE7">Longitude of the centre when last observed.</field>
+      <field type="float" name="radius" units="m">Radius.</field>
+      <field type="float" name="degree">Threat degree.</field>
+      <field type="float" name="vel_north" units="m/s">Velocity north.</field>
+      <field type="float" name="vel_east" units="m/s">Velocity east.</field>
+      <field type="float" name="age" units="s">Time since the last observation (NaN: a fence circle, which has none).</field>
+      <field type="float" name="expires_in" units="s">Time until the threat expires (NaN: never; ADS-B tracks expire adsb.stale_s after their last report).</field>
+    </message>
+    <message id="43007" name="LAV_STATUS_REQUEST">
+      <description>Ask the bridge for its status; answered with LAV_STATUS, LAV_CYCLEs and LAV_COUNTERs.</description>
+      <field type="uint8_t" name="target_system">System id of the bridge.</field>
+      <field type="uint8_t" name="target_component">Component id of the bridge.</field>
+      <field type="uint16_t" name="request_id">Chosen by the requester, echoed in the answer.</field>
+    </message>
+    <message id="43008" name="LAV_STATUS">
+      <description>The bridge at a glance, in answer to LAV_STATUS_REQUEST (what `lavlink status` shows).</description>
+      <field type="uint8_t" name="target_system">System id of the requester.</field>
+      <field type="uint8_t" name="target_component">Component id of the requester.</field>
+      <field type="uint16_t" name="request_id">request_id of the request answered.</field>
+      <field type="float" name="uptime" units="s">Time since the bridge started.</field>
+      <field type="uint8_t" name="state" enum="LAV_PLAN_STATE">Planner state now.</field>
+      <field type="uint32_t" name="cycles">Planning cycles since start.</field>
+      <field type="uint32_t" name="uploads_accepted">Uploads the vehicle ACCEPTED.</field>
+      <field type="uint32_t" name="uploads_failed">Uploads that failed.</field>
+      <field type="uint32_t" name="infeasible">Cycles that found no feasible path.</field>
+      <field type="uint32_t" name="errors">Cycles that ended in ERROR.</field>
+      <field type="uint32_t" name="holds">Cycles that left the vehicle in its hold mode.</field>
+      <field type="uint32_t" name="mission_restores">Times the bridge restored its plan on the vehicle.</field>
+      <field type="uint16_t" name="threats">Threats in force.</field>
+      <field type="uint8_t" name="vehicle_lost">1 if no vehicle heartbeat for 5 s.</field>
+      <field type="float" name="heartbeat_age" units="s">Time since the last vehicle heartbeat (NaN: none yet).</field>
+      <field type="uint8_t" name="autopilot" enum="MAV_AUTOPILOT">The vehicle's autopilot (HEARTBEAT.autopilot; 255 unknown).</field>
+      <field type="uint32_t" name="custom_mode">The vehicle's HEARTBEAT.custom_mode.</field>
+      <field type="int32_t" name="lat" units="degE7">Vehicle latitude (0 with position_valid 0).</field>
+      <field type="int32_t" name="lon" units="degE7">Vehicle longitude.</field>
+      <field type="float" name="rel_alt" units="m">Vehicle altitude above home.</field>
+      <field type="uint8_t" name="position_valid">1 if the bridge has a vehicle position.</field>
+      <field type="float" name="position_age" units="s">Time since that position.</field>
+      <field type="int16_t" name="mission_current">The item the vehicle flies (MISSION_CURRENT.seq; -1 unknown).</field>
+      <field type="int32_t" name="target_lat" units="degE7">Target latitude.</field>
+      <field type="int32_t" name="target_lon" units="degE7">Target longitude.</field>
+      <field type="uint8_t" name="target_valid">1 if the bridge has a target.</field>
+      <field type="uint32_t" name="plan_cycle">Cycle of the plan in force (0: none).</field>
+      <field type="uint16_t" name="plan_items">Mission items of the plan in force.</field>
+      <field type="float" name="plan_cost">Cost of the plan in force (NaN: none).</field>
+      <field type="uint32_t" name="rejected">Messages ingestion rejected (total; LAV_COUNTERs by reason).</field>
+      <field type="uint32_t" name="dropped">Frames dropped before ingestion (total).</field>
+      <field type="uint32_t" name="signing_rejected">Frames the signature checks rejected (all links).</field>
+      <field type="uint8_t" name="listen_signed">1 if the listen link requires signatures.</field>
+      <field type="uint8_t" name="vehicle_signed">1 if the vehicle link requires signatures.</field>
+      <field type="uint8_t" name="fence_mirror">1 if the bridge mirrors its threat picture into the vehicle's geofence.</field>
+      <field type="uint8_t" name="cycles_sent">Number of LAV_CYCLEs that follow (the recent cycles).</field>
+      <field type="uint8_t" name="counters_sent">Number of LAV_COUNTERs that follow.</field>
+    </message>
+    <message id="43009" name="LAV_COUNTER">
+      <description>One counter of the bridge's, in a status answer.</description>
+      <field type="uint8_t" name="target_system">System id of the requester.</field>
+      <field type="uint8_t" name="target_component">Component id of the requester.</field>
+      <field type="uint16_t" name="request_id">request_id of the LAV_STATUS_REQUEST answered.</field>
+      <field type="uint8_t" name="index">Position in the answer (0 .. count-1).</field>
+      <field type="uint8_t" name="count">Number of counters in the answer.</field>
+      <field type="uint8_t" name="group" enum="LAV_COUNTER_GROUP">What it counts.</field>
+      <field type="uint32_t" name="value">The count.</field>
+      <field type="char[48]" name="name">The reason or counter name ("radius out of range", "listen wrong_key").</field>
     </message>
   </messages>
 </mavlink>

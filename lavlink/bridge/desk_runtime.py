@@ -1,0 +1,170 @@
+"""The desk in the running bridge (issue 12): the glue between :class:`~lavlink.bridge.desk.Desk`
+(sans-IO) and the bridge's links and world thread.
+
+The bridge calls it from a few one-line hooks: ``start``/``stop``, ``tick`` at every world-thread
+turn, ``message`` after ingestion, ``outcome`` after a cycle ended, ``send_local`` beside every
+report. Everything runs on the world thread except ``start``/``stop``.
+
+It also owns the optional **local unsigned listen link** (``security.local_listen``): a second
+listen link without signing, for tools that cannot sign (MAVSDK-Python). It must be ``udpin`` on a
+loopback address, so that only processes on the bridge's machine reach it; frames arriving there
+go through the same filters, rate limits and ingestion as the signed link's.
+"""
+
+from __future__ import annotations
+
+import ipaddress
+import logging
+import math
+from collections import OrderedDict
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, Any
+
+from lavlink.bridge.core import vehicle_autopilot
+from lavlink.bridge.desk import (
+    Answer,
+    BridgeView,
+    CoreView,
+    Desk,
+    not_ready_reason,
+    to_mavlink,
+)
+from lavlink.bridge.world import ThreatRemove, World
+from lavlink.mavlink.link import MavLink, normalise_url
+from lavlink.scenario import ScenarioError
+
+if TYPE_CHECKING:
+    from lavlink.bridge.bridge import Bridge
+
+log = logging.getLogger(__name__)
+
+COMMANDS = ("LAV_THREAT", "LAV_TARGET")
+REQUESTS = ("LAV_THREAT_LIST_REQUEST", "LAV_STATUS_REQUEST")
+LISTEN_TAGS = ("listen", "local")
+MAX_ADDRESSES = 256
+
+
+def local_listen_url(url: str) -> str:
+    """``security.local_listen`` checked: ``udpin:`` on a loopback address (anything else would let
+    other machines inject threats without a signature)."""
+    url = normalise_url(url)
+    scheme, _, rest = url.partition(":")
+    host, _, port = rest.rpartition(":")
+    problem = None
+    if scheme != "udpin":
+        problem = f"a udpin: URL (got {scheme or url!r})"
+    else:
+        try:
+            if not ipaddress.ip_address(host.strip("[]")).is_loopback:
+                problem = f"a loopback address such as 127.0.0.1 (got {host})"
+        except ValueError:
+            problem = f"a numeric loopback address such as 127.0.0.1 (got {host!r})"
+    if problem is None and not port.isdigit():
+        problem = f"a port number (got {port!r})"
+    if problem is not None:
+        raise ScenarioError("bridge config", "security.local_listen",
+                            f"{problem}: the local listen link is unsigned, so it must stay on this machine")
+    return url
+
+
+class DeskRuntime:
+    """The desk of one :class:`~lavlink.bridge.bridge.Bridge`."""
+
+    def __init__(self, bridge: Bridge) -> None:
+        self.bridge = bridge
+        config = bridge.config
+        self.desk = Desk(config)
+        self.enabled = config.desk.answer
+        self._started_s = bridge.clock()
+        self._where: OrderedDict[tuple[int, int], str] = OrderedDict()   # requester -> link tag
+        self._sub: Any = None
+        self.local_link: MavLink | None = None
+        if config.security.local_listen:
+            url = local_listen_url(config.security.local_listen)
+            log.warning("SECURITY: the local listen link %s is UNSIGNED: any process on this machine can inject "
+                        "threats and targets there (security.local_listen)", url)
+            link = bridge.listen_link
+            self.local_link = MavLink(url, source_system=link.source_system, source_component=link.source_component,
+                                      heartbeat=link.heartbeat, tlog=bridge.tlog, tlog_received=False, name="local",
+                                      max_peers=config.limits.peers)
+
+    # --- lifetime (the bridge's start/stop) ---------------------------------------------------------
+
+    def start(self) -> None:
+        self._started_s = self.bridge.clock()
+        if self.local_link is not None:
+            self.local_link.start()
+            self._sub = self.local_link.subscribe(into=self.bridge._inbox, tag="local",
+                                                  accept=self.bridge._listen_filter)
+
+    def stop(self) -> None:
+        if self._sub is not None:
+            self._sub.close()
+        if self.local_link is not None:
+            self.local_link.close()
+
+    # --- the world thread ---------------------------------------------------------------------------
+
+    def tick(self, now: float) -> None:
+        """Expire threats whose ttl ran out; answer commands no cycle will carry."""
+        core = self.bridge.core
+        for key in self.desk.expired(core.world, now):
+            log.info("threat %s expired (its ttl ran out): removed", key)
+            core.on_update(ThreatRemove(key))
+        if not self.enabled or not self.desk.pending:
+            return
+        world = core.world
+        in_flight = core.in_flight
+        view = CoreView(world=world, in_flight_version=in_flight.world.version if in_flight is not None else None,
+                        replan_pending=math.isfinite(core.wake_in(now)),
+                        not_ready=not_ready_reason(world, vehicle_autopilot(world, self.bridge.config) is not None))
+        self._send(self.desk.tick(view, now))
+
+    def message(self, tag: str, msg: Any, outcome: Any, before: World, now: float) -> None:
+        """A message from link ``tag`` was ingested (``outcome``); ``before`` is the world before it."""
+        if tag not in LISTEN_TAGS:
+            return          # commands over the vehicle link are ingested as before, not answered
+        kind = msg.get_type()
+        if kind not in COMMANDS and kind not in REQUESTS:
+            return
+        self._where[(msg.get_srcSystem(), msg.get_srcComponent())] = tag
+        self._where.move_to_end((msg.get_srcSystem(), msg.get_srcComponent()))
+        while len(self._where) > MAX_ADDRESSES:
+            self._where.popitem(last=False)
+        if kind in COMMANDS:
+            answers = self.desk.on_command(msg, outcome, before, self.bridge.core.world, now)
+        elif self._for_us(msg):
+            answers = self.desk.on_request(msg, self.view(now), now)
+        else:
+            answers = []
+        if self.enabled:
+            self._send(answers)
+
+    def outcome(self, outcome: Any, now: float) -> None:
+        answers = self.desk.on_outcome(outcome, now)
+        if self.enabled:
+            self._send(answers)
+
+    def view(self, now: float) -> BridgeView:
+        b = self.bridge
+        return BridgeView(world=b.core.world, stats=b.snapshot(), last_good=b.last_good,
+                          uptime_s=now - self._started_s, listen_signed=b.listen_link.signed,
+                          vehicle_signed=b.vehicle_link.signed, fence_mirror=b.config.fence.mirror)
+
+    def _for_us(self, msg: Any) -> bool:
+        ids = self.bridge.config.ids
+        return msg.target_system in (0, ids.system) and msg.target_component in (0, ids.component)
+
+    # --- sending ------------------------------------------------------------------------------------
+
+    def _send(self, answers: Sequence[Answer]) -> None:
+        b = self.bridge
+        for answer in answers:
+            tag = self._where.get(answer.target, "listen")
+            link = self.local_link if tag == "local" and self.local_link is not None else b.listen_link
+            link.send(to_mavlink(answer, link.mav))
+
+    def send_local(self, msgs: Sequence[Any]) -> None:
+        """The bridge's reports (STATUSTEXT, LAV_PLAN_STATUS) on the local link too."""
+        if self.local_link is not None:
+            self.local_link.send_all(msgs)

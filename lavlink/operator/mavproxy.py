@@ -1,0 +1,372 @@
+"""lavlink inside MAVProxy: ``module load lavlink.mavproxy`` (after ``pip install lavlink``).
+
+MAVProxy's loader (``MAVProxy/mavproxy.py``, ``MPState.load_module``) imports
+``MAVProxy.modules.mavproxy_NAME`` and, failing that, ``NAME`` itself as a dotted module path, and
+calls its ``init(mpstate)``: so ``lavlink.mavproxy`` (a one-line shim re-exporting :func:`init`)
+loads from any installed lavlink, with nothing copied into MAVProxy's folder.
+
+Commands (the arguments of ``lavlink threat|target|status``, without the link options)::
+
+    lav threat add ID LAT LON RADIUS_M [--degree D] [--vel N,E] [--ttl S]
+    lav threat move ID LAT LON | remove ID | clear | list | load FILE
+    lav target LAT LON [--alt M] [--loiter-radius M]
+    lav status
+    lav set connect URL | keyfile FILE | sysid N | relay 0/1 | wp_refresh 0/1    (then: lav connect)
+
+The module keeps **its own link to the bridge's listen link** (``connect``, default
+``udpout:127.0.0.1:14560``), signed with the bridge's key: ``keyfile``, or else the key of
+MAVProxy's signing module (``signing key PASSPHRASE``: the key ``lavlink keygen --passphrase``
+writes), or else unsigned (for a bridge's ``security.local_listen``). MAVProxy's own links are not
+used for it: MAVProxy signs its master links only, and forwards nothing from one output to another.
+
+On the console it prints the answers to its commands, the bridge's STATUSTEXT lines and its
+LAV_PLAN_STATUS changes. With ``relay`` on (the default) it copies the bridge's STATUSTEXT and
+LAV_PLAN_STATUS to MAVProxy's outputs (``--out``), unsigned and with the bridge's ids, so that a GCS
+behind MAVProxy sees the bridge's reports. With ``wp_refresh`` on (the default) a replan the vehicle
+ACCEPTED makes MAVProxy download the mission again (``wp list``), so its map and ``wp`` show the
+new plan. When a map module is loaded, the threats are drawn as circles and the vehicle's mission
+(the bridge's plan) as a line (:class:`MapDrawer`; MAVProxy's ``SlipCircle``/``SlipPolygon``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import math
+import time
+from collections.abc import Callable, Sequence
+from typing import Any
+
+from lavlink.operator.client import DEFAULT_CONNECT, DEFAULT_SYSID, OPERATOR_LINK_ID
+from lavlink.operator.protocol import (
+    CommandExchange,
+    ListExchange,
+    StatusExchange,
+    ThreatInfo,
+)
+
+log = logging.getLogger(__name__)
+
+MODULE_COMPID = 191            # the module's link: another component than the CLI's (190)
+THREAT_LAYER, PLAN_LAYER = "LavlinkThreats", "LavlinkPlan"
+THREAT_COLOUR, PLAN_COLOUR = (255, 64, 0), (255, 0, 255)
+MAP_REFRESH_S = 2.0            # the threat picture is asked for this often while a map is loaded
+EXCHANGE_TIMEOUT_S = 30.0
+MAX_PER_IDLE = 200             # messages handled per idle task call: MAVProxy's loop must keep turning
+NAV_COMMANDS = (16, 17, 18, 19, 21, 31)    # waypoint, loiters, land, loiter-to-alt: points of the route
+STATUSTEXT_CHUNK = 50
+
+
+class MapDrawer:
+    """Threat circles and the plan line on MAVProxy map modules (anything with ``add_object`` and
+    ``remove_object``, as ``MPSlipMap`` has). Redraws only what changed."""
+
+    def __init__(self, maps: Callable[[], Sequence[Any]]) -> None:
+        self._maps = maps
+        self._threats: dict[str, tuple[float, float, float]] = {}
+        self._plan: tuple[tuple[float, float], ...] = ()
+
+    def draw_threats(self, threats: Sequence[ThreatInfo]) -> None:
+        from MAVProxy.modules.mavproxy_map.mp_slipmap_util import SlipCircle
+
+        want = {f"lav-threat:{t.key}": (t.lat_deg, t.lon_deg, t.radius_m) for t in threats}
+        for m in self._maps():
+            for key in self._threats.keys() - want.keys():
+                m.remove_object(key)
+            for key, (lat, lon, r) in want.items():
+                if self._threats.get(key) != (lat, lon, r):
+                    m.add_object(SlipCircle(key, THREAT_LAYER, (lat, lon), r, THREAT_COLOUR, linewidth=2))
+        self._threats = want
+
+    def draw_plan(self, points: Sequence[tuple[float, float]]) -> None:
+        from MAVProxy.modules.mavproxy_map.mp_slipmap_util import SlipPolygon
+
+        points = tuple(points)
+        if points == self._plan:
+            return
+        for m in self._maps():
+            if len(points) >= 2:
+                m.add_object(SlipPolygon("lav-plan", list(points), PLAN_LAYER, PLAN_COLOUR, 2, arrow=True))
+            else:
+                m.remove_object("lav-plan")
+        self._plan = points
+
+
+def plan_points(wploader: Any, home_at_seq0: bool = True) -> list[tuple[float, float]]:
+    """The route of a MAVProxy ``MAVWPLoader`` mission: its navigation items' (lat, lon)."""
+    pts = []
+    for i in range(1 if home_at_seq0 else 0, wploader.count()):
+        w = wploader.wp(i)
+        if w is None or w.command not in NAV_COMMANDS:
+            continue
+        lat, lon = (w.x / 1e7, w.y / 1e7) if isinstance(w.x, int) and abs(w.x) > 1000 else (w.x, w.y)
+        if lat or lon:
+            pts.append((float(lat), float(lon)))
+    return pts
+
+
+class _TextAssembler:
+    """STATUSTEXT chunks (MAVLink 2: ``id``, ``chunk_seq``) back into lines."""
+
+    def __init__(self) -> None:
+        self._parts: dict[tuple[int, int, int], dict[int, bytes]] = {}
+
+    def add(self, msg: Any) -> str | None:
+        text = msg.text if isinstance(msg.text, bytes) else str(msg.text).encode("ascii", "replace")
+        text = text.split(b"\x00")[0]
+        ident = getattr(msg, "id", 0)
+        if not ident:
+            return text.decode("ascii", "replace")
+        key = (msg.get_srcSystem(), msg.get_srcComponent(), ident)
+        parts = self._parts.setdefault(key, {})
+        parts[getattr(msg, "chunk_seq", 0)] = text
+        if len(self._parts) > 32:
+            self._parts.pop(next(iter(self._parts)))
+        if len(text) < STATUSTEXT_CHUNK:
+            whole = b"".join(parts[i] for i in sorted(parts))
+            del self._parts[key]
+            return whole.decode("ascii", "replace")
+        return None
+
+
+def _module_class() -> type:
+    """The module's class, built here because it subclasses MAVProxy's ``MPModule`` (MAVProxy is
+    imported only inside MAVProxy, never by lavlink itself)."""
+    from MAVProxy.modules.lib import mp_module, mp_settings
+
+    class Module(mp_module.MPModule):  # type: ignore[misc]
+        def __init__(self, mpstate: Any) -> None:
+            super().__init__(mpstate, "lavlink", "lavlink bridge: threats, target, status", public=True)
+            self.lav_settings = mp_settings.MPSettings([
+                ("connect", str, DEFAULT_CONNECT), ("keyfile", str, ""), ("sysid", int, DEFAULT_SYSID),
+                ("relay", bool, True), ("wp_refresh", bool, True), ("timeout", float, EXCHANGE_TIMEOUT_S)])
+            self.add_command("lav", self.cmd_lav, "lavlink bridge: lav threat|target|status|set|connect",
+                             ["<threat|target|status|set|connect>"])
+            self.link: Any = None
+            self._sub: Any = None
+            self._exchanges: list[tuple[Any, float, Callable[[Any], None]]] = []
+            self._texts = _TextAssembler()
+            self._last_plan: tuple[int, int] | None = None
+            self._last_cycle = 0
+            self._list_due = 0.0
+            self._wp_change = None
+            self.drawer = MapDrawer(lambda: [m.map for m in self.module_matching("map*") if hasattr(m, "map")])
+            self._parser = _parser()
+
+        # --- the link to the bridge -----------------------------------------------------------------
+
+        def _key(self) -> bytes | None:
+            from lavlink.security import load_key
+
+            if self.lav_settings.keyfile:
+                return load_key(self.lav_settings.keyfile)
+            signing = self.module("signing")
+            return getattr(signing, "saved_key", None)
+
+        def connect(self) -> bool:
+            from lavlink.mavlink.link import MavLink
+            from lavlink.security import SigningConfig, SigningKeyError
+
+            self.disconnect()
+            try:
+                key = self._key()
+            except SigningKeyError as exc:
+                self._say(f"lav: {exc}")
+                return False
+            signing = SigningConfig(key, link_id=OPERATOR_LINK_ID) if key is not None else None
+            try:
+                self.link = MavLink(self.lav_settings.connect, source_system=self.lav_settings.sysid,
+                                    source_component=MODULE_COMPID, name="mavproxy-lav", signing=signing).start()
+            except Exception as exc:   # a bad URL or a busy port: say so, keep MAVProxy running
+                self._say(f"lav: cannot open {self.lav_settings.connect}: {exc}")
+                self.link = None
+                return False
+            self._sub = self.link.subscribe()
+            self._say(f"lav: bridge link {self.lav_settings.connect} "
+                      f"({'signed' if key is not None else 'UNSIGNED: only a bridge local_listen link will answer'})")
+            return True
+
+        def disconnect(self) -> None:
+            if self._sub is not None:
+                self._sub.close()
+                self._sub = None
+            if self.link is not None:
+                self.link.close()
+                self.link = None
+
+        def unload(self) -> None:
+            self.disconnect()
+            super().unload()
+
+        # --- commands -------------------------------------------------------------------------------
+
+        def cmd_lav(self, args: list[str]) -> None:
+            if args and args[0] == "set":
+                self.lav_settings.command(args[1:])
+                return
+            if args and args[0] == "connect":
+                if len(args) > 1:
+                    self.lav_settings.set("connect", args[1])
+                self.connect()
+                return
+            try:
+                ns = self._parser.parse_args(args)
+            except SystemExit:      # argparse printed the problem in one line
+                return
+            if self.link is None and not self.connect():
+                return
+            self._start(ns)
+
+        def _start(self, ns: argparse.Namespace) -> None:
+            from lavlink.operator.protocol import ADD, CLEAR, MOVE, REMOVE, TargetCommand, ThreatCommand
+
+            mav = self.link.mav
+            if ns.command == "status":
+                self._add(StatusExchange(mav), lambda ex: self._say(_status_text(ex, self.lav_settings.connect)))
+                return
+            if ns.command == "target":
+                cmds: list[Any] = [TargetCommand(ns.lat, ns.lon, ns.alt, ns.loiter_radius)]
+            elif ns.threat_command == "list":
+                self._add(ListExchange(mav), lambda ex: self._say(_table(ex.threats)))
+                return
+            elif ns.threat_command == "add":
+                cmds = [ThreatCommand(ADD, ns.id, ns.lat, ns.lon, ns.radius_m, ns.degree, ns.vel[0], ns.vel[1], ns.ttl)]
+            elif ns.threat_command == "move":
+                cmds = [ThreatCommand(MOVE, ns.id, ns.lat, ns.lon)]
+            elif ns.threat_command == "remove":
+                cmds = [ThreatCommand(REMOVE, ns.id)]
+            elif ns.threat_command == "clear":
+                cmds = [ThreatCommand(CLEAR)]
+            else:
+                from lavlink.operator.files import load_threats
+                from lavlink.scenario import ScenarioError
+
+                try:
+                    cmds = list(load_threats(ns.file))
+                except ScenarioError as exc:
+                    self._say(f"lav: {exc}")
+                    return
+            for c in cmds:
+                what = c.describe()
+                ex = CommandExchange(c, mav, on_ack=lambda a, what=what: self._say(
+                    f"lav: {what}: {'accepted: ' if a.accepted else 'REJECTED: '}{a.text}"
+                    + ("" if a.accepted else f" ({a.reason})")))
+                self._add(ex, lambda ex: ex.report is not None and self._say(f"lav:   {ex.report.line()}"))
+
+        def _add(self, ex: Any, done: Callable[[Any], None]) -> None:
+            self._exchanges.append((ex, time.monotonic() + self.lav_settings.timeout, done))
+
+        # --- the idle task (MAVProxy's main loop) ---------------------------------------------------
+
+        def idle_task(self) -> None:
+            if self.link is None:
+                return
+            now = time.monotonic()
+            for _ in range(MAX_PER_IDLE):
+                msg = self._sub.get(0)
+                if msg is None:
+                    break
+                self._on_bridge(msg)
+                for ex, _, _ in self._exchanges:
+                    ex.receive(msg, now)
+            keep = []
+            for ex, deadline, done in self._exchanges:
+                self.link.send_all(ex.poll(now).send)
+                if ex.done:
+                    done(ex)
+                elif now > deadline:
+                    self._say(f"lav: no answer from the bridge at {self.lav_settings.connect} within "
+                              f"{self.lav_settings.timeout:g} s")
+                else:
+                    keep.append((ex, deadline, done))
+            self._exchanges = keep
+            self._refresh_map(now)
+
+        def _on_bridge(self, msg: Any) -> None:
+            kind = msg.get_type()
+            if kind == "STATUSTEXT":
+                line = self._texts.add(msg)
+                if line is not None:
+                    self._say(f"lavlink: {line}")
+                self._relay(msg)
+            elif kind == "LAV_PLAN_STATUS":
+                self._relay(msg)
+                state = int(msg.state)
+                if state == 1:          # the "planning" marker of each job: not news
+                    return
+                if (msg.replan_count, state) != self._last_plan:
+                    self._last_plan = (msg.replan_count, state)
+                    from lavlink.operator.codes import PLAN_STATES
+
+                    name = PLAN_STATES[state] if state < len(PLAN_STATES) else str(state)
+                    cost = f"cost {msg.cost:.1f}, " if math.isfinite(msg.cost) else ""
+                    self._say(f"lavlink plan: cycle {msg.replan_count} {name}, {cost}{msg.items} items")
+                    if state in (3, 6) and msg.replan_count > self._last_cycle:
+                        self._last_cycle = msg.replan_count
+                        self._plan_changed()
+
+        def _plan_changed(self) -> None:
+            self._list_due = 0.0            # redraw the threats now
+            if self.lav_settings.wp_refresh and self.mpstate.master() is not None and self.module("wp") is not None:
+                self.mpstate.functions.process_stdin("wp list")
+
+        def _relay(self, msg: Any) -> None:
+            """The bridge's report to MAVProxy's outputs (a GCS there never hears the bridge)."""
+            outputs = getattr(self.mpstate, "mav_outputs", [])
+            if not self.lav_settings.relay or not outputs:
+                return
+            data = _repack(msg, self.link.mav)
+            for out in outputs:
+                try:
+                    out.write(data)
+                except OSError:
+                    pass
+
+        def _refresh_map(self, now: float) -> None:
+            if not self.drawer._maps():
+                return
+            if now >= self._list_due and not any(isinstance(ex, ListExchange) for ex, _, _ in self._exchanges):
+                self._list_due = now + MAP_REFRESH_S
+                self._exchanges.append((ListExchange(self.link.mav), now + MAP_REFRESH_S,
+                                        lambda ex: self.drawer.draw_threats(ex.threats)))
+            wp = self.module("wp")
+            if wp is not None and getattr(wp.wploader, "last_change", None) != self._wp_change:
+                self._wp_change = wp.wploader.last_change
+                self.drawer.draw_plan(plan_points(wp.wploader))
+
+        def _say(self, text: str) -> None:
+            self.mpstate.console.writeln(text)
+
+    return Module
+
+
+def _repack(msg: Any, mav: Any) -> bytes:
+    """``msg`` packed afresh, unsigned, with its sender's ids (pymavlink's MAVLink packer)."""
+    packer = mav.MAVLink(None, srcSystem=msg.get_srcSystem(), srcComponent=msg.get_srcComponent())
+    return bytes(msg.pack(packer, force_mavlink1=False))
+
+
+def _parser() -> argparse.ArgumentParser:
+    from lavlink.operator.cli import _one_line, add_operator_parsers
+
+    root = _one_line(argparse.ArgumentParser(prog="lav", add_help=False))
+    sub = root.add_subparsers(dest="command", required=True)
+    add_operator_parsers(sub, common=argparse.ArgumentParser(add_help=False))
+    return root
+
+
+def _table(threats: Sequence[ThreatInfo]) -> str:
+    from lavlink.operator.view import threat_table
+
+    return threat_table(threats)
+
+
+def _status_text(ex: Any, connect: str) -> str:
+    from lavlink.operator.view import status_text
+
+    return status_text(ex.info, connect)
+
+
+def init(mpstate: Any) -> Any:
+    """MAVProxy's module entry point (``module load lavlink.mavproxy``)."""
+    return _module_class()(mpstate)
