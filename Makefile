@@ -10,6 +10,8 @@ STAMP  := $(VENV)/.installed
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --disable-pip-version-check -e '.[test]'
+	# MAVProxy 1.8 as a test peer (issue 12), without its GUI/3-D requirements (VTK, opencv-python)
+	$(PY) -m pip install --quiet --disable-pip-version-check --no-deps 'mavproxy>=1.8,<1.9'
 	touch $(STAMP)
 
 test: $(STAMP)

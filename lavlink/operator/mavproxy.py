@@ -31,10 +31,11 @@ new plan. When a map module is loaded, the threats are drawn as circles and the 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import logging
 import math
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from typing import Any
 
 from lavlink.operator.client import DEFAULT_CONNECT, DEFAULT_SYSID, OPERATOR_LINK_ID
@@ -175,8 +176,9 @@ def _module_class() -> type:
                 return False
             signing = SigningConfig(key, link_id=OPERATOR_LINK_ID) if key is not None else None
             try:
-                self.link = MavLink(self.lav_settings.connect, source_system=self.lav_settings.sysid,
-                                    source_component=MODULE_COMPID, name="mavproxy-lav", signing=signing).start()
+                with _dialect_kept():
+                    self.link = MavLink(self.lav_settings.connect, source_system=self.lav_settings.sysid,
+                                        source_component=MODULE_COMPID, name="mavproxy-lav", signing=signing).start()
             except Exception as exc:   # a bad URL or a busy port: say so, keep MAVProxy running
                 self._say(f"lav: cannot open {self.lav_settings.connect}: {exc}")
                 self.link = None
@@ -338,6 +340,21 @@ def _module_class() -> type:
             self.mpstate.console.writeln(text)
 
     return Module
+
+
+@contextlib.contextmanager
+def _dialect_kept() -> Iterator[None]:
+    """Keep MAVProxy's dialect: ``mavutil.mavlink_connection(dialect=...)``, which lavlink's link
+    layer calls, sets pymavlink's *process-wide* dialect, and MAVProxy (ardupilotmega: RADIO,
+    RADIO_STATUS, ...) must not find itself speaking lavlink's. The link keeps its own parser."""
+    from pymavlink import mavutil
+
+    previous = mavutil.current_dialect
+    try:
+        yield
+    finally:
+        if mavutil.current_dialect != previous:
+            mavutil.set_dialect(previous)
 
 
 def _repack(msg: Any, mav: Any) -> bytes:
