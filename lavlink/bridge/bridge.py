@@ -394,7 +394,7 @@ class Bridge:
             core.on_outcome(item)
             self.desk.outcome(item, now)    # issue 12
         elif tag == "fence":
-            core.on_update(item)
+            core.on_update(self.desk.fence_in(item))     # issue 12: never the fence mirror's own circles
         elif tag == "replan":
             core.demand(item, now)
 

@@ -5,7 +5,8 @@ The bridge calls it from a few one-line hooks: ``start``/``stop``, ``tick`` at e
 turn, ``message`` after ingestion, ``outcome`` after a cycle ended, ``send_local`` beside every
 report. Everything runs on the world thread except ``start``/``stop``.
 
-It also owns the optional **local unsigned listen link** (``security.local_listen``): a second
+It owns the optional fence mirror (``fence.mirror``, :class:`FenceMirrorRuntime`) and the optional
+**local unsigned listen link** (``security.local_listen``): a second
 listen link without signing, for tools that cannot sign (MAVSDK-Python). It must be ``udpin`` on a
 loopback address, so that only processes on the bridge's machine reach it; frames arriving there
 go through the same filters, rate limits and ingestion as the signed link's.
@@ -78,6 +79,7 @@ class DeskRuntime:
         self._started_s = bridge.clock()
         self._where: OrderedDict[tuple[int, int], str] = OrderedDict()   # requester -> link tag
         self._sub: Any = None
+        self.mirror = FenceMirrorRuntime(bridge) if config.fence.mirror else None
         self.local_link: MavLink | None = None
         if config.security.local_listen:
             url = local_listen_url(config.security.local_listen)
@@ -92,12 +94,16 @@ class DeskRuntime:
 
     def start(self) -> None:
         self._started_s = self.bridge.clock()
+        if self.mirror is not None:
+            self.mirror.start()
         if self.local_link is not None:
             self.local_link.start()
             self._sub = self.local_link.subscribe(into=self.bridge._inbox, tag="local",
                                                   accept=self.bridge._listen_filter)
 
     def stop(self) -> None:
+        if self.mirror is not None:          # before the links close: it restores the operator's fence
+            self.mirror.stop()
         if self._sub is not None:
             self._sub.close()
         if self.local_link is not None:
@@ -111,6 +117,8 @@ class DeskRuntime:
         for key in self.desk.expired(core.world, now):
             log.info("threat %s expired (its ttl ran out): removed", key)
             core.on_update(ThreatRemove(key))
+        if self.mirror is not None:
+            self.mirror.tick(core.world)
         if not self.enabled or not self.desk.pending:
             return
         world = core.world
@@ -140,6 +148,10 @@ class DeskRuntime:
         if self.enabled:
             self._send(answers)
 
+    def fence_in(self, fence: Any) -> Any:
+        """The downloaded fence's threats without the mirror's own circles."""
+        return self.mirror.fence_in(fence) if self.mirror is not None else fence
+
     def outcome(self, outcome: Any, now: float) -> None:
         answers = self.desk.on_outcome(outcome, now)
         if self.enabled:
@@ -168,3 +180,121 @@ class DeskRuntime:
         """The bridge's reports (STATUSTEXT, LAV_PLAN_STATUS) on the local link too."""
         if self.local_link is not None:
             self.local_link.send_all(msgs)
+
+
+class FenceMirrorRuntime:
+    """``fence.mirror``: keeps the vehicle's geofence = the operator's fence + the threat circles
+    (:mod:`lavlink.bridge.fence_mirror`), on a thread of its own (a fence transfer blocks; MissionLink
+    serialises it with the mission uploads), and puts the operator's fence back at stop.
+
+    It never uploads before it has downloaded the operator's fence: a failed download is retried, and
+    the vehicle's fence stays as it was meanwhile."""
+
+    RETRY_S = 2.0
+
+    def __init__(self, bridge: Bridge) -> None:
+        import threading
+
+        self.bridge = bridge
+        self.operator_items: tuple[Any, ...] | None = None
+        self.uploaded: tuple[Any, ...] | None = None     # the circles of the last accepted upload
+        self.own: tuple[Any, ...] = ()                   # every circle the mirror may have on the vehicle
+        self.uploads = 0
+        self._threats: Any = None
+        self._wake = threading.Event()
+        self._stopping = threading.Event()
+        self._lock = threading.Lock()
+        self._thread: threading.Thread | None = None
+
+    def start(self) -> None:
+        import threading
+
+        self._thread = threading.Thread(target=self._run, name="bridge-fence-mirror", daemon=True)
+        self._thread.start()
+
+    def tick(self, world: World) -> None:
+        if world.threats is not self._threats:
+            self._threats = world.threats
+            self._wake.set()
+
+    def fence_in(self, fence: Any) -> Any:
+        from lavlink.bridge.fence_mirror import strip_own_tracks
+
+        with self._lock:
+            own = self.own
+        return strip_own_tracks(fence, own) if own else fence
+
+    def _run(self) -> None:
+        import time as _time
+
+        from lavlink.bridge.fence_mirror import mirror_fence, same_circles, strip_own
+        from lavlink.mavlink.items import MissionType
+        from lavlink.mavlink.result import MissionResult
+
+        missions = self.bridge.missions
+        check_s = self.bridge.config.mission.check_interval_s or 30.0
+        next_check = 0.0
+        while not self._stopping.is_set():
+            now = _time.monotonic()
+            if self.operator_items is None or now >= next_check:
+                done = missions.download(MissionType.FENCE)
+                if done.result is not MissionResult.ACCEPTED:
+                    log.warning("fence mirror: fence download %s; trying again", done.result.name)
+                    self._stopping.wait(self.RETRY_S)
+                    continue
+                with self._lock:
+                    own = self.own
+                theirs = strip_own(done.items, own)
+                if self.operator_items is not None and [_key(i) for i in theirs] != \
+                        [_key(i) for i in self.operator_items]:
+                    log.warning("fence mirror: the vehicle's fence was changed behind the bridge: its %d "
+                                "items are the operator's fence now", len(theirs))
+                    self.uploaded = None
+                elif len(done.items) - len(theirs) != len(self.uploaded or ()):
+                    self.uploaded = None        # our circles are not all there (a reboot?): upload again
+                self.operator_items = theirs
+                next_check = now + check_s
+            world = self.bridge.core.world
+            fence = mirror_fence(self.operator_items, world, self.bridge.config.limits.mission_items)
+            if self.uploaded is None or not same_circles(fence.circles, self.uploaded):
+                with self._lock:
+                    self.own = tuple({*self.own, *fence.circles})   # both the old circles and the new
+                done = missions.upload(fence.items, MissionType.FENCE)
+                if done.result is MissionResult.ACCEPTED:
+                    self.uploaded = fence.circles
+                    self.uploads += 1
+                    with self._lock:
+                        self.own = fence.circles
+                    log.info("fence mirror: %d operator items + %d threat circles on the vehicle%s",
+                             len(self.operator_items), len(fence.circles),
+                             f" ({len(fence.skipped)} not mirrored: {', '.join(fence.skipped)})" if fence.skipped
+                             else "")
+                else:
+                    log.warning("fence mirror: fence upload %s; trying again", done.result.name)
+                    self._stopping.wait(self.RETRY_S)
+                    continue
+            self._wake.wait(1.0)
+            self._wake.clear()
+
+    def stop(self) -> None:
+        from lavlink.bridge.fence_mirror import restore_items
+        from lavlink.mavlink.items import MissionType
+        from lavlink.mavlink.result import MissionResult
+
+        self._stopping.set()
+        self._wake.set()
+        if self._thread is not None:
+            self._thread.join(timeout=30.0)
+        if self.operator_items is None or not self.uploads:
+            return
+        done = self.bridge.missions.upload(restore_items(self.operator_items), MissionType.FENCE)
+        if done.result is MissionResult.ACCEPTED:
+            log.info("fence mirror: the operator's fence (%d items) restored", len(self.operator_items))
+        else:
+            log.error("fence mirror: restoring the operator's fence FAILED (%s): the vehicle still holds the "
+                      "bridge's threat circles", done.result.name)
+
+
+def _key(item: Any) -> tuple[int, int, int, float]:
+    """A fence item by meaning (autopilots report other frame codes on download)."""
+    return item.command, item.lat_e7, item.lon_e7, round(float(item.param1), 1)
