@@ -194,3 +194,24 @@ def test_bad_arguments_are_one_line_and_exit_2(capsys: pytest.CaptureFixture[str
         assert exc.value.code == 2, argv
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and "error" in err[0], (argv, err)
+
+
+def test_direct_layout_a_gcs_listening_on_the_listen_port_gets_the_bridges_reports(signed: Signed) -> None:
+    """A GCS without the key (QGroundControl with a UDP link to the bridge's listen port): its own
+    frames are refused, but the bridge answers every address it hears from, so the GCS receives the
+    bridge's heartbeat, STATUSTEXT and LAV_PLAN_STATUS (signed frames parse without the key)."""
+    from lavlink.mavlink.link import MavLink
+
+    with MavLink(signed.connect, source_system=255, source_component=190, name="qgc") as gcs:
+        reports = gcs.subscribe()
+        assert gcs.wait_heartbeat(5.0, system=1, autopilot=False) is not None     # the bridge's, as 1/195
+        lat, lon = geo(*THREAT_EN)
+        assert main(signed.args("threat", "add", "8", f"{lat}", f"{lon}", "1500")) == 0
+
+        def replan(m: object) -> bool:
+            return getattr(m, "get_type", lambda: "")() == "STATUSTEXT" and b"replan" in bytes(
+                m.text.encode() if isinstance(m.text, str) else m.text)  # type: ignore[attr-defined]
+
+        got = reports.wait(replan, 10.0)
+        assert got is not None and (got.get_srcSystem(), got.get_srcComponent()) == (1, 195)
+    assert signed.bridge.snapshot().signing["listen"].unsigned_rejected >= 1           # its heartbeats
