@@ -301,3 +301,26 @@ def test_the_ttl_extension_keeps_lav_threat_compatible_with_senders_that_lack_it
                                                           "LAV_COUNTER")]
     from pymavlink.dialects.v20 import all as everything
     assert ids == list(range(43003, 43010)) and not set(ids) & set(everything.mavlink_map)
+
+
+def test_a_resent_command_reports_the_cycle_of_the_first_frame_not_its_own_echo() -> None:
+    rig = Rig()
+    ex = CommandExchange(ThreatCommand(ADD, 5, 47.4, 8.6, 1000.0), MAV, resend_s=1.0)
+    first = ex.poll(0.0).send[0]
+    ack1, = rig.send(wire(first, OPERATOR))           # this acknowledgement is lost
+    resent = ex.poll(1.0).send[0]
+    ack2, echo = rig.send(wire(resent, OPERATOR))     # the resend finds the threat in force
+    ex.receive(wire(to_mavlink(ack2, MAV), BRIDGE), 1.1)
+    ex.receive(wire(to_mavlink(echo, MAV), BRIDGE), 1.1)
+    assert not ex.done                                # held back: the first frame's cycle may come
+    report, = rig.desk.on_outcome(outcome(rig.world, 6), 1.5)
+    ex.receive(wire(to_mavlink(report, MAV), BRIDGE), 1.6)
+    assert ex.done and ex.ok and ex.report.cycle == 6
+    late = CommandExchange(ThreatCommand(ADD, 5, 47.4, 8.6, 1000.0), MAV, resend_s=1.0)
+    late.poll(0.0), late.poll(1.0)
+    late.receive(wire(to_mavlink(ack2, MAV), BRIDGE), 1.1)
+    late.receive(wire(to_mavlink(echo, MAV), BRIDGE), 1.1)
+    late.poll(3.0)
+    assert not late.done
+    late.poll(4.2)                                    # no cycle came: nothing had changed after all
+    assert late.done and late.ok and late.report.kind == "no replan"

@@ -28,7 +28,7 @@ from __future__ import annotations
 import logging
 import math
 from collections import OrderedDict
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable
 from dataclasses import dataclass, replace
 from typing import Any
 
@@ -44,7 +44,6 @@ from lavlink.operator.codes import (
     GROUP_REJECTED,
     GROUP_SIGNING,
     KIND_CYCLE,
-    KIND_NAMES,
     KIND_NO_REPLAN,
     KIND_NO_RESULT,
     KIND_NOT_READY,

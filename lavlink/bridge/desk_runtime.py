@@ -119,14 +119,16 @@ class DeskRuntime:
             core.on_update(ThreatRemove(key))
         if self.mirror is not None:
             self.mirror.tick(core.world)
-        if not self.enabled or not self.desk.pending:
+        if not self.desk.pending:
             return
         world = core.world
         in_flight = core.in_flight
         view = CoreView(world=world, in_flight_version=in_flight.world.version if in_flight is not None else None,
                         replan_pending=math.isfinite(core.wake_in(now)),
                         not_ready=not_ready_reason(world, vehicle_autopilot(world, self.bridge.config) is not None))
-        self._send(self.desk.tick(view, now))
+        answers = self.desk.tick(view, now)
+        if self.enabled:
+            self._send(answers)
 
     def message(self, tag: str, msg: Any, outcome: Any, before: World, now: float) -> None:
         """A message from link ``tag`` was ingested (``outcome``); ``before`` is the world before it."""

@@ -6,7 +6,8 @@ QGC WPL 110 text to stdout and the result line to stderr, so the output can be r
 
 ``lavlink keygen FILE`` writes a new MAVLink 2 signing key (32 random bytes, mode 0600) and
 refuses to overwrite an existing file unless ``--force``: replacing a key locks out every peer that
-still holds the old one.
+still holds the old one. ``--passphrase`` derives the key from a passphrase as MAVProxy's
+``signing key PASSPHRASE`` does (:mod:`lavlink.operator.keys`, issue 12).
 """
 
 from __future__ import annotations

@@ -9,7 +9,6 @@ says what the link saw (the bridge's frames failing our key, unsigned frames, no
 from __future__ import annotations
 
 import logging
-import math
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -158,7 +157,3 @@ def read_key(path: Path | str) -> bytes:
     from lavlink.security import load_key
 
     return load_key(Path(path).expanduser())
-
-
-def nan_or(value: float, fmt: str, none: str = "-") -> str:
-    return none if value is None or not math.isfinite(value) else format(value, fmt)

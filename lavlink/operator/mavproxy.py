@@ -63,7 +63,7 @@ class MapDrawer:
     ``remove_object``, as ``MPSlipMap`` has). Redraws only what changed."""
 
     def __init__(self, maps: Callable[[], Sequence[Any]]) -> None:
-        self._maps = maps
+        self.maps = maps
         self._threats: dict[str, tuple[float, float, float]] = {}
         self._plan: tuple[tuple[float, float], ...] = ()
 
@@ -71,7 +71,7 @@ class MapDrawer:
         from MAVProxy.modules.mavproxy_map.mp_slipmap_util import SlipCircle
 
         want = {f"lav-threat:{t.key}": (t.lat_deg, t.lon_deg, t.radius_m) for t in threats}
-        for m in self._maps():
+        for m in self.maps():
             for key in self._threats.keys() - want.keys():
                 m.remove_object(key)
             for key, (lat, lon, r) in want.items():
@@ -85,7 +85,7 @@ class MapDrawer:
         points = tuple(points)
         if points == self._plan:
             return
-        for m in self._maps():
+        for m in self.maps():
             if len(points) >= 2:
                 m.add_object(SlipPolygon("lav-plan", list(points), PLAN_LAYER, PLAN_COLOUR, 2, arrow=True))
             else:
@@ -325,7 +325,7 @@ def _module_class() -> type:
                     pass
 
         def _refresh_map(self, now: float) -> None:
-            if not self.drawer._maps():
+            if not self.drawer.maps():
                 return
             if now >= self._list_due and not any(isinstance(ex, ListExchange) for ex, _, _ in self._exchanges):
                 self._list_due = now + MAP_REFRESH_S

@@ -288,6 +288,8 @@ class CommandExchange:
         self.report: CycleInfo | None = None
         self.sent = 0
         self._next_send = -math.inf
+        self._fallback: CycleInfo | None = None    # a resend's "nothing changed", held back for a while
+        self._fallback_at = math.inf
 
     @property
     def done(self) -> bool:
@@ -300,9 +302,11 @@ class CommandExchange:
 
     @property
     def deadline(self) -> float:
-        return self._next_send if self.ack is None else math.inf
+        return self._next_send if self.ack is None else self._fallback_at
 
     def poll(self, now: float) -> Step:
+        if self._fallback is not None and self.report is None and now >= self._fallback_at:
+            self.report = self._fallback
         if self.done or self.ack is not None or now < self._next_send:
             return Step(done=self.done)
         self.sent += 1
@@ -317,7 +321,13 @@ class CommandExchange:
                 self.on_ack(self.ack)
         elif kind == "LAV_CYCLE" and msg.request_id == 0 and self.report is None and self.ack is not None \
                 and self.ack.accepted and self.command.matches(msg.command, msg.threat_id, _action(self.command)):
-            self.report = CycleInfo.of(msg)
+            report = CycleInfo.of(msg)
+            if self.sent > 1 and report.kind == KIND_NAMES[KIND_NO_REPLAN] and self._fallback is None:
+                # sent more than once: this may be a resend finding its own change in force, while the
+                # first frame's cycle is still to be reported; wait a little for that one
+                self._fallback, self._fallback_at = report, now + 3 * self.resend_s
+            else:
+                self.report = report
         return Step(done=self.done)
 
 

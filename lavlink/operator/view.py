@@ -14,7 +14,7 @@ import time
 from collections.abc import Sequence
 from typing import Any
 
-from lavlink.operator.protocol import AUTOPILOTS, PLAN_STATES, StatusInfo, ThreatInfo, status_json
+from lavlink.operator.protocol import AUTOPILOTS, StatusInfo, ThreatInfo, status_json
 
 MODES = {3: {0: "MANUAL", 5: "FBWA", 10: "AUTO", 11: "RTL", 12: "LOITER", 15: "GUIDED"}}
 
