@@ -5,7 +5,7 @@ VENV   ?= .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: test demo bench clean
+.PHONY: test test-fast demo bench clean
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -14,8 +14,14 @@ $(STAMP): pyproject.toml
 	$(PY) -m pip install --quiet --disable-pip-version-check --no-deps 'mavproxy>=1.8,<1.9'
 	touch $(STAMP)
 
+# The whole suite, in 4 worker processes (its e2e tests mostly wait on their peers, so 4 share 2
+# cores well); plain `pytest` runs the same tests in one process.
 test: $(STAMP)
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q -n 4
+
+# The tests that need no socket, peer or child process: seconds, for the edit-test loop.
+test-fast: $(STAMP)
+	$(PY) -m pytest -q -n 2 -m "not e2e and not slow and not cluster"
 
 demo: $(STAMP)
 	$(VENV)/bin/lavlink demo --out demo-out

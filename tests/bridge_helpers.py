@@ -19,7 +19,7 @@ from lavlink.mavlink.items import MissionItem, deg_to_e7, same_mission
 from sim.feed import ThreatFeed
 from sim.vehicle import SitlVehicle, VehicleOptions
 
-HOME = (47.397742, 8.545594, 488.0)
+HOME = VehicleOptions().home     # the SITL vehicle starts over it
 FRAME = LocalFrame(*HOME)
 MAV = load()
 

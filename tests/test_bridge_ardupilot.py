@@ -4,6 +4,8 @@ re-requests, in-place writes), at real-time pacing where the timing matters."""
 
 from __future__ import annotations
 
+import pytest
+
 import time
 from dataclasses import replace
 
@@ -16,7 +18,9 @@ from lavlink.mavlink.link import MavLink, MissionLink
 from lavlink.mavlink.result import MissionResult
 from sim.lossy import CutAfter, DropNth, LossConfig, LossyProxy
 from sim.vehicle import SitlVehicle, VehicleOptions
-from tests.bridge_helpers import FRAME, HOME, geo, make_config, rig_context, wait_until
+from tests.bridge_helpers import FRAME, HOME, make_config, rig_context, wait_until
+
+pytestmark = pytest.mark.e2e   # real UDP sockets, the SITL vehicle or child processes
 
 MISSION_REQUEST, MISSION_ITEM_INT = 40, 73
 

@@ -220,7 +220,7 @@ def test_accepted_but_not_current_holds_the_vehicle_and_says_so() -> None:
     c = cycle(current_attempts=1)
     c.start(0.0)
     write_ok(c)
-    step = set_current_fails(c)
+    set_current_fails(c)
     assert c.state is State.SECURING
     done = ended(command_ok(c))
     assert done is not None and done.result is CycleResult.ACCEPTED_NOT_CURRENT and done.held

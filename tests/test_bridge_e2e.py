@@ -11,8 +11,11 @@ import pytest
 
 from lavlink.bridge.bridge import PlanState
 from lavlink.mavlink.items import same_mission
+from lavlink.mavlink.statustext import StatusTextAssembler
 from sim.vehicle import SitlVehicle, VehicleOptions
 from tests.bridge_helpers import HOME, MAV, TARGET_EN, Rig, avoids, geo, rig_context, wait_until
+
+pytestmark = pytest.mark.e2e   # real UDP sockets, the SITL vehicle or child processes
 
 
 @pytest.fixture
@@ -147,19 +150,12 @@ def test_statustext_and_plan_status_reach_the_ground_station(rig: Rig) -> None:
     rig.threat(1, 15_000.0, 0.0, 3000.0)
     status = sub.wait(lambda m: m.get_type() == "LAV_PLAN_STATUS" and m.state == PlanState.ACTIVE, 5.0)
     assert status is not None and status.feasible == 1 and status.items > 2 and status.cost > 0
-    # reassemble chunked STATUSTEXTs (MAVLink 2: same id, chunk_seq 0, 1, ...; the last is short)
-    texts, parts = [], {}
+    texts, assembler = [], StatusTextAssembler()
     deadline = time.monotonic() + 5.0
     while time.monotonic() < deadline and not any("ACCEPTED" in t for t in texts):
         m = sub.get(0.1)
-        if m is None or m.get_type() != "STATUSTEXT":
-            continue
-        if m.id == 0:
-            texts.append(str(m.text))
-            continue
-        parts.setdefault(m.id, []).append(str(m.text))
-        if len(str(m.text)) < 50:
-            texts.append("".join(parts.pop(m.id)))
+        if m is not None and m.get_type() == "STATUSTEXT" and (text := assembler.add(m)) is not None:
+            texts.append(text)
     accepted = [t for t in texts if "ACCEPTED" in t]
     assert accepted and accepted[0].startswith("replan ") and " threats, cost " in accepted[0]
     sub.close()

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import pytest
+
 from dataclasses import replace
 
 import numpy as np
@@ -15,6 +17,8 @@ from lavlink.mavlink.result import MissionResult
 from sim.vehicle import SitlVehicle, VehicleOptions
 from tests.bridge_helpers import FRAME, HOME, geo
 from tests.bridge_helpers import make_config, wait_until
+
+pytestmark = pytest.mark.e2e   # real UDP sockets, the SITL vehicle or child processes
 
 
 def test_fence_exclusion_circle_is_avoided() -> None:

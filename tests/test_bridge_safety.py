@@ -5,7 +5,6 @@ path; a bounded planning area; a vehicle inside a threat; a prompt, consistent s
 from __future__ import annotations
 
 import math
-import os
 import signal
 import subprocess
 import sys
@@ -16,12 +15,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from lavlink.bridge.bridge import Bridge, PlanState
+from lavlink.bridge.bridge import PlanState
 from lavlink.bridge.config import BridgeConfig, unsigned_config
-from lavlink.bridge.core import BridgeCore, Job
+from lavlink.bridge.core import BridgeCore
+from lavlink.bridge.guard import clears_newer_world
 from lavlink.bridge.ingest import Rejected
 from lavlink.bridge.persist import WorldFile
-from lavlink.bridge.problem import build_problem, route_clear, start_en_m, way_out
+from lavlink.bridge.problem import build_problem, route_clear, way_out
 from lavlink.bridge.world import HomeSet, TargetSet, ThreatTrack, ThreatUpsert, VehicleFix, VehicleState, World, apply, Target
 from lavlink.geo import LocalFrame
 from lavlink.mavlink.link import MavLink, MissionLink
@@ -30,6 +30,8 @@ from lavlink.missionize import mission_from_route
 from sim.lossy import LossConfig, LossyProxy
 from sim.vehicle import SitlVehicle, VehicleOptions
 from tests.bridge_helpers import FRAME, HOME, avoids, geo, make_config, rig_context, threat, wait_until
+
+pytestmark = pytest.mark.e2e   # real UDP sockets, the SITL vehicle or child processes
 
 MISSION_ITEM_INT, COMMAND_LONG, MISSION_SET_CURRENT = 73, 76, 41
 
@@ -208,27 +210,23 @@ class StallItems:
 def test_the_overdue_upload_path_uses_the_planners_margin_and_prediction() -> None:
     """Under a stream of changes a finished plan is uploaded if it clears the newer world, judged
     as the planner does: ``margin_m`` larger, moving threats where the vehicle will meet them."""
-    config = unsigned_config(BridgeConfig())
-    bridge = Bridge(config, "udpout:127.0.0.1:9", "udpin:127.0.0.1:0")     # never started: no sockets used
-    try:
-        old = world_at((0.0, 0.0), (30_000.0, 0.0))
-        problem = build_problem(old, config, 0.0)
-        assert not isinstance(problem, str)
-        mission = mission_from_route(FRAME, np.array([[30_000.0, 0.0]]), altitude_m=120.0, loiter_radius_m=300.0)
-        bridge._last_accepted_s = -1e9
-        # 100 m off the straight route: outside the reported 1000 m disc, inside it plus the 250 m margin
-        grazing = world_at((0.0, 0.0), (30_000.0, 0.0), track("lav:1:1", 15_000.0, 1_100.0, 1_000.0))
-        assert not bridge._upload_overdue(mission, problem, Job(2, grazing, ("threat added",), 0.0))
-        # far off the route now, but flying onto it: predicted to be on the route when the vehicle passes
-        # (reaching 15 km at 30 m/s takes 500 s: 9 km south at 18 m/s)
-        moving = world_at((0.0, 0.0), (30_000.0, 0.0), track("lav:1:2", 15_000.0, 9_000.0, 500.0, vn=-18.0,
-                                                             stamp_s=bridge.clock()))
-        assert not bridge._upload_overdue(mission, problem, Job(3, moving, ("threat added",), 0.0))
-        clear = world_at((0.0, 0.0), (30_000.0, 0.0), track("lav:1:3", 15_000.0, 3_000.0, 1_000.0))
-        assert bridge._upload_overdue(mission, problem, Job(4, clear, ("threat added",), 0.0))
-    finally:
-        bridge.vehicle_link.close()
-        bridge.listen_link.close()
+    config = BridgeConfig()
+    old = world_at((0.0, 0.0), (30_000.0, 0.0))
+    problem = build_problem(old, config, 0.0)
+    assert not isinstance(problem, str)
+    mission = mission_from_route(FRAME, np.array([[30_000.0, 0.0]]), altitude_m=120.0, loiter_radius_m=300.0)
+    # 100 m off the straight route: outside the reported 1000 m disc, inside it plus the 250 m margin
+    grazing = world_at((0.0, 0.0), (30_000.0, 0.0), track("lav:1:1", 15_000.0, 1_100.0, 1_000.0))
+    assert not clears_newer_world(mission, problem, grazing, config, 0.0)
+    # far off the route now, but flying onto it: predicted to be on the route when the vehicle passes
+    # (reaching 15 km at 30 m/s takes 500 s: 9 km south at 18 m/s)
+    moving = world_at((0.0, 0.0), (30_000.0, 0.0), track("lav:1:2", 15_000.0, 9_000.0, 500.0, vn=-18.0, stamp_s=0.0))
+    assert not clears_newer_world(mission, problem, moving, config, 0.0)
+    # the same threat standing still where it is now is far from the route: the plan still clears
+    parked = world_at((0.0, 0.0), (30_000.0, 0.0), track("lav:1:4", 15_000.0, 9_000.0, 500.0, stamp_s=0.0))
+    assert clears_newer_world(mission, problem, parked, config, 0.0)
+    clear = world_at((0.0, 0.0), (30_000.0, 0.0), track("lav:1:3", 15_000.0, 3_000.0, 1_000.0))
+    assert clears_newer_world(mission, problem, clear, config, 0.0)
 
 
 def test_route_clear_is_the_planners_view() -> None:

@@ -24,6 +24,8 @@ from sim.vehicle import SitlVehicle, VehicleOptions
 from tests.bridge_helpers import geo, wait_until
 from tests.bridge_helpers import HOME
 
+pytestmark = pytest.mark.e2e   # real UDP sockets, the SITL vehicle or child processes
+
 
 def config(**kw: Any) -> BridgeConfig:
     base = unsigned_config(BridgeConfig())

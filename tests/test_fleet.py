@@ -29,6 +29,8 @@ from lavlink.replay.fleet_report import write_fleet_report
 from lavlink.replay.record import RecordOptions, record_one
 from lavlink.replay.tlog_reader import TlogReader
 
+pytestmark = pytest.mark.e2e   # real UDP sockets, the SITL vehicle or child processes
+
 DATA = Path(__file__).resolve().parent / "data"
 MAVPROXY_TARGET = (47.8, 9.0)        # the target of tests/data/mavproxy-sitl.tlog (it holds none)
 _STAMP = struct.Struct(">Q")

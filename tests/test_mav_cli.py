@@ -10,6 +10,8 @@ from lavlink.cli import main
 from lavlink.mavlink.items import MissionItem, MissionType, WplError, format_wpl, parse_wpl, read_wpl, same_mission, write_wpl
 from sim.vehicle import SitlVehicle, VehicleOptions
 
+pytestmark = pytest.mark.e2e   # real UDP sockets, the SITL vehicle or child processes
+
 HOME = VehicleOptions().home
 
 

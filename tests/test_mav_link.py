@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import pytest
+
 import queue
 import socket
 import time
@@ -11,6 +13,8 @@ from lavlink.mavlink.items import MissionItem
 from lavlink.mavlink.link import MavLink, MissionLink, normalise_url
 from lavlink.mavlink.result import MissionResult
 from lavlink.mavlink.transfer import TransferConfig
+
+pytestmark = pytest.mark.e2e   # real UDP sockets, the SITL vehicle or child processes
 
 
 def test_normalise_url() -> None:

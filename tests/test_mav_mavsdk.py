@@ -20,9 +20,11 @@ from mavsdk.plugins.mission_raw_server.mission_raw_server import MissionRawServe
 from lavlink.mavlink.items import MissionItem, MissionType, same_mission
 from lavlink.mavlink.link import MavLink, MissionLink
 from lavlink.mavlink.result import MissionResult
-from lavlink.mavlink.tlog import read_tlog
+from lavlink.replay.tlog_reader import TlogReader
 from lavlink.mavlink.transfer import TransferConfig
 from sim.vehicle import SitlVehicle
+
+pytestmark = pytest.mark.e2e   # real UDP sockets, the SITL vehicle or child processes
 
 SUCCESS = 1  # MissionRawResult.SUCCESS
 
@@ -116,5 +118,5 @@ def test_our_client_against_mavsdk_mission_raw_server(mavsdk_instance: Any, tmp_
         # MAVSDK's server does not answer MAV_CMD_DO_SET_MISSION_CURRENT: the fallback must work
         assert client.set_current(2).result is MissionResult.ACCEPTED
         assert client.clear().result is MissionResult.ACCEPTED
-    sent = [m.get_type() for m in read_tlog(tmp_path / "gcs.tlog") if m.get_srcSystem() == 255]
+    sent = [m.get_type() for m in TlogReader(tmp_path / "gcs.tlog").messages() if m.get_srcSystem() == 255]
     assert "COMMAND_LONG" in sent and "MISSION_SET_CURRENT" in sent

@@ -11,7 +11,8 @@ import pytest
 
 from lavlink.mavlink.dialect import DIALECT, load, mavutil
 from lavlink.mavlink.link import MavLink
-from lavlink.mavlink.tlog import TlogWriter, read_tlog
+from lavlink.mavlink.tlog import TlogWriter
+from lavlink.replay.tlog_reader import TlogReader
 
 
 def test_dialect_ids_are_free_and_its_enums_are_the_ones_the_code_uses() -> None:
@@ -75,7 +76,7 @@ def test_lavlink_messages_over_udp_and_in_tlog(tmp_path) -> None:
     assert [m.get_type() for m in got] == ["LAV_THREAT", "LAV_TARGET", "LAV_PLAN_STATUS"]
     assert got[0].threat_id == 7 and got[0].vel_east == -2.0 and got[1].loiter_radius == 90.0 and got[2].items == 22
     for name in ("rx.tlog", "tx.tlog"):
-        back = [m for m in read_tlog(tmp_path / name) if m.get_type().startswith("LAV_")]
+        back = list(TlogReader(tmp_path / name).messages(["LAV_THREAT", "LAV_TARGET", "LAV_PLAN_STATUS"]))
         assert [m.to_dict() for m in back] == [m.to_dict() for m in got]
 
 
@@ -93,7 +94,7 @@ def test_recorded_tlog_reads_back_with_same_messages_and_timestamps(tmp_path) ->
     with TlogWriter(path) as log:
         for i, m in enumerate(msgs):
             log.write(m.pack(packer), t0 + i * 0.5)
-    back = read_tlog(path)
+    back = list(TlogReader(path).messages())
     assert [m.get_type() for m in back] == [m.get_type() for m in msgs]
     assert [m.to_dict() for m in back] == [m.to_dict() for m in msgs]
     assert [m.mission_type for m in back if m.get_type() == "MISSION_COUNT"] == [1]  # MAVLink 2 kept
@@ -111,7 +112,7 @@ def test_link_records_both_directions(tmp_path) -> None:
                 peer.send(peer.mav.MAVLink_mission_count_message(255, 190, 0, 0))
                 assert gsub.wait(lambda m: m.get_type() == "MISSION_COUNT", 3.0) is not None
                 after = time.time()
-    back = read_tlog(tmp_path / "gcs.tlog")
+    back = list(TlogReader(tmp_path / "gcs.tlog").messages())
     assert [m.get_type() for m in back] == ["MISSION_REQUEST_LIST", "MISSION_COUNT"]
     assert [m.get_srcSystem() for m in back] == [255, 1]
     assert all(before - 1e-3 <= m._timestamp <= after + 1e-3 for m in back)

@@ -29,6 +29,8 @@ from lavlink.operator.protocol import ThreatInfo
 from sim.vehicle import SitlVehicle, VehicleOptions
 from tests.bridge_helpers import HOME, TARGET_EN, geo, make_config, wait_until
 
+pytestmark = pytest.mark.e2e   # real UDP sockets, the SITL vehicle or child processes
+
 mavproxy = pytest.importorskip("MAVProxy", reason="MAVProxy is installed by `make .venv/.installed`")
 PASSPHRASE = "correct-horse-battery-staple-lavlink"
 

@@ -25,6 +25,8 @@ from lavlink.security import generate_key
 from sim.vehicle import SitlVehicle, VehicleOptions
 from tests.bridge_helpers import HOME, TARGET_EN, avoids, geo, make_config, wait_until
 
+pytestmark = pytest.mark.e2e   # real UDP sockets, the SITL vehicle or child processes
+
 THREAT_EN, THREAT_R = (10_000.0, 0.0), 2000.0      # across the straight route to TARGET_EN
 
 

@@ -3,6 +3,8 @@ the operator's own fence, never read back as threats, and the operator's fence r
 
 from __future__ import annotations
 
+import pytest
+
 from dataclasses import replace
 
 from lavlink.bridge.bridge import Bridge
@@ -15,6 +17,8 @@ from lavlink.mavlink.link import MavLink, MissionLink
 from lavlink.mavlink.result import MissionResult
 from sim.vehicle import SitlVehicle, VehicleOptions
 from tests.bridge_helpers import HOME, geo, make_config, wait_until
+
+pytestmark = pytest.mark.e2e   # real UDP sockets, the SITL vehicle or child processes
 
 EXCLUSION = MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION
 

@@ -13,6 +13,8 @@ from lavlink.cli import main
 from lavlink.parallel import (INSTALL_HINT, ClusterUnreachable, EngineMissing, ParallelError, dask_client,
                               map_on_client, map_tasks)
 
+pytestmark = pytest.mark.e2e   # real UDP sockets, the SITL vehicle or child processes
+
 DATA = Path(__file__).resolve().parent / "data"
 
 

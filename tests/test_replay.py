@@ -81,8 +81,11 @@ def test_another_seed_or_method_differs_and_reports_the_cost_difference(flight) 
 def test_truncated_and_corrupted_log_replays_and_reports_the_damage(flight, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
     path, config, live = flight
     data = bytearray(path.read_bytes())
+    whole = TlogReader(path)
+    intact = sum(1 for _ in whole.frames())
     rng = np.random.default_rng(0)
-    for at in rng.integers(1000, len(data) - 1000, size=40):
+    # one flipped byte per 40 frames: each can spoil a frame or two, however long the flight ran
+    for at in rng.integers(1000, len(data) - 1000, size=max(3, intact // 40)):
         data[at] ^= 0xFF                                   # flipped bytes: bad CRCs, broken headers
     data[5000:5000] = b"\x00garbage\xfd\xfe" * 20           # junk between frames
     damaged = tmp_path / "damaged.tlog"
@@ -90,8 +93,6 @@ def test_truncated_and_corrupted_log_replays_and_reports_the_damage(flight, tmp_
     run = replay_log(damaged, config)
     d = run.stats.damage()
     assert d["corrupt_frames"] > 0 and d["garbage_bytes"] > 0 and d["truncated_bytes"] > 0
-    whole = TlogReader(path)
-    intact = sum(1 for _ in whole.frames())
     assert intact > 100 and 0.9 * intact < run.stats.frames < intact     # most frames survive, not all
     assert 1 <= len(run.replans) <= len(live) + 1
 

@@ -14,6 +14,8 @@ from lavlink.mavlink.transfer import TransferConfig
 from sim.lossy import Impairment, LossConfig, LossyProxy
 from sim.vehicle import SitlVehicle, VehicleOptions
 
+pytestmark = pytest.mark.e2e   # real UDP sockets, the SITL vehicle or child processes
+
 FAST = TransferConfig(timeout_s=0.4, item_timeout_s=0.1, retries=5)
 
 
@@ -150,6 +152,8 @@ def test_timeouts_at_heavy_loss_leave_a_whole_mission_or_one_marked_partial(auto
                 else:
                     assert whole and vehicle.mission_complete()
             assert proxy.up.stats.dropped > 0 and proxy.down.stats.dropped > 0
-    # ArduPilot also gives up by itself (OPERATION_CANCELLED) after 8 s without an item
-    ends = {MissionResult.ACCEPTED, MissionResult.TIMEOUT} | ({MissionResult.OPERATION_CANCELLED} if autopilot == "ardupilot" else set())
+            says_cancelled = vehicle.server.behaviour.cancel_on_give_up
+    # a vehicle that gives up by itself (ArduPilot after 8 s without an item, the ideal one after
+    # its config's patience) may say so with OPERATION_CANCELLED; PX4 gives up silently
+    ends = {MissionResult.ACCEPTED, MissionResult.TIMEOUT} | ({MissionResult.OPERATION_CANCELLED} if says_cancelled else set())
     assert set(results) <= ends, results

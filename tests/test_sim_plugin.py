@@ -10,6 +10,7 @@ from pathlib import Path
 import pytest
 
 pytest_plugins = ["pytester"]
+pytestmark = pytest.mark.e2e   # real UDP sockets, the SITL vehicle or child processes
 
 README_EXAMPLE = '''
 from lavlink.mavlink.items import MissionItem
@@ -54,14 +55,14 @@ def test_sitl_tlog_reads_with_pymavlink_mavlogdump(tmp_path: Path) -> None:
     """An independent reader of the vehicle's tlog: pymavlink's mavlogdump tool."""
     from lavlink.mavlink.items import MissionItem
     from lavlink.mavlink.link import MavLink, MissionLink
-    from lavlink.mavlink.tlog import read_tlog
+    from lavlink.replay.tlog_reader import TlogReader
     from sim.vehicle import SitlVehicle, VehicleOptions
 
     log = tmp_path / "sitl.tlog"
     with SitlVehicle(VehicleOptions(speedup=10.0, log=log)) as vehicle, MavLink(vehicle.url) as link:
         assert link.wait_heartbeat(5.0) is not None
         assert MissionLink(link).upload([MissionItem.waypoint(i, 47.4, 8.5 + 0.001 * i, 90.0) for i in range(3)]).result.name == "ACCEPTED"
-    ours = read_tlog(log)
+    ours = list(TlogReader(log).messages())
     tool = Path(sys.executable).with_name("mavlogdump.py")
     out = subprocess.run(
         [sys.executable, str(tool), "--types", "MISSION_COUNT,MISSION_ITEM_INT,MISSION_ACK", str(log)],

@@ -17,6 +17,8 @@ from lavlink.mavlink.transfer import TransferConfig, TransferProgress as Progres
 from sim.flight import FlightModel, FlightSettings
 from sim.vehicle import SitlVehicle, VehicleOptions
 
+pytestmark = pytest.mark.e2e   # real UDP sockets, the SITL vehicle or child processes
+
 HOME = VehicleOptions().home
 
 

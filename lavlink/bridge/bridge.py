@@ -61,7 +61,7 @@ from lavlink.bridge.core import (
 )
 from lavlink.bridge.cycle import CycleDone, CycleResult, UploadCycle
 from lavlink.bridge.desk_runtime import DeskRuntime
-from lavlink.bridge.guard import cycle_plan
+from lavlink.bridge.guard import clears_newer_world, cycle_plan
 from lavlink.bridge.ingest import SourceRateLimiter, fence_threats
 from lavlink.bridge.persist import COALESCE_S, WorldFile, kept
 from lavlink.bridge.problem import PlanningProblem, build_problem, route_clear, start_en_m
@@ -70,11 +70,13 @@ from lavlink.mavlink.autopilot import Autopilot
 from lavlink.mavlink.items import MissionType, same_mission
 from lavlink.mavlink.link import Heartbeat, MavLink, MissionLink
 from lavlink.mavlink.result import MissionResult
+from lavlink.mavlink.statustext import statustext_chunks
 from lavlink.mavlink.tlog import TlogWriter
 from lavlink.mavlink.transfer import TransferConfig
 from lavlink.mavlink.worker import Worker
 from lavlink.missionize import Mission
 from lavlink.plan import PlanResult, warm_up
+from lavlink.ratelog import CountingLog
 from lavlink.scenario import ScenarioError
 from lavlink.security import SigningConfig, SigningKeyError, SigningStats, load_key
 
@@ -86,9 +88,7 @@ MAV_STATE_ACTIVE = 4
 MAV_SEVERITY_CRITICAL, MAV_SEVERITY_WARNING, MAV_SEVERITY_NOTICE, MAV_SEVERITY_INFO = 2, 4, 5, 6
 MAV_CMD_REQUEST_MESSAGE = 512
 MSG_ID_HOME_POSITION = 242
-STATUSTEXT_CHUNK = 50
 TICK_S = 0.05
-LOG_EVERY_S = 5.0               # drop reasons are logged at most this often (a flood stays one line)
 CHECK_GRACE_S = 2.0             # MISSION_CURRENTs this soon after an upload may predate it
 MISMATCHES_TO_CHECK = 2         # consecutive MISSION_CURRENTs with the wrong item count
 INFEASIBLE_REPEAT_S = 10.0      # an INFEASIBLE STATUSTEXT is not repeated sooner than this
@@ -98,6 +98,10 @@ LISTEN_LINK_ID, VEHICLE_LINK_ID = 1, 2
 
 class PlannerTimeout(RuntimeError):
     """The planner did not return within ``planner.watchdog_s``."""
+
+
+class PlannerBusy(RuntimeError):
+    """The planner thread of an abandoned (timed-out) cycle is still running: no new cycle can plan."""
 
 
 class BridgeStopping(Exception):
@@ -160,17 +164,6 @@ class _Mailbox:
             return self._item
 
 
-def statustext_chunks(mav: Any, severity: int, text: str, ident: int) -> list[Any]:
-    """STATUSTEXT messages carrying ``text``, chunked at 50 characters as MAVLink 2 allows."""
-    data = text.encode("ascii", "replace")
-    if len(data) <= STATUSTEXT_CHUNK:
-        return [mav.MAVLink_statustext_message(severity, data, 0, 0)]
-    chunks = [data[i:i + STATUSTEXT_CHUNK] for i in range(0, len(data), STATUSTEXT_CHUNK)]
-    if len(chunks[-1]) == STATUSTEXT_CHUNK:
-        chunks.append(b"")      # the receiver knows a text is complete by a chunk shorter than 50
-    return [mav.MAVLink_statustext_message(severity, c, ident, i) for i, c in enumerate(chunks)]
-
-
 class Bridge:
     """The companion process' core. ``start()``, then ``stop()``; or use it as a context manager."""
 
@@ -202,9 +195,7 @@ class Bridge:
         self._saved_at = -math.inf
         self._inbox: queue.Queue[tuple[str, Any]] = queue.Queue(maxsize=lim.inbox)
         self._limiter = SourceRateLimiter(lim.source_rate_hz, lim.source_burst)
-        self._drop_lock = threading.Lock()
-        self._dropped: dict[str, int] = {}
-        self._drop_logged: dict[str, float] = {}
+        self._drops = CountingLog(log)
         self._planner: threading.Thread | None = None
         self._check_due = threading.Event()
         self._fence_due = threading.Event()
@@ -345,8 +336,7 @@ class Bridge:
             snap = replace(s, outcomes=list(s.outcomes), rejected=dict(self.core.ingestor.rejected),
                            vehicle_lost=self.core.vehicle_lost, link_losses=self.core.link_losses,
                            resyncs=self.core.resyncs)
-        with self._drop_lock:
-            dropped = dict(self._dropped)
+        dropped = dict(self._drops.counts())
         full = sum(sub.dropped for sub in self._subs)
         if full:
             dropped["inbox full"] = full
@@ -372,16 +362,8 @@ class Bridge:
         return False
 
     def _count(self, reason: str, text: str, exc_info: bool = False) -> None:
-        """Count one dropped input under ``reason``; log it, at most every LOG_EVERY_S per reason."""
-        now = time.monotonic()
-        with self._drop_lock:
-            # one counter per reason; source ids are bytes, so the number of reasons stays bounded
-            count = self._dropped[reason] = self._dropped.get(reason, 0) + 1
-            quiet = now - self._drop_logged.get(reason, -math.inf) < LOG_EVERY_S
-            if not quiet:
-                self._drop_logged[reason] = now
-        if not quiet:
-            log.warning("%s (%d so far)", text, count, exc_info=exc_info)
+        """Count one dropped input under ``reason``; log it rate-limited."""
+        self._drops.count(reason, time.monotonic(), text, exc_info=exc_info)
 
     @property
     def last_good(self) -> CycleOutcome | None:
@@ -534,10 +516,11 @@ class Bridge:
                 outcome = self._cycle_once(job, stopping)
             except BridgeStopping:
                 return
-            except PlannerTimeout as exc:
+            except (PlannerTimeout, PlannerBusy) as exc:
                 log.error("cycle %d: %s; last plan kept", job.cycle, exc)
-                with self._lock:
-                    self.stats.planner_timeouts += 1
+                if isinstance(exc, PlannerTimeout):      # a busy planner is the same timeout, counted once
+                    with self._lock:
+                        self.stats.planner_timeouts += 1
                 outcome = CycleOutcome(job=job, state=PlanState.ERROR, note=f"error: {exc}")
             except Exception as exc:  # the planner or the mission layer failed: keep the last plan
                 log.exception("cycle %d failed", job.cycle)
@@ -547,7 +530,7 @@ class Bridge:
     def _plan(self, job: Job, stopping: threading.Event) -> tuple[Any, Any]:
         """``plan_job`` on a thread of its own, abandoned after ``planner.watchdog_s``."""
         if self._planner is not None and self._planner.is_alive():
-            raise PlannerTimeout("the planner is still busy with an abandoned cycle")
+            raise PlannerBusy("the planner is still busy with an abandoned cycle")
         box: dict[str, Any] = {}
         done = threading.Event()
         # the world as of the job (moving threats predicted from then): the time its tlog mark was
@@ -582,10 +565,7 @@ class Bridge:
         superseded) and its route still clears the newer world as the planner would see it."""
         if self.clock() - self._last_accepted_s < self.config.replan.supersede_max_s:
             return False
-        newer_problem = build_problem(newer.world, self.config, self.clock())
-        if isinstance(newer_problem, str) or newer_problem.home != problem.home:
-            return False
-        return route_clear(newer_problem, np.vstack([start_en_m(newer_problem), mission.route_en_m]))
+        return clears_newer_world(mission, problem, newer.world, self.config, self.clock())
 
     def _cycle_once(self, job: Job, stopping: threading.Event) -> CycleOutcome:
         if job.resync:

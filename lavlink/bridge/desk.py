@@ -34,6 +34,7 @@ from typing import Any
 
 from lavlink.bridge.config import BridgeConfig
 from lavlink.bridge.ingest import Rejected
+from lavlink.bridge.problem import missing_input
 from lavlink.bridge.world import ThreatTrack, World
 from lavlink.mavlink.items import deg_to_e7
 from lavlink.operator.codes import (
@@ -502,13 +503,8 @@ def not_ready_reason(world: World, autopilot_known: bool) -> str | None:
     """Why the bridge cannot plan ``world`` yet (None: it can)."""
     if not autopilot_known:
         return "no HEARTBEAT of a known autopilot yet"
-    if world.home is None:
-        return "no home position yet"
-    if world.vehicle is None:
-        return "no vehicle position yet"
-    if world.target is None:
-        return "no target yet"
-    return None
+    missing = missing_input(world)
+    return None if missing is None else f"no {missing} yet"
 
 
 # --- to the wire ---------------------------------------------------------------------------------

@@ -21,7 +21,7 @@ import numpy as np
 
 from lavlink.bridge.config import BridgeConfig
 from lavlink.bridge.cycle import CyclePlan
-from lavlink.bridge.problem import PlanningProblem, ground_speed, route_clear, start_en_m
+from lavlink.bridge.problem import PlanningProblem, build_problem, ground_speed, route_clear, start_en_m
 from lavlink.bridge.world import World
 from lavlink.mavlink.autopilot import Autopilot
 from lavlink.missionize import Mission
@@ -67,3 +67,14 @@ def cycle_plan(mission: Mission, current_seq: int, world: World, problem: Planni
                      watch_advance=autopilot.writes_in_place and in_auto and not hold_first and not holding,
                      resume=holding, secure_on_failure=secure, attempts=m.upload_retries + 1,
                      backoff_s=m.retry_backoff_s, current_attempts=1)
+
+
+def clears_newer_world(mission: Mission, problem: PlanningProblem, newer: World, config: BridgeConfig,
+                       now_s: float) -> bool:
+    """Whether ``mission``, planned for ``problem``, still clears the newer world as the planner
+    would see it (``margin_m`` added, moving threats where the vehicle will meet them): then it may
+    be uploaded although a newer cycle waits."""
+    newer_problem = build_problem(newer, config, now_s)
+    if isinstance(newer_problem, str) or newer_problem.home != problem.home:
+        return False
+    return route_clear(newer_problem, np.vstack([start_en_m(newer_problem), mission.route_en_m]))

@@ -1,12 +1,13 @@
 """Ingestion: MAVLink messages in, validated world updates out — or a rejection with its reason.
 
-Pure functions of (message, world, settings, time): no sockets, no threads. Every field the bridge
-acts on is checked (finite, in range, known enum value); a bad message changes nothing, and the
+:class:`Ingestor` is sans-IO: it maps (message, world, time) to one world update or a rejection,
+and keeps only its counters; it opens no socket, starts no thread and reads no clock (the time is
+passed in). Every field the bridge acts on is checked (finite, in range, known enum value); a bad message changes nothing, and the
 :class:`Ingestor` counts it by reason so that operators and tests can see what was dropped. Threat
 and target updates are accepted only from the allow-listed source systems (``security.sources``).
 
-Rejections are logged rate-limited (the first of each reason at once, then a summary at most every
-``LOG_EVERY_S``): a flood of bad input must not become a flood of log lines.
+Rejections are counted and logged by :class:`lavlink.ratelog.CountingLog` (the first of each reason
+at once, then a summary at most every few seconds): a flood of bad input stays a few log lines.
 
 :class:`SourceRateLimiter` (a token bucket per source system) is applied by the bridge on the
 listen link's reader thread, before messages are queued, so a flood never fills the inbox.
@@ -38,6 +39,7 @@ from lavlink.bridge.world import (
     World,
 )
 from lavlink.geo import LocalFrame
+from lavlink.ratelog import CountingLog
 
 log = logging.getLogger(__name__)
 
@@ -48,7 +50,6 @@ ADSB_FLAGS_VALID_COORDS, ADSB_FLAGS_VALID_HEADING, ADSB_FLAGS_VALID_VELOCITY = 1
 MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION = 5004
 MAX_ALTITUDE_M = 20_000.0
 MAX_HEADING_CDEG = 35_999
-LOG_EVERY_S = 5.0
 #: messages that change threats or the target: these need an allow-listed source
 SOURCED = ("LAV_THREAT", "LAV_TARGET", "ADSB_VEHICLE")
 
@@ -85,9 +86,8 @@ class Ingestor:
     def __init__(self, config: BridgeConfig) -> None:
         self.config = config
         self.accepted: Counter[str] = Counter()
-        self.rejected: Counter[str] = Counter()
+        self._rejections = CountingLog(log)
         self._sources = frozenset(config.security.sources)
-        self._logged: dict[str, tuple[float, int]] = {}    # reason -> (last logged at, count then)
 
     def ingest(self, msg: Any, world: World, now_s: float) -> Outcome:
         kind = msg.get_type()
@@ -99,21 +99,16 @@ class Ingestor:
         else:
             outcome = handler(msg, world, now_s)
         if isinstance(outcome, Rejected):
-            self.rejected[outcome.reason] += 1
-            self._log_rejection(msg, outcome, now_s)
+            self._rejections.count(outcome.reason, now_s, f"dropped {outcome.msg_type} from {msg.get_srcSystem()}/"
+                                   f"{msg.get_srcComponent()}: {outcome.reason}")
         elif outcome is not None:
             self.accepted[kind] += 1
         return outcome
 
-    def _log_rejection(self, msg: Any, rejected: Rejected, now_s: float) -> None:
-        count = self.rejected[rejected.reason]
-        last = self._logged.get(rejected.reason)
-        if last is not None and now_s - last[0] < LOG_EVERY_S:
-            return
-        more = f" ({count - last[1] - 1} more since the last report)" if last is not None and count - last[1] > 1 else ""
-        self._logged[rejected.reason] = (now_s, count)
-        log.warning("dropped %s from %d/%d: %s%s", rejected.msg_type, msg.get_srcSystem(), msg.get_srcComponent(),
-                    rejected.reason, more)
+    @property
+    def rejected(self) -> Counter[str]:
+        """Messages rejected so far, by reason."""
+        return self._rejections.counts()
 
     def _beyond_area(self, world: World, pos: tuple[float, float]) -> bool:
         """Farther from home than ``limits.area_km`` (unknown until home is known: then the problem

@@ -113,14 +113,22 @@ def way_out(start: np.ndarray, centres: np.ndarray, radii: np.ndarray, target: n
     return points[int(np.argmin(onwards))]
 
 
+def missing_input(world: World) -> str | None:
+    """What the world still lacks to be planned ("home position", "vehicle position", "target"), or None."""
+    if world.home is None:
+        return "home position"
+    if world.vehicle is None:
+        return "vehicle position"
+    if world.target is None:
+        return "target"
+    return None
+
+
 def build_problem(world: World, config: BridgeConfig, now_s: float) -> PlanningProblem | str:
     """The problem for the current world, or why there is none yet."""
-    if world.home is None:
-        return "no home position"
-    if world.vehicle is None:
-        return "no vehicle position"
-    if world.target is None:
-        return "no target"
+    if (missing := missing_input(world)) is not None:
+        return f"no {missing}"
+    assert world.home is not None and world.vehicle is not None and world.target is not None
     home, unit = world.home, config.planner.unit_m
     area_m = config.limits.area_km * 1000.0
     if float(home.distance_m(world.vehicle.lat_deg, world.vehicle.lon_deg)) > area_m:

@@ -43,7 +43,3 @@ class MissionResult(enum.IntEnum):
         except ValueError:
             return cls.PROTOCOL_ERROR
         return result if code < 100 else cls.PROTOCOL_ERROR
-
-    @property
-    def ok(self) -> bool:
-        return self is MissionResult.ACCEPTED

@@ -18,7 +18,13 @@ from typing import Any
 
 log = logging.getLogger(__name__)
 
-_STAMP = struct.Struct(">Q")
+#: the record header: microseconds since the epoch, big-endian (the one definition, writer and reader)
+STAMP = struct.Struct(">Q")
+
+
+def record(frame: bytes, stamp_us: int) -> bytes:
+    """One tlog record: the stamp, then the raw frame."""
+    return STAMP.pack(stamp_us) + bytes(frame)
 
 
 class TlogWriter:
@@ -36,7 +42,7 @@ class TlogWriter:
         with self._lock:
             if self._fh.closed:
                 return
-            self._fh.write(_STAMP.pack(round(stamp * 1e6)) + bytes(frame))
+            self._fh.write(record(frame, round(stamp * 1e6)))
             self.frames += 1
 
     def write_message(self, msg: Any, timestamp_s: float | None = None) -> None:
@@ -61,22 +67,3 @@ class TlogWriter:
     def __exit__(self, *exc: object) -> None:
         self.close()
 
-
-def read_tlog(path: Path | str, *, include_bad: bool = False) -> list[Any]:
-    """Every message of a tlog, in order, each with its recorded ``_timestamp`` (seconds)."""
-    from lavlink.mavlink.dialect import DIALECT, mavutil
-
-    conn = mavutil().mavlink_connection(str(path), dialect=DIALECT, robust_parsing=True)
-    out = []
-    try:
-        # bounded: the file is finite and every call consumes at least one byte or returns None
-        while True:
-            msg = conn.recv_msg()
-            if msg is None:
-                break
-            if msg.get_type() == "BAD_DATA" and not include_bad:
-                continue
-            out.append(msg)
-    finally:
-        conn.close()
-    return out

@@ -38,6 +38,7 @@ import time
 from collections.abc import Callable, Iterator, Sequence
 from typing import Any
 
+from lavlink.mavlink.statustext import StatusTextAssembler
 from lavlink.operator.client import DEFAULT_CONNECT, DEFAULT_SYSID, OPERATOR_LINK_ID
 from lavlink.operator.protocol import (
     CommandExchange,
@@ -55,7 +56,6 @@ MAP_REFRESH_S = 2.0            # the threat picture is asked for this often whil
 EXCHANGE_TIMEOUT_S = 30.0
 MAX_PER_IDLE = 200             # messages handled per idle task call: MAVProxy's loop must keep turning
 NAV_COMMANDS = (16, 17, 18, 19, 21, 31)    # waypoint, loiters, land, loiter-to-alt: points of the route
-STATUSTEXT_CHUNK = 50
 
 
 class MapDrawer:
@@ -106,30 +106,6 @@ def plan_points(wploader: Any, home_at_seq0: bool = True) -> list[tuple[float, f
     return pts
 
 
-class _TextAssembler:
-    """STATUSTEXT chunks (MAVLink 2: ``id``, ``chunk_seq``) back into lines."""
-
-    def __init__(self) -> None:
-        self._parts: dict[tuple[int, int, int], dict[int, bytes]] = {}
-
-    def add(self, msg: Any) -> str | None:
-        text = msg.text if isinstance(msg.text, bytes) else str(msg.text).encode("ascii", "replace")
-        text = text.split(b"\x00")[0]
-        ident = getattr(msg, "id", 0)
-        if not ident:
-            return text.decode("ascii", "replace")
-        key = (msg.get_srcSystem(), msg.get_srcComponent(), ident)
-        parts = self._parts.setdefault(key, {})
-        parts[getattr(msg, "chunk_seq", 0)] = text
-        if len(self._parts) > 32:
-            self._parts.pop(next(iter(self._parts)))
-        if len(text) < STATUSTEXT_CHUNK:
-            whole = b"".join(parts[i] for i in sorted(parts))
-            del self._parts[key]
-            return whole.decode("ascii", "replace")
-        return None
-
-
 def _module_class() -> type:
     """The module's class, built here because it subclasses MAVProxy's ``MPModule`` (MAVProxy is
     imported only inside MAVProxy, never by lavlink itself)."""
@@ -146,7 +122,7 @@ def _module_class() -> type:
             self.link: Any = None
             self._sub: Any = None
             self._exchanges: list[tuple[Any, float, Callable[[Any], None]]] = []
-            self._texts = _TextAssembler()
+            self._texts = StatusTextAssembler()
             self._last_plan: tuple[int, int] | None = None
             self._last_cycle = 0
             self._list_due = 0.0

@@ -34,7 +34,7 @@ from numpy.typing import NDArray
 from lavlink.plan import kernels
 from lavlink.plan.geometry import Array
 from lavlink.plan.objective import PathObjective
-from lavlink.plan.optimize import OptimizeResult, as_bounds
+from lavlink.plan.optimize import SearchResult, StopReason, as_bounds
 
 
 @dataclass(frozen=True)
@@ -224,7 +224,7 @@ def _refined_column(kept: Array, half: float, lo: float, hi: float, points: int,
     return np.unique(np.concatenate([values, [best]])), float(total / max(points - 1, 1))
 
 
-def dp(objective: PathObjective, bounds: Array, options: DPOptions | None = None) -> OptimizeResult:
+def dp(objective: PathObjective, bounds: Array, options: DPOptions | None = None) -> SearchResult:
     """Minimise ``objective`` over ``bounds``, feasibility first, by refined grid DP."""
     opts = options or DPOptions()
     started = time.perf_counter()
@@ -285,10 +285,10 @@ def dp(objective: PathObjective, bounds: Array, options: DPOptions | None = None
         history_seconds.append(time.perf_counter() - started)
     # the reported cost is the objective's own figure for the path (same numbers, summed as it sums)
     cost, infeasible = objective.evaluate(best_y[None, :])
-    return OptimizeResult(x=best_y, fun=float(cost[0]), nfev=nfev, nit=passes,
+    return SearchResult(x=best_y, fun=float(cost[0]), nfev=nfev, nit=passes,
                           history=np.array(history), history_nfev=np.array(history_nfev),
                           history_seconds=np.array(history_seconds),
-                          reason="grid" if feasible_only else "grid (no feasible grid path)",
+                          reason=StopReason.GRID if feasible_only else StopReason.GRID_NO_FEASIBLE,
                           seconds=time.perf_counter() - started, feasible=not bool(infeasible[0]),
                           history_feasible=np.full(len(history), feasible_only))
 

@@ -21,7 +21,8 @@ from lavlink.plan import kernels
 from lavlink.plan.geometry import Array
 from lavlink.plan.optimize import (
     Objective,
-    OptimizeResult,
+    SearchResult,
+    StopReason,
     as_bounds,
     best_index,
     evaluate,
@@ -192,7 +193,7 @@ def generation_sparks(fireworks: Array, counts: NDArray[np.int_], amps: Array, b
 
 
 def efwa(objective: Objective, bounds: ArrayLike, options: EFWAOptions | None = None,
-         rng: np.random.Generator | int | None = None, x0: ArrayLike | None = None) -> OptimizeResult:
+         rng: np.random.Generator | int | None = None, x0: ArrayLike | None = None) -> SearchResult:
     """Minimise ``objective`` over ``bounds`` with EFWA, feasibility first.
 
     ``x0`` (k, D) are placed among the initial fireworks (the prior-knowledge mid-seed, or a warm start);
@@ -224,12 +225,12 @@ def efwa(objective: Objective, bounds: ArrayLike, options: EFWAOptions | None = 
     best_x, best_f, best_bad = fireworks[best_i].copy(), float(fit[best_i]), bool(bad[best_i])
     history, history_nfev, history_seconds = [best_f], [nfev], [time.perf_counter() - started]
     history_bad = [best_bad]
-    nit, reason, stall = 0, "evaluations", 0
+    nit, reason, stall = 0, StopReason.EVALUATIONS, 0
     compiled = opts.backend == "numba"
 
     while nfev < budget:
         if opts.max_seconds is not None and time.perf_counter() - started >= opts.max_seconds:
-            reason = "time"
+            reason = StopReason.TIME
             break
         a_min = minimal_amplitude(nfev, budget, a_init, a_final)
         if compiled:
@@ -269,10 +270,10 @@ def efwa(objective: Objective, bounds: ArrayLike, options: EFWAOptions | None = 
         history_bad.append(best_bad)
         stall = 0 if improved > max(opts.stall_tol, opts.stall_rel_tol * abs(best_f)) else stall + 1
         if opts.stall_generations is not None and stall >= opts.stall_generations:
-            reason = "stall"
+            reason = StopReason.STALL
             break
 
-    return OptimizeResult(x=best_x, fun=best_f, nfev=nfev, nit=nit, history=np.array(history),
+    return SearchResult(x=best_x, fun=best_f, nfev=nfev, nit=nit, history=np.array(history),
                           history_nfev=np.array(history_nfev), history_seconds=np.array(history_seconds),
                           reason=reason, seconds=time.perf_counter() - started, feasible=not best_bad,
                           history_feasible=~np.array(history_bad))

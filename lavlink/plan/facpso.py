@@ -17,7 +17,8 @@ from numpy.typing import ArrayLike
 from lavlink.plan.geometry import Array
 from lavlink.plan.optimize import (
     Objective,
-    OptimizeResult,
+    SearchResult,
+    StopReason,
     as_bounds,
     best_index,
     evaluate,
@@ -77,7 +78,7 @@ def rank_scaled_fitness(fitness: Array, power: float = 4.0) -> Array:
 
 
 def facpso(objective: Objective, bounds: ArrayLike, options: FACPSOOptions | None = None,
-           rng: np.random.Generator | int | None = None, x0: ArrayLike | None = None) -> OptimizeResult:
+           rng: np.random.Generator | int | None = None, x0: ArrayLike | None = None) -> SearchResult:
     """Minimise ``objective`` over ``bounds`` with the FAC-PSO reconstruction."""
     opts = options or FACPSOOptions()
     gen = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
@@ -130,7 +131,7 @@ def facpso(objective: Objective, bounds: ArrayLike, options: FACPSOOptions | Non
         history_nfev.append(nfev)
         history_seconds.append(time.perf_counter() - started)
         history_bad.append(gbest_bad)
-    return OptimizeResult(x=gbest, fun=gbest_f, nfev=nfev, nit=nit, history=np.array(history),
+    return SearchResult(x=gbest, fun=gbest_f, nfev=nfev, nit=nit, history=np.array(history),
                           history_nfev=np.array(history_nfev), history_seconds=np.array(history_seconds),
-                          reason="evaluations", seconds=time.perf_counter() - started,
+                          reason=StopReason.EVALUATIONS, seconds=time.perf_counter() - started,
                           feasible=not gbest_bad, history_feasible=~np.array(history_bad))

@@ -86,14 +86,8 @@ class PathObjective:
         if self.backend == "numba":
             # the optimisers' hot path: straight to the kernel, no CostParts
             y = np.ascontiguousarray(np.atleast_2d(ordinates), dtype=float)
-            if y.shape[-1] != self.n:
-                raise ValueError(f"expected ordinates of length {self.n}, got shape {y.shape}")
-            t = self.table
-            p = y.shape[0]
-            cost, threat, fuel = np.empty(p), np.empty(p), np.empty(p)
-            infeasible = np.empty(p, dtype=np.bool_)
-            kernels.path_parts(y, t.xs, t.ptr, t.thr, t.ca, t.cc, t.r2, t.deg, t.k, cost, threat, fuel,
-                               infeasible)
+            self._check_shape(y)
+            cost, _, _, infeasible = self._kernel_parts(y)
             return cost, infeasible
         parts = self.parts(ordinates)
         return parts.cost, ~parts.feasible
@@ -127,12 +121,16 @@ class PathObjective:
     def __call__(self, ordinates: ArrayLike) -> Array:
         return self.parts(ordinates).cost
 
-    def parts(self, ordinates: ArrayLike) -> CostParts:
-        y = np.atleast_2d(np.asarray(ordinates, dtype=float))
+    def _check_shape(self, y: Array) -> None:
         if y.shape[-1] != self.n:
             raise ValueError(f"expected ordinates of length {self.n}, got shape {y.shape}")
+
+    def parts(self, ordinates: ArrayLike) -> CostParts:
+        y = np.atleast_2d(np.asarray(ordinates, dtype=float))
+        self._check_shape(y)
         if self.backend == "numba":
-            return self._parts_compiled(np.ascontiguousarray(y))
+            cost, threat, fuel, infeasible = self._kernel_parts(np.ascontiguousarray(y))
+            return CostParts(cost=cost, threat_cost=threat, fuel_cost=fuel, feasible=~infeasible)
         ys = np.zeros((y.shape[0], self.n + 2))
         ys[:, 1:-1] = y
         threat_cost, length, gated = self._segments(self._all_pairs, ys[:, :-1], ys[:, 1:])
@@ -141,14 +139,15 @@ class PathObjective:
         return CostParts(cost=self.k * threat_total + (1 - self.k) * fuel, threat_cost=threat_total,
                          fuel_cost=fuel, feasible=np.asarray(~gated.any(axis=1)))
 
-    def _parts_compiled(self, y: Array) -> CostParts:
+    def _kernel_parts(self, y: Array) -> tuple[Array, Array, Array, NDArray[np.bool_]]:
+        """(cost, threat cost, fuel, infeasible) of a C-contiguous population, by the compiled kernel."""
         t = self.table
         p = y.shape[0]
         cost, threat, fuel = np.empty(p), np.empty(p), np.empty(p)
         infeasible = np.empty(p, dtype=np.bool_)
         kernels.path_parts(y, t.xs, t.ptr, t.thr, t.ca, t.cc, t.r2, t.deg, t.k, cost, threat, fuel,
                            infeasible)
-        return CostParts(cost=cost, threat_cost=threat, fuel_cost=fuel, feasible=~infeasible)
+        return cost, threat, fuel, infeasible
 
     def segment_parts(self, segments: ArrayLike, y_from: ArrayLike, y_to: ArrayLike
                       ) -> tuple[Array, Array, NDArray[np.bool_]]:

@@ -9,6 +9,7 @@ unconstrained. The objective value itself is never changed.
 
 from __future__ import annotations
 
+import enum
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
@@ -63,8 +64,18 @@ def feasibility_ranked(fitness: Array, infeasible: NDArray[np.bool_]) -> Array:
     return np.where(infeasible, fitness + max(shift, 0.0), fitness)
 
 
+class StopReason(enum.StrEnum):
+    """Why a search stopped (a str, so reports and JSON carry the word)."""
+
+    EVALUATIONS = "evaluations"        # the evaluation budget is spent
+    TIME = "time"                      # options.max_seconds passed
+    STALL = "stall"                    # stall_generations without improvement
+    GRID = "grid"                      # an exhaustive grid search ran to its end
+    GRID_NO_FEASIBLE = "grid (no feasible grid path)"
+
+
 @dataclass(frozen=True, eq=False)
-class OptimizeResult:
+class SearchResult:
     """The best point found and how the search got there.
 
     ``history`` holds the best cost after each generation (index 0 = the initial population),
@@ -81,7 +92,7 @@ class OptimizeResult:
     history: Array
     history_nfev: Array
     history_seconds: Array
-    reason: str
+    reason: StopReason
     seconds: float
     feasible: bool = True
     history_feasible: NDArray[np.bool_] | None = None

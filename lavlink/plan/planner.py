@@ -21,7 +21,7 @@ from lavlink.plan.efwa import EFWAOptions, efwa
 from lavlink.plan.facpso import FACPSOOptions, facpso
 from lavlink.plan.geometry import Array, LineFrame
 from lavlink.plan.objective import PathObjective
-from lavlink.plan.optimize import OptimizeResult, better
+from lavlink.plan.optimize import SearchResult, StopReason, better
 from lavlink.plan.prior import SearchSpace, ThreatInFrame, free_path_space, prior_space
 from lavlink.plan.visibility import FreePath, shortest_free_paths
 from lavlink.scenario import Scenario, Threat
@@ -158,7 +158,7 @@ class PlanResult:
     history: Array
     history_nfev: Array
     history_seconds: Array
-    reason: str
+    reason: StopReason
     space: SearchSpace | None = None
     lower_bound: float = math.nan
     gap_to_bound_pct: float = math.nan
@@ -182,7 +182,7 @@ def naive_bounds(length: float, n: int) -> Array:
     return np.tile([-length / 2, length / 2], (n, 1))
 
 
-def _result(method: str, seed: int, objective: PathObjective, opt: OptimizeResult, bounds: Array,
+def _result(method: str, seed: int, objective: PathObjective, opt: SearchResult, bounds: Array,
             started: float, opt_started: float, space: SearchSpace | None, cert: Certificate,
             extra_nfev: int = 0) -> PlanResult:
     parts = objective.parts(opt.x[None, :])

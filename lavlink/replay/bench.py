@@ -25,7 +25,6 @@ import logging
 import math
 import os
 import statistics
-import struct
 import subprocess
 import sys
 import tempfile
@@ -34,7 +33,8 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
-_STAMP = struct.Struct(">Q")
+from lavlink.mavlink.tlog import record
+
 log = logging.getLogger(__name__)
 
 
@@ -245,7 +245,7 @@ def long_log(out: Path, sources: Sequence[Path], size_bytes: int, *, gcs: bool =
         while written < size_bytes:
             frames = flights[copies % len(flights)]
             shift = first_us + offset_us - frames[0][0]
-            chunk = b"".join(_STAMP.pack(t + shift) + data for t, data in frames)
+            chunk = b"".join(record(data, t + shift) for t, data in frames)
             fh.write(chunk)
             written += len(chunk)
             offset_us += frames[-1][0] - frames[0][0] + 1_000_000

@@ -44,6 +44,7 @@ from lavlink.bridge.problem import PlanningProblem
 from lavlink.bridge.world import HomeSet
 from lavlink.geo import LocalFrame
 from lavlink.mavlink.items import MissionItem
+from lavlink.mavlink.statustext import StatusTextAssembler
 from lavlink.missionize import Mission
 from lavlink.plan import PlanResult
 from lavlink.replay.tlog_reader import Frame, ReadStats, TlogReader
@@ -65,10 +66,10 @@ _REASONS = re.compile(r"^replan (\d+): .*\(([^()]*)\)$")
 MISSION_COLUMNS = ("seq", "command", "lat_e7", "lon_e7", "alt_m", "param1", "param2", "param3", "param4",
                    "frame", "current", "autocontinue", "mission_type")
 _LAT, _LON = MISSION_COLUMNS.index("lat_e7"), MISSION_COLUMNS.index("lon_e7")
-Mission = np.ndarray
+CompactMission = np.ndarray     # what compact_mission() returns
 
 
-def compact_mission(items: Sequence[MissionItem]) -> Mission:
+def compact_mission(items: Sequence[MissionItem]) -> CompactMission:
     """``items`` as a read-only float64 array (exact: the ints fit, alt and params are float32): a
     tenth of the memory of the MissionItem objects, which a long log's thousands of replans keep."""
     rows = np.array([[float(getattr(it, c)) for c in MISSION_COLUMNS] for it in items], dtype=np.float64)
@@ -88,7 +89,7 @@ class LiveCycle:
     reasons: tuple[str, ...] | None = None
     items: dict[int, MissionItem] = field(default_factory=dict)
     count: int | None = None
-    _complete: Mission | None = None
+    _complete: CompactMission | None = None
 
     def add_item(self, item: MissionItem) -> None:
         self.items[item.seq] = item
@@ -107,7 +108,7 @@ class LiveCycle:
             self._complete = compact_mission([])
 
     @property
-    def mission(self) -> Mission | None:
+    def mission(self) -> CompactMission | None:
         """The mission the bridge uploaded in this cycle (compact), once every item is in the log."""
         return self._complete
 
@@ -123,7 +124,7 @@ class Replan:
     threats: tuple[str, ...]
     problem: PlanningProblem | None
     result: PlanResult | None
-    mission: Mission | None             # compact_mission() of the replayed plan's mission
+    mission: CompactMission | None            # compact_mission() of the replayed plan's mission
     planning_ms: float
     note: str
     live: LiveCycle | None = None
@@ -206,22 +207,6 @@ class ReplayRun:
     def speed(self) -> float:
         """Log time per second of replay (a multiple of real time)."""
         return self.log_span_s / self.seconds if self.seconds > 0 else math.inf
-
-
-class _StatusTexts:
-    """Reassembles MAVLink 2 chunked STATUSTEXTs (same id, chunk_seq 0…; the last is short)."""
-
-    def __init__(self) -> None:
-        self._parts: dict[int, list[str]] = {}
-
-    def add(self, msg: Any) -> str | None:
-        text = msg.text if isinstance(msg.text, str) else bytes(msg.text).decode("ascii", "replace")
-        if msg.id == 0:
-            return text
-        self._parts.setdefault(msg.id, []).append(text)
-        if len(text) < 50:
-            return "".join(self._parts.pop(msg.id))
-        return None
 
 
 class LogUnreadable(ValueError):
@@ -311,7 +296,7 @@ def replay_log(path: Path | str, config: BridgeConfig, *, method: str | None = N
     coalesced = reader.ids(COALESCED)
     own = (cfg.ids.system, cfg.ids.component)
     core = BridgeCore(cfg, target)
-    texts = _StatusTexts()
+    texts = StatusTextAssembler()
     live: dict[int, LiveCycle] = {}
     replans: list[Replan] = []
     open_jobs: dict[int, tuple[Job, PlanningProblem | None, PlanResult | None, Mission | None]] = {}

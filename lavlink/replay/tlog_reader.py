@@ -12,18 +12,17 @@ chunk at a time, never whole, so a replay's memory does not grow with the size o
 from __future__ import annotations
 
 import logging
-import struct
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from lavlink.mavlink.dialect import load
+from lavlink.mavlink.tlog import STAMP
 
 log = logging.getLogger(__name__)
 
 STX_V1, STX_V2 = 0xFE, 0xFD
-_STAMP = struct.Struct(">Q")
 SIGNATURE_LEN = 13
 MAX_SKEW_US = 86_400 * 10**6      # a timestamp more than a day from its neighbours is not one
 #: the longest record: timestamp, MAVLink 2 header, 255-byte payload, CRC, signature
@@ -130,7 +129,7 @@ class TlogReader:
                 end = len(buf)
                 if at + 8 >= end:
                     break
-                stamp_us = _STAMP.unpack_from(buf, at)[0]
+                stamp_us = STAMP.unpack_from(buf, at)[0]
                 length = _frame_length(buf, at + 8)
                 if length is None or (last_us is not None and abs(stamp_us - last_us) >= MAX_SKEW_US):
                     scan = at + 1
@@ -159,6 +158,16 @@ class TlogReader:
                     continue
                 yield Frame(stamp_us / 1e6, msg_id, frame)
             stats.truncated_bytes += max(0, len(buf) - at)
+
+    def messages(self, names: Iterable[str] | None = None) -> Iterator[Any]:
+        """The decoded messages of the log in file order (only ``names``' types if given); frames
+        that do not decode are counted in :attr:`stats` and skipped."""
+        wanted = None if names is None else self.ids(names)
+        for frame in self.frames():
+            if wanted is None or frame.msg_id in wanted:
+                msg = self.decode(frame)
+                if msg is not None:
+                    yield msg
 
     def decode(self, frame: Frame) -> Any | None:
         """The message of a frame (with ``_timestamp``), or None if its CRC or payload is bad."""
@@ -191,7 +200,7 @@ def _resync(data: bytes, start: int, last_us: int | None, *, final: bool = True)
         if stx < 0 or stx - 8 >= limit:
             break
         at = stx - 8
-        stamp = _STAMP.unpack_from(data, at)[0]
+        stamp = STAMP.unpack_from(data, at)[0]
         if (last_us is None and 10**15 < stamp < 10**17) or (last_us is not None and abs(stamp - last_us) < MAX_SKEW_US):
             if _frame_length(data, at + 8) is not None:
                 return True, at
