@@ -11,6 +11,7 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
+from lavlink.mavlink.transport import LinkError
 from lavlink.scenario import ScenarioError, load_scenario
 
 log = logging.getLogger("lavlink")
@@ -138,7 +139,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     logging.getLogger("matplotlib").setLevel(logging.WARNING)
     try:
         return int(args.func(args))
-    except ScenarioError as exc:
+    except (ScenarioError, LinkError) as exc:
+        # bad input of any command (a file, a setting, a link URL): one line, no traceback
         print(f"lavlink: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
 

@@ -205,7 +205,9 @@ def test_signed_vehicle_link(tmp_path: Path, same_key: bool) -> None:
             assert good is not None and good.mission is not None and same_mission(vehicle.mission(), good.mission.items, home_at_seq0=True)
             assert bridge.snapshot().signing["vehicle"].good > 0
         else:
-            # the vehicle refuses the bridge's frames and the bridge the vehicle's: nothing is uploaded
-            assert wait_until(lambda: bridge.snapshot().signing["vehicle"].wrong_key >= 3
-                              and vehicle.link.signing_stats().wrong_key >= 3, 5.0)  # type: ignore[union-attr]
+            # the vehicle refuses the bridge's frames, and so never learns the bridge's address: it
+            # answers nothing (a peer is answered only once one of its frames passed the check)
+            assert wait_until(lambda: vehicle.link.signing_stats().wrong_key >= 3, 5.0)  # type: ignore[union-attr]
+            assert vehicle.link.answered == frozenset()
+            assert bridge.snapshot().signing["vehicle"].good == 0
             assert bridge.world.home is None and vehicle.mission() == ()

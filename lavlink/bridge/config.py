@@ -90,6 +90,8 @@ class SecurityConfig:
     unsigned_ids: tuple[int, ...] = ()  # message ids accepted unsigned on signed links (e.g. 109 RADIO_STATUS)
     sources: tuple[int, ...] = ()       # system ids allowed to send LAV_THREAT/LAV_TARGET/ADSB_VEHICLE; () = any
     state_dir: str = ""                 # where signing timestamps persist ("": beside the key file)
+    max_future_s: float = 60.0          # a signed frame dated further ahead of our clock is refused
+    gcs_addresses: tuple[str, ...] = () # "HOST:PORT" the listen link answers from the start (udpin)
 
 
 @dataclass(frozen=True)
@@ -143,7 +145,8 @@ _POSITIVE = {("planner", "n"), ("planner", "evaluations"), ("planner", "unit_m")
              ("threats", "max_speed_mps"), ("adsb", "radius_m"), ("adsb", "degree"), ("adsb", "stale_s"),
              ("ids", "system"), ("ids", "component"), ("ids", "vehicle_system"), ("planner", "watchdog_s"),
              ("limits", "source_rate_hz"), ("limits", "source_burst"), ("limits", "inbox"),
-             ("limits", "mission_items"), ("limits", "outcomes_kept"), ("limits", "peers")}
+             ("limits", "mission_items"), ("limits", "outcomes_kept"), ("limits", "peers"),
+             ("security", "max_future_s")}
 _RANGES = {("planner", "k"): (0.0, 1.0), ("target", "lat"): (-90.0, 90.0), ("target", "lon"): (-180.0, 180.0),
            ("ids", "system"): (1, 255), ("ids", "component"): (0, 255), ("ids", "vehicle_system"): (1, 255),
            ("ids", "vehicle_component"): (0, 255), ("security", "sources"): (1, 255),
@@ -181,6 +184,13 @@ def _section(source: str, name: str, cls: type, table: Any) -> Any:
                     isinstance(v, int) and not isinstance(v, bool) and lo <= v <= hi for v in value):
                 raise ScenarioError(source, reader.name(f.name), f"a list of integers {lo}..{hi}", value)
             value = tuple(value)
+        elif kind == "tuple[str, ...]":
+            value = reader.value(f.name, default)
+            if not isinstance(value, (list, tuple)) or not all(isinstance(v, str) for v in value):
+                raise ScenarioError(source, reader.name(f.name), "a list of strings", value)
+            value = tuple(value)
+            if key == ("security", "gcs_addresses"):
+                _check_addresses(source, reader.name(f.name), value)
         elif kind == "float":
             value = reader.number(f.name, default, positive=key in _POSITIVE, minimum=lo_hi[0],
                                   maximum=lo_hi[1])
@@ -190,6 +200,16 @@ def _section(source: str, name: str, cls: type, table: Any) -> Any:
             value = reader.string(f.name, default, choices=_CHOICES.get(key))
         values[f.name] = value
     return cls(**values)
+
+
+def _check_addresses(source: str, name: str, values: tuple[str, ...]) -> None:
+    from lavlink.mavlink.transport import LinkError, parse_host_port
+
+    for text in values:
+        try:
+            parse_host_port(text)
+        except LinkError:
+            raise ScenarioError(source, name, "a list of \"HOST:PORT\" strings (port 1..65535)", text) from None
 
 
 _SECTIONS = {"ids": Ids, "planner": PlannerConfig, "mission": MissionConfig, "replan": ReplanConfig,

@@ -1,12 +1,17 @@
 """The link layer: the one place that owns a MAVLink socket and the thread that reads it.
 
-:class:`MavLink` wraps ``pymavlink.mavutil`` thinly: MAVLink 2 forced, explicit system and
-component ids, one reader thread (pymavlink's ``recv_match`` discards what it does not match, so
-nobody else may read), one lock around sending (sequence numbers are not thread-safe), messages
-addressed to another system/component dropped, optional heartbeat, optional tlog of both
-directions, optional MAVLink 2 signing (:mod:`lavlink.security`: signed outgoing frames, unsigned,
-wrongly signed and replayed frames rejected and counted, the timestamps persisted). Consumers take a
-:class:`Subscription` (a queue fed by the reader thread, optionally filtered there) and do their
+:class:`MavLink` opens its transport itself (:mod:`lavlink.mavlink.transport`: UDP in/out, TCP
+client/server, serial; a bad URL, a port in use, a refused connection or a missing device is one
+:class:`LinkError` line) and parses with its own ``MAVLink`` object of the lavlink dialect, so
+every frame is MAVLink 2 and pymavlink's process-wide state (its global dialect, ``MAVLINK20``) is
+never touched. Explicit system and component ids, one reader thread (exactly one reader per
+connection), one lock around sending and parsing (sequence numbers and the signing state are not
+thread-safe), messages addressed to another system/component dropped, optional heartbeat, optional
+tlog of both directions, optional MAVLink 2 signing (:mod:`lavlink.security`: signed outgoing
+frames; unsigned, wrongly signed, replayed and far-future frames rejected and counted; the
+timestamps persisted before a frame is acted on). A ``udpin`` link answers a sender only after one
+of its frames passed the signature check, plus the configured ``answer`` addresses. Consumers take
+a :class:`Subscription` (a queue fed by the reader thread, optionally filtered there) and do their
 work on their own thread, so the reader never blocks.
 
 :func:`drive` pumps any sans-IO machine (``receive``/``poll``/``deadline``/``cancel``) over a link:
@@ -22,7 +27,6 @@ from __future__ import annotations
 import logging
 import queue
 import select
-import socket
 import threading
 import time
 from collections.abc import Callable, Sequence
@@ -30,14 +34,16 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, Protocol
 
-from lavlink.mavlink.dialect import DIALECT, load, mavutil
+from lavlink.mavlink.dialect import load
 from lavlink.mavlink.items import MissionItem, MissionType
 from lavlink.mavlink.result import MissionResult
 from lavlink.mavlink.tlog import TlogWriter
 from lavlink.mavlink.client import MissionClient
 from lavlink.mavlink.transfer import Step, TransferConfig, TransferDone, TransferProgress
+from lavlink.mavlink.transport import (LinkAddress, LinkError, Transport, UdpIn, normalise_url, open_transport,
+                                       parse_host_port, parse_url)
 from lavlink.mavlink.worker import Worker
-from lavlink.security import LinkSigning, SigningConfig, SigningStats
+from lavlink.security import LinkSigning, SigningConfig, SigningState, SigningStateError, SigningStats
 
 log = logging.getLogger(__name__)
 
@@ -47,14 +53,10 @@ MAV_COMP_ID_MISSIONPLANNER = 190
 _READ_WAIT_S = 0.05  # reader select() timeout: bounds how long close() waits for the thread
 MAX_PEERS = 16  # udpin: addresses a link answers at most (pymavlink would keep every sender forever)
 _CANCEL_POLL_S = 0.05  # a machine without a deadline is still polled this often, and cancels noticed
+_REOPEN_S = 1.0  # an ended TCP or serial stream is reopened this often
 
-
-def normalise_url(url: str) -> str:
-    """Accept MAVSDK-style ``udpin://host:port`` as well as pymavlink's ``udpin:host:port``."""
-    for scheme in ("udpin", "udpout", "udp", "tcpin", "tcp"):
-        if url.startswith(scheme + "://"):
-            return scheme + ":" + url[len(scheme) + 3 :]
-    return url
+__all__ = ["Heartbeat", "LinkAddress", "LinkError", "MavLink", "MissionLink", "Subscription", "drive",
+           "normalise_url", "parse_url"]
 
 
 @dataclass(frozen=True)
@@ -135,7 +137,15 @@ class Subscription:
 
 
 class MavLink:
-    """One MAVLink connection with its reader thread. Use as a context manager or start()/close()."""
+    """One MAVLink connection with its reader thread. Use as a context manager or start()/close().
+
+    The URL is checked when the link is made (:class:`LinkError` for a bad one) and the transport
+    opened by :meth:`start` (:class:`LinkError`, one line, when it cannot be: a port in use, a
+    refused connection, a missing device; see :mod:`lavlink.mavlink.transport`). ``answer``
+    (``HOST:PORT`` strings) are peers a ``udpin`` link sends to from the start, whatever it hears;
+    any other sender is answered only after one of its frames passed the signature check (on an
+    unsigned link: parsed), at most ``max_peers`` of them.
+    """
 
     def __init__(
         self,
@@ -149,10 +159,18 @@ class MavLink:
         name: str = "mavlink",
         signing: SigningConfig | None = None,
         max_peers: int = MAX_PEERS,
+        answer: Sequence[str] = (),
+        connect_timeout_s: float = 5.0,
     ) -> None:
         if not (1 <= source_system <= 255 and 1 <= source_component <= 255):
             raise ValueError("source_system and source_component must be 1..255 (0 means broadcast)")
-        self.url = normalise_url(url)
+        self.address = parse_url(url)
+        self.url = str(self.address)
+        self._given_url = url
+        self._answer = tuple(parse_host_port(a, what="an answered peer address") for a in answer)
+        if self._answer and self.address.scheme != "udpin":
+            raise LinkError(f"{url}: answered peer addresses only apply to udpin links")
+        self.connect_timeout_s = connect_timeout_s
         self.source_system = source_system
         self.source_component = source_component
         self.heartbeat = heartbeat
@@ -163,7 +181,7 @@ class MavLink:
         self._tlog: TlogWriter | None = tlog if isinstance(tlog, TlogWriter) else None
         self._tlog_owned = self._tlog_path is not None
         self._tlog_received = tlog_received
-        self._conn: Any = None
+        self._conn: Transport | None = None
         self._send_lock = threading.Lock()
         self._subs_lock = threading.Lock()
         self._subs: list[Subscription] = []
@@ -174,6 +192,7 @@ class MavLink:
         self.max_peers = max_peers
         self.received = 0
         self.bad = 0
+        self.stream_ended = 0     # times a TCP or serial stream ended (and was reopened, or not yet)
 
     @property
     def signed(self) -> bool:
@@ -183,39 +202,59 @@ class MavLink:
         """Signature check counters (None on an unsigned link)."""
         return self._signing.stats() if self._signing is not None else None
 
+    def signing_state(self) -> SigningState | None:
+        """Our signing clock and each peer stream's last timestamp (None on an unsigned link)."""
+        if self._signing is None or self._conn is None:
+            return None
+        with self._send_lock:
+            return self._signing.state()
+
     def save_signing_state(self) -> None:
-        """Persist the signing timestamps now (also done periodically and at close)."""
+        """Persist the signing timestamps now (the link also does it before acting on a frame that
+        passes its stream's reservation, and at close)."""
         if self._signing is None or self._conn is None:
             return
         with self._send_lock:
-            state = self._signing.state()
-        self._signing.save(state)
+            self._signing._write(self._signing.state())
+
+    @property
+    def answered(self) -> frozenset[tuple[str, int]]:
+        """The addresses a ``udpin`` link sends to now (others: the one peer)."""
+        conn = self._conn
+        return frozenset(conn.clients) if isinstance(conn, UdpIn) else frozenset()
 
     # -- lifetime --
     def start(self) -> MavLink:
-        mu = mavutil()
-        self._conn = mu.mavlink_connection(
-            self.url, source_system=self.source_system, source_component=self.source_component, dialect=DIALECT, autoreconnect=False
-        )
-        # never let a stray MAVLink 1 byte switch the link to MAVLink 1 (mission_type would be lost)
-        self._conn.first_byte = False
-        if isinstance(self._conn, mu.mavudp) and self._conn.udp_server and self.url.endswith(":0"):
-            _exclusive_port(self._conn)
-        if self._signing is not None:
-            self._signing.attach(self._conn.mav)
-        if self._tlog_path is not None:
-            self._tlog = TlogWriter(self._tlog_path)
+        """Open the transport and start the reader; :class:`LinkError` when it cannot be opened."""
+        conn = open_transport(self.address, self._given_url, max_peers=self.max_peers, answer=self._answer,
+                              connect_timeout_s=self.connect_timeout_s)
+        try:
+            # our own parser of the lavlink dialect: pymavlink's global dialect and MAVLINK20 are
+            # left alone, and every frame we send is MAVLink 2 (mission_type survives)
+            mav = self.mav.MAVLink(conn, srcSystem=self.source_system, srcComponent=self.source_component)
+            mav.robust_parsing = True
+            conn.mav = mav
+            if self._signing is not None:
+                try:
+                    self._signing.attach(mav)
+                except SigningStateError as exc:
+                    raise LinkError(f"{self._given_url}: {exc}") from None
+            if self._tlog_path is not None:
+                self._tlog = TlogWriter(self._tlog_path)
+        except BaseException:
+            conn.close()
+            raise
+        self._conn = conn
         self._worker.start()
         return self
 
     def close(self) -> None:
         self._worker.stop()
-        self.save_signing_state()
+        if self._signing is not None and self._conn is not None:
+            with self._send_lock:
+                self._signing.close()
         if self._conn is not None:
-            try:
-                self._conn.close()
-            except OSError:
-                pass
+            self._conn.close()
         if self._tlog is not None and self._tlog_owned:
             self._tlog.close()
 
@@ -227,17 +266,20 @@ class MavLink:
 
     @property
     def local_address(self) -> tuple[str, int]:
-        """The bound (host, port) of a UDP link (for ``udpin:…:0``: the port the OS chose)."""
-        return tuple(self._conn.port.getsockname()[:2])  # type: ignore[return-value]
+        """The bound (host, port) of a socket link (for ``udpin:…:0``: the port the OS chose)."""
+        assert self._conn is not None, "the link is not started"
+        return self._conn.local_address()
 
     # -- sending --
     def send(self, msg: Any) -> None:
         """Pack with our ids and send; recorded in the tlog. Socket errors are logged, not raised."""
+        conn = self._conn
+        assert conn is not None, "the link is not started"
         with self._send_lock:
             if self._signing is not None:
                 self._signing.before_send()
             try:
-                self._conn.mav.send(msg)
+                conn.mav.send(msg)
             except OSError as exc:
                 log.debug("%s: send %s failed: %s", self.name, msg.get_type(), exc)
                 return
@@ -293,63 +335,84 @@ class MavLink:
 
     def _run(self, stopping: threading.Event) -> None:
         conn = self._conn
-        udp = isinstance(conn, mavutil().mavudp)
+        assert conn is not None
         next_heartbeat = time.monotonic()
+        next_reopen = 0.0
+        ended = False
         while not stopping.is_set():
-            if self.heartbeat is not None and time.monotonic() >= next_heartbeat:
+            now = time.monotonic()
+            if self.heartbeat is not None and now >= next_heartbeat:
                 hb = self.heartbeat
                 self.send(self.mav.MAVLink_heartbeat_message(hb.type, hb.autopilot, hb.base_mode, hb.custom_mode, hb.system_status, 3))
-                next_heartbeat = time.monotonic() + hb.interval_s
+                next_heartbeat = now + hb.interval_s
+            if ended:
+                # a TCP peer or serial device went away: try again every second, quietly
+                if now >= next_reopen:
+                    next_reopen = now + _REOPEN_S
+                    if conn.reopen():
+                        log.warning("%s: %s is back", self.name, self._given_url)
+                        self._reset_parser(conn)
+                        ended = False
+                stopping.wait(_READ_WAIT_S)
+                continue
             try:
-                ready, _, _ = select.select([conn.fd], [], [], _READ_WAIT_S)
+                ready, _, _ = select.select([conn.fileno()], [], [], _READ_WAIT_S)
             except (OSError, ValueError):
                 if stopping.is_set():
                     break
                 raise
-            if self._signing is not None and self._signing.save_due(time.monotonic()):
-                self.save_signing_state()
             if not ready:
                 continue
             # drain what is there, bounded so heartbeats and stop requests are not starved
             for _ in range(1000):
+                got = conn.read()
+                if got is None:
+                    self.stream_ended += 1
+                    log.warning("%s: %s ended (peer closed or device gone); reopening every %.0f s",
+                                self.name, self._given_url, _REOPEN_S)
+                    ended = True
+                    break
+                data, sender = got
+                if not data:
+                    break
                 try:
-                    msgs = self._read_datagram(conn) if udp else self._read_stream(conn)
+                    msgs = self._parse(conn, data, sender)
                 except Exception as exc:  # pymavlink raises assorted errors on garbage
                     log.debug("%s: unparseable input dropped: %s", self.name, exc)
                     self.bad += 1
                     continue
-                if msgs is None:
-                    break
                 for msg in msgs:
                     self._dispatch(msg)
 
-    def _read_datagram(self, conn: Any) -> list[Any] | None:
-        """All frames of one UDP datagram (None when none is waiting)."""
-        # pymavlink's udpin recv() adds the sender to the set of clients that write() iterates:
-        # reading under the send lock keeps a send on another thread from seeing the set change.
-        # Parsing under it too: the signature check and the signer share the signing state.
+    def _parse(self, conn: Transport, data: bytes, sender: Any) -> list[Any]:
+        """The frames in ``data``; on udpin, the sender is answered from now on if one of them counts."""
+        # Parsing under the send lock: the signature check and the signer share the signing state.
         with self._send_lock:
-            data = conn.recv()
-            if not data:
-                return None
-            if conn.udp_server and len(conn.clients) > self.max_peers:
-                _forget_oldest_peers(conn, self.max_peers)
             mav = conn.mav
             try:
                 msgs = mav.parse_buffer(data) or []
             finally:
                 # A datagram carries whole frames: bytes left over are a broken frame, not the start
                 # of the next datagram's. Dropping them keeps garbage from swallowing the next frame.
-                if mav.buf_len():
-                    mav.buf, mav.buf_index = bytearray(), 0
-                    mav.expected_length = self.mav.HEADER_LEN_V1 + 2
-        for msg in msgs:
-            conn.post_message(msg)
+                if conn.datagram and mav.buf_len():
+                    self._reset_parser(conn)
+            if conn.answers_peers and any(self._vouches(m) for m in msgs):
+                conn.admit(sender)  # type: ignore[attr-defined]
         return msgs
 
-    def _read_stream(self, conn: Any) -> list[Any] | None:
-        with self._send_lock:   # the signing state is shared with senders
-            return _one(conn.recv_msg())
+    def _vouches(self, msg: Any) -> bool:
+        """Whether ``msg`` earns its sender an answer: a frame that passed the signature check (on a
+        signed link that accepts every unsigned frame, or on an unsigned link: any parsed frame)."""
+        if msg.get_type() == "BAD_DATA":
+            return False
+        if self._signing is None or self._signing.config.allow_all_unsigned:
+            return True
+        return bool(msg.get_signed())
+
+    def _reset_parser(self, conn: Transport) -> None:
+        mav = conn.mav
+        mav.buf, mav.buf_index = bytearray(), 0
+        mav.expected_length = self.mav.HEADER_LEN_V1 + 2
 
     def _dispatch(self, msg: Any) -> None:
         if msg.get_type() == "BAD_DATA":
@@ -369,36 +432,6 @@ class MavLink:
             subs = list(self._subs)
         for sub in subs:
             sub._put(msg)
-
-
-def _exclusive_port(conn: Any) -> None:
-    """Rebind a ``udpin:HOST:0`` link to a port nobody else holds.
-
-    pymavlink sets SO_REUSEADDR before binding, and Linux may then hand out for port 0 a port that
-    another SO_REUSEADDR socket already holds (two SITLs of parallel test runs would share a port
-    and steal each other's datagrams). A socket bound without it gets a port of its own.
-    """
-    host = conn.port.getsockname()[0]
-    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    sock.bind((host, 0))
-    sock.setblocking(False)
-    conn.port.close()
-    conn.port = sock
-    conn.fd = sock.fileno()
-
-
-def _forget_oldest_peers(conn: Any, keep: int) -> None:
-    """Keep the ``keep`` peers heard from most recently: every sender address (spoofed ones too)
-    would otherwise be answered, and remembered, for ever."""
-    alive = conn.clients_last_alive
-    newest = sorted(conn.clients, key=lambda a: alive.get(a, 0.0), reverse=True)[:keep]
-    for addr in set(conn.clients) - set(newest):
-        conn.clients.discard(addr)
-        alive.pop(addr, None)
-
-
-def _one(msg: Any) -> list[Any] | None:
-    return None if msg is None else [msg]
 
 
 class Machine(Protocol):
