@@ -68,7 +68,14 @@ def run_mission_command(args: argparse.Namespace) -> int:
     except ValueError as exc:
         print(f"lavlink: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
-    with MavLink(args.connect, source_system=args.source_system, source_component=args.source_component) as link:
+    try:
+        # a bad URL or id is one line and exit 2 here; one that cannot be opened (refused, in use,
+        # no such device) raises LinkError from start(), which lavlink.cli.main reports the same way
+        link = MavLink(args.connect, source_system=args.source_system, source_component=args.source_component)
+    except ValueError as exc:
+        print(f"lavlink: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    with link:
         # a vehicle behind udpin learns our address from our heartbeat; not hearing it is not fatal
         link.wait_heartbeat(args.timeout, system=args.target_system)
         client = MissionLink(link, args.target_system, args.target_component, config)
