@@ -36,8 +36,13 @@ def join_option_values(argv: Sequence[str]) -> list[str]:
 def _cmd_plan(args: argparse.Namespace) -> int:
     from lavlink.plan import plan
     from lavlink.report import plan_to_json, plan_table
+    from lavlink.scenario import check_overrides
 
+    check_overrides(args.n, args.evals, args.seed)      # ScenarioError: one line, exit 2 (main)
     scenario = load_scenario(args.scenario)
+    if args.wpl and scenario.origin is None:             # before planning, not after
+        raise ScenarioError(str(args.scenario), "scenario.origin",
+                            "an origin { lat, lon, alt } to write a mission (--wpl) in geodetic coordinates")
     result = plan(
         scenario,
         n=args.n,
@@ -49,7 +54,8 @@ def _cmd_plan(args: argparse.Namespace) -> int:
         from lavlink.plot import plot_plan
 
         plot_plan(scenario, result, args.plot)
-    if args.wpl:
+    refused = bool(args.wpl) and not result.feasible and not args.allow_infeasible
+    if args.wpl and not refused:
         from lavlink.wpl import write_wpl
 
         write_wpl(args.wpl, scenario, result.waypoints)
@@ -59,8 +65,14 @@ def _cmd_plan(args: argparse.Namespace) -> int:
         print(plan_table(scenario, [result]))
         if args.plot:
             print(f"plot: {args.plot}")
-        if args.wpl:
+        if args.wpl and not refused:
             print(f"mission: {args.wpl}")
+    if refused:
+        # a mission that flies through a threat must not be one typo away from a vehicle
+        print(f"lavlink: error: {args.wpl}: not written: the best path found enters a threat (threat cost "
+              f"{result.threat_cost:.3g}; is the target inside one?); --allow-infeasible writes it anyway",
+              file=sys.stderr)
+        return EXIT_USAGE
     return 0
 
 
@@ -103,6 +115,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--plot", type=Path, default=None, metavar="OUT.png")
     p.add_argument("--wpl", type=Path, default=None, metavar="OUT.waypoints", help="QGC WPL 110 mission")
+    p.add_argument("--allow-infeasible", action="store_true",
+                   help="write the --wpl mission even when the path enters a threat")
     p.set_defaults(func=_cmd_plan)
 
     b = sub.add_parser("bench", help="run a benchmark experiment")

@@ -2,11 +2,17 @@
 
 A scenario is a start, a target and a set of circular threats in a plane measured in *map units*
 (``units_m`` metres each), plus the planner settings to use on it. ``load_scenario`` refuses a bad file
-with one :class:`ScenarioError` that names the file, the field and what was expected.
+with one :class:`ScenarioError` that names the file, the field and what was expected: a missing or
+mistyped value, an unknown key or table (``velocty``, ``[plannr]``: a misspelling must not be
+silently ignored), and values outside what the planner can work with (:data:`LIMITS`): every
+position and radius within 10 000 km of the map origin, ``n`` up to 1000 path dimensions, at most
+10 million evaluations, a seed of 0..2^64-1. :func:`check_overrides` applies the same limits to the
+command line's ``--n``, ``--evals`` and ``--seed``.
 """
 
 from __future__ import annotations
 
+import difflib
 import math
 import tomllib
 from collections.abc import Mapping, Sequence
@@ -19,6 +25,23 @@ Point = tuple[float, float]
 DEFAULT_N = 20
 DEFAULT_METHOD = "efwa-pk"
 DEFAULT_K = 0.5
+
+
+@dataclass(frozen=True)
+class Limits:
+    """What a scenario may ask of the planner. Beyond these, planning overflows (a target at
+    [1e300, 1e300]) or allocates without bound (``n`` = 10^6 is a 15 GiB population)."""
+
+    max_n: int = 1000
+    max_evaluations: int = 10_000_000
+    max_seed: int = 2**64 - 1
+    max_extent_m: float = 1e7          # positions, radii and velocities, in metres from the map origin
+    max_altitude_m: float = 100_000.0
+    max_degree: float = 1e6
+    max_threat_id: int = 2**31 - 1
+
+
+LIMITS = Limits()
 
 
 class ScenarioError(ValueError):
@@ -127,6 +150,15 @@ class TableReader:
     def name(self, key: str) -> str:
         return f"{self.prefix}.{key}" if self.prefix else key
 
+    def check_keys(self, known: Sequence[str], what: str = "key") -> None:
+        """Refuse a key not in ``known`` (a misspelt setting must not be silently ignored)."""
+        for key in self.table:
+            if key not in known:
+                close = difflib.get_close_matches(str(key), known, n=1)
+                hint = f" (did you mean {close[0]!r}?)" if close else ""
+                raise ScenarioError(self.source, self.name(str(key)),
+                                    f"one of the {what}s {', '.join(known)}{hint}")
+
     def value(self, key: str, default: Any) -> Any:
         if key in self.table:
             return self.table[key]
@@ -185,56 +217,103 @@ class TableReader:
 
 
 
-def _threat(source: str, index: int, table: Any) -> Threat:
+_SCENARIO_KEYS = ("name", "start", "target", "units_m", "altitude_m", "origin")
+_THREAT_KEYS = ("id", "position", "radius", "degree", "velocity")
+_PLANNER_KEYS = ("n", "method", "evaluations", "seed", "k")
+_TABLES = ("scenario", "planner", "threats")
+
+
+def _bounded_int(reader: TableReader, key: str, default: Any, lo: int, hi: int) -> int:
+    value = reader.integer(key, default, minimum=lo)
+    if value > hi:
+        raise ScenarioError(reader.source, reader.name(key), f"an integer {lo}..{hi}", value)
+    return value
+
+
+def _threat(source: str, index: int, table: Any, extent: float) -> Threat:
     f = TableReader(source, f"threats[{index}]", table)
-    return Threat(
-        id=f.integer("id", index + 1, minimum=0),
+    f.check_keys(_THREAT_KEYS)
+    threat = Threat(
+        id=_bounded_int(f, "id", index + 1, 0, LIMITS.max_threat_id),
         position=f.point("position", REQUIRED),
         radius=f.number("radius", REQUIRED, positive=True),
-        degree=f.number("degree", 1.0, positive=True),
+        degree=f.number("degree", 1.0, positive=True, maximum=LIMITS.max_degree),
         velocity=f.point("velocity", [0.0, 0.0]),
     )
+    for key, values in (("position", threat.position), ("radius", (threat.radius,)), ("velocity", threat.velocity)):
+        _within(f, key, values, extent)
+    return threat
+
+
+def _within(reader: TableReader, key: str, values: Sequence[float], extent: float) -> None:
+    """Refuse a coordinate beyond the planning extent (``extent`` map units from the origin)."""
+    if any(abs(v) > extent for v in values):
+        raise ScenarioError(reader.source, reader.name(key),
+                            f"magnitudes of at most {extent:g} map units ({LIMITS.max_extent_m / 1000:g} km, "
+                            "the planning limit)", list(values) if len(values) > 1 else values[0])
 
 
 def parse_planner(pl: TableReader) -> PlannerSettings:
     """The ``[planner]`` table."""
     from lavlink.plan import METHODS  # the planner owns its list of method names
 
+    pl.check_keys(_PLANNER_KEYS)
+    evaluations = pl.optional_integer("evaluations", minimum=1)
+    if evaluations is not None and evaluations > LIMITS.max_evaluations:
+        raise ScenarioError(pl.source, pl.name("evaluations"), f"an integer 1..{LIMITS.max_evaluations}", evaluations)
     return PlannerSettings(
-        n=pl.integer("n", DEFAULT_N, minimum=1),
+        n=_bounded_int(pl, "n", DEFAULT_N, 1, LIMITS.max_n),
         method=pl.string("method", DEFAULT_METHOD, choices=METHODS),
-        evaluations=pl.optional_integer("evaluations", minimum=1),
-        seed=pl.integer("seed", 0, minimum=0),
+        evaluations=evaluations,
+        seed=_bounded_int(pl, "seed", 0, 0, LIMITS.max_seed),
         k=pl.number("k", DEFAULT_K, minimum=0.0, maximum=1.0),
     )
+
+
+def check_overrides(n: int | None = None, evaluations: int | None = None, seed: int | None = None,
+                    source: str = "command line") -> None:
+    """Refuse planner settings from the command line (``--n``, ``--evals``, ``--seed``) outside the
+    limits a scenario file has (None: not given)."""
+    for flag, value, lo, hi in (("--n", n, 1, LIMITS.max_n), ("--evals", evaluations, 1, LIMITS.max_evaluations),
+                                ("--seed", seed, 0, LIMITS.max_seed)):
+        if value is not None and not lo <= value <= hi:
+            raise ScenarioError(source, flag, f"an integer {lo}..{hi}", value)
 
 
 def parse_scenario(data: Mapping[str, Any], source: str = "<scenario>") -> Scenario:
     """Build a :class:`Scenario` from parsed TOML, validating every field."""
     top = TableReader(source, "", data)
+    top.check_keys(_TABLES, "table")
     sc = TableReader(source, "scenario", top.value("scenario", REQUIRED))
+    sc.check_keys(_SCENARIO_KEYS)
     origin = None
     if (o := sc.table_or_none("origin")) is not None:
+        o.check_keys(("lat", "lon", "alt"))
         origin = Origin(lat_deg=o.number("lat", REQUIRED, minimum=-90, maximum=90),
                         lon_deg=o.number("lon", REQUIRED, minimum=-180, maximum=180),
-                        alt_m=o.number("alt", 0.0))
+                        alt_m=o.number("alt", 0.0, minimum=-LIMITS.max_altitude_m, maximum=LIMITS.max_altitude_m))
+    units_m = sc.number("units_m", 1.0, positive=True)
+    extent = LIMITS.max_extent_m / units_m
     threats_raw = data.get("threats", [])
     if not isinstance(threats_raw, list):
         raise ScenarioError(source, "threats", "an array of tables [[threats]]", type(threats_raw).__name__)
-    threats = tuple(_threat(source, i, t) for i, t in enumerate(threats_raw))
+    threats = tuple(_threat(source, i, t, extent) for i, t in enumerate(threats_raw))
     ids = [t.id for t in threats]
     if len(set(ids)) != len(ids):
         raise ScenarioError(source, "threats[].id", "unique ids", ids)
 
     planner = parse_planner(TableReader(source, "planner", data.get("planner", {})))
+    start, target = sc.point("start", REQUIRED), sc.point("target", REQUIRED)
+    _within(sc, "start", start, extent)
+    _within(sc, "target", target, extent)
     scenario = Scenario(
         name=sc.string("name", REQUIRED),
-        start=sc.point("start", REQUIRED),
-        target=sc.point("target", REQUIRED),
+        start=start,
+        target=target,
         threats=threats,
-        units_m=sc.number("units_m", 1.0, positive=True),
+        units_m=units_m,
         origin=origin,
-        altitude_m=sc.number("altitude_m", 100.0, positive=True),
+        altitude_m=sc.number("altitude_m", 100.0, positive=True, maximum=LIMITS.max_altitude_m),
         planner=planner,
     )
     return scenario.check(source)

@@ -73,3 +73,52 @@ def test_mission_export_needs_an_origin(tmp_path: Path, capsys: pytest.CaptureFi
     f.write_text('[scenario]\nname = "x"\nstart = [0, 0]\ntarget = [10, 0]\n')
     assert main(["plan", str(f), "--n", "3", "--evals", "100", "--wpl", str(tmp_path / "x.wp")]) == 2
     assert "scenario.origin" in capsys.readouterr().err
+
+
+SMALL = '[scenario]\nname = "s"\nstart = [0, 0]\ntarget = [100, 0]\nunits_m = 1000\n' \
+        'origin = { lat = 47.4, lon = 8.5, alt = 400 }\n[planner]\nn = 6\nevaluations = 300\n' \
+        '[[threats]]\nposition = [50, 0]\nradius = 10\n'
+
+
+@pytest.mark.parametrize("extra, edit, words", [
+    (["--n", "0"], None, "--n: expected an integer 1..1000, got 0"),
+    (["--n", "-5"], None, "--n: expected an integer 1..1000, got -5"),
+    (["--n", "1000000"], None, "--n: expected an integer 1..1000, got 1000000"),
+    (["--seed", "-1"], None, "--seed: expected an integer 0..18446744073709551615, got -1"),
+    (["--evals", "0"], None, "--evals: expected an integer 1..10000000, got 0"),
+    ([], ("target = [100, 0]", "target = [1e300, 1e300]"), "scenario.target: expected magnitudes of at most"),
+    ([], ("radius = 10", "radius = 1e20"), "threats[0].radius: expected magnitudes"),
+    ([], ("radius = 10", "radius = 10\nvelocty = [1, 0]"), "threats[0].velocty: expected one of the keys id, "
+                                                           "position, radius, degree, velocity (did you mean 'velocity'?)"),
+    ([], ("[planner]", "[plannr]"), "plannr: expected one of the tables scenario, planner, threats (did you mean 'planner'?)"),
+    ([], ("n = 6", "n = 6\nevals = 5"), "planner.evals: expected one of the keys"),
+    ([], ("evaluations = 300", "evaluations = 0"), "planner.evaluations: expected an integer >= 1, got 0"),
+    ([], ("n = 6", "n = 100000"), "planner.n: expected an integer 1..1000"),
+    ([], ("units_m = 1000", "units_m = 1000\naltitude = 120"), "scenario.altitude: expected one of the keys"),
+])
+def test_bad_plan_input_is_one_line_and_exit_2(tmp_path: Path, capsys: pytest.CaptureFixture[str],
+                                              extra: list[str], edit: tuple[str, str] | None, words: str) -> None:
+    f = tmp_path / "s.toml"
+    f.write_text(SMALL.replace(*edit, 1) if edit else SMALL)
+    assert main(["plan", str(f), *extra]) == 2
+    out, err = capsys.readouterr()
+    lines = err.strip().splitlines()
+    assert out == "" and len(lines) == 1 and lines[0].startswith("lavlink: error: ") and words in lines[0], lines
+    if edit:
+        assert str(f) in lines[0]
+
+
+def test_plan_wpl_refuses_an_infeasible_mission_unless_allowed(tmp_path: Path,
+                                                               capsys: pytest.CaptureFixture[str]) -> None:
+    f, wpl = tmp_path / "s.toml", tmp_path / "m.waypoints"
+    f.write_text(SMALL.replace("position = [50, 0]", "position = [100, 0]", 1))    # the target inside it
+    assert main(["plan", str(f), "--wpl", str(wpl)]) == 2
+    out, err = capsys.readouterr()
+    assert "False" in out                              # the plan is shown, as infeasible...
+    assert not wpl.exists()                            # ...but not written as a mission
+    assert len(err.strip().splitlines()) == 1 and "--allow-infeasible" in err and str(wpl) in err
+    assert main(["plan", str(f), "--wpl", str(wpl), "--allow-infeasible"]) == 0
+    assert wpl.read_text().startswith("QGC WPL 110")
+    f.write_text(SMALL)                                 # feasible: written without the flag
+    assert main(["plan", str(f), "--wpl", str(tmp_path / "ok.waypoints")]) == 0
+    assert (tmp_path / "ok.waypoints").exists()
