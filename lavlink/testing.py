@@ -3,23 +3,30 @@
 Fixtures:
 
 ``sitl_vehicle``
-    starts the SITL fixed-wing vehicle (:class:`sim.vehicle.SitlVehicle`) in-process on a free
-    UDP port of 127.0.0.1, yields its handle (``.url`` to connect to, ``.mission()``,
+    starts the SITL fixed-wing vehicle (:class:`lavlink_sim.vehicle.SitlVehicle`) in-process on a
+    free UDP port of 127.0.0.1, yields its handle (``.url`` to connect to, ``.mission()``,
     ``.position()``, ``.reached()``, ``.current_seq()``, ``.wait_for(...)``) and stops it afterwards.
     Parametrise it with ``@pytest.mark.sitl(speedup=20, autopilot="px4", ...)``.
 
-This module is imported in every pytest run: it imports nothing heavy at module level.
+This module is imported in every pytest run of every project where lavlink is installed, so it
+does nothing until a test asks for the fixture: it imports nothing heavy, sets no environment
+variable and leaves pymavlink's global dialect alone (lavlink's links never touch it). The SITL is
+imported as ``lavlink_sim`` (the repository's ``sim/`` folder, installed under an unambiguous
+name), so a project with its own ``sim`` package can use the fixture.
 """
 
 from __future__ import annotations
 
+import importlib
+import sys
 from collections.abc import Iterator
+from types import ModuleType
 from typing import TYPE_CHECKING, Any
 
 import pytest
 
 if TYPE_CHECKING:
-    from sim.vehicle import SitlVehicle
+    from lavlink_sim.vehicle import SitlVehicle
 
 
 def pytest_configure(config: pytest.Config) -> None:
@@ -33,15 +40,43 @@ def from_peer(msg: Any, system: int, component: int) -> Any:
     return msg
 
 
+def _is_sim(name: str) -> bool:
+    return name == "sim" or name.startswith("sim.")
+
+
+def sitl_module() -> ModuleType:
+    """``lavlink_sim.vehicle``, whatever top-level ``sim`` the importing project has.
+
+    ``sim/vehicle.py`` imports its siblings as ``sim.flight`` and ``sim.profiles``. While it is
+    first imported, ``sim`` names lavlink's folder; the project's own ``sim`` modules (if any) are
+    put back right after, so its tests see exactly the modules they had. (With relative imports in
+    sim/vehicle.py this becomes a plain import.)
+    """
+    loaded = sys.modules.get("lavlink_sim.vehicle")
+    if loaded is not None:
+        return loaded
+    import lavlink_sim
+
+    theirs = {name: mod for name, mod in sys.modules.items() if _is_sim(name)}
+    for name in theirs:
+        del sys.modules[name]
+    sys.modules["sim"] = lavlink_sim
+    try:
+        return importlib.import_module("lavlink_sim.vehicle")
+    finally:
+        for name in [n for n in sys.modules if _is_sim(n)]:
+            del sys.modules[name]
+        sys.modules.update(theirs)
+
+
 @pytest.fixture
 def sitl_vehicle(request: pytest.FixtureRequest) -> Iterator[SitlVehicle]:
     """A running SITL vehicle; connect to ``sitl_vehicle.url``."""
-    from sim.vehicle import SitlVehicle, VehicleOptions
-
+    vehicle_module = sitl_module()
     marker = request.node.get_closest_marker("sitl")
     kwargs = dict(marker.kwargs) if marker else {}
     kwargs.setdefault("speedup", 10.0)
-    vehicle = SitlVehicle(VehicleOptions(**kwargs))
+    vehicle = vehicle_module.SitlVehicle(vehicle_module.VehicleOptions(**kwargs))
     vehicle.start()
     try:
         yield vehicle

@@ -31,17 +31,18 @@ def test_dialect_messages_fields_and_free_ids() -> None:
 
 
 def test_dialect_loads_in_a_fresh_process_via_mavlink_connection(tmp_path) -> None:
-    """A new process with an empty cache generates the dialect and mavutil accepts dialect="lavlink"."""
+    """A new process loads the shipped dialect (nothing generated, nothing written to the cache) and
+    mavutil accepts dialect="lavlink"."""
     code = (
-        "from lavlink.mavlink.dialect import mavutil\n"
+        "from lavlink.mavlink.dialect import load, mavutil\n"
         "mu = mavutil()\n"
         "c = mu.mavlink_connection('udpin:127.0.0.1:0', dialect='lavlink', source_system=1, source_component=1)\n"
-        "print(type(c.mav).__module__, c.WIRE_PROTOCOL_VERSION)\n"
+        "print(type(c.mav) is load().MAVLink, c.WIRE_PROTOCOL_VERSION)\n"
     )
     env = dict(os.environ, XDG_CACHE_HOME=str(tmp_path))
     out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=60, check=True)
-    assert out.stdout.split() == ["pymavlink.dialects.v20.lavlink", "2.0"]
-    assert list((tmp_path / "lavlink" / "dialects").glob("lavlink_*.py"))
+    assert out.stdout.split() == ["True", "2.0"]
+    assert list(tmp_path.iterdir()) == []
 
 
 def test_lavlink_messages_over_udp_and_in_tlog(tmp_path) -> None:

@@ -41,8 +41,8 @@ from lavlink.mavlink.link import Heartbeat, MavLink, MissionLink
 from lavlink.mavlink.result import MissionResult
 from lavlink.progress import StatusLine
 from lavlink.security import SigningConfig, generate_key, load_key
-from sim.lossy import LossConfig, LossyProxy
-from sim.vehicle import SitlVehicle, VehicleOptions
+from lavlink_sim.lossy import LossConfig, LossyProxy
+from lavlink_sim.vehicle import SitlVehicle, VehicleOptions
 
 log = logging.getLogger(__name__)
 
