@@ -1,25 +1,38 @@
-"""``lavlink bench fuzz``: hostile bytes into the bridge's ingestion path, for a million frames or more.
+"""``lavlink bench fuzz``: hostile datagrams into the live bridge, through the path real ones take.
 
-The target (:class:`FuzzTarget`) is what a datagram on the listen or vehicle link goes through in
-the live bridge: the MAVLink 2 parser of the lavlink dialect with the bridge's signature check
-(:class:`~lavlink.security.LinkSigning`, allowing unsigned frames so that they get further), then
-:class:`~lavlink.bridge.core.BridgeCore` (ingestion, world updates, triggers), with ``poll`` and a
-cycle outcome now and then so the replanning decisions see the fuzzed worlds too. After every
-message the world is checked: every threat valid (finite, in range, within the limits), the
-target and home valid. A **crash** is an exception out of the core or a check that fails
-(exceptions inside the parser are what the link catches and counts, so they are counted apart).
+The target (:class:`FuzzTarget`) is a real :class:`~lavlink.bridge.bridge.Bridge` in this process,
+running with the **default configuration** (signed listen link: unsigned frames are rejected) plus
+a key, an allow-list of sources and a small threat limit, its threads started, its vehicle link
+talking to the SITL vehicle over UDP. Each datagram goes into a link's own reader path
+(:meth:`MavLink.receive <lavlink.mavlink.link.MavLink.receive>`: the parser of the lavlink dialect,
+the signature check with its replay, future and new-stream rules, the answered-peer table, the
+addressing filter), then into the bridge's listen filter (frames with the vehicle's ids dropped,
+the per-source token bucket), its inbox, the world thread (ingestion, world updates, triggers) and,
+for the jobs the world thread posts, the mission thread: a share of the fuzzed worlds is really
+planned and uploaded to the SITL (superseded jobs are skipped, as live). Most datagrams go to the
+listen link (from 64 local source ports the harness owns); a tenth go to the vehicle link, as
+spoofed unsigned telemetry would.
 
-Inputs come from three generators, seeded (:class:`FrameGenerator`): random bytes; valid frames
-mutated (bit flips, byte overwrites, truncation, splicing, duplicated frames); and well-formed
-frames (right length and CRC, optionally signed with the right or a wrong key, or replayed) of the
-messages the bridge acts on, with random field values biased to edge cases (NaN, inf, zero,
-negative, type limits). The test suite runs a few thousand frames, and drives the same target from
-hypothesis; this bench runs ``--minutes`` (default: 10⁶ frames, ``--quick``: 10⁵).
+Checked throughout: no frame that is not a genuine, fresh, correctly signed frame of its datagram
+gets past the listen link (**accepted wrongly**); every threat, the target, home and the vehicle
+state in the bridge's world stay valid (finite, in range, within the limits; sampled every 64
+datagrams and at the end); the link answers no address that never sent a good signed frame; no
+exception is logged by the bridge's threads or escapes the reader path (**crashes**). A planner
+timeout under the load is reported, not counted as a crash.
+
+Inputs come from seeded generators (:class:`FrameGenerator`), one kind per datagram (the rows of
+the README's table): random bytes; valid frames mutated (bit flips, byte overwrites, truncation,
+appended bytes, the length byte); well-formed unsigned frames; frames signed with a wrong key;
+replays of captured good frames; good frames dated beyond the future bound; several frames in one
+datagram; correctly signed frames with random field values biased to edge cases (NaN, inf, zero,
+negative, type limits); and unsigned random telemetry on the vehicle link. The test suite runs a
+few thousand datagrams and drives the same target from hypothesis; the bench runs ``--minutes``
+(default: 10⁶ frames, ``--quick``: 10⁵).
 
 Where atheris is installed (``pip install lavlink[fuzz]``), the bench then runs it too, coverage-
 guided over the lavlink code, in a subprocess (``python -m lavlink.bench.fuzz --atheris
--runs=N``): each input is decoded into datagrams, raw or well-formed frames whose message type,
-source and field values libFuzzer chooses (:func:`atheris_datagrams`).
+-runs=N``): each input is decoded into listen-link datagrams, raw or well-formed frames whose
+message type, source and field values libFuzzer chooses (:func:`atheris_datagrams`).
 """
 
 from __future__ import annotations
@@ -29,39 +42,54 @@ import math
 import os
 import random
 import re
+import socket
 import struct
 import subprocess
 import sys
+import tempfile
 import time
 from collections import Counter
 from dataclasses import dataclass, field, replace
+from pathlib import Path
 from typing import Any
 
 from lavlink.bench import BenchOptions
 from lavlink.bench.report import markdown_table, write_results
-from lavlink.bridge.config import BridgeConfig, SecurityConfig
-from lavlink.bridge.core import BridgeCore, CycleOutcome, PlanState
+from lavlink.bridge.bridge import Bridge
+from lavlink.bridge.config import BridgeConfig, SecurityConfig, TargetConfig
 from lavlink.bridge.ingest import MAX_ALTITUDE_M
 from lavlink.bridge.world import ThreatTrack, World
 from lavlink.mavlink.dialect import load
+from lavlink.mavlink.link import MavLink
 from lavlink.progress import StatusLine
-from lavlink.security import LinkSigning, SigningConfig, signed_frame, wall_ticks
+from lavlink.security import DEFAULT_MAX_FUTURE_S, TICKS_PER_S, signed_frame, wall_ticks
 
 log = logging.getLogger(__name__)
 
 KEY = bytes(range(32))
 WRONG_KEY = bytes(32)
+HOME = (47.397742, 8.545594, 488.0)
+TARGET = (47.40, 8.70)
 #: the messages the bridge acts on (most weight) and a few it only passes by
 TARGETED = ("LAV_THREAT", "LAV_TARGET", "ADSB_VEHICLE", "GLOBAL_POSITION_INT", "HOME_POSITION", "MISSION_CURRENT",
             "HEARTBEAT")
 BYSTANDERS = ("MISSION_ITEM_INT", "MISSION_COUNT", "STATUSTEXT", "COMMAND_LONG", "LAV_PLAN_STATUS")
+VEHICLE_MESSAGES = ("GLOBAL_POSITION_INT", "HOME_POSITION", "MISSION_CURRENT", "HEARTBEAT", "ADSB_VEHICLE",
+                    "MISSION_ITEM_INT", "MISSION_COUNT", "MISSION_ACK", "COMMAND_ACK")
+#: listen-link sources: the allowed feeds, the vehicle's own ids (spoofed), others
 SOURCES = ((1, 1), (250, 190), (251, 190), (1, 195), (255, 190))
-POLL_EVERY = 64            # frames between core.poll() calls
+RANDOM_SOURCES = 256        # plus this many random (system, component) pairs, drawn once per seed
+PEER_PORTS = 64             # local source ports the listen-link datagrams come from
+CHECK_EVERY = 64            # datagrams between checks of the bridge's world
 _INT_RANGES = {"int8_t": (-2**7, 2**7 - 1), "uint8_t": (0, 2**8 - 1), "int16_t": (-2**15, 2**15 - 1),
                "uint16_t": (0, 2**16 - 1), "int32_t": (-2**31, 2**31 - 1), "uint32_t": (0, 2**32 - 1),
                "int64_t": (-2**63, 2**63 - 1), "uint64_t": (0, 2**64 - 1)}
 _FLOATS = (0.0, -0.0, 1.0, -1.0, math.nan, math.inf, -math.inf, 1e-45, 3.4e38, -3.4e38, 50_000.0, 50_000.1,
            100.0, 100.1, 400.0, 401.0, 20_000.0, 20_001.0)
+#: the attacks, in the order of the report; those reaching the core are judged by the world checks
+ATTACKS = ("random bytes", "mutated frames", "unsigned frames", "wrong key", "replayed captures",
+           "dated ahead", "several frames per datagram", "signed, random values", "vehicle link: random telemetry")
+VALUE_ATTACKS = ("signed, random values", "vehicle link: random telemetry")
 
 
 def field_lengths(cls: Any) -> list[int]:
@@ -71,28 +99,61 @@ def field_lengths(cls: Any) -> list[int]:
 
 
 class FuzzFailure(AssertionError):
-    """An invariant of the world model broke, or the core raised."""
+    """An invariant of the world model broke, or the bridge raised."""
+
+
+@dataclass
+class AttackStats:
+    """One kind of hostile datagram: frames tried, stopped at the link, handed to the bridge, and
+    frames that got past the link without being genuine (must be 0)."""
+
+    tried: int = 0
+    stopped: int = 0
+    delivered: int = 0
+    accepted_wrongly: int = 0
 
 
 @dataclass
 class FuzzStats:
     frames: int = 0
     datagrams: int = 0
-    messages: int = 0          # decoded messages that reached the core
-    parser_errors: int = 0     # exceptions inside pymavlink (the link catches and counts these)
-    bad_data: int = 0          # BAD_DATA: CRC, length, signature
+    delivered: int = 0         # frames the links handed to the bridge (its filters and inbox next)
+    bad_data: int = 0          # BAD_DATA and unparseable input at the links
     crashes: int = 0
     invalid_accepted: int = 0
-    accepted: Counter[str] = field(default_factory=Counter)
-    rejected: Counter[str] = field(default_factory=Counter)
+    answered_wrongly: int = 0  # answered addresses that never sent a good signed frame
+    attacks: dict[str, AttackStats] = field(default_factory=lambda: {k: AttackStats() for k in ATTACKS})
+    accepted: Counter[str] = field(default_factory=Counter)     # by the ingestion, per message type
+    rejected: Counter[str] = field(default_factory=Counter)     # by the ingestion, per reason
+    dropped: dict[str, int] = field(default_factory=dict)       # by the bridge's filters, per reason
+    signing: dict[str, int] = field(default_factory=dict)       # the listen link's signature check
+    cycles: int = 0            # planning cycles the mission thread ran on fuzzed worlds
+    outcomes: Counter[str] = field(default_factory=Counter)
+    planner_timeouts: int = 0
     failures: list[str] = field(default_factory=list)
 
 
-def fuzz_config() -> BridgeConfig:
-    """Small limits, so that the fuzzer reaches them; an allow-list, so that it is exercised."""
+@dataclass(frozen=True)
+class Datagram:
+    """One generated datagram: its bytes, its kind (an :data:`ATTACKS` row), how many frames it was
+    built from, the genuine fresh frames it holds (the only ones the listen link may pass), the link
+    it goes to and the sender address."""
+
+    data: bytes
+    kind: str
+    frames: int = 1
+    genuine: frozenset[bytes] = frozenset()
+    link: str = "listen"
+    sender: int = 0             # index into the target's peer ports
+
+
+def fuzz_config(key_file: str = "", state_dir: str = "") -> BridgeConfig:
+    """The default configuration (signed listen link) with small limits, so that the fuzzer reaches
+    them, an allow-list, so that it is exercised, and a quick planner, so that many jobs are planned."""
     base = BridgeConfig()
     return replace(base, threats=replace(base.threats, max_count=8),
-                   security=SecurityConfig(sign_listen=False, sources=(250, 1)))
+                   planner=replace(base.planner, n=10, evaluations=1200),
+                   security=SecurityConfig(key_file=key_file, state_dir=state_dir, sources=(250, 1)))
 
 
 def threat_problem(t: ThreatTrack, config: BridgeConfig) -> str | None:
@@ -138,90 +199,175 @@ def world_problems(world: World, config: BridgeConfig) -> list[str]:
     return problems
 
 
+class _Crashes(logging.Handler):
+    """Counts what the bridge's threads log with a traceback (a world input or a cycle that raised)."""
+
+    def __init__(self) -> None:
+        super().__init__(logging.ERROR)
+        self.records: list[str] = []
+
+    def emit(self, record: logging.LogRecord) -> None:
+        if record.exc_info:
+            self.records.append(f"{record.name}: {record.getMessage()} ({record.exc_info[1]!r})")
+
+
 class FuzzTarget:
-    """Datagrams in, through the parser (with the signature check) and the bridge core."""
+    """The live bridge (default configuration, a key, threads running) next to the SITL vehicle;
+    :meth:`feed` puts one datagram into a link's reader path. Use as a context manager."""
 
-    def __init__(self, config: BridgeConfig | None = None) -> None:
-        self.config = config or fuzz_config()
+    def __init__(self, folder: Path | None = None, config: BridgeConfig | None = None) -> None:
+        from lavlink_sim.vehicle import SitlVehicle, VehicleOptions
+
+        self._tmp = tempfile.TemporaryDirectory(prefix="lavlink-fuzz-") if folder is None else None
+        self.folder = Path(self._tmp.name) if self._tmp is not None else Path(folder)
+        self.folder.mkdir(parents=True, exist_ok=True)
+        key_file = self.folder / "fuzz.key"
+        key_file.unlink(missing_ok=True)
+        fd = os.open(key_file, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)   # KEY: the generator signs with it
+        os.write(fd, KEY)
+        os.close(fd)
+        for old in self.folder.glob("fuzz.key.*.signing.json"):
+            old.unlink()             # a fresh signing state: the generator's timestamps start now
+        self.config = config or fuzz_config(str(key_file), str(self.folder))
         self.mav = load()
-        self.parser = self.mav.MAVLink(None)
-        self.parser.robust_parsing = True        # as every mavutil connection (and so every link) parses
-        # the signature check of a signed link, letting unsigned frames through (so they reach the
-        # core): signed frames with the right key pass, wrong keys and replays are refused
-        self.signing = LinkSigning(SigningConfig(KEY, allow_all_unsigned=True), "fuzz")
-        self.signing.attach(self.parser)
-        self.core = BridgeCore(self.config)
         self.stats = FuzzStats()
-        self.now = 1000.0
+        self._crashes = _Crashes()
+        self._logged = 0
+        logging.getLogger("lavlink").addHandler(self._crashes)
+        self.vehicle = SitlVehicle(VehicleOptions(home=HOME, speed_mps=30.0, speedup=5.0)).start()
+        self.bridge = Bridge(self.config, self.vehicle.url, "udpin:127.0.0.1:0",
+                             target=TargetConfig(*TARGET)).start()
+        # the listen-link senders: ports of ours, so that whatever the bridge answers stays here
+        self._peers = [socket.socket(socket.AF_INET, socket.SOCK_DGRAM) for _ in range(PEER_PORTS)]
+        for s in self._peers:
+            s.bind(("127.0.0.1", 0))
+        self.addresses = [s.getsockname() for s in self._peers]
+        self._vouched: set[tuple[str, int]] = set()
+        self._vehicle_address = ("127.0.0.1", self.vehicle.port)
+        self._closed = False
 
-    def feed(self, datagram: bytes, frames: int = 1) -> None:
-        """One datagram (``frames``: how many frames it was built from, for the count)."""
+    def __enter__(self) -> FuzzTarget:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    # --- feeding -----------------------------------------------------------------------------------
+
+    def feed(self, dg: Datagram) -> None:
         s = self.stats
         s.datagrams += 1
-        s.frames += frames
-        self.now += 0.001
-        mav = self.parser
+        s.frames += dg.frames
+        attack = s.attacks.setdefault(dg.kind, AttackStats())
+        attack.tried += dg.frames
+        link: MavLink = self.bridge.listen_link if dg.link == "listen" else self.bridge.vehicle_link
+        sender = self.addresses[dg.sender % PEER_PORTS] if dg.link == "listen" else self._vehicle_address
+        bad = link.bad
         try:
-            msgs = mav.parse_buffer(datagram) or []
-        except Exception:          # what MavLink._run catches and counts as unparseable
-            s.parser_errors += 1
-            msgs = []
-        finally:                   # as MavLink._read_datagram: a datagram holds whole frames only
-            if mav.buf_len():
-                mav.buf, mav.buf_index = bytearray(), 0
-                mav.expected_length = self.mav.HEADER_LEN_V1 + 2
-        for msg in msgs:
-            if msg.get_type() == "BAD_DATA":
-                s.bad_data += 1
-                continue
-            s.messages += 1
-            self._message(msg)
-            if s.messages % POLL_EVERY == 0:
-                self._poll()
+            delivered = link.receive(dg.data, sender)
+        except Exception as exc:          # the reader path must never raise: the link would die
+            self._fail(f"{dg.link} link: receive({dg.kind}) raised {exc!r}")
+            delivered = []
+        s.bad_data += link.bad - bad
+        s.delivered += len(delivered)
+        attack.delivered += len(delivered)
+        attack.stopped += max(dg.frames - len(delivered), 0)
+        if dg.link == "listen":
+            wrong = [m for m in delivered if bytes(m.get_msgbuf()) not in dg.genuine]
+            if wrong:
+                attack.accepted_wrongly += len(wrong)
+                self._fail(f"listen link passed a {wrong[0].get_type()} from a {dg.kind!r} datagram: "
+                           f"{bytes(dg.data).hex()[:200]}", crash=False)
+            if len(wrong) < len(delivered):
+                self._vouched.add(sender)
+        if s.datagrams % CHECK_EVERY == 0:
+            self.check()
 
-    def _message(self, msg: Any) -> None:
-        s = self.stats
-        try:
-            self.core.on_message(msg, self.now)
-        except Exception as exc:
-            self._fail(f"core.on_message({msg.get_type()}) raised {exc!r}")
-            return
-        problems = world_problems(self.core.world, self.config)
+    def check(self) -> None:
+        """The bridge's current world must be valid; no thread may have logged an exception."""
+        problems = world_problems(self.bridge.world, self.config)
         if problems:
-            s.invalid_accepted += 1
-            self._fail(f"after {msg.get_type()} from {msg.get_srcSystem()}: {problems[0]}")
+            self.stats.invalid_accepted += 1
+            self._fail(f"invalid world: {problems[0]}", crash=False)
+        while self._logged < len(self._crashes.records):
+            self._fail(self._crashes.records[self._logged])
+            self._logged += 1
 
-    def _poll(self) -> None:
-        try:
-            job = self.core.poll(self.now)
-            self.core.housekeeping(self.now)
-            if job is not None:            # no planning here: the cycle "fails", as a planner error would
-                self.core.on_outcome(CycleOutcome(job=job, state=PlanState.ERROR, note="fuzz"))
-        except Exception as exc:
-            self._fail(f"core.poll/on_outcome raised {exc!r}")
-
-    def _fail(self, what: str) -> None:
-        self.stats.crashes += 1
+    def _fail(self, what: str, crash: bool = True) -> None:
+        if crash:
+            self.stats.crashes += 1
         if len(self.stats.failures) < 20:
             self.stats.failures.append(what)
             log.error("fuzz: %s", what)
 
+    # --- the end -----------------------------------------------------------------------------------
+
+    def settle(self, timeout_s: float = 10.0) -> None:
+        """Wait (bounded) until the world thread has taken in what was fed."""
+        deadline = time.monotonic() + timeout_s
+        last, stable = -1, 0
+        while time.monotonic() < deadline and stable < 3:
+            snap = self.bridge.snapshot()
+            seen = sum(snap.rejected.values()) + snap.cycles + len(snap.dropped) + sum(snap.dropped.values())
+            stable = stable + 1 if seen == last else 0
+            last = seen
+            time.sleep(0.1)        # polling another thread's progress; it signals nothing
+
     def finish(self) -> FuzzStats:
-        self.stats.accepted = Counter(self.core.ingestor.accepted)
-        self.stats.rejected = Counter(self.core.ingestor.rejected)
-        return self.stats
+        """Settle, check a last time, collect the counters (the target keeps running)."""
+        self.settle()
+        self.check()
+        s = self.stats
+        snap = self.bridge.snapshot()
+        s.rejected = Counter(snap.rejected)
+        s.dropped = dict(snap.dropped)
+        s.accepted = Counter(dict(self.bridge.ingestor.accepted))
+        sig = snap.signing.get("listen")
+        s.signing = {} if sig is None else {k: getattr(sig, k) for k in ("good", "unsigned_rejected", "wrong_key",
+                                                                      "replayed", "future")}
+        s.cycles = snap.cycles
+        s.outcomes = Counter(_state_name(o.state) for o in snap.outcomes)
+        s.planner_timeouts = getattr(snap, "planner_timeouts", 0)
+        s.answered_wrongly = len(self.bridge.listen_link.answered - self._vouched)
+        if s.answered_wrongly:
+            self._fail(f"the listen link answers {s.answered_wrongly} address(es) that never sent a good frame")
+        return s
+
+    def close(self) -> None:
+        if self._closed:
+            return
+        self._closed = True
+        logging.getLogger("lavlink").removeHandler(self._crashes)
+        try:
+            self.bridge.stop()
+        finally:
+            self.vehicle.stop()
+            for s in self._peers:
+                s.close()
+            if self._tmp is not None:
+                self._tmp.cleanup()
+
+
+def _state_name(state: Any) -> str:
+    name = getattr(state, "name", None)           # an enum
+    if isinstance(name, str):
+        return name
+    from lavlink.bridge.bridge import PlanState
+    return str(PlanState.name(state))
 
 
 class FrameGenerator:
-    """Seeded hostile datagrams: (bytes, frames it holds)."""
+    """Seeded hostile datagrams, one :class:`Datagram` (and one :data:`ATTACKS` kind) at a time."""
 
     def __init__(self, seed: int) -> None:
         self.rng = random.Random(seed)
         self.mav = load()
-        self.classes = {name: self.mav.mavlink_map[self.mav.__dict__[f"MAVLINK_MSG_ID_{name}"]]
-                        for name in TARGETED + BYSTANDERS}
-        self.captured: list[bytes] = []     # signed frames sent before, for replays
+        names = set(TARGETED + BYSTANDERS + VEHICLE_MESSAGES)
+        self.classes = {name: self.mav.mavlink_map[getattr(self.mav, f"MAVLINK_MSG_ID_{name}")] for name in names}
+        self.sources = [*SOURCES, *((self.rng.randint(0, 255), self.rng.randint(0, 255)) for _ in range(RANDOM_SOURCES))]
+        self.captured: list[bytes] = []     # good signed frames sent before, for replays
         self.seq = 0
+        self.clock = wall_ticks()           # each signed frame is newer than the one before
 
     # --- field values ---
     def _int(self, kind: str) -> int:
@@ -249,49 +395,84 @@ class FrameGenerator:
         one = self._float if kind in ("float", "double") else (lambda: self._int(kind))
         return [one() for _ in range(length)] if length else one()
 
-    def message(self) -> Any:
-        names = TARGETED if self.rng.random() < 0.85 else BYSTANDERS
+    def message(self, names: tuple[str, ...] | None = None) -> Any:
+        if names is None:
+            names = TARGETED if self.rng.random() < 0.85 else BYSTANDERS
         cls = self.classes[self.rng.choice(names)]
         return cls(*[self._value(k, n) for k, n in zip(cls.fieldtypes, field_lengths(cls))])
 
     def _source(self) -> tuple[int, int]:
-        if self.rng.random() < 0.8:
-            return self.rng.choice(SOURCES)
-        return self.rng.randint(0, 255), self.rng.randint(0, 255)
+        return self.rng.choice(self.sources) if self.rng.random() < 0.2 else self.rng.choice(SOURCES)
 
-    def valid_frame(self) -> bytes:
-        """A well-formed frame: random values, right CRC; unsigned, signed, wrong key or a replay."""
-        msg = self.message()
+    def _next_timestamp(self) -> int:
+        self.clock = max(self.clock + 1, wall_ticks())
+        return self.clock
+
+    def frame(self, key: bytes | None, *, timestamp: int | None = None, names: tuple[str, ...] | None = None,
+              src: tuple[int, int] | None = None) -> bytes | None:
+        """A well-formed frame with random values (None when pack() refuses a value)."""
         self.seq += 1
-        r = self.rng.random()
-        key = None if r < 0.6 else (KEY if r < 0.9 else WRONG_KEY)
         try:
-            frame = signed_frame(self.mav, msg, key, self._source(), seq=self.seq,
-                                 timestamp=wall_ticks() + self.seq if key else None)
-        except (struct.error, TypeError, ValueError, OverflowError):   # a value pack() refuses: raw bytes
-            return self.rng.randbytes(self.rng.randint(1, 64))
-        if key is KEY:
+            return signed_frame(self.mav, self.message(names), key, src or self._source(), seq=self.seq,
+                                timestamp=(self._next_timestamp() if timestamp is None else timestamp) if key else None)
+        except (struct.error, TypeError, ValueError, OverflowError):
+            return None
+
+    def _good(self) -> bytes | None:
+        """A fresh good frame, kept for replays (a lone good frame always passes the signature
+        check, so a later copy of it is a replay)."""
+        frame = self.frame(KEY)
+        if frame is not None:
             if len(self.captured) < 256:
                 self.captured.append(frame)
             else:
                 self.captured[self.rng.randrange(256)] = frame
         return frame
 
-    def datagram(self) -> tuple[bytes, int]:
+    def datagram(self) -> Datagram:
         r = self.rng.random()
-        if r < 0.10:
-            return self.rng.randbytes(self.rng.randint(0, 300)), 1
-        if r < 0.45:
-            return self._mutated(self.valid_frame()), 1
-        if r < 0.50 and self.captured:
-            return self.rng.choice(self.captured), 1                       # a replay
-        if r < 0.58:
-            n = self.rng.randint(2, 6)                                     # several frames in one datagram
-            frames = [self.valid_frame() for _ in range(n)]
+        sender = self.rng.randrange(PEER_PORTS)
+        if r < 0.08:
+            return Datagram(self.rng.randbytes(self.rng.randint(0, 300)), "random bytes", sender=sender)
+        if r < 0.30:
+            signed = self.rng.random() < 0.5
+            base = self.frame(KEY if signed else None)
+            if base is None:
+                return Datagram(self.rng.randbytes(20), "random bytes", sender=sender)
+            data = self._mutated(base)
+            # appended bytes leave a genuine frame genuine; any other change must stop it
+            genuine = frozenset({base}) if signed and data.startswith(base) else frozenset()
+            return Datagram(data, "mutated frames", genuine=genuine, sender=sender)
+        if r < 0.42:
+            frame = self.frame(None)
+            return Datagram(frame or b"", "unsigned frames", sender=sender)
+        if r < 0.48:
+            frame = self.frame(WRONG_KEY)
+            return Datagram(frame or b"", "wrong key", sender=sender)
+        if r < 0.53 and self.captured:
+            return Datagram(self.rng.choice(self.captured), "replayed captures", sender=sender)
+        if r < 0.56:
+            ahead = wall_ticks() + int((DEFAULT_MAX_FUTURE_S + self.rng.uniform(1.0, 86_400.0)) * TICKS_PER_S)
+            return Datagram(self.frame(KEY, timestamp=ahead) or b"", "dated ahead", sender=sender)
+        if r < 0.62:
+            n = self.rng.randint(2, 6)
+            frames: list[bytes] = []
+            genuine: set[bytes] = set()
+            for _ in range(n):
+                signed = self.rng.random() < 0.5
+                f = self.frame(KEY if signed else None)
+                if f is not None:
+                    frames.append(f)
+                    genuine |= {f} if signed else set()
             if self.rng.random() < 0.5:
-                frames.insert(self.rng.randrange(n), self.rng.randbytes(self.rng.randint(1, 20)))
-            return b"".join(frames), n
-        return self.valid_frame(), 1
+                frames.insert(self.rng.randrange(len(frames) + 1), self.rng.randbytes(self.rng.randint(1, 20)))
+            return Datagram(b"".join(frames), "several frames per datagram", n, frozenset(genuine), sender=sender)
+        if r < 0.90:
+            frame = self._good()
+            return Datagram(frame or b"", "signed, random values", genuine=frozenset({frame} if frame else ()),
+                            sender=sender)
+        frame = self.frame(None, names=VEHICLE_MESSAGES, src=(1, 1) if self.rng.random() < 0.8 else None)
+        return Datagram(frame or b"", "vehicle link: random telemetry", link="vehicle")
 
     def _mutated(self, frame: bytes) -> bytes:
         data = bytearray(frame)
@@ -311,23 +492,25 @@ class FrameGenerator:
         return bytes(data)
 
 
-def run_fuzz(frames: int, seed: int = 0, *, seconds: float | None = None, status: StatusLine | None = None) -> FuzzStats:
+def run_fuzz(frames: int, seed: int = 0, *, seconds: float | None = None, status: StatusLine | None = None,
+             folder: Path | None = None) -> FuzzStats:
     """Feed ``frames`` generated frames (or for ``seconds``) into a fresh :class:`FuzzTarget`."""
-    target, gen = FuzzTarget(), FrameGenerator(seed)
-    started = time.monotonic()
-    for i in range(frames):
-        data, n = gen.datagram()
-        target.feed(data, n)
-        if target.stats.frames >= frames:
-            break
-        if i % 4096 == 0:
-            elapsed = time.monotonic() - started
-            if seconds is not None and elapsed >= seconds:
+    gen = FrameGenerator(seed)
+    with FuzzTarget(folder) as target:
+        started = time.monotonic()
+        for i in range(frames):
+            target.feed(gen.datagram())
+            if target.stats.frames >= frames:
                 break
-            if status is not None:
-                status.show(f"[fuzz] {target.stats.frames:9d} frames  {target.stats.messages:9d} messages  "
-                            f"crashes {target.stats.crashes}  {elapsed:6.0f} s")
-    return target.finish()
+            if i % 4096 == 0:
+                elapsed = time.monotonic() - started
+                if seconds is not None and elapsed >= seconds:
+                    break
+                if status is not None:
+                    st = target.stats
+                    status.show(f"[fuzz] {st.frames:9d} frames  {st.delivered:9d} delivered  "
+                                f"crashes {st.crashes}  {elapsed:6.0f} s")
+        return target.finish()
 
 
 # --- atheris (coverage-guided, optional) ------------------------------------------------------------
@@ -378,7 +561,7 @@ def atheris_main(argv: list[str]) -> None:
     """The atheris entry point (runs until libFuzzer stops: pass ``-runs=N`` or ``-max_total_time=S``)."""
     import atheris
 
-    logging.disable(logging.CRITICAL)     # the rejections are counted; millions of log lines are not useful
+    logging.disable(logging.WARNING)      # rejections are counted; millions of log lines are not useful
     target = FuzzTarget()
     # this module (and with it the bridge and the dialect) is already imported: instrument what is
     # loaded, so that coverage of the parser, the checks and the core guides libFuzzer
@@ -388,14 +571,15 @@ def atheris_main(argv: list[str]) -> None:
     inputs = [0]
 
     def one_input(data: bytes) -> None:
-        for datagram in atheris_datagrams(data, mav, classes):
-            target.feed(datagram)
-        if target.stats.crashes:
+        for k, datagram in enumerate(atheris_datagrams(data, mav, classes)):
+            # libFuzzer's frames are signed with the key at its own timestamps: genuine when they pass
+            target.feed(Datagram(datagram, "atheris", genuine=frozenset({datagram}), sender=k))
+        if target.stats.crashes or target.stats.invalid_accepted:
             raise FuzzFailure(target.stats.failures[0])    # libFuzzer saves the input that did it
         inputs[0] += 1
         if inputs[0] % ATHERIS_REPORT_EVERY == 0:
             st = target.stats
-            print(f"ATHERIS inputs={inputs[0]} frames={st.frames} messages={st.messages} crashes={st.crashes} "
+            print(f"ATHERIS inputs={inputs[0]} frames={st.frames} messages={st.delivered} crashes={st.crashes} "
                   f"invalid={st.invalid_accepted}", file=sys.stderr, flush=True)
 
     atheris.Setup([sys.argv[0], *argv], one_input)
@@ -430,6 +614,7 @@ def run(options: BenchOptions) -> list[dict[str, Any]]:
     if seconds is not None:
         frames = 10**12                       # the time decides
     rows = []
+    attacks: list[dict[str, Any]] = []
     status = StatusLine(every_s=30.0)
     seeds = options.seeds or 1
     for seed in range(seeds):
@@ -438,27 +623,45 @@ def run(options: BenchOptions) -> list[dict[str, Any]]:
                      seconds=seconds / seeds if seconds else None, status=status)
         elapsed = time.monotonic() - started
         rows.append({"experiment": "fuzz", "seed": seed, "frames": s.frames, "datagrams": s.datagrams,
-                     "messages": s.messages, "parser_errors": s.parser_errors, "bad_data": s.bad_data,
-                     "accepted": sum(s.accepted.values()), "rejected": sum(s.rejected.values()),
-                     "crashes": s.crashes, "invalid_accepted": s.invalid_accepted, "seconds": elapsed,
+                     "delivered": s.delivered, "bad_data": s.bad_data,
+                     "core_accepted": sum(s.accepted.values()), "core_rejected": sum(s.rejected.values()),
+                     "dropped_by_filters": sum(s.dropped.values()), "cycles": s.cycles,
+                     "crashes": s.crashes, "invalid_accepted": s.invalid_accepted,
+                     "answered_wrongly": s.answered_wrongly, "seconds": elapsed,
                      "frames_per_s": s.frames / elapsed if elapsed else float("nan"),
                      "accepted_by_type": dict(s.accepted), "rejected_by_reason": dict(s.rejected),
+                     "dropped_by_reason": s.dropped, "signing": s.signing, "outcomes": dict(s.outcomes),
                      "failures": s.failures})
+        for kind, a in s.attacks.items():
+            if a.tried:
+                attacks.append({"seed": seed, "attack": kind, "tried": a.tried, "stopped_at_link": a.stopped,
+                                "delivered": a.delivered,
+                                "accepted_wrongly": s.invalid_accepted if kind in VALUE_ATTACKS else a.accepted_wrongly})
     status.close()
     guided = run_atheris(20_000 if options.quick else 200_000, options.out / "atheris")
     if guided is not None:
         rows.append(guided)
-    columns = ["seed", "frames", "inputs", "datagrams", "messages", "bad_data", "parser_errors", "accepted", "rejected",
-               "crashes", "invalid_accepted", "coverage_edges", "seconds", "frames_per_s"]
-    md = ("## fuzz: hostile datagrams into the parser, the signature check and the bridge core\n\n"
-          + markdown_table(rows, columns) + "\n\nrejections by reason (all seeds): "
-          + ", ".join(f"{k} {v}" for k, v in sum((Counter(r.get("rejected_by_reason", {})) for r in rows), Counter())
-                      .most_common()) + "\n")
+    columns = ["seed", "frames", "inputs", "datagrams", "delivered", "bad_data", "core_accepted", "core_rejected",
+               "dropped_by_filters", "cycles", "crashes", "invalid_accepted", "answered_wrongly", "coverage_edges",
+               "seconds", "frames_per_s"]
+    def total(key: str) -> Counter[str]:
+        return sum((Counter(r.get(key, {})) for r in rows), Counter())
+    md = ("## fuzz: hostile datagrams into the live bridge (default configuration, signed listen link)\n\n"
+          + markdown_table(rows, columns)
+          + "\n\n### by attack (accepted wrongly: frames past the listen link that were not genuine; for the "
+            "value attacks, invalid states found in the bridge's world)\n\n"
+          + markdown_table(attacks, ["seed", "attack", "tried", "stopped_at_link", "delivered", "accepted_wrongly"])
+          + "\n\nlisten-link signature check: " + ", ".join(f"{k} {v}" for k, v in total("signing").items())
+          + "\n\ndropped by the bridge's filters: " + ", ".join(f"{k} {v}" for k, v in
+                                                                total("dropped_by_reason").most_common())
+          + "\n\nrejected by the ingestion: " + ", ".join(f"{k} {v}" for k, v in total("rejected_by_reason").most_common())
+          + "\n\nplanning cycles on fuzzed worlds, by outcome: " + ", ".join(f"{k} {v}" for k, v in
+                                                                           total("outcomes").most_common()) + "\n")
     for r in rows:
         for f in r.get("failures", []):
             md += f"\n- seed {r['seed']}: {f}"
     print(md)
-    write_results(options.out, rows, md)
+    write_results(options.out, [*rows, *({"experiment": "fuzz-attack", **a} for a in attacks)], md)
     return rows
 
 

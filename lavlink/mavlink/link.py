@@ -193,6 +193,7 @@ class MavLink:
         self.received = 0
         self.bad = 0
         self.stream_ended = 0     # times a TCP or serial stream ended (and was reopened, or not yet)
+        self.unknown_dropped = 0  # frames of unknown message ids dropped on a signed link (unauthenticated)
 
     @property
     def signed(self) -> bool:
@@ -375,14 +376,23 @@ class MavLink:
                 data, sender = got
                 if not data:
                     break
-                try:
-                    msgs = self._parse(conn, data, sender)
-                except Exception as exc:  # pymavlink raises assorted errors on garbage
-                    log.debug("%s: unparseable input dropped: %s", self.name, exc)
-                    self.bad += 1
-                    continue
-                for msg in msgs:
-                    self._dispatch(msg)
+                self.receive(data, sender)
+
+    def receive(self, data: bytes, sender: Any = None) -> list[Any]:
+        """What the reader thread does with bytes that arrived (one datagram, or a piece of a
+        stream) from ``sender``: parse and check them, answer the sender if a frame vouches for it,
+        and hand every good frame addressed to us to the subscribers. Returns those frames.
+
+        Public so that a harness can drive the real path without a socket (``lavlink bench fuzz``)."""
+        conn = self._conn
+        assert conn is not None, "the link is not started"
+        try:
+            msgs = self._parse(conn, data, sender)
+        except Exception as exc:  # pymavlink raises assorted errors on garbage
+            log.debug("%s: unparseable input dropped: %s", self.name, exc)
+            self.bad += 1
+            return []
+        return [msg for msg in msgs if self._dispatch(msg)]
 
     def _parse(self, conn: Transport, data: bytes, sender: Any) -> list[Any]:
         """The frames in ``data``; on udpin, the sender is answered from now on if one of them counts."""
@@ -414,16 +424,24 @@ class MavLink:
         mav.buf, mav.buf_index = bytearray(), 0
         mav.expected_length = self.mav.HEADER_LEN_V1 + 2
 
-    def _dispatch(self, msg: Any) -> None:
+    def _dispatch(self, msg: Any) -> bool:
+        """Hand ``msg`` to the subscribers; False when it is bad or addressed to someone else."""
         if msg.get_type() == "BAD_DATA":
             self.bad += 1
             log.debug("%s: bad data: %s", self.name, getattr(msg, "reason", ""))
-            return
+            return False
+        if self._signing is not None and isinstance(msg, self.mav.MAVLink_unknown):
+            # pymavlink returns frames of unknown message ids before it checks their CRC or signature:
+            # on a signed link they are unauthenticated, and would spend a spoofed source's rate
+            # limit and inbox room. lavlink acts on none of them.
+            self.bad += 1
+            self.unknown_dropped += 1
+            return False
         self.received += 1
         if self._tlog is not None and self._tlog_received:
             self._tlog.write_message(msg)
         if not self._accept(msg):
-            return
+            return False
         if msg.get_type() == "HEARTBEAT":
             with self._peers:
                 self._heartbeats[(msg.get_srcSystem(), msg.get_srcComponent())] = msg
@@ -432,6 +450,7 @@ class MavLink:
             subs = list(self._subs)
         for sub in subs:
             sub._put(msg)
+        return True
 
 
 class Machine(Protocol):
