@@ -2,11 +2,13 @@
 
 Two parts, both over real UDP on 127.0.0.1:
 
-1. **Lossy uploads**: the SITL vehicle behind the lossy proxy (30 % of the datagrams dropped each
-   way, seeded), and (a) single mission uploads straight through it with the default transfer
-   timeouts and retries (each checked by a download), and (b) the in-process bridge replanning for
-   a moving threat, with its own upload retries; at the end the vehicle's mission must equal the
-   bridge's last accepted plan.
+1. **Lossy uploads**: the SITL vehicle (its ArduPilot profile: paced item requests, in-place
+   writes) behind the lossy proxy (30 % of the datagrams dropped each way, seeded), and (a) single
+   mission uploads straight through it with the default transfer timeouts and retries (each
+   compared with the mission in the simulator's memory), and (b) the in-process bridge replanning
+   for a moving threat, with its own upload retries; at the end the vehicle's mission (read from
+   the simulator, then downloaded once over the lossy link) must equal the bridge's last accepted
+   plan.
 2. **Soak**: the bridge as a separate process (``lavlink bridge``, signing on, a fresh key), the
    SITL vehicle, a signed threat feed moving 30 threats at 20 messages/s, an ADS-B feed with 80
    tracks at 40 messages/s, and an unsigned intruder at 10 messages/s, for M minutes (default 10;
@@ -199,7 +201,8 @@ def soak(minutes: float, out: Path, seed: int = 0) -> tuple[dict[str, Any], list
                        signing=SigningConfig(key))
         intruder = MavLink(url, source_system=66, source_component=190, heartbeat=None, name="soak-intruder")
         status = StatusLine(every_s=30.0)
-        alive, complete, sig = False, False, {}
+        alive, complete = False, False
+        sig: dict[str, Any] = {}
         try:
             for link in (threats, adsb, intruder):
                 link.start()
@@ -247,7 +250,6 @@ def soak(minutes: float, out: Path, seed: int = 0) -> tuple[dict[str, Any], list
             mission = vehicle.mission()
             complete = bool(mission) and mission[-1].command == MAV_CMD_NAV_LOITER_UNLIM and \
                 last_status is not None and last_status.items == len(mission)
-            sig = {}
         finally:
             status.close()
             for link in (threats, adsb, intruder):
