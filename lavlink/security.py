@@ -347,10 +347,11 @@ class LinkSigning:
         self._reserved = dict(streams)
         self._out_reserved = out
 
-    def close(self) -> None:
-        """Write the exact state (nothing more is accepted after this) and release the state file."""
+    def close(self, *, save: bool = True) -> None:
+        """Write the exact state (nothing more is accepted after this; ``save=False``: a link that
+        never ran) and release the state file."""
         try:
-            if self._mav is not None and self.config.state_file is not None:
+            if save and self._mav is not None and self.config.state_file is not None:
                 self._write(self.state())
         finally:
             if self._lock is not None:

@@ -262,14 +262,16 @@ def test_configured_addresses_are_answered_before_they_speak_and_never_pushed_ou
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as gcs:
         gcs.bind(("127.0.0.1", 0))
         gcs.settimeout(3.0)
-        gcs_addr = f"127.0.0.1:{gcs.getsockname()[1]}"
+        gcs_addr = f"localhost:{gcs.getsockname()[1]}"
         with MavLink("udpin:127.0.0.1:0", heartbeat=Heartbeat(interval_s=0.05), max_peers=1,
                      answer=[gcs_addr]) as link, socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as other:
             data = gcs.recv(300)                        # a heartbeat, though the GCS never sent anything
             assert MAV.MAVLink(None).parse_buffer(data)[0].get_type() == "HEARTBEAT"
             other.sendto(signed_frame(MAV, threat(1), None, (250, 190)), link.local_address)  # unsigned link
-            assert wait_for(lambda: len(link.answered) == 2, 3.0)
-            assert ("127.0.0.1", gcs.getsockname()[1]) in link.answered
+            gcs.sendto(signed_frame(MAV, threat(2), None, (251, 190)), link.local_address)    # it speaks too
+            assert wait_for(lambda: link.received >= 2, 3.0)
+            # the pinned GCS once (not again as a learned peer), and the one learned peer allowed
+            assert link.answered == {("127.0.0.1", gcs.getsockname()[1]), ("127.0.0.1", other.getsockname()[1])}
     with pytest.raises(LinkError, match="only apply to udpin"):
         MavLink("udpout:127.0.0.1:5", answer=["127.0.0.1:6"])
     with pytest.raises(LinkError, match="HOST:PORT"):

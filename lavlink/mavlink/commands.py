@@ -1,7 +1,8 @@
 """``lavlink mission upload|download|clear``: mission transfer from the command line.
 
 Each prints the result name (``ACCEPTED``, ``TIMEOUT``, ``DENIED``, ``NO_SPACE``…) and exits 0
-only on ACCEPTED (1 on any other result, 2 on a bad file). ``download`` without ``-o`` writes the
+only on ACCEPTED (1 on any other result, 2 on a bad file or a bad ``--connect``: an unknown scheme,
+a port out of range, a refused connection, a missing device, a port in use, each in one line). ``download`` without ``-o`` writes the
 QGC WPL 110 text to stdout and the result line to stderr, so the output can be redirected.
 
 ``lavlink keygen FILE`` writes a new MAVLink 2 signing key (32 random bytes, mode 0600) and

@@ -244,6 +244,8 @@ class MavLink:
                 self._tlog = TlogWriter(self._tlog_path)
         except BaseException:
             conn.close()
+            if self._signing is not None:
+                self._signing.close(save=False)     # release the state file for the next try
             raise
         self._conn = conn
         self._worker.start()

@@ -208,7 +208,8 @@ class UdpIn(Transport):
         sock.setblocking(False)
         self.port = sock
         self.max_peers = max_peers
-        self.pinned = tuple(dict.fromkeys(answer))
+        # as recvfrom reports senders (numeric), so that a configured GCS that speaks is not added twice
+        self.pinned = tuple(dict.fromkeys(_resolve(url, h, p) for h, p in answer))
         self._peers: dict[tuple[str, int], None] = {}   # admitted senders, oldest first
         self.evicted = 0
 
