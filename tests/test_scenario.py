@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+import math
+from dataclasses import replace
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from lavlink.scenario import ScenarioError, load_scenario
@@ -84,4 +87,15 @@ def test_generator_is_seeded_and_keeps_start_and_target_clear() -> None:
         assert len(sc.threats) == 8
         assert not any(t.contains(sc.start) or t.contains(sc.target) for t in sc.threats)
         assert all(10 <= t.position[0] <= 80 and 10 <= t.radius <= 15 for t in sc.threats)
-    assert sum(d.redraws for d in drawn) >= 0
+    # centres near the start force redraws: each redrawn scenario's earlier draws really covered it
+    crowded = replace(settings, centre_range=(0.0, 30.0))
+    redrawn = [d for d in draw_scenarios(crowded, 30) if d.redraws > 0]
+    assert len(redrawn) >= 5
+    for d in redrawn:
+        rng = np.random.default_rng(d.seed)        # the generator's draws, in its order
+        for _ in range(d.redraws):
+            centres = rng.uniform(*crowded.centre_range, size=(crowded.threats, 2))
+            radii = rng.uniform(*crowded.radius_range, size=crowded.threats)
+            assert any(math.dist(c, crowded.start) < r or math.dist(c, crowded.target) < r
+                       for c, r in zip(centres, radii))
+        assert not any(t.contains(crowded.start) for t in d.scenario.threats)
