@@ -38,7 +38,7 @@ from lavlink.bench.report import markdown_table, write_results
 from lavlink.bridge.bridge import Bridge, PlanState
 from lavlink.bridge.config import BridgeConfig, TargetConfig, unsigned_config
 from lavlink.geo import LocalFrame
-from lavlink.mavlink.items import MAV_CMD_NAV_LOITER_UNLIM, MAV_CMD_NAV_WAYPOINT, MissionItem, deg_to_e7
+from lavlink.mavlink.items import MAV_CMD_NAV_LOITER_UNLIM, MAV_CMD_NAV_WAYPOINT, MissionItem, deg_to_e7, same_mission
 from lavlink.mavlink.link import Heartbeat, MavLink, MissionLink
 from lavlink.mavlink.result import MissionResult
 from lavlink.progress import StatusLine
@@ -128,14 +128,18 @@ def lossy_uploads(uploads: int, replans: int, seed: int = 0) -> list[dict[str, A
                       in (PlanState.ACTIVE, PlanState.ERROR, PlanState.INFEASIBLE), 60.0)
             snap = bridge.snapshot()
             good = bridge.last_good
+            # compared by meaning: the ArduPilot profile keeps its own home at seq 0 and reports
+            # frame 3 for items uploaded with frame 6, as ArduPilot does
+            home0 = vehicle.options.home_seq0
             consistent = _wait(lambda: good is not None and good.mission is not None
-                               and vehicle.mission() == good.mission.items, 20.0)
+                               and same_mission(vehicle.mission(), good.mission.items, home_at_seq0=home0), 20.0)
             done = MissionResult.ERROR
             for _ in range(3):
                 down = bridge.missions.download()
                 done = down.result
                 if done == MissionResult.ACCEPTED:
-                    consistent = consistent and good is not None and down.items == good.mission.items  # type: ignore[union-attr]
+                    consistent = consistent and good is not None and good.mission is not None and \
+                        same_mission(down.items, good.mission.items, home_at_seq0=home0)
                     break
         uploaded = [o for o in snap.outcomes if o.uploaded or o.upload is not None]
         ok = sum(1 for o in uploaded if o.upload == MissionResult.ACCEPTED)
