@@ -50,15 +50,25 @@ def _cmd_plan(args: argparse.Namespace) -> int:
         evaluations=args.evals,
         seed=args.seed,
     )
-    if args.plot:
+    refused = bool(args.wpl) and not result.feasible and not args.allow_infeasible
+
+    def write_plot(path: Path) -> None:
         from lavlink.plot import plot_plan
 
-        plot_plan(scenario, result, args.plot)
-    refused = bool(args.wpl) and not result.feasible and not args.allow_infeasible
-    if args.wpl and not refused:
+        plot_plan(scenario, result, path)
+
+    def write_mission(path: Path) -> None:
         from lavlink.wpl import write_wpl
 
-        write_wpl(args.wpl, scenario, result.waypoints)
+        write_wpl(path, scenario, result.waypoints)
+
+    for path, write in ((args.plot, write_plot), (None if refused else args.wpl, write_mission)):
+        if path:
+            try:
+                write(path)
+            except OSError as exc:     # an output path that is a folder, or not writable: one line
+                raise ScenarioError(str(path), "<output>", "a file that can be written",
+                                    exc.strerror or str(exc)) from None
     if args.json:
         print(json.dumps(plan_to_json(result)))
     else:

@@ -36,6 +36,7 @@ class Limits:
     max_evaluations: int = 10_000_000
     max_seed: int = 2**64 - 1
     max_extent_m: float = 1e7          # positions, radii and velocities, in metres from the map origin
+    max_map_units: float = 1e7         # ... and in map units whatever units_m is (the planner's arithmetic)
     max_altitude_m: float = 100_000.0
     max_degree: float = 1e6
     max_threat_id: int = 2**31 - 1
@@ -249,8 +250,9 @@ def _within(reader: TableReader, key: str, values: Sequence[float], extent: floa
     """Refuse a coordinate beyond the planning extent (``extent`` map units from the origin)."""
     if any(abs(v) > extent for v in values):
         raise ScenarioError(reader.source, reader.name(key),
-                            f"magnitudes of at most {extent:g} map units ({LIMITS.max_extent_m / 1000:g} km, "
-                            "the planning limit)", list(values) if len(values) > 1 else values[0])
+                            f"magnitudes of at most {extent:g} map units (the planning limit: "
+                            f"{LIMITS.max_extent_m / 1000:g} km, {LIMITS.max_map_units:g} units)",
+                            list(values) if len(values) > 1 else values[0])
 
 
 def parse_planner(pl: TableReader) -> PlannerSettings:
@@ -293,7 +295,7 @@ def parse_scenario(data: Mapping[str, Any], source: str = "<scenario>") -> Scena
                         lon_deg=o.number("lon", REQUIRED, minimum=-180, maximum=180),
                         alt_m=o.number("alt", 0.0, minimum=-LIMITS.max_altitude_m, maximum=LIMITS.max_altitude_m))
     units_m = sc.number("units_m", 1.0, positive=True)
-    extent = LIMITS.max_extent_m / units_m
+    extent = min(LIMITS.max_extent_m / units_m, LIMITS.max_map_units)
     threats_raw = data.get("threats", [])
     if not isinstance(threats_raw, list):
         raise ScenarioError(source, "threats", "an array of tables [[threats]]", type(threats_raw).__name__)

@@ -82,6 +82,7 @@ SMALL = '[scenario]\nname = "s"\nstart = [0, 0]\ntarget = [100, 0]\nunits_m = 10
 
 @pytest.mark.parametrize("extra, edit, words", [
     (["--n", "0"], None, "--n: expected an integer 1..1000, got 0"),
+    (["--wpl", "/"], None, "/: <output>: expected a file that can be written, got 'Is a directory'"),
     (["--n", "-5"], None, "--n: expected an integer 1..1000, got -5"),
     (["--n", "1000000"], None, "--n: expected an integer 1..1000, got 1000000"),
     (["--seed", "-1"], None, "--seed: expected an integer 0..18446744073709551615, got -1"),
@@ -95,6 +96,8 @@ SMALL = '[scenario]\nname = "s"\nstart = [0, 0]\ntarget = [100, 0]\nunits_m = 10
     ([], ("evaluations = 300", "evaluations = 0"), "planner.evaluations: expected an integer >= 1, got 0"),
     ([], ("n = 6", "n = 100000"), "planner.n: expected an integer 1..1000"),
     ([], ("units_m = 1000", "units_m = 1000\naltitude = 120"), "scenario.altitude: expected one of the keys"),
+    ([], ("target = [100, 0]\nunits_m = 1000", "target = [1e300, 0]\nunits_m = 1e-300"),
+     "scenario.target: expected magnitudes of at most 1e+07 map units"),
 ])
 def test_bad_plan_input_is_one_line_and_exit_2(tmp_path: Path, capsys: pytest.CaptureFixture[str],
                                               extra: list[str], edit: tuple[str, str] | None, words: str) -> None:
