@@ -246,8 +246,13 @@ class StateLock:
 
     def acquire(self) -> StateLock:
         """Take the lock or raise :class:`SigningStateError` (another process holds it)."""
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o600)
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o600)
+        except OSError as exc:
+            # no crash protection without a writable state: refuse at start rather than run unprotected
+            raise SigningStateError(f"{self.path.parent}: cannot keep the signing state there "
+                                    f"({exc.strerror or exc}); security.state_dir must be a writable folder") from None
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:

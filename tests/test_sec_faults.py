@@ -320,3 +320,13 @@ def test_signing_reset_command(tmp_path: Path, capsys: pytest.CaptureFixture[str
     assert main(["signing", "show", "--config", str(tmp_path / "missing.toml")]) == 2
     assert "missing.toml" in capsys.readouterr().err
     assert os.stat(listen).st_mode & 0o077 == 0
+
+
+def test_a_state_dir_that_cannot_be_written_refuses_the_link_in_one_line(tmp_path: Path) -> None:
+    blocker = tmp_path / "not-a-folder"
+    blocker.write_text("")
+    link = MavLink("udpin:127.0.0.1:0", heartbeat=None,
+                   signing=SigningConfig(KEY, state_file=blocker / "s.signing.json"))
+    with pytest.raises(LinkError, match="security.state_dir must be a writable folder") as info:
+        link.start()
+    assert "\n" not in str(info.value)
