@@ -37,8 +37,8 @@ from lavlink.progress import StatusLine  # noqa: E402
 from lavlink.report import plan_table  # noqa: E402
 from lavlink.scenario import load_scenario  # noqa: E402
 from lavlink.security import SigningConfig, generate_key, load_key  # noqa: E402
-from sim.feed import ThreatFeed  # noqa: E402
-from sim.vehicle import SitlVehicle, VehicleOptions  # noqa: E402
+from lavlink_sim.feed import ThreatFeed  # noqa: E402
+from lavlink_sim.vehicle import SitlVehicle, VehicleOptions  # noqa: E402
 
 log = logging.getLogger(__name__)
 

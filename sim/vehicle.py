@@ -35,12 +35,13 @@ from typing import Any
 from lavlink.cli import join_option_values
 from lavlink.mavlink.items import MAV_CMD_NAV_WAYPOINT, MAV_FRAME_GLOBAL_INT, MissionItem, MissionType, deg_to_e7
 from lavlink.mavlink.link import MavLink
+from lavlink.mavlink.transport import LinkError
 from lavlink.mavlink.server import MissionServer, check_like_an_autopilot
 from lavlink.mavlink.transfer import PlanAccepted, PlanCleared, PlanWritten, TransferConfig
 from lavlink.mavlink.worker import Worker
 from lavlink.security import SigningConfig
-from sim.flight import STEP_S, FlightModel, FlightSettings
-from sim.profiles import PROFILES, VehicleProfile
+from .flight import STEP_S, FlightModel, FlightSettings
+from .profiles import PROFILES, VehicleProfile
 
 log = logging.getLogger(__name__)
 
@@ -461,13 +462,20 @@ def main(argv: Sequence[str] | None = None) -> int:
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
-    with SitlVehicle(options) as vehicle:
+    try:
+        vehicle = SitlVehicle(options).start()
+    except LinkError as exc:          # a bad URL, a port in use: one line, as lavlink's commands say it
+        print(f"sim.vehicle: error: {exc}", file=sys.stderr)
+        return 2
+    try:
         # the first stdout line tells a parent process where to connect (useful with port 0)
         print(f"listening {vehicle.listen_url} connect {vehicle.url}", flush=True)
         while not stop.wait(0.5):
             if not vehicle.running:
                 return 1
-    return 0
+        return 0
+    finally:
+        vehicle.stop()
 
 
 if __name__ == "__main__":

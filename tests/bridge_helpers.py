@@ -16,8 +16,8 @@ from lavlink.bridge.problem import distance_to_polyline
 from lavlink.geo import LocalFrame
 from lavlink.mavlink.dialect import load
 from lavlink.mavlink.items import MissionItem, deg_to_e7, same_mission
-from sim.feed import ThreatFeed
-from sim.vehicle import SitlVehicle, VehicleOptions
+from lavlink_sim.feed import ThreatFeed
+from lavlink_sim.vehicle import SitlVehicle, VehicleOptions
 
 HOME = VehicleOptions().home     # the SITL vehicle starts over it
 FRAME = LocalFrame(*HOME)

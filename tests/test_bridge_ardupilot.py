@@ -16,8 +16,8 @@ from lavlink.bridge.triggers import point_ahead
 from lavlink.mavlink.items import MissionItem, same_mission
 from lavlink.mavlink.link import MavLink, MissionLink
 from lavlink.mavlink.result import MissionResult
-from sim.lossy import CutAfter, DropNth, LossConfig, LossyProxy
-from sim.vehicle import SitlVehicle, VehicleOptions
+from lavlink_sim.lossy import CutAfter, DropNth, LossConfig, LossyProxy
+from lavlink_sim.vehicle import SitlVehicle, VehicleOptions
 from tests.bridge_helpers import FRAME, HOME, make_config, rig_context, wait_until
 
 pytestmark = pytest.mark.e2e   # real UDP sockets, the SITL vehicle or child processes

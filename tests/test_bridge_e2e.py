@@ -12,7 +12,7 @@ import pytest
 from lavlink.bridge.bridge import PlanState
 from lavlink.mavlink.items import same_mission
 from lavlink.mavlink.statustext import StatusTextAssembler
-from sim.vehicle import SitlVehicle, VehicleOptions
+from lavlink_sim.vehicle import SitlVehicle, VehicleOptions
 from tests.bridge_helpers import HOME, MAV, TARGET_EN, Rig, avoids, geo, rig_context, wait_until
 
 pytestmark = pytest.mark.e2e   # real UDP sockets, the SITL vehicle or child processes
@@ -135,10 +135,11 @@ def test_vehicle_link_lost_and_restored_resynchronises() -> None:
         assert wait_until(lambda: rig.bridge.snapshot().resyncs >= 1, 5.0)
         # the vehicle ends up flying the plan the bridge reports (another replan may follow the
         # resync: the rebooted vehicle is somewhere else)
+        # (the mission check may restore the plan before the resync cycle ends: wait for that cycle)
+        assert wait_until(lambda: any("link restored" in o.job.reasons for o in rig.bridge.snapshot().outcomes), 10.0)
         assert wait_until(lambda: (g := rig.bridge.last_good) is not None and g.mission is not None
                           and rig.holds(g.mission.items), 5.0)
         assert not rig.bridge.snapshot().vehicle_lost
-        assert any("link restored" in o.job.reasons for o in rig.bridge.snapshot().outcomes)
 
 
 def test_statustext_and_plan_status_reach_the_ground_station(rig: Rig) -> None:

@@ -14,7 +14,7 @@ from lavlink.bridge.triggers import distance_to_polyline
 from lavlink.mavlink.items import MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION, MissionItem, MissionType, deg_to_e7
 from lavlink.mavlink.link import MavLink, MissionLink
 from lavlink.mavlink.result import MissionResult
-from sim.vehicle import SitlVehicle, VehicleOptions
+from lavlink_sim.vehicle import SitlVehicle, VehicleOptions
 from tests.bridge_helpers import FRAME, HOME, geo
 from tests.bridge_helpers import make_config, wait_until
 

@@ -27,8 +27,8 @@ from lavlink.geo import LocalFrame
 from lavlink.mavlink.link import MavLink, MissionLink
 from lavlink.mavlink.result import MissionResult
 from lavlink.missionize import mission_from_route
-from sim.lossy import LossConfig, LossyProxy
-from sim.vehicle import SitlVehicle, VehicleOptions
+from lavlink_sim.lossy import LossConfig, LossyProxy
+from lavlink_sim.vehicle import SitlVehicle, VehicleOptions
 from tests.bridge_helpers import FRAME, HOME, avoids, geo, make_config, rig_context, threat, wait_until
 
 pytestmark = pytest.mark.e2e   # real UDP sockets, the SITL vehicle or child processes
@@ -85,7 +85,7 @@ enabled = false
 
 def test_a_crash_forgets_no_threat(tmp_path: Path) -> None:
     """kill -9 after a threat was accepted; the restarted bridge, told nothing again, plans round it."""
-    from sim.feed import ThreatFeed
+    from lavlink_sim.feed import ThreatFeed
 
     config = write_config(tmp_path)
     centre, radius = (15_000.0, 0.0), 4_000.0
@@ -179,7 +179,7 @@ class DropSetCurrent:
         self.armed = False
 
     def __call__(self, direction: int, data: bytes, now: float) -> bool:
-        from sim.lossy import UP, message_ids
+        from lavlink_sim.lossy import UP, message_ids
 
         if not self.armed or direction != UP:
             return False
@@ -197,7 +197,7 @@ class StallItems:
         self.n, self.armed, self.passed = n, False, 0
 
     def __call__(self, direction: int, data: bytes, now: float) -> bool:
-        from sim.lossy import UP, message_ids
+        from lavlink_sim.lossy import UP, message_ids
 
         if not self.armed or direction != UP or MISSION_ITEM_INT not in message_ids(data):
             return False
@@ -295,7 +295,7 @@ def test_a_vehicle_inside_a_threat_is_led_straight_out_and_onwards() -> None:
 def test_sigterm_mid_upload_stops_within_2_s_and_leaves_the_vehicle_held(tmp_path: Path) -> None:
     """An upload stalls half-way (its items stop arriving); SIGTERM then. The bridge cancels the
     transfer, sets the vehicle (whose storage is half written) to LOITER and exits within 2 s."""
-    from sim.feed import ThreatFeed
+    from lavlink_sim.feed import ThreatFeed
 
     config = write_config(tmp_path)
     stall = StallItems(2)

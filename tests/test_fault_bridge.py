@@ -18,9 +18,9 @@ from lavlink.bridge.config import BridgeConfig, TargetConfig, unsigned_config
 from lavlink.mavlink.items import MAV_CMD_NAV_WAYPOINT, MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, MissionItem, deg_to_e7, same_mission
 from lavlink.mavlink.link import MavLink, MissionLink
 from lavlink.mavlink.result import MissionResult
-from sim.feed import ThreatFeed
-from sim.lossy import LossConfig, LossyProxy
-from sim.vehicle import SitlVehicle, VehicleOptions
+from lavlink_sim.feed import ThreatFeed
+from lavlink_sim.lossy import LossConfig, LossyProxy
+from lavlink_sim.vehicle import SitlVehicle, VehicleOptions
 from tests.bridge_helpers import geo, wait_until
 from tests.bridge_helpers import HOME
 

@@ -8,7 +8,7 @@ import pytest
 
 from lavlink.cli import main
 from lavlink.mavlink.items import MissionItem, MissionType, WplError, format_wpl, parse_wpl, read_wpl, same_mission, write_wpl
-from sim.vehicle import SitlVehicle, VehicleOptions
+from lavlink_sim.vehicle import SitlVehicle, VehicleOptions
 
 pytestmark = pytest.mark.e2e   # real UDP sockets, the SITL vehicle or child processes
 
@@ -126,6 +126,6 @@ def test_negative_latitudes_as_their_own_word() -> None:
     assert args.target == (-35.3, 149.2)
     args = build_parser().parse_args(join_option_values(["replay", "x.tlog", "--target", "-35.36,-149.16"]))
     assert args.target == (-35.36, -149.16)
-    from sim.vehicle import _home
+    from lavlink_sim.vehicle import _home
 
     assert _home("-35.363261,149.165230,584") == (-35.363261, 149.16523, 584.0)

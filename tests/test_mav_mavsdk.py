@@ -22,7 +22,7 @@ from lavlink.mavlink.link import MavLink, MissionLink
 from lavlink.mavlink.result import MissionResult
 from lavlink.replay.tlog_reader import TlogReader
 from lavlink.mavlink.transfer import TransferConfig
-from sim.vehicle import SitlVehicle
+from lavlink_sim.vehicle import SitlVehicle
 
 pytestmark = pytest.mark.e2e   # real UDP sockets, the SITL vehicle or child processes
 

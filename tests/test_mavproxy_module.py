@@ -26,7 +26,7 @@ from lavlink.mavlink.link import MavLink
 from lavlink.operator.keys import passphrase_key, write_key
 from lavlink.operator.mavproxy import MapDrawer, plan_points
 from lavlink.operator.protocol import ThreatInfo
-from sim.vehicle import SitlVehicle, VehicleOptions
+from lavlink_sim.vehicle import SitlVehicle, VehicleOptions
 from tests.bridge_helpers import HOME, TARGET_EN, geo, make_config, wait_until
 
 pytestmark = pytest.mark.e2e   # real UDP sockets, the SITL vehicle or child processes

@@ -22,7 +22,7 @@ from lavlink.bridge.desk_runtime import local_listen_url
 from lavlink.cli import main
 from lavlink.scenario import ScenarioError
 from lavlink.security import generate_key
-from sim.vehicle import SitlVehicle, VehicleOptions
+from lavlink_sim.vehicle import SitlVehicle, VehicleOptions
 from tests.bridge_helpers import HOME, TARGET_EN, avoids, geo, make_config, wait_until
 
 pytestmark = pytest.mark.e2e   # real UDP sockets, the SITL vehicle or child processes
@@ -102,7 +102,8 @@ def test_threat_add_list_wrong_key_and_remove_as_an_operator_runs_them(signed: S
     listed = json.loads(capsys.readouterr().out)
     assert [(t["key"], t["radius_m"], t["expires_in_s"]) for t in listed] == [("lav:255:1", THREAT_R, None)]
     assert listed[0]["lat_deg"] == pytest.approx(lat, abs=1e-6) and listed[0]["age_s"] >= 0
-    # a wrong key: refused (exit 1, saying why), and nothing changes
+    # a wrong key: refused (exit 1, saying what it may mean), and nothing changes; the bridge does
+    # not even answer a sender whose frames fail its signature check
     wrong = tmp_path / "wrong.key"
     generate_key(wrong)
     cycles, threats = bridge.snapshot().cycles, bridge.world.threats
@@ -198,22 +199,31 @@ def test_bad_arguments_are_one_line_and_exit_2(capsys: pytest.CaptureFixture[str
         assert len(err) == 1 and "error" in err[0], (argv, err)
 
 
-def test_direct_layout_a_gcs_listening_on_the_listen_port_gets_the_bridges_reports(signed: Signed) -> None:
-    """A GCS without the key (QGroundControl with a UDP link to the bridge's listen port): its own
-    frames are refused, but the bridge answers every address it hears from, so the GCS receives the
-    bridge's heartbeat, STATUSTEXT and LAV_PLAN_STATUS (signed frames parse without the key)."""
+def test_direct_layout_a_gcs_in_gcs_addresses_gets_the_bridges_reports(tmp_path: Path) -> None:
+    """A GCS without the key (QGroundControl listening on its UDP port, 14550 by default) named in
+    ``security.gcs_addresses``: the bridge sends it its heartbeat, STATUSTEXT and LAV_PLAN_STATUS from
+    the start (signed frames parse without the key); the GCS's own unsigned frames are refused."""
     from lavlink.mavlink.link import MavLink
 
-    with MavLink(signed.connect, source_system=255, source_component=190, name="qgc") as gcs:
+    key = tmp_path / "bridge.key"
+    generate_key(key)
+    with MavLink("udpin:127.0.0.1:0", source_system=255, source_component=190, name="qgc") as gcs, \
+            SitlVehicle(VehicleOptions(listen="udpin:127.0.0.1:0", home=HOME, speed_mps=30.0, speedup=5.0)) as vehicle:
+        gcs_host, gcs_port = gcs.local_address
+        config = signed_config(key, gcs_addresses=(f"{gcs_host}:{gcs_port}",))
         reports = gcs.subscribe()
-        assert gcs.wait_heartbeat(5.0, system=1, autopilot=False) is not None     # the bridge's, as 1/195
-        lat, lon = geo(*THREAT_EN)
-        assert main(signed.args("threat", "add", "8", f"{lat}", f"{lon}", "1500")) == 0
+        with Bridge(config, vehicle.url, "udpin:127.0.0.1:0", target=TargetConfig(*geo(*TARGET_EN), 120.0, 300.0)) as bridge:
+            host, port = bridge.listen_link.local_address
+            assert gcs.wait_heartbeat(5.0, system=1, autopilot=False) is not None     # the bridge's, as 1/195
+            lat, lon = geo(*THREAT_EN)
+            assert main(["threat", "add", "8", f"{lat}", f"{lon}", "1500", "--connect", f"udpout:{host}:{port}",
+                         "--key", str(key), "--timeout", "15"]) == 0
 
-        def replan(m: object) -> bool:
-            return getattr(m, "get_type", lambda: "")() == "STATUSTEXT" and b"replan" in bytes(
-                m.text.encode() if isinstance(m.text, str) else m.text)  # type: ignore[attr-defined]
+            def replan(m: object) -> bool:
+                return getattr(m, "get_type", lambda: "")() == "STATUSTEXT" and b"replan" in bytes(
+                    m.text.encode() if isinstance(m.text, str) else m.text)  # type: ignore[attr-defined]
 
-        got = reports.wait(replan, 10.0)
-        assert got is not None and (got.get_srcSystem(), got.get_srcComponent()) == (1, 195)
-    assert signed.bridge.snapshot().signing["listen"].unsigned_rejected >= 1           # its heartbeats
+            got = reports.wait(replan, 10.0)
+            assert got is not None and (got.get_srcSystem(), got.get_srcComponent()) == (1, 195)
+            # the GCS's heartbeats reach the bridge (it answers them) and are refused: unsigned
+            assert wait_until(lambda: bridge.snapshot().signing["listen"].unsigned_rejected >= 1, 5.0)

@@ -15,7 +15,7 @@ from lavlink.bridge.world import ThreatTrack, ThreatUpsert, VehicleFix, VehicleS
 from lavlink.mavlink.items import MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION, MissionItem, MissionType, deg_to_e7
 from lavlink.mavlink.link import MavLink, MissionLink
 from lavlink.mavlink.result import MissionResult
-from sim.vehicle import SitlVehicle, VehicleOptions
+from lavlink_sim.vehicle import SitlVehicle, VehicleOptions
 from tests.bridge_helpers import HOME, geo, make_config, wait_until
 
 pytestmark = pytest.mark.e2e   # real UDP sockets, the SITL vehicle or child processes
@@ -55,7 +55,7 @@ def test_threats_go_into_the_vehicles_fence_and_the_operators_fence_comes_back_a
                          mission=replace(base.mission, check_interval_s=1.0))
         target = TargetConfig(*geo(30_000.0, 0.0), 120.0, 300.0)
         with Bridge(config, vehicle.url, "udpin:127.0.0.1:0", target=target) as bridge:
-            from sim.feed import ThreatFeed
+            from lavlink_sim.feed import ThreatFeed
 
             host, port = bridge.listen_link.local_address
             with ThreatFeed(f"udpout:{host}:{port}") as feed:

@@ -20,8 +20,8 @@ from lavlink.cli import main
 from lavlink.mavlink.items import deg_to_e7, same_mission
 from lavlink.mavlink.link import Heartbeat, MavLink
 from lavlink.scenario import ScenarioError
-from lavlink.security import SigningConfig, SigningKeyError, generate_key, load_key, signed_frame, wall_ticks
-from sim.feed import ThreatFeed
+from lavlink.security import TICKS_PER_S, SigningConfig, SigningKeyError, generate_key, load_key, signed_frame, wall_ticks
+from lavlink_sim.feed import ThreatFeed
 from tests.bridge_helpers import wait_until
 from tests.bridge_helpers import MAV
 
@@ -128,17 +128,32 @@ def test_a_forged_future_frame_does_not_lock_out_the_genuine_sender(signed: Sign
         assert wait_until(lambda: signed.keys() == {"lav:250:10"}, 3.0)
 
 
+def test_max_future_s_and_gcs_addresses_reach_the_listen_link(tmp_path: Path) -> None:
+    """The two settings act in a running bridge: a configured GCS gets the bridge's frames before it
+    sent anything, and a frame dated beyond max_future_s is refused and counted."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as gcs:
+        gcs.bind(("127.0.0.1", 0))
+        gcs.settimeout(3.0)
+        with SignedBridge(tmp_path, max_future_s=10.0, gcs_addresses=(f"127.0.0.1:{gcs.getsockname()[1]}",)) as sb:
+            assert MAV.MAVLink(None).parse_buffer(gcs.recv(300))       # the bridge's heartbeat, unasked
+            with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+                ahead = wall_ticks() + 30 * TICKS_PER_S                  # 30 s ahead: beyond 10 s
+                s.sendto(signed_frame(MAV, threat_msg(1), sb.key, (250, 190), timestamp=ahead), sb.addr)
+                assert wait_until(lambda: sb.listen_stats().future == 1, 3.0)
+            assert sb.keys() == set()
+
+
 def test_signing_state_survives_a_restart(tmp_path: Path) -> None:
     with SignedBridge(tmp_path) as sb:
         add = signed_frame(MAV, threat_msg(11), sb.key, (250, 190))
         with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
             s.sendto(add, sb.addr)
             assert wait_until(lambda: sb.keys() == {"lav:250:11"}, 3.0)
-        sent_ts = sb.bridge.listen_link._conn.mav.signing.timestamp
+        sent_ts = sb.bridge.listen_link.signing_state().timestamp
     state = tmp_path / "bridge.key.listen.signing.json"
     assert state.exists()
     with SignedBridge(tmp_path) as sb:                 # the same key, a new process state
-        assert sb.bridge.listen_link._conn.mav.signing.timestamp > sent_ts
+        assert sb.bridge.listen_link.signing_state().timestamp > sent_ts
         assert sb.keys() == {"lav:250:11"}             # the threat picture was restored (not re-sent)
         restored = sb.bridge.world.threat("lav:250:11")
         with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
@@ -190,7 +205,7 @@ def test_keygen_writes_a_private_key_and_refuses_to_overwrite(tmp_path: Path,
 def test_signed_vehicle_link(tmp_path: Path, same_key: bool) -> None:
     """security.sign_vehicle: the bridge plans and uploads only over a link signed with its key."""
     from lavlink.bridge.config import TargetConfig
-    from sim.vehicle import SitlVehicle, VehicleOptions
+    from lavlink_sim.vehicle import SitlVehicle, VehicleOptions
     from tests.bridge_helpers import HOME
 
     key_file = tmp_path / "bridge.key"
@@ -207,7 +222,9 @@ def test_signed_vehicle_link(tmp_path: Path, same_key: bool) -> None:
             assert good is not None and good.mission is not None and same_mission(vehicle.mission(), good.mission.items, home_at_seq0=True)
             assert bridge.snapshot().signing["vehicle"].good > 0
         else:
-            # the vehicle refuses the bridge's frames and the bridge the vehicle's: nothing is uploaded
-            assert wait_until(lambda: bridge.snapshot().signing["vehicle"].wrong_key >= 3
-                              and vehicle.link.signing_stats().wrong_key >= 3, 5.0)  # type: ignore[union-attr]
+            # the vehicle refuses the bridge's frames, and so never learns the bridge's address: it
+            # answers nothing (a peer is answered only once one of its frames passed the check)
+            assert wait_until(lambda: vehicle.link.signing_stats().wrong_key >= 3, 5.0)  # type: ignore[union-attr]
+            assert vehicle.link.answered == frozenset()
+            assert bridge.snapshot().signing["vehicle"].good == 0
             assert bridge.world.home is None and vehicle.mission() == ()

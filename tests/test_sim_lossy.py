@@ -11,8 +11,8 @@ from lavlink.mavlink.items import MissionItem, same_mission
 from lavlink.mavlink.link import MavLink, MissionLink
 from lavlink.mavlink.result import MissionResult
 from lavlink.mavlink.transfer import TransferConfig
-from sim.lossy import Impairment, LossConfig, LossyProxy
-from sim.vehicle import SitlVehicle, VehicleOptions
+from lavlink_sim.lossy import Impairment, LossConfig, LossyProxy
+from lavlink_sim.vehicle import SitlVehicle, VehicleOptions
 
 pytestmark = pytest.mark.e2e   # real UDP sockets, the SITL vehicle or child processes
 

@@ -56,7 +56,7 @@ def test_sitl_tlog_reads_with_pymavlink_mavlogdump(tmp_path: Path) -> None:
     from lavlink.mavlink.items import MissionItem
     from lavlink.mavlink.link import MavLink, MissionLink
     from lavlink.replay.tlog_reader import TlogReader
-    from sim.vehicle import SitlVehicle, VehicleOptions
+    from lavlink_sim.vehicle import SitlVehicle, VehicleOptions
 
     log = tmp_path / "sitl.tlog"
     with SitlVehicle(VehicleOptions(speedup=10.0, log=log)) as vehicle, MavLink(vehicle.url) as link:

@@ -14,8 +14,8 @@ from lavlink.mavlink.items import MissionItem, MissionType, same_mission
 from lavlink.mavlink.link import MavLink, MissionLink
 from lavlink.mavlink.result import MissionResult
 from lavlink.mavlink.transfer import TransferConfig, TransferProgress as Progress
-from sim.flight import FlightModel, FlightSettings
-from sim.vehicle import SitlVehicle, VehicleOptions
+from lavlink_sim.flight import FlightModel, FlightSettings
+from lavlink_sim.vehicle import SitlVehicle, VehicleOptions
 
 pytestmark = pytest.mark.e2e   # real UDP sockets, the SITL vehicle or child processes
 

@@ -23,8 +23,8 @@ from lavlink.bridge.config import BridgeConfig, TargetConfig, unsigned_config
 from lavlink.bridge.triggers import point_ahead
 from lavlink.geo import LocalFrame
 from lavlink.progress import Progress
-from sim.feed import ThreatFeed
-from sim.vehicle import SitlVehicle, VehicleOptions
+from lavlink_sim.feed import ThreatFeed
+from lavlink_sim.vehicle import SitlVehicle, VehicleOptions
 
 HOME = (47.397742, 8.545594, 488.0)
 EVENTS = ("threat added", "threat removed")

@@ -23,8 +23,8 @@ from lavlink.mavlink.link import MavLink, MissionLink
 from lavlink.mavlink.result import MissionResult
 from lavlink.mavlink.transfer import TransferConfig
 from lavlink.progress import Progress
-from sim.lossy import LossConfig, LossyProxy
-from sim.vehicle import SitlVehicle, VehicleOptions
+from lavlink_sim.lossy import LossConfig, LossyProxy
+from lavlink_sim.vehicle import SitlVehicle, VehicleOptions
 
 FULL, REDUCED = 22, 7
 LOSSES = (0.0, 0.10, 0.20, 0.30)

@@ -2,11 +2,13 @@
 
 Two parts, both over real UDP on 127.0.0.1:
 
-1. **Lossy uploads**: the SITL vehicle behind the lossy proxy (30 % of the datagrams dropped each
-   way, seeded), and (a) single mission uploads straight through it with the default transfer
-   timeouts and retries (each checked by a download), and (b) the in-process bridge replanning for
-   a moving threat, with its own upload retries; at the end the vehicle's mission must equal the
-   bridge's last accepted plan.
+1. **Lossy uploads**: the SITL vehicle (its ArduPilot profile: paced item requests, in-place
+   writes) behind the lossy proxy (30 % of the datagrams dropped each way, seeded), and (a) single
+   mission uploads straight through it with the default transfer timeouts and retries (each
+   compared with the mission in the simulator's memory), and (b) the in-process bridge replanning
+   for a moving threat, with its own upload retries; at the end the vehicle's mission (read from
+   the simulator, then downloaded once over the lossy link) must equal the bridge's last accepted
+   plan.
 2. **Soak**: the bridge as a separate process (``lavlink bridge``, signing on, a fresh key), the
    SITL vehicle, a signed threat feed moving 30 threats at 20 messages/s, an ADS-B feed with 80
    tracks at 40 messages/s, and an unsigned intruder at 10 messages/s, for M minutes (default 10;
@@ -36,13 +38,13 @@ from lavlink.bench.report import markdown_table, write_results
 from lavlink.bridge.bridge import Bridge, PlanState
 from lavlink.bridge.config import BridgeConfig, TargetConfig, unsigned_config
 from lavlink.geo import LocalFrame
-from lavlink.mavlink.items import MAV_CMD_NAV_LOITER_UNLIM, MAV_CMD_NAV_WAYPOINT, MissionItem, deg_to_e7
+from lavlink.mavlink.items import MAV_CMD_NAV_LOITER_UNLIM, MAV_CMD_NAV_WAYPOINT, MissionItem, deg_to_e7, same_mission
 from lavlink.mavlink.link import Heartbeat, MavLink, MissionLink
 from lavlink.mavlink.result import MissionResult
 from lavlink.progress import StatusLine
 from lavlink.security import SigningConfig, generate_key, load_key
-from sim.lossy import LossConfig, LossyProxy
-from sim.vehicle import SitlVehicle, VehicleOptions
+from lavlink_sim.lossy import LossConfig, LossyProxy
+from lavlink_sim.vehicle import SitlVehicle, VehicleOptions
 
 log = logging.getLogger(__name__)
 
@@ -126,14 +128,18 @@ def lossy_uploads(uploads: int, replans: int, seed: int = 0) -> list[dict[str, A
                       in (PlanState.ACTIVE, PlanState.ERROR, PlanState.INFEASIBLE), 60.0)
             snap = bridge.snapshot()
             good = bridge.last_good
+            # compared by meaning: the ArduPilot profile keeps its own home at seq 0 and reports
+            # frame 3 for items uploaded with frame 6, as ArduPilot does
+            home0 = vehicle.options.home_seq0
             consistent = _wait(lambda: good is not None and good.mission is not None
-                               and vehicle.mission() == good.mission.items, 20.0)
+                               and same_mission(vehicle.mission(), good.mission.items, home_at_seq0=home0), 20.0)
             done = MissionResult.ERROR
             for _ in range(3):
                 down = bridge.missions.download()
                 done = down.result
                 if done == MissionResult.ACCEPTED:
-                    consistent = consistent and good is not None and down.items == good.mission.items  # type: ignore[union-attr]
+                    consistent = consistent and good is not None and good.mission is not None and \
+                        same_mission(down.items, good.mission.items, home_at_seq0=home0)
                     break
         uploaded = [o for o in snap.outcomes if o.uploaded or o.upload is not None]
         ok = sum(1 for o in uploaded if o.upload == MissionResult.ACCEPTED)
@@ -199,7 +205,8 @@ def soak(minutes: float, out: Path, seed: int = 0) -> tuple[dict[str, Any], list
                        signing=SigningConfig(key))
         intruder = MavLink(url, source_system=66, source_component=190, heartbeat=None, name="soak-intruder")
         status = StatusLine(every_s=30.0)
-        alive, complete, sig = False, False, {}
+        alive, complete = False, False
+        sig: dict[str, Any] = {}
         try:
             for link in (threats, adsb, intruder):
                 link.start()
@@ -247,7 +254,6 @@ def soak(minutes: float, out: Path, seed: int = 0) -> tuple[dict[str, Any], list
             mission = vehicle.mission()
             complete = bool(mission) and mission[-1].command == MAV_CMD_NAV_LOITER_UNLIM and \
                 last_status is not None and last_status.items == len(mission)
-            sig = {}
         finally:
             status.close()
             for link in (threats, adsb, intruder):

@@ -78,7 +78,7 @@ from lavlink.missionize import Mission
 from lavlink.plan import PlanResult, warm_up
 from lavlink.ratelog import CountingLog
 from lavlink.scenario import ScenarioError
-from lavlink.security import SigningConfig, SigningKeyError, SigningStats, load_key
+from lavlink.security import SigningConfig, SigningKeyError, SigningStats, load_key, state_file_for
 
 log = logging.getLogger(__name__)
 
@@ -185,7 +185,8 @@ class Bridge:
                                     signing=vehicle_signing, max_peers=lim.peers)
         self.listen_link = MavLink(listen_url, source_system=ids.system, source_component=ids.component,
                                    heartbeat=hb, tlog=self.tlog, tlog_received=False, name="listen",
-                                   signing=listen_signing, max_peers=lim.peers)
+                                   signing=listen_signing, max_peers=lim.peers,
+                                   answer=config.security.gcs_addresses)
         m = config.mission
         self.missions = MissionLink(self.vehicle_link, ids.vehicle_system, ids.vehicle_component,
                                     TransferConfig(m.timeout_s, m.item_timeout_s, m.retries))
@@ -245,10 +246,9 @@ class Bridge:
                                 str(exc)) from exc
         if sec.allow_unsigned:
             log.warning("SECURITY: security.allow_unsigned = true: the %s link also accepts UNSIGNED frames", which)
-        state_dir = Path(sec.state_dir).expanduser() if sec.state_dir else path.parent
         return SigningConfig(key, sign_outgoing=True, allow_unsigned_ids=frozenset(sec.unsigned_ids),
-                             allow_all_unsigned=sec.allow_unsigned,
-                             state_file=state_dir / f"{path.name}.{which}.signing.json",
+                             allow_all_unsigned=sec.allow_unsigned, max_future_s=sec.max_future_s,
+                             state_file=state_file_for(path, which, sec.state_dir),
                              link_id=LISTEN_LINK_ID if which == "listen" else VEHICLE_LINK_ID)
 
     def _open_world_file(self) -> WorldFile | None:
@@ -286,10 +286,15 @@ class Bridge:
     def start(self) -> Bridge:
         warm_up()                     # the planner's compiled kernels, before the first replan needs them
         self.vehicle_link.start()
-        self.listen_link.start()
+        try:
+            self.listen_link.start()
+            self.desk.start()               # its local link, if any, and the fence mirror
+        except BaseException:               # a port in use, a bad device: nothing left open behind the error
+            self.listen_link.close()
+            self.vehicle_link.close()
+            raise
         self._subs = [self.vehicle_link.subscribe(into=self._inbox, tag="vehicle"),
                       self.listen_link.subscribe(into=self._inbox, tag="listen", accept=self._listen_filter)]
-        self.desk.start()                   # issue 12
         interval = self.config.mission.check_interval_s
         self._next_check = self.clock() + interval if interval > 0 else math.inf
         self._world_worker.start()
@@ -306,7 +311,7 @@ class Bridge:
                  "rejected %s; dropped %s; signing %s", s.cycles, s.uploads_accepted, s.uploads_failed, s.errors,
                  s.mission_restores, dict(s.rejected), s.dropped,
                  {k: (f"good {v.good}, unsigned {v.unsigned_rejected}, wrong key {v.wrong_key}, "
-                      f"replayed {v.replayed}") for k, v in s.signing.items()})
+                      f"replayed {v.replayed}, future {v.future}") for k, v in s.signing.items()})
         for sub in self._subs:
             sub.close()
         self.listen_link.close()

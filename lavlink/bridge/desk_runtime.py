@@ -94,12 +94,12 @@ class DeskRuntime:
 
     def start(self) -> None:
         self._started_s = self.bridge.clock()
-        if self.mirror is not None:
-            self.mirror.start()
-        if self.local_link is not None:
+        if self.local_link is not None:     # first: a port in use fails the start before any thread runs
             self.local_link.start()
             self._sub = self.local_link.subscribe(into=self.bridge._inbox, tag="local",
                                                   accept=self.bridge._listen_filter)
+        if self.mirror is not None:
+            self.mirror.start()
 
     def stop(self) -> None:
         if self.mirror is not None:          # before the links close: it restores the operator's fence

@@ -1,11 +1,16 @@
 """lavlink's MAVLink layer: mission transfer (sans-IO machines and their link driver), the lavlink
 dialect, mission items and WPL files, and tlogs.
 
-- :mod:`~lavlink.mavlink.transfer`: :class:`MissionClient`, :class:`MissionServer`, events, config
-- :mod:`~lavlink.mavlink.link`: :class:`MavLink` (socket + reader thread), :class:`MissionLink`
+- :mod:`~lavlink.mavlink.transfer`: what the machines share (config, events, :class:`Step`)
+- :mod:`~lavlink.mavlink.client`: :class:`MissionClient`, the sans-IO transfer client (a table per operation)
+- :mod:`~lavlink.mavlink.server`: :class:`MissionServer`, the vehicle's side, with ArduPilot/PX4 behaviours
+- :mod:`~lavlink.mavlink.autopilot`: what differs between ArduPilot and PX4 (modes, home at seq 0)
+- :mod:`~lavlink.mavlink.link`: :class:`MavLink` (a transport + its reader thread), :class:`MissionLink`
+- :mod:`~lavlink.mavlink.transport`: UDP, TCP and serial transports; :class:`LinkError`
 - :mod:`~lavlink.mavlink.items`: :class:`MissionItem`, :class:`MissionType`, QGC WPL 110
 - :mod:`~lavlink.mavlink.result`: :class:`MissionResult`
-- :mod:`~lavlink.mavlink.dialect`: ``load()`` the lavlink dialect, ``mavutil()`` with MAVLink 2
+- :mod:`~lavlink.mavlink.statustext`: long STATUSTEXTs as MAVLink 2 chunks, and back
+- :mod:`~lavlink.mavlink.dialect`: ``load()`` the shipped lavlink dialect (no process-wide effect)
 - :mod:`~lavlink.mavlink.tlog`: :class:`TlogWriter` and the record format (the reader is
   :class:`lavlink.replay.tlog_reader.TlogReader`)
 

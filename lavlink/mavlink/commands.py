@@ -1,7 +1,8 @@
 """``lavlink mission upload|download|clear``: mission transfer from the command line.
 
 Each prints the result name (``ACCEPTED``, ``TIMEOUT``, ``DENIED``, ``NO_SPACE``…) and exits 0
-only on ACCEPTED (1 on any other result, 2 on a bad file). ``download`` without ``-o`` writes the
+only on ACCEPTED (1 on any other result, 2 on a bad file or a bad ``--connect``: an unknown scheme,
+a port out of range, a refused connection, a missing device, a port in use, each in one line). ``download`` without ``-o`` writes the
 QGC WPL 110 text to stdout and the result line to stderr, so the output can be redirected.
 
 ``lavlink keygen FILE`` writes a new MAVLink 2 signing key (32 random bytes, mode 0600) and
@@ -69,7 +70,14 @@ def run_mission_command(args: argparse.Namespace) -> int:
     except ValueError as exc:
         print(f"lavlink: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
-    with MavLink(args.connect, source_system=args.source_system, source_component=args.source_component) as link:
+    try:
+        # a bad URL or id is one line and exit 2 here; one that cannot be opened (refused, in use,
+        # no such device) raises LinkError from start(), which lavlink.cli.main reports the same way
+        link = MavLink(args.connect, source_system=args.source_system, source_component=args.source_component)
+    except ValueError as exc:
+        print(f"lavlink: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    with link:
         # a vehicle behind udpin learns our address from our heartbeat; not hearing it is not fatal
         link.wait_heartbeat(args.timeout, system=args.target_system)
         client = MissionLink(link, args.target_system, args.target_component, config)

@@ -145,7 +145,10 @@ class OperatorClient:
             return (f"{st.unsigned_rejected} unsigned frames arrived: is this the bridge's unsigned local link? "
                     "(connect there with --unsigned)")
         if self.link.received == 0 and self.link.bad == 0:
-            return "nothing at all came back: is the bridge running and listening there?"
+            # a signed bridge answers only senders whose frames pass its signature check (and its
+            # security.gcs_addresses): a wrong key looks exactly like no bridge at all
+            return ("nothing at all came back: either no bridge listens there, or our frames fail its "
+                    "signature check (a wrong key: a bridge answers only senders that sign with its key)")
         return "the bridge's frames arrived but none answered us"
 
     def no_answer(self, timeout_s: float) -> str:

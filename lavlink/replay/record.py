@@ -1,7 +1,7 @@
 """Recording a fleet of flight logs for replays: ``python -m lavlink.replay.record OUT --logs 20``.
 
 Each log is one short seeded flight through the real parts, as ``lavlink demo`` runs them: the SITL
-vehicle (:class:`sim.vehicle.SitlVehicle`, simulated time sped up), the bridge
+vehicle (:class:`lavlink_sim.vehicle.SitlVehicle`, simulated time sped up), the bridge
 (:class:`lavlink.bridge.bridge.Bridge`, writing the tlog) and a scripted threat feed on the bridge's
 signed listen link. Per seed, a home, a target 25-40 km away on a random bearing, two to four
 threats near the straight route, then a pop-up threat ahead on the route in force, a moved threat
@@ -140,8 +140,8 @@ def record_one(path: Path, seed: int, options: RecordOptions, key_dir: Path) -> 
     from lavlink.bridge.triggers import point_ahead
     from lavlink.geo import LocalFrame
     from lavlink.security import SigningConfig, generate_key, load_key
-    from sim.feed import ThreatFeed
-    from sim.vehicle import SitlVehicle, VehicleOptions
+    from lavlink_sim.feed import ThreatFeed
+    from lavlink_sim.vehicle import SitlVehicle, VehicleOptions
 
     script = flight_script(seed)
     frame = LocalFrame(*script.home)
@@ -268,10 +268,10 @@ def damaged_copy(src: Path, dst: Path, seed: int) -> dict[str, Any]:
 def vehicle_profile(options: RecordOptions) -> dict[str, Any]:
     """What flew the logs: the SITL model and the options it ran with (for the manifest)."""
     from lavlink.bridge.config import BridgeConfig
-    from sim.vehicle import VehicleOptions
+    from lavlink_sim.vehicle import VehicleOptions
 
     v = VehicleOptions(speed_mps=options.speed_mps, speedup=options.speedup, autopilot=options.autopilot)
-    return {"vehicle": "sim.vehicle.SitlVehicle", "autopilot": v.autopilot, "speed_mps": v.speed_mps,
+    return {"vehicle": "lavlink_sim.vehicle.SitlVehicle", "autopilot": v.autopilot, "speed_mps": v.speed_mps,
             "speedup": v.speedup, "position_rate_hz": v.position_rate_hz, "bank_deg": v.bank_deg,
             "bridge_planner": asdict(BridgeConfig().planner)}
 
