@@ -14,10 +14,10 @@ $(STAMP): pyproject.toml
 	$(PY) -m pip install --quiet --disable-pip-version-check --no-deps 'mavproxy>=1.8,<1.9'
 	touch $(STAMP)
 
-# The whole suite, in 4 worker processes (its e2e tests mostly wait on their peers, so 4 share 2
+# The whole suite, in 6 worker processes (its e2e tests mostly wait on their peers, so 6 share 2
 # cores well); plain `pytest` runs the same tests in one process.
 test: $(STAMP)
-	$(PY) -m pytest -q -n 4
+	$(PY) -m pytest -q -n 6
 
 # The tests that need no socket, peer or child process: seconds, for the edit-test loop.
 test-fast: $(STAMP)

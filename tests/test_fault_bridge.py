@@ -185,7 +185,11 @@ def test_duplicated_and_reordered_packets() -> None:
 
 
 def test_thirty_percent_loss_each_way() -> None:
-    with FaultRig(loss=LossConfig(drop=0.3), seed=7) as rig:
+    cfg = config()
+    # the vehicle's clock runs 5x: the bridge's waits shrink alike (what is tested is that the
+    # protocol gets through 30 % loss, not how long ArduPilot's real timers take)
+    fast = replace(cfg, mission=replace(cfg.mission, timeout_s=0.4, item_timeout_s=0.1))
+    with FaultRig(fast, loss=LossConfig(drop=0.3), seed=7) as rig:
         assert rig.wait_accepted(1, 25.0)
         rig.feed.threat(1, *geo(12_000.0, 0.0), 2500.0)
         assert wait_until(lambda: (g := rig.bridge.last_good) is not None and g.job.world.threat("lav:250:1")

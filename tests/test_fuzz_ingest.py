@@ -90,8 +90,12 @@ def test_hypothesis_datagrams_never_crash_nor_leave_an_invalid_world(target: Fuz
 
 
 def test_seeded_generator_through_the_live_bridge() -> None:
-    stats = run_fuzz(6000, seed=3)
-    assert stats.frames >= 6000
+    # the million-frame run is `lavlink bench fuzz`; here 2500 frames, and a rate limit of 10
+    # frames/s per source after a burst of 100, which any feeding speed of this loop exceeds
+    base = fuzz_config()
+    config = replace(base, limits=replace(base.limits, source_rate_hz=10.0, source_burst=100))
+    stats = run_fuzz(2500, seed=3, config=config)
+    assert stats.frames >= 2500
     assert stats.crashes == 0 and stats.invalid_accepted == 0 and stats.answered_wrongly == 0, stats.failures
     # every attack was tried; none got a frame past the listen link that was not genuine
     assert set(ATTACKS) <= {k for k, a in stats.attacks.items() if a.tried > 0}

@@ -191,8 +191,9 @@ def test_a_serial_link_sends_and_receives_over_a_pty(pty_pair: tuple[int, str]) 
         data = b"".join(bytes(MAV.MAVLink_heartbeat_message(1, 3, 0, 0, 4, 3).pack(sender)) for _ in range(3))
         for i in range(0, len(data), 7):
             os.write(master, data[i:i + 7])
-        assert link.wait_heartbeat(5.0, system=1) == (1, 1)
-        assert len([m for m in sub.drain() if m.get_type() == "HEARTBEAT"]) == 3
+        got = [sub.wait(lambda m: m.get_type() == "HEARTBEAT" and m.get_srcComponent() == 1, 5.0) for _ in range(3)]
+        assert all(m is not None and m.get_srcSystem() == 1 for m in got)
+        assert sub.wait(lambda m: m.get_type() == "HEARTBEAT" and m.get_srcComponent() == 1, 0.2) is None  # 3, not more
 
 
 class PtyToUdp:

@@ -228,7 +228,8 @@ class FuzzTarget:
         os.close(fd)
         for old in self.folder.glob("fuzz.key.*.signing.json"):
             old.unlink()             # a fresh signing state: the generator's timestamps start now
-        self.config = config or fuzz_config(str(key_file), str(self.folder))
+        base = config if config is not None else fuzz_config()
+        self.config = replace(base, security=replace(base.security, key_file=str(key_file), state_dir=str(self.folder)))
         self.mav = load()
         self.stats = FuzzStats()
         self._crashes = _Crashes()
@@ -304,14 +305,8 @@ class FuzzTarget:
 
     def settle(self, timeout_s: float = 10.0) -> None:
         """Wait (bounded) until the world thread has taken in what was fed."""
-        deadline = time.monotonic() + timeout_s
-        last, stable = -1, 0
-        while time.monotonic() < deadline and stable < 3:
-            snap = self.bridge.snapshot()
-            seen = sum(snap.rejected.values()) + snap.cycles + len(snap.dropped) + sum(snap.dropped.values())
-            stable = stable + 1 if seen == last else 0
-            last = seen
-            time.sleep(0.1)        # polling another thread's progress; it signals nothing
+        if not self.bridge.sync(timeout_s):
+            self._fail(f"the world thread did not take in the fed frames within {timeout_s:g} s", crash=False)
 
     def finish(self) -> FuzzStats:
         """Settle, check a last time, collect the counters (the target keeps running)."""
@@ -493,10 +488,11 @@ class FrameGenerator:
 
 
 def run_fuzz(frames: int, seed: int = 0, *, seconds: float | None = None, status: StatusLine | None = None,
-             folder: Path | None = None) -> FuzzStats:
-    """Feed ``frames`` generated frames (or for ``seconds``) into a fresh :class:`FuzzTarget`."""
+             folder: Path | None = None, config: BridgeConfig | None = None) -> FuzzStats:
+    """Feed ``frames`` generated frames (or for ``seconds``) into a fresh :class:`FuzzTarget`
+    (``config``: instead of :func:`fuzz_config`; its key and state settings are the target's)."""
     gen = FrameGenerator(seed)
-    with FuzzTarget(folder) as target:
+    with FuzzTarget(folder, config) as target:
         started = time.monotonic()
         for i in range(frames):
             target.feed(gen.datagram())

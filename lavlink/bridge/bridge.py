@@ -370,6 +370,16 @@ class Bridge:
         """Count one dropped input under ``reason``; log it rate-limited."""
         self._drops.count(reason, time.monotonic(), text, exc_info=exc_info)
 
+    def sync(self, timeout_s: float = 10.0) -> bool:
+        """Wait until the world thread has taken in every message queued before this call (False
+        if it did not within ``timeout_s``)."""
+        taken = threading.Event()
+        try:
+            self._inbox.put(("sync", taken), timeout=timeout_s)
+        except queue.Full:
+            return False
+        return taken.wait(timeout_s)
+
     @property
     def last_good(self) -> CycleOutcome | None:
         with self._lock:
@@ -437,6 +447,8 @@ class Bridge:
                 self._watch_mission(item, now)
             elif tag == "vehicle" and item.get_type() == "HEARTBEAT":
                 self._note_autopilot()
+        elif tag == "sync":
+            item.set()
         elif tag == "outcome":
             core.on_outcome(item)
             self.desk.outcome(item, now)    # issue 12
