@@ -13,6 +13,7 @@ from pathlib import Path
 
 from lavlink.mavlink.transport import LinkError
 from lavlink.scenario import ScenarioError, load_scenario
+from lavlink.settings import ConfigError
 
 log = logging.getLogger("lavlink")
 
@@ -58,17 +59,17 @@ def _cmd_plan(args: argparse.Namespace) -> int:
         plot_plan(scenario, result, path)
 
     def write_mission(path: Path) -> None:
-        from lavlink.wpl import write_wpl
+        from lavlink.wpl import write_plan_wpl
 
-        write_wpl(path, scenario, result.waypoints)
+        write_plan_wpl(path, scenario, result.waypoints)
 
     for path, write in ((args.plot, write_plot), (None if refused else args.wpl, write_mission)):
         if path:
             try:
                 write(path)
             except OSError as exc:     # an output path that is a folder, or not writable: one line
-                raise ScenarioError(str(path), "<output>", "a file that can be written",
-                                    exc.strerror or str(exc)) from None
+                raise ConfigError(str(path), "<output>", "a file that can be written",
+                                  exc.strerror or str(exc)) from None
     if args.json:
         print(json.dumps(plan_to_json(result)))
     else:
@@ -167,7 +168,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     try:
         return int(args.func(args))
-    except (ScenarioError, LinkError, ParallelError) as exc:
+    except (ConfigError, LinkError, ParallelError) as exc:
         # bad input of any command (a file, a setting, a link URL, a cluster address): one line, no traceback
         print(f"lavlink: error: {exc}", file=sys.stderr)
         return EXIT_USAGE

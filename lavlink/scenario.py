@@ -12,13 +12,13 @@ command line's ``--n``, ``--evals`` and ``--seed``.
 
 from __future__ import annotations
 
-import difflib
 import math
-import tomllib
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
+
+from lavlink.settings import ConfigError, read_toml, refuse_unknown
 
 Point = tuple[float, float]
 
@@ -45,17 +45,9 @@ class Limits:
 LIMITS = Limits()
 
 
-class ScenarioError(ValueError):
-    """A scenario file or value is malformed; the message names the source, the field and the rule."""
-
-    def __init__(self, source: str, field_name: str, expected: str, got: Any = None) -> None:
-        self.source = source
-        self.field_name = field_name
-        self.expected = expected
-        detail = f"{source}: {field_name}: expected {expected}"
-        if got is not None:
-            detail += f", got {got!r}"
-        super().__init__(detail)
+class ScenarioError(ConfigError):
+    """A scenario file or value is malformed (a :class:`lavlink.settings.ConfigError`: the message
+    names the source, the field and the rule)."""
 
 
 @dataclass(frozen=True)
@@ -153,12 +145,10 @@ class TableReader:
 
     def check_keys(self, known: Sequence[str], what: str = "key") -> None:
         """Refuse a key not in ``known`` (a misspelt setting must not be silently ignored)."""
-        for key in self.table:
-            if key not in known:
-                close = difflib.get_close_matches(str(key), known, n=1)
-                hint = f" (did you mean {close[0]!r}?)" if close else ""
-                raise ScenarioError(self.source, self.name(str(key)),
-                                    f"one of the {what}s {', '.join(known)}{hint}")
+        try:
+            refuse_unknown(self.source, self.prefix, [str(k) for k in self.table], known, what)
+        except ConfigError as exc:
+            raise ScenarioError(exc.source, exc.field_name, exc.expected) from None
 
     def value(self, key: str, default: Any) -> Any:
         if key in self.table:
@@ -319,21 +309,6 @@ def parse_scenario(data: Mapping[str, Any], source: str = "<scenario>") -> Scena
         planner=planner,
     )
     return scenario.check(source)
-
-
-def read_toml(path: str | Path) -> dict[str, Any]:
-    """Parse a TOML file, turning every failure into a :class:`ScenarioError` naming the file."""
-    source = str(path)
-    try:
-        text = Path(path).read_bytes().decode("utf-8")
-    except OSError as exc:
-        raise ScenarioError(source, "<file>", "a readable file", exc.strerror) from exc
-    except UnicodeDecodeError as exc:
-        raise ScenarioError(source, "<file>", "UTF-8 text", str(exc)) from exc
-    try:
-        return tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(source, "<toml>", "valid TOML", str(exc)) from exc
 
 
 def load_scenario(path: str | Path) -> Scenario:

@@ -84,26 +84,27 @@ def wall_ticks(now_s: float | None = None) -> int:
     return int(max(now - SIGNING_EPOCH_S, 0.0) * TICKS_PER_S)
 
 
-def generate_key(path: Path, *, force: bool = False) -> bytes:
-    """Write a new random key to ``path`` (mode 0600); refuse an existing file unless ``force``."""
-    key = secrets.token_bytes(KEY_BYTES)
+def write_key(path: Path | str, key: bytes, *, force: bool = False) -> None:
+    """Write ``key`` to ``path`` with mode 0600, refusing an existing file unless ``force`` (then
+    written beside it and renamed, so a failure half-way leaves the old key intact)."""
+    if len(key) != KEY_BYTES:
+        raise ValueError(f"a signing key has {KEY_BYTES} bytes")
     path = Path(path)
+    target = path.with_name(f".{path.name}.{os.getpid()}.tmp") if force else path
+    fd = os.open(target, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)   # FileExistsError if present
+    try:
+        os.write(fd, key)
+    finally:
+        os.close(fd)
     if force:
-        # write beside it and rename: the old key stays intact if anything fails half-way
-        tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
-        try:
-            os.write(fd, key)
-        finally:
-            os.close(fd)
-        os.replace(tmp, path)
-    else:
-        fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)  # FileExistsError if present
-        try:
-            os.write(fd, key)
-        finally:
-            os.close(fd)
+        os.replace(target, path)
     os.chmod(path, 0o600)   # the umask may have narrowed it; make it exactly owner read/write
+
+
+def generate_key(path: Path | str, *, force: bool = False) -> bytes:
+    """Write a new random key to ``path`` (as :func:`write_key`) and return it."""
+    key = secrets.token_bytes(KEY_BYTES)
+    write_key(path, key, force=force)
     return key
 
 

@@ -20,7 +20,7 @@ from lavlink.missionize import mission_from_route
 from lavlink.scenario import Scenario, ScenarioError
 
 
-def wpl_text(scenario: Scenario, waypoints: ArrayLike, *, source: str = "<scenario>",
+def plan_wpl_text(scenario: Scenario, waypoints: ArrayLike, *, source: str = "<scenario>",
              loiter_radius_m: float = 150.0, acceptance_radius_m: float = 0.0) -> str:
     """The QGC WPL 110 text of a plan whose (n+2, 2) map waypoints include start and target.
 
@@ -37,9 +37,10 @@ def wpl_text(scenario: Scenario, waypoints: ArrayLike, *, source: str = "<scenar
     return format_wpl([replace(home, current=1), *rest])   # MAVProxy marks home current
 
 
-def write_wpl(path: str | Path, scenario: Scenario, waypoints: ArrayLike, **kwargs: float) -> Path:
-    """Write :func:`wpl_text` to ``path``."""
+def write_plan_wpl(path: str | Path, scenario: Scenario, waypoints: ArrayLike, **kwargs: float) -> Path:
+    """Write :func:`plan_wpl_text` of a scenario's planned path to ``path`` (mission items of any
+    kind: :func:`lavlink.mavlink.items.write_wpl`)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(wpl_text(scenario, waypoints, **kwargs))  # type: ignore[arg-type]
+    path.write_text(plan_wpl_text(scenario, waypoints, **kwargs))  # type: ignore[arg-type]
     return path

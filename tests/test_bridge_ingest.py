@@ -24,7 +24,7 @@ from lavlink.bridge.world import (
 from lavlink.geo import LocalFrame
 from lavlink.mavlink.items import MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION, MissionItem, MissionType, deg_to_e7
 from lavlink.missionize import mission_from_route
-from lavlink.scenario import ScenarioError
+from lavlink.settings import ConfigError
 from tests.bridge_helpers import FRAME, geo, adsb, home_position, position, target, threat
 from tests.conftest import CONFIGS
 
@@ -210,8 +210,8 @@ def test_bridge_config_file_and_errors(tmp_path) -> None:  # type: ignore[no-unt
     assert load_bridge_config(CONFIGS / "bridge.toml") == BridgeConfig()
     bad = tmp_path / "b.toml"
     bad.write_text("[planner]\nmethod = 'astar'\n")
-    with pytest.raises(ScenarioError, match=r"b.toml: planner.method: expected one of"):
+    with pytest.raises(ConfigError, match=r"b.toml: planner.method: expected one of"):
         load_bridge_config(bad)
-    with pytest.raises(ScenarioError, match=r"target.lat: expected a value"):
+    with pytest.raises(ConfigError, match=r"target.lat: expected a value"):
         parse_bridge_config({"target": {"lon": 0.0}}, "x.toml")
     assert load_bridge_config(None) == BridgeConfig()          # no file: the documented defaults

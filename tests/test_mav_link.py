@@ -27,11 +27,18 @@ def test_port_zero_links_get_ports_of_their_own() -> None:
     links = [MavLink("udpin:127.0.0.1:0", heartbeat=None).start() for _ in range(10)]
     try:
         ports = {link.local_address[1] for link in links}
-        reuse = {link._conn.port.getsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR) for link in links}
+        taken = 0
+        for port in ports:          # exclusive: nobody else can bind a link's port while it runs
+            with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as other:
+                other.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+                try:
+                    other.bind(("127.0.0.1", port))
+                except OSError:
+                    taken += 1
     finally:
         for link in links:
             link.close()
-    assert len(ports) == 10 and reuse == {0}
+    assert len(ports) == 10 and taken == 10
 
 
 def test_messages_for_other_systems_or_components_are_dropped() -> None:

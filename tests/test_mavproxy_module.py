@@ -23,7 +23,8 @@ import pytest
 from lavlink.bridge.bridge import Bridge
 from lavlink.bridge.config import TargetConfig
 from lavlink.mavlink.link import MavLink
-from lavlink.operator.keys import passphrase_key, write_key
+from lavlink.operator.keys import passphrase_key
+from lavlink.security import write_key
 from lavlink.operator.mavproxy import MapDrawer, plan_points
 from lavlink.operator.protocol import ThreatInfo
 from lavlink_sim.vehicle import SitlVehicle, VehicleOptions

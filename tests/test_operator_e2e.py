@@ -20,7 +20,7 @@ from lavlink.bridge.bridge import Bridge
 from lavlink.bridge.config import BridgeConfig, TargetConfig
 from lavlink.bridge.desk_runtime import local_listen_url
 from lavlink.cli import main
-from lavlink.scenario import ScenarioError
+from lavlink.settings import ConfigError
 from lavlink.security import generate_key
 from lavlink_sim.vehicle import SitlVehicle, VehicleOptions
 from tests.bridge_helpers import HOME, TARGET_EN, avoids, geo, make_config, wait_until
@@ -182,7 +182,7 @@ def test_the_local_unsigned_link_answers_unsigned_tools_and_must_stay_on_loopbac
     assert main(["threat", "remove", "6", "--unsigned", "--connect", signed.connect, "--timeout", "1.5"]) == 1
     assert signed.bridge.world.threat("lav:255:6") is not None
     for url in ("udpin:0.0.0.0:14561", "udpout:127.0.0.1:14561", "udpin:192.168.1.5:14561", "tcpin:127.0.0.1:1"):
-        with pytest.raises(ScenarioError, match="security.local_listen"):
+        with pytest.raises(ConfigError, match="security.local_listen"):
             local_listen_url(url)
     assert local_listen_url("udpin://127.0.0.1:14561") == "udpin:127.0.0.1:14561"
 

@@ -13,7 +13,7 @@ from lavlink.cli import main
 from lavlink.operator.files import load_threats
 from lavlink.operator.keys import PassphraseError, passphrase_key
 from lavlink.operator.protocol import ADD
-from lavlink.scenario import ScenarioError
+from lavlink.settings import ConfigError
 from lavlink.security import load_key
 
 
@@ -53,7 +53,7 @@ def test_bad_threat_files_name_the_file_the_entry_and_the_field(tmp_path: Path, 
                                                                field: str) -> None:
     path = tmp_path / name
     path.write_text(text)
-    with pytest.raises(ScenarioError) as exc:
+    with pytest.raises(ConfigError) as exc:
         load_threats(path)
     assert str(exc.value).startswith(f"{path}: {field}: expected")
 

@@ -9,7 +9,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from lavlink.scenario import ScenarioError, load_scenario
+from lavlink.scenario import load_scenario
+from lavlink.settings import ConfigError
 from lavlink.scenario_gen import draw_scenario, draw_scenarios, load_generator
 from tests.conftest import CONFIGS
 
@@ -64,14 +65,14 @@ def test_a_good_file_round_trips_every_field(tmp_path: Path) -> None:
 def test_bad_files_name_the_file_and_the_field(tmp_path: Path, edit, field, expected) -> None:  # type: ignore[no-untyped-def]
     f = tmp_path / "bad.toml"
     f.write_text(edit(GOOD))
-    with pytest.raises(ScenarioError) as info:
+    with pytest.raises(ConfigError) as info:      # a ScenarioError, or a ConfigError for the TOML itself
         load_scenario(f)
     message = str(info.value)
     assert str(f) in message and field in message and expected in message
 
 
-def test_missing_file_is_a_scenario_error(tmp_path: Path) -> None:
-    with pytest.raises(ScenarioError, match="readable file"):
+def test_missing_file_is_a_config_error(tmp_path: Path) -> None:
+    with pytest.raises(ConfigError, match="readable file"):
         load_scenario(tmp_path / "nope.toml")
 
 

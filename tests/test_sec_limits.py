@@ -87,7 +87,7 @@ def test_token_bucket() -> None:
     assert lim.allow(8, 0.2)                                  # buckets are per source
     assert lim.dropped == {7: 2}
     assert all(lim.allow(7 + 256 * k, 100.0) for k in range(3))   # ids are bytes: 263 is 7
-    assert len(lim._buckets) == 2
+    assert lim.tracked == 2
 
 
 def test_udpin_answers_a_bounded_number_of_peers_and_queues_are_bounded() -> None:
@@ -98,7 +98,7 @@ def test_udpin_answers_a_bounded_number_of_peers_and_queues_are_bounded() -> Non
         for i, s in enumerate(socks):
             s.sendto(threat_frame(i), rx.local_address)
         assert wait_until(lambda: rx.received >= 12, 3.0)
-        assert len(rx._conn.clients) <= 4
+        assert len(rx.answered) <= 4
         assert sub.dropped == 12 - 5 and len(sub.drain()) == 5
     finally:
         for s in socks:

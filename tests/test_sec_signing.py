@@ -19,7 +19,7 @@ from lavlink.bridge.config import BridgeConfig, SecurityConfig
 from lavlink.cli import main
 from lavlink.mavlink.items import deg_to_e7, same_mission
 from lavlink.mavlink.link import Heartbeat, MavLink
-from lavlink.scenario import ScenarioError
+from lavlink.settings import ConfigError
 from lavlink.security import TICKS_PER_S, SigningConfig, SigningKeyError, generate_key, load_key, signed_frame, wall_ticks
 from lavlink_sim.feed import ThreatFeed
 from tests.bridge_helpers import wait_until
@@ -174,13 +174,13 @@ def test_allow_list_refuses_other_sources(tmp_path: Path) -> None:
 
 
 def test_a_bridge_without_a_key_refuses_to_start_and_names_the_setting(tmp_path: Path) -> None:
-    with pytest.raises(ScenarioError, match=r"security\.key_file.*lavlink keygen.*security\.sign_listen = false"):
+    with pytest.raises(ConfigError, match=r"security\.key_file.*lavlink keygen.*security\.sign_listen = false"):
         Bridge(BridgeConfig(), "udpout:127.0.0.1:9", "udpin:127.0.0.1:0")
     loose = tmp_path / "loose.key"
     loose.write_bytes(bytes(32))
     loose.chmod(0o644)
     cfg = replace(BridgeConfig(), security=SecurityConfig(key_file=str(loose)))
-    with pytest.raises(ScenarioError, match="other users"):
+    with pytest.raises(ConfigError, match="other users"):
         Bridge(cfg, "udpout:127.0.0.1:9", "udpin:127.0.0.1:0")
 
 

@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+import contextlib
 import math
+import socket
 import subprocess
 import sys
 import threading
+import time
 from collections.abc import Iterator
 
 import pytest
@@ -145,13 +148,21 @@ def test_telemetry_streams_home_and_message_interval(sitl_vehicle: SitlVehicle, 
 
 
 def test_unknown_command_and_garbage_are_answered_or_dropped(sitl_vehicle: SitlVehicle, gcs: MissionLink) -> None:
-    link = gcs.link
-    with link.subscribe() as sub:
-        # a datagram holding the start of a frame and no more: it must not swallow the next one
-        link._conn.write(b"\xfd\x09garbage-that-is-not-mavlink")
-        link._conn.write(b"\x00\x01junk")
-        link.send(link.mav.MAVLink_command_long_message(1, 1, 31000, 0, 0, 0, 0, 0, 0, 0, 0))
-        got = sub.wait(lambda m: m.get_type() == "COMMAND_ACK" and m.command == 31000, 3.0)
+    mav = gcs.link.mav
+    packer, parser = mav.MAVLink(None, srcSystem=255, srcComponent=190), mav.MAVLink(None)
+    parser.robust_parsing = True
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as peer:
+        peer.settimeout(0.2)
+        # from one peer: a datagram holding the start of a frame and no more must not swallow the next
+        peer.sendto(b"\xfd\x09garbage-that-is-not-mavlink", ("127.0.0.1", sitl_vehicle.port))
+        peer.sendto(b"\x00\x01junk", ("127.0.0.1", sitl_vehicle.port))
+        peer.sendto(bytes(mav.MAVLink_command_long_message(1, 1, 31000, 0, 0, 0, 0, 0, 0, 0, 0).pack(packer)),
+                    ("127.0.0.1", sitl_vehicle.port))
+        got, deadline = None, time.monotonic() + 3.0
+        while got is None and time.monotonic() < deadline:
+            with contextlib.suppress(TimeoutError):
+                got = next((m for m in parser.parse_buffer(peer.recv(4096)) or []
+                            if m.get_type() == "COMMAND_ACK" and m.command == 31000), None)
     assert got is not None and got.result == 3  # UNSUPPORTED, and the vehicle is still alive
     assert sitl_vehicle.link.bad >= 1
     assert gcs.upload(square(1)).result is MissionResult.ACCEPTED
@@ -256,7 +267,7 @@ def test_vehicle_runs_as_a_subprocess(tmp_path) -> None:
         url = line.split()[-1]
         with MavLink(url) as link:
             assert link.wait_heartbeat(10.0) == (7, 1)
-            hb = link._heartbeats[(7, 1)]
+            hb = link.heartbeat_of(7, 1)
             assert hb.autopilot == 12 and hb.type == 1
             assert MissionLink(link, 7, 1).upload(square(2, home_seq0=False)).result is MissionResult.ACCEPTED
     finally:
@@ -314,7 +325,7 @@ def test_two_ground_stations_share_the_vehicle(sitl_vehicle: SitlVehicle, gcs: M
     """A GCS and a companion (another sysid/compid) on the same vehicle port both get answers."""
     with MavLink(sitl_vehicle.url, source_system=1, source_component=191) as companion:
         peer = companion.wait_heartbeat(5.0)
-        assert peer == (1, 1), (companion.received, companion.bad, companion.local_address, sitl_vehicle.link._conn.clients, dict(companion._heartbeats))
+        assert peer == (1, 1)
         plan = square(5)
         assert gcs.upload(plan).result is MissionResult.ACCEPTED
         down = MissionLink(companion, 1, 1).download()

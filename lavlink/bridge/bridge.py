@@ -77,7 +77,7 @@ from lavlink.mavlink.worker import Worker
 from lavlink.missionize import Mission
 from lavlink.plan import PlanResult, warm_up
 from lavlink.ratelog import CountingLog
-from lavlink.scenario import ScenarioError
+from lavlink.settings import ConfigError
 from lavlink.security import SigningConfig, SigningKeyError, SigningStats, load_key, state_file_for
 
 log = logging.getLogger(__name__)
@@ -234,7 +234,7 @@ class Bridge:
                 log.info("the vehicle link is not signed (%s = false)", setting)
             return None
         if not sec.key_file:
-            raise ScenarioError("bridge config", "security.key_file",
+            raise ConfigError("bridge config", "security.key_file",
                                 f"a signing key file, because {setting} is on (the listen link signs by default): "
                                 "create one with `lavlink keygen FILE`, or set "
                                 f"{setting} = false to run that link unsigned (not for flight)")
@@ -242,7 +242,7 @@ class Bridge:
         try:
             key = load_key(path)
         except SigningKeyError as exc:
-            raise ScenarioError("bridge config", "security.key_file", "a 32-byte key file of mode 0600",
+            raise ConfigError("bridge config", "security.key_file", "a 32-byte key file of mode 0600",
                                 str(exc)) from exc
         if sec.allow_unsigned:
             log.warning("SECURITY: security.allow_unsigned = true: the %s link also accepts UNSIGNED frames", which)

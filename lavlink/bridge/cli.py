@@ -80,7 +80,7 @@ def _state_files(args: argparse.Namespace) -> list[Path] | None:
         print("lavlink: error: give --config bridge.toml (its security.key_file and state_dir locate the "
               "state) or --state FILE", file=sys.stderr)
         return None
-    sec = load_bridge_config(args.config).security     # ScenarioError: reported by main, exit 2
+    sec = load_bridge_config(args.config).security     # ConfigError: reported by main, exit 2
     if not sec.key_file:
         print(f"lavlink: error: {args.config}: security.key_file is not set: the bridge signs nothing, "
               "so it keeps no signing state", file=sys.stderr)

@@ -1,4 +1,9 @@
-"""Bridge settings (``configs/bridge.toml``) as frozen dataclasses, validated field by field.
+"""Bridge settings (``configs/bridge.toml``): frozen dataclasses whose fields carry their rules.
+
+Each field is declared once, with its default, its type and what its value must satisfy
+(:func:`lavlink.settings.setting`); :func:`parse_bridge_config` is
+:func:`lavlink.settings.build` over :class:`BridgeConfig`, which refuses a bad file with one line
+naming the file, the field, what was expected and what it got.
 
 Security is on by default: the listen link (threat sources, target updates, ground stations) signs
 and requires MAVLink 2 signatures, so a bridge needs ``security.key_file`` (``lavlink keygen FILE``)
@@ -8,91 +13,104 @@ or an explicit ``security.sign_listen = false`` (which it announces loudly at st
 
 from __future__ import annotations
 
-from dataclasses import MISSING, dataclass, field, fields, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
 from lavlink.plan import METHODS
-from lavlink.scenario import REQUIRED, ScenarioError, TableReader, read_toml
+from lavlink.settings import ConfigError, build, read_toml, setting
+
+AUTOPILOTS = ("auto", "ardupilot", "px4")
+
+
+def _host_ports(values: tuple[str, ...]) -> str | None:
+    from lavlink.mavlink.transport import LinkError, parse_host_port
+
+    for text in values:
+        try:
+            parse_host_port(text)
+        except LinkError:
+            return 'a list of "HOST:PORT" strings (port 1..65535)'
+    return None
 
 
 @dataclass(frozen=True)
 class Ids:
-    system: int = 1
-    component: int = 195
-    vehicle_system: int = 1
-    vehicle_component: int = 1
+    system: int = setting(1, ge=1, le=255)
+    component: int = setting(195, ge=0, le=255)
+    vehicle_system: int = setting(1, ge=1, le=255)
+    vehicle_component: int = setting(1, ge=0, le=255)
 
 
 @dataclass(frozen=True)
 class PlannerConfig:
-    method: str = "efwa-pk"
-    n: int = 20
-    evaluations: int = 4000
-    seed: int = 0
-    k: float = 0.5
-    unit_m: float = 1000.0
-    timeout_s: float = 2.0
-    margin_m: float = 250.0
-    watchdog_s: float = 10.0        # a planning call still running after this is abandoned (ERROR)
+    method: str = setting("efwa-pk", choices=METHODS)
+    n: int = setting(20, ge=1)
+    evaluations: int = setting(4000, ge=1)
+    seed: int = setting(0, ge=0)
+    k: float = setting(0.5, ge=0.0, le=1.0)
+    unit_m: float = setting(1000.0, gt=0)
+    timeout_s: float = setting(2.0, gt=0)
+    margin_m: float = setting(250.0, ge=0)
+    watchdog_s: float = setting(10.0, gt=0)     # a planning call still running after this is abandoned (ERROR)
 
 
 @dataclass(frozen=True)
 class MissionConfig:
-    autopilot: str = "auto"         # auto: from the vehicle's HEARTBEAT; or ardupilot | px4
-    altitude_m: float = 120.0
-    acceptance_radius_m: float = 0.0
-    loiter_radius_m: float = 300.0
-    upload_retries: int = 3
-    retry_backoff_s: float = 0.5
-    check_interval_s: float = 30.0  # download and compare the vehicle's mission this often (0: never)
-    simplify_m: float = 100.0       # drop a coded waypoint within this of a clear straight leg (0: keep all)
-    timeout_s: float = 1.5          # mission protocol: wait for an answer (slow radios need more)
-    item_timeout_s: float = 0.25    # ... for an item, in a download
-    retries: int = 5                # ... waits without progress before a transfer gives up
-    hold_guard_s: float = 15.0      # in-place autopilots: hold before writing if the item is this close (s)
+    autopilot: str = setting("auto", choices=AUTOPILOTS)   # auto: from the vehicle's HEARTBEAT
+    altitude_m: float = setting(120.0, gt=0)
+    acceptance_radius_m: float = setting(0.0, ge=0)
+    loiter_radius_m: float = setting(300.0, gt=0)
+    upload_retries: int = setting(3, ge=0)
+    retry_backoff_s: float = setting(0.5, ge=0)
+    check_interval_s: float = setting(30.0, ge=0)  # download and compare the vehicle's mission this often (0: never)
+    simplify_m: float = setting(100.0, ge=0)       # drop a coded waypoint within this of a clear straight leg (0: keep all)
+    timeout_s: float = setting(1.5, gt=0)          # mission protocol: wait for an answer (slow radios need more)
+    item_timeout_s: float = setting(0.25, gt=0)    # ... for an item, in a download
+    retries: int = setting(5, ge=0)                # ... waits without progress before a transfer gives up
+    hold_guard_s: float = setting(15.0, ge=0)      # in-place autopilots: hold before writing if the item is this close (s)
 
 
 @dataclass(frozen=True)
 class ReplanConfig:
-    debounce_s: float = 0.02
-    moved_m: float = 200.0
-    off_route_m: float = 1500.0
-    horizon_s: float = 600.0
-    speed_mps: float = 30.0
-    supersede_max_s: float = 2.0   # under a stream of changes, upload a still-safe plan at least this often
+    debounce_s: float = setting(0.02, ge=0)
+    moved_m: float = setting(200.0, gt=0)
+    off_route_m: float = setting(1500.0, gt=0)
+    horizon_s: float = setting(600.0, gt=0)
+    speed_mps: float = setting(30.0, gt=0)
+    supersede_max_s: float = setting(2.0, ge=0)    # under a stream of changes, upload a still-safe plan at least this often
 
 
 @dataclass(frozen=True)
 class ThreatLimits:
-    max_count: int = 64
-    max_radius_m: float = 50_000.0
-    max_degree: float = 100.0
-    max_speed_mps: float = 400.0
+    max_count: int = setting(64, ge=1)
+    max_radius_m: float = setting(50_000.0, gt=0)
+    max_degree: float = setting(100.0, gt=0)
+    max_speed_mps: float = setting(400.0, gt=0)
 
 
 @dataclass(frozen=True)
 class AdsbConfig:
     enabled: bool = True
-    radius_m: float = 1500.0
-    degree: float = 1.0
-    stale_s: float = 10.0
+    radius_m: float = setting(1500.0, gt=0)
+    degree: float = setting(1.0, gt=0)
+    stale_s: float = setting(10.0, gt=0)
 
 
 @dataclass(frozen=True)
 class FenceConfig:
     enabled: bool = True
-    mirror: bool = False                # issue 12: copy the threat picture into the vehicle's fence (fence_mirror.py)
+    mirror: bool = False                # copy the threat picture into the vehicle's fence (fence_mirror.py)
 
 
 @dataclass(frozen=True)
 class DeskConfig:
-    """Answers to operator tools (issue 12, :mod:`lavlink.bridge.desk`)."""
+    """Answers to operator tools (:mod:`lavlink.bridge.desk`)."""
 
     answer: bool = True                 # LAV_ACK/LAV_CYCLE for commands, answers to list/status requests
-    report_wait_s: float = 120.0        # an accepted command whose cycle has not ended after this: NO_RESULT
-    recent_cycles: int = 5              # cycles in a status answer
-    request_interval_s: float = 0.2     # list/status requests answered at most this often per requester
+    report_wait_s: float = setting(120.0, gt=0)     # an accepted command whose cycle has not ended after this: NO_RESULT
+    recent_cycles: int = setting(5, ge=1)           # cycles in a status answer
+    request_interval_s: float = setting(0.2, ge=0)  # list/status requests answered at most this often per requester
 
 
 @dataclass(frozen=True)
@@ -101,31 +119,34 @@ class SecurityConfig:
     sign_listen: bool = True            # sign and require signatures on the listen link
     sign_vehicle: bool = False          # the same on the vehicle link (the autopilot must hold the key)
     allow_unsigned: bool = False        # accept unsigned frames on signed links too (migration only)
-    unsigned_ids: tuple[int, ...] = ()  # message ids accepted unsigned on signed links (e.g. 109 RADIO_STATUS)
-    sources: tuple[int, ...] = ()       # system ids allowed to send LAV_THREAT/LAV_TARGET/ADSB_VEHICLE; () = any
+    # message ids accepted unsigned on signed links (e.g. 109 RADIO_STATUS)
+    unsigned_ids: tuple[int, ...] = setting((), ge=0, le=16_777_215)
+    # system ids allowed to send LAV_THREAT/LAV_TARGET/ADSB_VEHICLE; () = any
+    sources: tuple[int, ...] = setting((), ge=1, le=255)
     state_dir: str = ""                 # where signing timestamps persist ("": beside the key file)
-    local_listen: str = ""              # issue 12: an UNSIGNED second listen link, udpin on 127.0.0.1 only
-    max_future_s: float = 60.0          # a signed frame dated further ahead of our clock is refused
-    gcs_addresses: tuple[str, ...] = () # "HOST:PORT" the listen link answers from the start (udpin)
+    local_listen: str = ""              # an UNSIGNED second listen link, udpin on 127.0.0.1 only
+    max_future_s: float = setting(60.0, gt=0)       # a signed frame dated further ahead of our clock is refused
+    # "HOST:PORT" the listen link answers from the start (udpin)
+    gcs_addresses: tuple[str, ...] = setting((), check=_host_ports)
 
 
 @dataclass(frozen=True)
 class LimitsConfig:
-    source_rate_hz: float = 50.0        # messages per second per listen-link source system ...
-    source_burst: int = 100             # ... with bursts up to this many; the rest is dropped, counted
-    inbox: int = 10_000                 # messages waiting for the world thread (then dropped, counted)
-    mission_items: int = 700            # a plan with more items is not uploaded; fence items beyond ignored
-    outcomes_kept: int = 200            # recent cycles kept for snapshot() (memory stays flat)
-    peers: int = 16                     # udpin: peer addresses answered at most
-    area_km: float = 500.0              # positions farther than this from home are refused and counted
+    source_rate_hz: float = setting(50.0, gt=0)     # messages per second per listen-link source system ...
+    source_burst: int = setting(100, ge=1)          # ... with bursts up to this many; the rest is dropped, counted
+    inbox: int = setting(10_000, ge=1)              # messages waiting for the world thread (then dropped, counted)
+    mission_items: int = setting(700, ge=1)         # a plan with more items is not uploaded; fence items beyond ignored
+    outcomes_kept: int = setting(200, ge=1)         # recent cycles kept for snapshot() (memory stays flat)
+    peers: int = setting(16, ge=1)                  # udpin: peer addresses answered at most
+    area_km: float = setting(500.0, gt=0, le=1500.0)  # positions farther than this from home are refused and counted
 
 
 @dataclass(frozen=True)
 class TargetConfig:
-    lat: float
-    lon: float
-    alt_m: float = 120.0
-    loiter_radius_m: float = 300.0
+    lat: float = setting(ge=-90.0, le=90.0)
+    lon: float = setting(ge=-180.0, le=180.0)
+    alt_m: float = setting(120.0, ge=0)
+    loiter_radius_m: float = setting(300.0, ge=0)
 
 
 @dataclass(frozen=True)
@@ -144,8 +165,8 @@ class BridgeConfig:
 
     def __post_init__(self) -> None:
         if self.planner.watchdog_s <= self.planner.timeout_s:
-            raise ScenarioError("<bridge config>", "planner.watchdog_s", f"a number > planner.timeout_s "
-                                f"({self.planner.timeout_s})", self.planner.watchdog_s)
+            raise ConfigError("<bridge config>", "planner.watchdog_s", f"a number > planner.timeout_s "
+                              f"({self.planner.timeout_s})", self.planner.watchdog_s)
 
 
 def unsigned_config(config: BridgeConfig) -> BridgeConfig:
@@ -154,95 +175,10 @@ def unsigned_config(config: BridgeConfig) -> BridgeConfig:
     return replace(config, security=replace(config.security, sign_listen=False, sign_vehicle=False))
 
 
-_CHOICES = {("planner", "method"): METHODS, ("mission", "autopilot"): ("auto", "ardupilot", "px4")}
-_POSITIVE = {("planner", "n"), ("planner", "evaluations"), ("planner", "unit_m"), ("planner", "timeout_s"),
-             ("mission", "altitude_m"), ("mission", "loiter_radius_m"), ("mission", "timeout_s"),
-             ("mission", "item_timeout_s"), ("replan", "moved_m"),
-             ("replan", "off_route_m"), ("replan", "horizon_s"), ("replan", "speed_mps"),
-             ("threats", "max_count"), ("threats", "max_radius_m"), ("threats", "max_degree"),
-             ("threats", "max_speed_mps"), ("adsb", "radius_m"), ("adsb", "degree"), ("adsb", "stale_s"),
-             ("ids", "system"), ("ids", "component"), ("ids", "vehicle_system"), ("planner", "watchdog_s"),
-             ("limits", "source_rate_hz"), ("limits", "source_burst"), ("limits", "inbox"),
-             ("limits", "mission_items"), ("limits", "outcomes_kept"), ("limits", "peers"), ("limits", "area_km"),
-             ("desk", "report_wait_s"), ("desk", "recent_cycles"), ("security", "max_future_s")}
-_RANGES = {("planner", "k"): (0.0, 1.0), ("limits", "area_km"): (None, 1500.0), ("target", "lat"): (-90.0, 90.0),
-           ("target", "lon"): (-180.0, 180.0),
-           ("ids", "system"): (1, 255), ("ids", "component"): (0, 255), ("ids", "vehicle_system"): (1, 255),
-           ("ids", "vehicle_component"): (0, 255), ("security", "sources"): (1, 255),
-           ("security", "unsigned_ids"): (0, 16_777_215)}
-
-
-def _section(source: str, name: str, cls: type, table: Any) -> Any:
-    """Build dataclass ``cls`` from one TOML table, each field checked against its default's type."""
-    reader = TableReader(source, name, table)
-    known = {f.name for f in fields(cls)}
-    for key in table:
-        if key not in known:
-            raise ScenarioError(source, f"{name}.{key}", f"one of the keys {', '.join(sorted(known))}")
-    values: dict[str, Any] = {}
-    for f in fields(cls):
-        default = REQUIRED if f.default is MISSING else f.default
-        if f.name not in table and default is not REQUIRED:
-            continue
-        key = (name, f.name)
-        kind = f.type if isinstance(f.type, str) else f.type.__name__
-        lo_hi = _RANGES.get(key, (None, None))
-        if kind == "bool":
-            value = reader.value(f.name, default)
-            if not isinstance(value, bool):
-                raise ScenarioError(source, reader.name(f.name), "true or false", value)
-        elif kind == "int":
-            value = reader.integer(f.name, default, minimum=lo_hi[0] if lo_hi[0] is not None else
-                                   (1 if key in _POSITIVE else 0))
-            if lo_hi[1] is not None and value > lo_hi[1]:
-                raise ScenarioError(source, reader.name(f.name), f"an integer <= {lo_hi[1]}", value)
-        elif kind == "tuple[int, ...]":
-            value = reader.value(f.name, default)
-            lo, hi = lo_hi
-            if not isinstance(value, (list, tuple)) or not all(
-                    isinstance(v, int) and not isinstance(v, bool) and lo <= v <= hi for v in value):
-                raise ScenarioError(source, reader.name(f.name), f"a list of integers {lo}..{hi}", value)
-            value = tuple(value)
-        elif kind == "tuple[str, ...]":
-            value = reader.value(f.name, default)
-            if not isinstance(value, (list, tuple)) or not all(isinstance(v, str) for v in value):
-                raise ScenarioError(source, reader.name(f.name), "a list of strings", value)
-            value = tuple(value)
-            if key == ("security", "gcs_addresses"):
-                _check_addresses(source, reader.name(f.name), value)
-        elif kind == "float":
-            value = reader.number(f.name, default, positive=key in _POSITIVE, minimum=lo_hi[0],
-                                  maximum=lo_hi[1])
-            if key not in _POSITIVE and lo_hi[0] is None and value < 0:
-                raise ScenarioError(source, reader.name(f.name), "a number >= 0", value)
-        else:
-            value = reader.string(f.name, default, choices=_CHOICES.get(key))
-        values[f.name] = value
-    return cls(**values)
-
-
-def _check_addresses(source: str, name: str, values: tuple[str, ...]) -> None:
-    from lavlink.mavlink.transport import LinkError, parse_host_port
-
-    for text in values:
-        try:
-            parse_host_port(text)
-        except LinkError:
-            raise ScenarioError(source, name, "a list of \"HOST:PORT\" strings (port 1..65535)", text) from None
-
-
-_SECTIONS = {"ids": Ids, "planner": PlannerConfig, "mission": MissionConfig, "replan": ReplanConfig,
-             "threats": ThreatLimits, "adsb": AdsbConfig, "fence": FenceConfig, "security": SecurityConfig,
-             "limits": LimitsConfig, "desk": DeskConfig}
-
-
 def parse_bridge_config(data: dict[str, Any], source: str = "<bridge config>") -> BridgeConfig:
-    for key in data:
-        if key not in (*_SECTIONS, "target"):
-            raise ScenarioError(source, key, f"one of the tables {', '.join([*_SECTIONS, 'target'])}")
-    parts = {name: _section(source, name, cls, data.get(name, {})) for name, cls in _SECTIONS.items()}
-    target = _section(source, "target", TargetConfig, data["target"]) if "target" in data else None
-    return BridgeConfig(**parts, target=target)
+    """The settings of a parsed TOML file (``source`` names it in errors)."""
+    config: BridgeConfig = build(BridgeConfig, data, source, keys_are="table")
+    return config
 
 
 def load_bridge_config(path: str | Path | None) -> BridgeConfig:

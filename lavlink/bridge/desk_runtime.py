@@ -32,7 +32,7 @@ from lavlink.bridge.desk import (
 )
 from lavlink.bridge.world import ThreatRemove, World
 from lavlink.mavlink.link import MavLink, normalise_url
-from lavlink.scenario import ScenarioError
+from lavlink.settings import ConfigError
 
 if TYPE_CHECKING:
     from lavlink.bridge.bridge import Bridge
@@ -63,7 +63,7 @@ def local_listen_url(url: str) -> str:
     if problem is None and not port.isdigit():
         problem = f"a port number (got {port!r})"
     if problem is not None:
-        raise ScenarioError("bridge config", "security.local_listen",
+        raise ConfigError("bridge config", "security.local_listen",
                             f"{problem}: the local listen link is unsigned, so it must stay on this machine")
     return url
 

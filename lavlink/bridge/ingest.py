@@ -281,6 +281,11 @@ class SourceRateLimiter:
         self._buckets: dict[int, tuple[float, float]] = {}   # system -> (tokens, at)
         self.dropped: Counter[int] = Counter()
 
+    @property
+    def tracked(self) -> int:
+        """Source systems with a bucket (at most 256: ids are bytes, so memory stays bounded)."""
+        return len(self._buckets)
+
     def allow(self, system: int, now_s: float) -> bool:
         """Whether one more message from ``system`` fits now (a refused one is counted)."""
         system &= 0xFF

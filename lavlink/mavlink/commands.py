@@ -113,21 +113,32 @@ def add_keygen_parser(subparsers: Any) -> argparse.ArgumentParser:
     return k
 
 
-def run_keygen(args: argparse.Namespace) -> int:
-    from lavlink.security import generate_key
+def save_key(path: Path, key: bytes, *, force: bool) -> int | None:
+    """Write a key file for ``lavlink keygen``: None when written, else the exit code (said in one line)."""
+    from lavlink.security import write_key
 
-    if args.passphrase is not None:         # issue 12
-        from lavlink.operator.cli import run_keygen_passphrase
-
-        return run_keygen_passphrase(args)
     try:
-        generate_key(args.file, force=args.force)
+        write_key(path, key, force=force)
     except FileExistsError:
-        print(f"lavlink: error: {args.file} exists; pass --force to replace the key "
+        print(f"lavlink: error: {path} exists; pass --force to replace the key "
               "(peers holding the old key will be locked out)", file=sys.stderr)
         return EXIT_FAILED
     except OSError as exc:
-        print(f"lavlink: error: {args.file}: {exc.strerror or exc}", file=sys.stderr)
+        print(f"lavlink: error: {path}: {exc.strerror or exc}", file=sys.stderr)
         return EXIT_USAGE
+    return None
+
+
+def run_keygen(args: argparse.Namespace) -> int:
+    import secrets
+
+    from lavlink.security import KEY_BYTES
+
+    if args.passphrase is not None:
+        from lavlink.operator.cli import run_keygen_passphrase
+
+        return run_keygen_passphrase(args)
+    if (failed := save_key(args.file, secrets.token_bytes(KEY_BYTES), force=args.force)) is not None:
+        return failed
     print(f"signing key written to {args.file} (mode 600)")
     return 0

@@ -307,6 +307,11 @@ class MavLink:
             if sub in self._subs:
                 self._subs.remove(sub)
 
+    def heartbeat_of(self, system: int, component: int) -> Any | None:
+        """The last HEARTBEAT received from (system, component), or None."""
+        with self._peers:
+            return self._heartbeats.get((system, component))
+
     def wait_heartbeat(self, timeout_s: float, *, system: int | None = None, autopilot: bool = True) -> tuple[int, int] | None:
         """(system, component) of a peer that sent a heartbeat (an autopilot unless told otherwise)."""
 

@@ -26,7 +26,7 @@ from lavlink.operator.client import (
     read_key,
 )
 from lavlink.operator.protocol import ADD, CLEAR, MOVE, REMOVE, TargetCommand, ThreatCommand
-from lavlink.scenario import ScenarioError
+from lavlink.settings import ConfigError
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
 DEFAULT_TIMEOUT_S = 30.0
@@ -182,7 +182,7 @@ def _guard(run: Any, args: argparse.Namespace) -> int:
     except UsageError as exc:
         print(f"lavlink: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
-    except ScenarioError as exc:
+    except ConfigError as exc:
         print(f"lavlink: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
     except BridgeTimeout as exc:
@@ -241,7 +241,7 @@ def _threat(args: argparse.Namespace) -> int:
     if c == "load":
         from lavlink.operator.files import load_threats
 
-        threats = load_threats(args.file)     # ScenarioError: exit 2 before anything is sent
+        threats = load_threats(args.file)     # ConfigError: exit 2 before anything is sent
         return _run_commands(args, list(threats))
     with _client(args) as client:
         threats = client.threats(args.timeout)
@@ -284,7 +284,8 @@ def _status(args: argparse.Namespace) -> int:
 # --- keygen --passphrase -------------------------------------------------------------------------
 
 def run_keygen_passphrase(args: argparse.Namespace) -> int:
-    from lavlink.operator.keys import MIN_GOOD_LENGTH, PassphraseError, passphrase_key, weak, write_key
+    from lavlink.mavlink.commands import save_key
+    from lavlink.operator.keys import MIN_GOOD_LENGTH, PassphraseError, passphrase_key, weak
 
     passphrase = args.passphrase
     if not passphrase:
@@ -300,15 +301,8 @@ def run_keygen_passphrase(args: argparse.Namespace) -> int:
     except PassphraseError as exc:
         print(f"lavlink: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
-    try:
-        write_key(args.file, key, force=args.force)
-    except FileExistsError:
-        print(f"lavlink: error: {args.file} exists; pass --force to replace the key "
-              "(peers holding the old key will be locked out)", file=sys.stderr)
-        return EXIT_FAILED
-    except OSError as exc:
-        print(f"lavlink: error: {args.file}: {exc.strerror or exc}", file=sys.stderr)
-        return EXIT_USAGE
+    if (failed := save_key(args.file, key, force=args.force)) is not None:
+        return failed
     if weak(passphrase):
         print(f"lavlink: warning: a passphrase of {len(passphrase)} characters can be guessed offline from one "
               f"captured signed frame; use {MIN_GOOD_LENGTH} or more random characters", file=sys.stderr)

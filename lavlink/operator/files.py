@@ -10,7 +10,7 @@
   Coordinates are GeoJSON's ``[lon, lat]``. Other geometries are refused: a polygon is not a circle.
 
 Every value is checked (finite, in range, integer ids) and a bad one is refused with one message
-naming the file, the entry and the field, as :class:`lavlink.scenario.ScenarioError`.
+naming the file, the entry and the field, as :class:`lavlink.settings.ConfigError`.
 """
 
 from __future__ import annotations
@@ -24,7 +24,7 @@ from pathlib import Path
 from typing import Any
 
 from lavlink.operator.protocol import ADD, ThreatCommand
-from lavlink.scenario import ScenarioError, read_toml
+from lavlink.settings import ConfigError, read_toml
 
 MAX_THREAT_ID = 2**32 - 1
 
@@ -35,13 +35,13 @@ def _number(source: str, where: str, value: Any, *, positive: bool = False, lo: 
         try:
             value = float(value)
         except ValueError:
-            raise ScenarioError(source, where, "a number", value) from None
+            raise ConfigError(source, where, "a number", value) from None
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise ScenarioError(source, where, "a finite number", value)
+        raise ConfigError(source, where, "a finite number", value)
     if positive and value <= 0:
-        raise ScenarioError(source, where, "a number > 0", value)
+        raise ConfigError(source, where, "a number > 0", value)
     if (lo is not None and value < lo) or (hi is not None and value > hi):
-        raise ScenarioError(source, where, f"a number in [{lo:g}, {hi:g}]", value)
+        raise ConfigError(source, where, f"a number in [{lo:g}, {hi:g}]", value)
     return float(value)
 
 
@@ -49,7 +49,7 @@ def _threat_id(source: str, where: str, value: Any) -> int:
     if isinstance(value, str) and value.strip().isdigit():
         value = int(value)
     if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value <= MAX_THREAT_ID:
-        raise ScenarioError(source, where, f"an integer id in 0..{MAX_THREAT_ID}", value)
+        raise ConfigError(source, where, f"an integer id in 0..{MAX_THREAT_ID}", value)
     return value
 
 
@@ -57,11 +57,11 @@ def threat_from_fields(source: str, where: str, f: Mapping[str, Any]) -> ThreatC
     """One threat from a mapping of field values (strings are parsed as numbers)."""
     for key in ("id", "lat", "lon", "radius_m"):
         if key not in f or f[key] in ("", None):
-            raise ScenarioError(source, f"{where}.{key}", "a value (required)")
+            raise ConfigError(source, f"{where}.{key}", "a value (required)")
     vel = f.get("vel")
     if vel is not None:
         if not isinstance(vel, (list, tuple)) or len(vel) != 2:
-            raise ScenarioError(source, f"{where}.vel", "[north, east] in m/s", vel)
+            raise ConfigError(source, f"{where}.vel", "[north, east] in m/s", vel)
         vn, ve = vel
     else:
         vn, ve = f.get("vel_north", 0.0) or 0.0, f.get("vel_east", 0.0) or 0.0
@@ -79,16 +79,16 @@ def _from_toml(path: Path) -> list[ThreatCommand]:
     data = read_toml(path)
     rows = data.get("threats")
     if not isinstance(rows, list) or not rows:
-        raise ScenarioError(str(path), "threats", "one or more [[threats]] tables")
+        raise ConfigError(str(path), "threats", "one or more [[threats]] tables")
     extra = set(data) - {"threats"}
     if extra:
-        raise ScenarioError(str(path), sorted(extra)[0], "only [[threats]] tables")
+        raise ConfigError(str(path), sorted(extra)[0], "only [[threats]] tables")
     known = {"id", "lat", "lon", "radius_m", "degree", "vel", "ttl_s"}
     out = []
     for i, row in enumerate(rows):
         unknown = set(row) - known
         if unknown:
-            raise ScenarioError(str(path), f"threats[{i}].{sorted(unknown)[0]}", f"one of {', '.join(sorted(known))}")
+            raise ConfigError(str(path), f"threats[{i}].{sorted(unknown)[0]}", f"one of {', '.join(sorted(known))}")
         out.append(threat_from_fields(str(path), f"threats[{i}]", row))
     return out
 
@@ -99,17 +99,17 @@ def _from_csv(path: Path, text: str) -> list[ThreatCommand]:
     known = {"id", "lat", "lon", "radius_m", "degree", "vel_north", "vel_east", "ttl_s"}
     header = [h.strip() for h in (reader.fieldnames or [])]
     if not {"id", "lat", "lon", "radius_m"} <= set(header):
-        raise ScenarioError(str(path), "header", "columns id,lat,lon,radius_m (and optionally degree, vel_north, "
+        raise ConfigError(str(path), "header", "columns id,lat,lon,radius_m (and optionally degree, vel_north, "
                             "vel_east, ttl_s)", ",".join(header))
     unknown = set(header) - known
     if unknown:
-        raise ScenarioError(str(path), "header", f"columns among {', '.join(sorted(known))}", sorted(unknown)[0])
+        raise ConfigError(str(path), "header", f"columns among {', '.join(sorted(known))}", sorted(unknown)[0])
     out = []
     for i, row in enumerate(reader):
         row = {(k or "").strip(): (v or "").strip() for k, v in row.items()}
         out.append(threat_from_fields(str(path), f"row {i + 1}", row))
     if not out:
-        raise ScenarioError(str(path), "rows", "one or more threats")
+        raise ConfigError(str(path), "rows", "one or more threats")
     return out
 
 
@@ -117,20 +117,20 @@ def _from_geojson(path: Path, text: str) -> list[ThreatCommand]:
     try:
         data = json.loads(text)
     except json.JSONDecodeError as exc:
-        raise ScenarioError(str(path), f"line {exc.lineno}", "valid JSON", exc.msg) from None
+        raise ConfigError(str(path), f"line {exc.lineno}", "valid JSON", exc.msg) from None
     features = data.get("features") if isinstance(data, dict) and data.get("type") == "FeatureCollection" else None
     if not isinstance(features, list) or not features:
-        raise ScenarioError(str(path), "features", "a GeoJSON FeatureCollection with Point features")
+        raise ConfigError(str(path), "features", "a GeoJSON FeatureCollection with Point features")
     out = []
     for i, feat in enumerate(features):
         where = f"features[{i}]"
         geom = feat.get("geometry") if isinstance(feat, dict) else None
         if not isinstance(geom, dict) or geom.get("type") != "Point":
-            raise ScenarioError(str(path), f"{where}.geometry", "a Point (a threat is a circle: centre + radius_m)",
+            raise ConfigError(str(path), f"{where}.geometry", "a Point (a threat is a circle: centre + radius_m)",
                                 geom.get("type") if isinstance(geom, dict) else geom)
         coords = geom.get("coordinates")
         if not isinstance(coords, list) or len(coords) < 2:
-            raise ScenarioError(str(path), f"{where}.geometry.coordinates", "[lon, lat]", coords)
+            raise ConfigError(str(path), f"{where}.geometry.coordinates", "[lon, lat]", coords)
         props = feat.get("properties") or {}
         if "radius_m" not in props and "radius" in props:
             props = {**props, "radius_m": props["radius"]}
@@ -149,15 +149,15 @@ def load_threats(path: Path | str) -> list[ThreatCommand]:
         try:
             text = path.read_text()
         except OSError as exc:
-            raise ScenarioError(str(path), "file", "a readable file", exc.strerror or str(exc)) from None
+            raise ConfigError(str(path), "file", "a readable file", exc.strerror or str(exc)) from None
         if suffix == ".csv":
             threats = _from_csv(path, text)
         elif suffix in (".geojson", ".json"):
             threats = _from_geojson(path, text)
         else:
-            raise ScenarioError(str(path), "file", "a .toml, .csv or .geojson file", suffix or "no suffix")
+            raise ConfigError(str(path), "file", "a .toml, .csv or .geojson file", suffix or "no suffix")
     ids = [t.threat_id for t in threats]
     dup = next((i for i in ids if ids.count(i) > 1), None)
     if dup is not None:
-        raise ScenarioError(str(path), "id", "ids that are unique in the file", dup)
+        raise ConfigError(str(path), "id", "ids that are unique in the file", dup)
     return threats

@@ -17,8 +17,6 @@ offline. A passphrase is only as good as its length and randomness (:data:`MIN_G
 from __future__ import annotations
 
 import hashlib
-import os
-from pathlib import Path
 
 from lavlink.security import KEY_BYTES
 
@@ -51,18 +49,3 @@ def weak(passphrase: str) -> bool:
     return len(passphrase) < MIN_GOOD_LENGTH
 
 
-def write_key(path: Path, key: bytes, *, force: bool = False) -> None:
-    """Write ``key`` to ``path`` with mode 0600, refusing an existing file unless ``force`` (then
-    replaced atomically, so a failure leaves the old key intact)."""
-    if len(key) != KEY_BYTES:
-        raise ValueError(f"a signing key has {KEY_BYTES} bytes")
-    path = Path(path)
-    target = path.with_name(f".{path.name}.{os.getpid()}.tmp") if force else path
-    fd = os.open(target, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)   # FileExistsError if present
-    try:
-        os.write(fd, key)
-    finally:
-        os.close(fd)
-    if force:
-        os.replace(target, path)
-    os.chmod(path, 0o600)

@@ -217,11 +217,11 @@ def _module_class() -> type:
                 cmds = [ThreatCommand(CLEAR)]
             else:
                 from lavlink.operator.files import load_threats
-                from lavlink.scenario import ScenarioError
+                from lavlink.settings import ConfigError
 
                 try:
                     cmds = list(load_threats(ns.file))
-                except ScenarioError as exc:
+                except ConfigError as exc:
                     self._say(f"lav: {exc}")
                     return
             for c in cmds:

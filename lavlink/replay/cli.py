@@ -47,13 +47,13 @@ def run_replay(args: argparse.Namespace) -> int:
     from lavlink.bridge.config import TargetConfig, load_bridge_config
     from lavlink.parallel import EngineMissing, ParallelError, check_engine
     from lavlink.plan import METHODS
-    from lavlink.scenario import ScenarioError
+    from lavlink.settings import ConfigError
 
     config = load_bridge_config(args.config)
     methods = args.method.split(",") if args.method else [config.planner.method]
     for m in methods:
         if m not in METHODS:
-            raise ScenarioError("--method", m, f"one of {', '.join(METHODS)}")
+            raise ConfigError("--method", m, f"one of {', '.join(METHODS)}")
     target = None
     if args.target is not None:
         target = TargetConfig(args.target[0], args.target[1], config.mission.altitude_m,
