@@ -25,7 +25,7 @@ from lavlink.geo import LocalFrame
 from lavlink.mavlink.items import MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION, MissionItem, MissionType, deg_to_e7
 from lavlink.missionize import mission_from_route
 from lavlink.settings import ConfigError
-from tests.bridge_helpers import FRAME, geo, adsb, home_position, position, target, threat
+from tests.bridge_helpers import FRAME, MAV, adsb, geo, home_position, position, target, threat, wire
 from tests.conftest import CONFIGS
 
 
@@ -215,3 +215,18 @@ def test_bridge_config_file_and_errors(tmp_path) -> None:  # type: ignore[no-unt
     with pytest.raises(ConfigError, match=r"target.lat: expected a value"):
         parse_bridge_config({"target": {"lon": 0.0}}, "x.toml")
     assert load_bridge_config(None) == BridgeConfig()          # no file: the documented defaults
+
+
+def test_a_heartbeat_naming_another_autopilot_is_refused_once_the_vehicles_is_known() -> None:
+    """Spoofed vehicle HEARTBEATs must not flip the mission conventions (home at seq 0 or not)."""
+    config = BridgeConfig()
+    ing = Ingestor(config)
+    vehicle = (config.ids.vehicle_system, config.ids.vehicle_component)
+    ardupilot = wire(MAV.MAVLink_heartbeat_message(1, 3, 0, 10, 4, 3), src=vehicle)
+    px4 = wire(MAV.MAVLink_heartbeat_message(1, 12, 0, 0, 4, 3), src=vehicle)
+    world = feed(ing, World(), ardupilot)
+    assert world.vehicle_autopilot == 3 and world.vehicle_mode == 10
+    out = ing.ingest(px4, world, 1.0)
+    assert isinstance(out, Rejected) and "another autopilot" in out.reason
+    assert ing.rejected[out.reason] == 1
+    assert feed(ing, world, ardupilot, now=2.0).heartbeat_s == 2.0      # the genuine one still counts

@@ -125,7 +125,13 @@ class Ingestor:
     def _on_heartbeat(self, msg: Any, world: World, now_s: float) -> Outcome:
         if not self._from_vehicle(msg):
             return None
-        return HeartbeatSeen(now_s, autopilot=int(msg.autopilot), custom_mode=int(msg.custom_mode))
+        autopilot = int(msg.autopilot)
+        if world.vehicle_autopilot is not None and autopilot != world.vehicle_autopilot:
+            # the vehicle's firmware does not change under a running bridge; a HEARTBEAT naming
+            # another autopilot with the vehicle's ids is spoofed (it would change how missions are
+            # built): refused, counted. A vehicle really re-flashed needs a bridge restart.
+            return Rejected("HEARTBEAT names another autopilot than the vehicle's", "HEARTBEAT")
+        return HeartbeatSeen(now_s, autopilot=autopilot, custom_mode=int(msg.custom_mode))
 
     def _on_global_position_int(self, msg: Any, world: World, now_s: float) -> Outcome:
         if not self._from_vehicle(msg):
