@@ -275,7 +275,31 @@ class UdpOut(Transport):
             pass
 
 
-class TcpClient(Transport):
+class _TcpStream(Transport):
+    """What the TCP client and server share: one connected socket in ``port`` (None without one)."""
+
+    def _recv(self) -> bytes | None:
+        """What the socket holds (b"": the peer closed or reset it), or None when nothing waits."""
+        assert self.port is not None
+        try:
+            return bytes(self.port.recv(STREAM_CHUNK))
+        except (BlockingIOError, InterruptedError):
+            return None
+        except OSError:
+            return b""
+
+    def write(self, buf: bytes) -> None:
+        if self.port is None:
+            return
+        try:
+            self.port.sendall(buf)
+        except (BlockingIOError, InterruptedError):
+            log.debug("%s: send buffer full, frame dropped", self.url)
+        except OSError:
+            pass                              # read() notices the broken connection
+
+
+class TcpClient(_TcpStream):
     """A TCP connection to HOST:PORT, opened within ``timeout_s``."""
 
     def __init__(self, url: str, host: str, port: int, *, timeout_s: float) -> None:
@@ -296,25 +320,14 @@ class TcpClient(Transport):
     def read(self) -> tuple[bytes, Any] | None:
         if self.port is None:
             return None
-        try:
-            data = self.port.recv(STREAM_CHUNK)
-        except (BlockingIOError, InterruptedError):
+        data = self._recv()
+        if data is None:
             return b"", None
-        except OSError:
-            data = b""
         if not data:                          # the peer closed or reset the connection
             self.close()
             self.port = None
             return None
         return data, self.address
-
-    def write(self, buf: bytes) -> None:
-        if self.port is None:
-            return
-        try:
-            self.port.sendall(buf)
-        except (BlockingIOError, InterruptedError):
-            log.debug("%s: send buffer full, frame dropped", self.url)
 
     def fileno(self) -> int:
         return -1 if self.port is None else int(self.port.fileno())
@@ -327,7 +340,7 @@ class TcpClient(Transport):
         return True
 
 
-class TcpServer(Transport):
+class TcpServer(_TcpStream):
     """A TCP listening socket serving one client at a time (as pymavlink's ``tcpin``)."""
 
     def __init__(self, url: str, host: str, port: int) -> None:
@@ -365,28 +378,15 @@ class TcpServer(Transport):
             self.port = sock
             log.info("%s: client %s:%s connected", self.url, *self.peer[:2])
             return b"", None
-        try:
-            data = self.port.recv(STREAM_CHUNK)
-        except (BlockingIOError, InterruptedError):
+        data = self._recv()
+        if data is None:
             return b"", None
-        except OSError:
-            data = b""
         if not data:                          # the client left: wait for the next one
             log.info("%s: client %s:%s disconnected", self.url, *self.peer[:2])
             self.port.close()
             self.port = None
             return b"", None
         return data, self.peer
-
-    def write(self, buf: bytes) -> None:
-        if self.port is None:
-            return
-        try:
-            self.port.sendall(buf)
-        except (BlockingIOError, InterruptedError):
-            log.debug("%s: send buffer full, frame dropped", self.url)
-        except OSError:
-            pass                              # read() notices the broken connection
 
     def close(self) -> None:
         super().close()
