@@ -9,11 +9,17 @@ from __future__ import annotations
 import time
 from collections.abc import Iterable
 
+from lavlink.mavlink.dialects.lavlink_v20 import (
+    LAV_THREAT_ACTION_ADD_OR_UPDATE,
+    LAV_THREAT_ACTION_CLEAR_ALL,
+    LAV_THREAT_ACTION_REMOVE,
+    MAV_COMP_ID_MISSIONPLANNER,
+)
 from lavlink.mavlink.items import deg_to_e7
 from lavlink.mavlink.link import Heartbeat, MavLink
 from lavlink.security import SigningConfig
 
-ADD_OR_UPDATE, REMOVE, CLEAR_ALL = 0, 1, 2
+ADD_OR_UPDATE, REMOVE, CLEAR_ALL = LAV_THREAT_ACTION_ADD_OR_UPDATE, LAV_THREAT_ACTION_REMOVE, LAV_THREAT_ACTION_CLEAR_ALL
 
 
 class ThreatFeed:
@@ -22,7 +28,7 @@ class ThreatFeed:
     With ``signing`` (the bridge's key) every frame it sends is signed, as a signed listen link needs.
     """
 
-    def __init__(self, url: str, *, system: int = 250, component: int = 190,
+    def __init__(self, url: str, *, system: int = 250, component: int = MAV_COMP_ID_MISSIONPLANNER,
                  signing: SigningConfig | None = None) -> None:
         self.link = MavLink(url, source_system=system, source_component=component, heartbeat=Heartbeat(),
                             name="feed", signing=signing)

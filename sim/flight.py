@@ -21,18 +21,20 @@ from dataclasses import dataclass
 
 import pymap3d
 
-from lavlink.mavlink.items import (
+from lavlink.mavlink.dialects.lavlink_v20 import (
+    MAV_CMD_NAV_LAST,
     MAV_CMD_NAV_LOITER_UNLIM,
+    MAV_CMD_NAV_RETURN_TO_LAUNCH,
+    MAV_CMD_NAV_WAYPOINT,
     MAV_FRAME_GLOBAL_RELATIVE_ALT,
     MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
     MAV_FRAME_MISSION,
-    MissionItem,
 )
+from lavlink.mavlink.items import MissionItem
 
 GRAVITY = 9.80665
 STEP_S = 0.05  # simulated seconds per model step
-MAV_CMD_NAV_RETURN_TO_LAUNCH = 20
-_NAV_COMMANDS = range(16, 96)
+_NAV_COMMANDS = range(MAV_CMD_NAV_WAYPOINT, MAV_CMD_NAV_LAST + 1)   # every NAV command id, NAV_LAST included
 _RELATIVE_FRAMES = {MAV_FRAME_GLOBAL_RELATIVE_ALT, MAV_FRAME_GLOBAL_RELATIVE_ALT_INT}
 
 

@@ -29,6 +29,12 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Protocol
 
+from lavlink.mavlink.dialects.lavlink_v20 import (
+    HEADER_LEN_V2,
+    MAVLINK_IFLAG_SIGNED,
+    MAVLINK_SIGNATURE_BLOCK_LEN,
+    PROTOCOL_MARKER_V2,
+)
 from lavlink.mavlink.worker import Worker
 
 log = logging.getLogger(__name__)
@@ -40,12 +46,12 @@ UP, DOWN = 0, 1     # client -> upstream, upstream -> client
 def message_ids(data: bytes) -> list[int]:
     """The message ids of the MAVLink 2 frames in one datagram (others are skipped)."""
     ids, i = [], 0
-    while i + 10 <= len(data):
-        if data[i] != 0xFD:
+    while i + HEADER_LEN_V2 <= len(data):
+        if data[i] != PROTOCOL_MARKER_V2:
             break
         length, incompat = data[i + 1], data[i + 2]
         ids.append(data[i + 7] | data[i + 8] << 8 | data[i + 9] << 16)
-        i += 12 + length + (13 if incompat & 1 else 0)
+        i += HEADER_LEN_V2 + length + 2 + (MAVLINK_SIGNATURE_BLOCK_LEN if incompat & MAVLINK_IFLAG_SIGNED else 0)
     return ids
 
 

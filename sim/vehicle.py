@@ -33,7 +33,37 @@ from pathlib import Path
 from typing import Any
 
 from lavlink.cli import join_option_values
-from lavlink.mavlink.items import MAV_CMD_NAV_WAYPOINT, MAV_FRAME_GLOBAL_INT, MissionItem, MissionType, deg_to_e7
+from lavlink.mavlink.dialects.lavlink_v20 import (
+    MAVLINK_MSG_ID_AUTOPILOT_VERSION,
+    MAVLINK_MSG_ID_GLOBAL_POSITION_INT,
+    MAVLINK_MSG_ID_HOME_POSITION,
+    MAV_CMD_DO_SET_MISSION_CURRENT,
+    MAV_CMD_DO_SET_MODE,
+    MAV_CMD_NAV_WAYPOINT,
+    MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES,
+    MAV_CMD_REQUEST_MESSAGE,
+    MAV_CMD_SET_MESSAGE_INTERVAL,
+    MAV_COMP_ID_AUTOPILOT1,
+    MAV_FRAME_GLOBAL_INT,
+    MAV_MODE_FLAG_AUTO_ENABLED,
+    MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+    MAV_MODE_FLAG_SAFETY_ARMED,
+    MAV_PROTOCOL_CAPABILITY_COMMAND_INT,
+    MAV_PROTOCOL_CAPABILITY_MAVLINK2,
+    MAV_PROTOCOL_CAPABILITY_MISSION_FENCE,
+    MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT,
+    MAV_PROTOCOL_CAPABILITY_MISSION_INT,
+    MAV_RESULT_ACCEPTED,
+    MAV_RESULT_DENIED,
+    MAV_RESULT_FAILED,
+    MAV_RESULT_UNSUPPORTED,
+    MAV_STATE_ACTIVE,
+    MAV_TYPE_FIXED_WING,
+    MISSION_STATE_ACTIVE,
+    MISSION_STATE_COMPLETE,
+    MISSION_STATE_NO_MISSION,
+)
+from lavlink.mavlink.items import MissionItem, MissionType, deg_to_e7
 from lavlink.mavlink.link import MavLink
 from lavlink.mavlink.transport import LinkError
 from lavlink.mavlink.server import MissionServer, check_like_an_autopilot
@@ -45,23 +75,9 @@ from .profiles import PROFILES, VehicleProfile
 
 log = logging.getLogger(__name__)
 
-MAV_TYPE_FIXED_WING = 1
-MAV_MODE_FLAG_CUSTOM_MODE_ENABLED = 1
-MAV_MODE_FLAG_AUTO_ENABLED = 4
-MAV_MODE_FLAG_SAFETY_ARMED = 128
-MAV_STATE_ACTIVE = 4
-MSG_GLOBAL_POSITION_INT = 33
-MSG_AUTOPILOT_VERSION = 148
-MSG_HOME_POSITION = 242
-MAV_CMD_DO_SET_MODE = 176
-MAV_CMD_DO_SET_MISSION_CURRENT = 224
-MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES = 520
-MAV_CMD_SET_MESSAGE_INTERVAL = 511
-MAV_CMD_REQUEST_MESSAGE = 512
-MAV_RESULT_ACCEPTED, MAV_RESULT_DENIED, MAV_RESULT_UNSUPPORTED, MAV_RESULT_FAILED = 0, 2, 3, 4
-MISSION_STATE_NO_MISSION, MISSION_STATE_ACTIVE, MISSION_STATE_COMPLETE = 1, 3, 5
-# MISSION_FLOAT | MISSION_INT | COMMAND_INT | MAVLINK2 | MISSION_FENCE
-CAPABILITIES = 1 | 4 | 8 | 8192 | 16384
+CAPABILITIES = (MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT | MAV_PROTOCOL_CAPABILITY_MISSION_INT
+                | MAV_PROTOCOL_CAPABILITY_COMMAND_INT | MAV_PROTOCOL_CAPABILITY_MAVLINK2
+                | MAV_PROTOCOL_CAPABILITY_MISSION_FENCE)
 _MIN_WAIT_S = 0.001     # the simulation thread never spins faster than this
 
 
@@ -75,7 +91,7 @@ class VehicleOptions:
     speedup: float = 1.0
     autopilot: str = "ardupilot"  # a profile of sim.profiles: ardupilot, px4 or ideal
     sysid: int = 1
-    compid: int = 1
+    compid: int = MAV_COMP_ID_AUTOPILOT1
     log: Path | None = None  # tlog of everything the vehicle sent and received
     start_alt_m: float = 100.0  # above home
     loiter_radius_m: float = 80.0
@@ -399,7 +415,7 @@ class SitlVehicle:
             self._ack(msg, MAV_RESULT_ACCEPTED)
             self.link.send(self._heartbeat())
         elif cmd == MAV_CMD_SET_MESSAGE_INTERVAL:
-            if int(p1) != MSG_GLOBAL_POSITION_INT:
+            if int(p1) != MAVLINK_MSG_ID_GLOBAL_POSITION_INT:
                 return self._ack(msg, MAV_RESULT_UNSUPPORTED)
             if p2 < 0:
                 self._position_interval_s = 0.0  # disabled
@@ -410,7 +426,8 @@ class SitlVehicle:
             self._next["position"] = self.model.time_s
             self._ack(msg, MAV_RESULT_ACCEPTED)
         elif cmd == MAV_CMD_REQUEST_MESSAGE:
-            reply = {MSG_HOME_POSITION: self._home_position, MSG_GLOBAL_POSITION_INT: self._position, MSG_AUTOPILOT_VERSION: self._autopilot_version}.get(int(p1))
+            reply = {MAVLINK_MSG_ID_HOME_POSITION: self._home_position, MAVLINK_MSG_ID_GLOBAL_POSITION_INT: self._position,
+                     MAVLINK_MSG_ID_AUTOPILOT_VERSION: self._autopilot_version}.get(int(p1))
             if reply is None:
                 return self._ack(msg, MAV_RESULT_UNSUPPORTED)
             self._ack(msg, MAV_RESULT_ACCEPTED)

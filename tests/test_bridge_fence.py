@@ -11,7 +11,8 @@ import numpy as np
 from lavlink.bridge.bridge import Bridge
 from lavlink.bridge.config import TargetConfig
 from lavlink.bridge.triggers import distance_to_polyline
-from lavlink.mavlink.items import MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION, MissionItem, MissionType, deg_to_e7
+from lavlink.mavlink.dialects.lavlink_v20 import MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION
+from lavlink.mavlink.items import MissionItem, MissionType, deg_to_e7
 from lavlink.mavlink.link import MavLink, MissionLink
 from lavlink.mavlink.result import MissionResult
 from lavlink_sim.vehicle import SitlVehicle, VehicleOptions

@@ -22,7 +22,8 @@ from lavlink.bridge.world import (
     expire,
 )
 from lavlink.geo import LocalFrame
-from lavlink.mavlink.items import MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION, MissionItem, MissionType, deg_to_e7
+from lavlink.mavlink.dialects.lavlink_v20 import MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION
+from lavlink.mavlink.items import MissionItem, MissionType, deg_to_e7
 from lavlink.missionize import mission_from_route
 from lavlink.scenario import ScenarioError
 from tests.bridge_helpers import FRAME, geo, adsb, home_position, position, target, threat

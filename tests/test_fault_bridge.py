@@ -15,7 +15,8 @@ import pytest
 import lavlink.bridge.bridge as bridge_module
 from lavlink.bridge.bridge import Bridge, PlanState
 from lavlink.bridge.config import BridgeConfig, TargetConfig, unsigned_config
-from lavlink.mavlink.items import MAV_CMD_NAV_WAYPOINT, MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, MissionItem, deg_to_e7, same_mission
+from lavlink.mavlink.dialects.lavlink_v20 import MAV_CMD_NAV_WAYPOINT, MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
+from lavlink.mavlink.items import MissionItem, deg_to_e7, same_mission
 from lavlink.mavlink.link import MavLink, MissionLink
 from lavlink.mavlink.result import MissionResult
 from lavlink_sim.feed import ThreatFeed

@@ -12,7 +12,8 @@ from lavlink.bridge.config import TargetConfig
 from lavlink.bridge.fence_mirror import Circle, mirror_fence, strip_own, strip_own_tracks
 from lavlink.bridge.ingest import fence_threats
 from lavlink.bridge.world import ThreatTrack, ThreatUpsert, VehicleFix, VehicleState, World, apply
-from lavlink.mavlink.items import MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION, MissionItem, MissionType, deg_to_e7
+from lavlink.mavlink.dialects.lavlink_v20 import MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION
+from lavlink.mavlink.items import MissionItem, MissionType, deg_to_e7
 from lavlink.mavlink.link import MavLink, MissionLink
 from lavlink.mavlink.result import MissionResult
 from lavlink_sim.vehicle import SitlVehicle, VehicleOptions

@@ -38,7 +38,20 @@ from lavlink.bench.report import markdown_table, write_results
 from lavlink.bridge.bridge import Bridge, PlanState
 from lavlink.bridge.config import BridgeConfig, TargetConfig, unsigned_config
 from lavlink.geo import LocalFrame
-from lavlink.mavlink.items import MAV_CMD_NAV_LOITER_UNLIM, MAV_CMD_NAV_WAYPOINT, MissionItem, deg_to_e7, same_mission
+from lavlink.mavlink.dialects.lavlink_v20 import (
+    ADSB_ALTITUDE_TYPE_PRESSURE_QNH,
+    ADSB_EMITTER_TYPE_LIGHT,
+    ADSB_FLAGS_VALID_ALTITUDE,
+    ADSB_FLAGS_VALID_COORDS,
+    ADSB_FLAGS_VALID_HEADING,
+    ADSB_FLAGS_VALID_VELOCITY,
+    LAV_THREAT_ACTION_ADD_OR_UPDATE,
+    MAV_CMD_NAV_LOITER_UNLIM,
+    MAV_CMD_NAV_WAYPOINT,
+    MAV_COMP_ID_MISSIONPLANNER,
+    MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+)
+from lavlink.mavlink.items import MissionItem, deg_to_e7, same_mission
 from lavlink.mavlink.link import Heartbeat, MavLink, MissionLink
 from lavlink.mavlink.result import MissionResult
 from lavlink.progress import StatusLine
@@ -77,10 +90,11 @@ def _line_mission(k: int) -> tuple[MissionItem, ...]:
     items = [MissionItem(0, MAV_CMD_NAV_WAYPOINT, deg_to_e7(HOME[0]), deg_to_e7(HOME[1]), 0.0)]
     for i in range(1, 13):
         lat, lon = _geo(i * 5000.0, 1000.0 * math.sin(i + k))
-        items.append(MissionItem(i, MAV_CMD_NAV_WAYPOINT, deg_to_e7(lat), deg_to_e7(lon), 120.0, frame=6))
+        items.append(MissionItem(i, MAV_CMD_NAV_WAYPOINT, deg_to_e7(lat), deg_to_e7(lon), 120.0,
+                                 frame=MAV_FRAME_GLOBAL_RELATIVE_ALT_INT))
     lat, lon = _geo(*TARGET_EN)
-    items.append(MissionItem(13, MAV_CMD_NAV_LOITER_UNLIM, deg_to_e7(lat), deg_to_e7(lon), 120.0, frame=6,
-                             param3=300.0))
+    items.append(MissionItem(13, MAV_CMD_NAV_LOITER_UNLIM, deg_to_e7(lat), deg_to_e7(lon), 120.0,
+                             frame=MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, param3=300.0))
     return tuple(items)
 
 
@@ -90,7 +104,7 @@ def lossy_uploads(uploads: int, replans: int, seed: int = 0) -> list[dict[str, A
     # (a) single uploads, no retry beyond the transfer protocol's own
     with SitlVehicle(VehicleOptions(home=HOME, speed_mps=30.0)) as vehicle, \
             LossyProxy(("127.0.0.1", vehicle.port), loss, seed=seed) as proxy, \
-            MavLink(proxy.url, source_system=255, source_component=190) as gcs:
+            MavLink(proxy.url, source_system=255, source_component=MAV_COMP_ID_MISSIONPLANNER) as gcs:
         _wait(lambda: gcs.wait_heartbeat(0.5, system=1) is not None, 10.0)
         client = MissionLink(gcs)
         results: Counter[str] = Counter()
@@ -117,13 +131,13 @@ def lossy_uploads(uploads: int, replans: int, seed: int = 0) -> list[dict[str, A
             LossyProxy(("127.0.0.1", vehicle.port), loss, seed=seed + 1) as proxy, \
             Bridge(config, proxy.url, "udpin:127.0.0.1:0", target=TargetConfig(*_geo(*TARGET_EN))) as bridge:
         host, port = bridge.listen_link.local_address
-        with MavLink(f"udpout:{host}:{port}", source_system=250, source_component=190) as feed:
+        with MavLink(f"udpout:{host}:{port}", source_system=250, source_component=MAV_COMP_ID_MISSIONPLANNER) as feed:
             _wait(lambda: bridge.snapshot().uploads_accepted >= 1, 60.0)
             for k in range(replans):
                 before = bridge.snapshot().cycles
                 lat, lon = _geo(15_000.0 + 2000.0 * k, 0.0)
-                feed.send(feed.mav.MAVLink_lav_threat_message(0, 1, 0, deg_to_e7(lat), deg_to_e7(lon), 2500.0, 1.0,
-                                                              0.0, 0.0))
+                feed.send(feed.mav.MAVLink_lav_threat_message(0, 1, LAV_THREAT_ACTION_ADD_OR_UPDATE, deg_to_e7(lat),
+                                                              deg_to_e7(lon), 2500.0, 1.0, 0.0, 0.0))
                 _wait(lambda: bridge.snapshot().cycles > before and bridge.snapshot().state
                       in (PlanState.ACTIVE, PlanState.ERROR, PlanState.INFEASIBLE), 60.0)
             snap = bridge.snapshot()
@@ -199,11 +213,12 @@ def soak(minutes: float, out: Path, seed: int = 0) -> tuple[dict[str, Any], list
         with (folder / "bridge.log").open("w") as errlog:
             proc = subprocess.Popen(cmd, stdout=errlog, stderr=subprocess.STDOUT, env={**os.environ, "PYTHONUNBUFFERED": "1"})
         url = f"udpout:127.0.0.1:{listen_port}"
-        threats = MavLink(url, source_system=250, source_component=190, heartbeat=Heartbeat(), name="soak-threats",
+        gcs_component = MAV_COMP_ID_MISSIONPLANNER
+        threats = MavLink(url, source_system=250, source_component=gcs_component, heartbeat=Heartbeat(), name="soak-threats",
                           signing=SigningConfig(key))
-        adsb = MavLink(url, source_system=251, source_component=190, heartbeat=Heartbeat(), name="soak-adsb",
+        adsb = MavLink(url, source_system=251, source_component=gcs_component, heartbeat=Heartbeat(), name="soak-adsb",
                        signing=SigningConfig(key))
-        intruder = MavLink(url, source_system=66, source_component=190, heartbeat=None, name="soak-intruder")
+        intruder = MavLink(url, source_system=66, source_component=gcs_component, heartbeat=None, name="soak-intruder")
         status = StatusLine(every_s=30.0)
         alive, complete = False, False
         sig: dict[str, Any] = {}
@@ -226,18 +241,20 @@ def soak(minutes: float, out: Path, seed: int = 0) -> tuple[dict[str, Any], list
                     tid = (tick // 2) % len(base)
                     e0, n0, r, ve, vn = base[tid]
                     tlat, tlon = _geo(e0 + ve * t, n0 + vn * t)
-                    threats.send(mav.MAVLink_lav_threat_message(int(time.time() * 1e6), tid, 0, deg_to_e7(tlat),
-                                                                deg_to_e7(tlon), r, 1.0, vn, ve))
+                    threats.send(mav.MAVLink_lav_threat_message(int(time.time() * 1e6), tid, LAV_THREAT_ACTION_ADD_OR_UPDATE,
+                                                                deg_to_e7(tlat), deg_to_e7(tlon), r, 1.0, vn, ve))
                 icao = tick % len(aircraft)
                 e0, n0, hdg = aircraft[icao]
                 alat, alon = _geo(e0 + 100 * math.sin(math.radians(hdg)) * t % 100_000,
                                   n0 + 100 * math.cos(math.radians(hdg)) * t % 20_000)
                 adsb.send(mav.MAVLink_adsb_vehicle_message(0xA00000 + icao + 1000 * int(t // 60), deg_to_e7(alat),
-                                                           deg_to_e7(alon), 0, 1_000_000, int(hdg * 100), 10_000, 0,
-                                                           b"SOAK", 1, 0, 1 | 2 | 4 | 8, 0))
+                                                           deg_to_e7(alon), ADSB_ALTITUDE_TYPE_PRESSURE_QNH, 1_000_000,
+                                                           int(hdg * 100), 10_000, 0, b"SOAK", ADSB_EMITTER_TYPE_LIGHT, 0,
+                                                           ADSB_FLAGS_VALID_COORDS | ADSB_FLAGS_VALID_ALTITUDE
+                                                           | ADSB_FLAGS_VALID_HEADING | ADSB_FLAGS_VALID_VELOCITY, 0))
                 if tick % 4 == 0:
-                    intruder.send(mav.MAVLink_lav_threat_message(0, 999, 0, deg_to_e7(lat), deg_to_e7(lon), 40_000.0,
-                                                                 1.0, 0.0, 0.0))
+                    intruder.send(mav.MAVLink_lav_threat_message(0, 999, LAV_THREAT_ACTION_ADD_OR_UPDATE, deg_to_e7(lat),
+                                                                 deg_to_e7(lon), 40_000.0, 1.0, 0.0, 0.0))
                 for msg in sub.drain():
                     if msg.get_type() == "LAV_PLAN_STATUS" and msg.state != PlanState.PLANNING:
                         statuses[PlanState.name(msg.state)] += 1

@@ -67,6 +67,17 @@ from lavlink.bridge.persist import COALESCE_S, WorldFile, kept
 from lavlink.bridge.problem import PlanningProblem, build_problem, route_clear, start_en_m
 from lavlink.bridge.world import World
 from lavlink.mavlink.autopilot import Autopilot
+from lavlink.mavlink.dialects.lavlink_v20 import (
+    MAV_AUTOPILOT_INVALID,
+    MAV_CMD_REQUEST_MESSAGE,
+    MAV_SEVERITY_CRITICAL,
+    MAV_SEVERITY_INFO,
+    MAV_SEVERITY_NOTICE,
+    MAV_SEVERITY_WARNING,
+    MAV_STATE_ACTIVE,
+    MAV_TYPE_ONBOARD_CONTROLLER,
+    MAVLINK_MSG_ID_HOME_POSITION,
+)
 from lavlink.mavlink.items import MissionType, same_mission
 from lavlink.mavlink.link import Heartbeat, MavLink, MissionLink
 from lavlink.mavlink.result import MissionResult
@@ -82,12 +93,6 @@ from lavlink.security import SigningConfig, SigningKeyError, SigningStats, load_
 
 log = logging.getLogger(__name__)
 
-MAV_TYPE_ONBOARD_CONTROLLER = 18
-MAV_AUTOPILOT_INVALID = 8
-MAV_STATE_ACTIVE = 4
-MAV_SEVERITY_CRITICAL, MAV_SEVERITY_WARNING, MAV_SEVERITY_NOTICE, MAV_SEVERITY_INFO = 2, 4, 5, 6
-MAV_CMD_REQUEST_MESSAGE = 512
-MSG_ID_HOME_POSITION = 242
 TICK_S = 0.05
 CHECK_GRACE_S = 2.0             # MISSION_CURRENTs this soon after an upload may predate it
 MISMATCHES_TO_CHECK = 2         # consecutive MISSION_CURRENTs with the wrong item count
@@ -500,7 +505,7 @@ class Bridge:
         mav = self.vehicle_link.mav
         self.vehicle_link.send(mav.MAVLink_command_long_message(
             ids.vehicle_system, ids.vehicle_component, MAV_CMD_REQUEST_MESSAGE, 0,
-            MSG_ID_HOME_POSITION, 0, 0, 0, 0, 0, 0))
+            MAVLINK_MSG_ID_HOME_POSITION, 0, 0, 0, 0, 0, 0))
 
     def _fetch_fence(self, stopping: threading.Event) -> None:
         """Download the vehicle's geofence (mission thread); its exclusion circles become threats."""

@@ -33,6 +33,15 @@ from lavlink.bridge.world import (
 )
 from lavlink.missionize import Mission, mission_from_route, simplify_route
 from lavlink.mavlink.autopilot import AUTOPILOTS, Autopilot, detect
+from lavlink.mavlink.dialects.lavlink_v20 import (
+    LAV_PLAN_STATE_ACTIVE,
+    LAV_PLAN_STATE_ERROR,
+    LAV_PLAN_STATE_HOLDING,
+    LAV_PLAN_STATE_IDLE,
+    LAV_PLAN_STATE_INFEASIBLE,
+    LAV_PLAN_STATE_PLANNING,
+    LAV_PLAN_STATE_UPLOADING,
+)
 from lavlink.mavlink.result import MissionResult
 from lavlink.plan import PlanResult, plan
 from lavlink.plan.planner import PATH_EFWA, WARM_REPLAN
@@ -45,9 +54,17 @@ MAX_DELAY_DEBOUNCES = 10        # a stream of changes still plans after 10 debou
 
 
 class PlanState:
-    """LAV_PLAN_STATE values; SUPERSEDED never goes on the wire."""
+    """LAV_PLAN_STATE values; SUPERSEDED never goes on the wire.
 
-    IDLE, PLANNING, UPLOADING, ACTIVE, INFEASIBLE, ERROR, HOLDING = range(7)
+    Plain ints, not an IntEnum: in an enum, :meth:`name` would replace every member's ``.name``."""
+
+    IDLE = LAV_PLAN_STATE_IDLE
+    PLANNING = LAV_PLAN_STATE_PLANNING
+    UPLOADING = LAV_PLAN_STATE_UPLOADING
+    ACTIVE = LAV_PLAN_STATE_ACTIVE
+    INFEASIBLE = LAV_PLAN_STATE_INFEASIBLE
+    ERROR = LAV_PLAN_STATE_ERROR
+    HOLDING = LAV_PLAN_STATE_HOLDING
     SUPERSEDED = -1
     NAMES = ("idle", "planning", "uploading", "active", "infeasible", "error", "holding")
 

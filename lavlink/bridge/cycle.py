@@ -36,7 +36,8 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
-from lavlink.mavlink.autopilot import MAV_CMD_DO_SET_MODE, Autopilot
+from lavlink.mavlink.autopilot import Autopilot
+from lavlink.mavlink.dialects.lavlink_v20 import MAV_CMD_DO_SET_MODE
 from lavlink.mavlink.client import MissionClient
 from lavlink.mavlink.items import MissionItem
 from lavlink.mavlink.result import MissionResult

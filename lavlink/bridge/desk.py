@@ -40,6 +40,7 @@ from lavlink.mavlink.items import deg_to_e7
 from lavlink.operator.codes import (
     ACCEPTED,
     ADD_OR_UPDATE,
+    AUTOPILOT_UNKNOWN,
     CLEAR_ALL,
     GROUP_DROPPED,
     GROUP_REJECTED,
@@ -48,12 +49,12 @@ from lavlink.operator.codes import (
     KIND_NO_REPLAN,
     KIND_NO_RESULT,
     KIND_NOT_READY,
-    MAV_AUTOPILOT_UNKNOWN,
     MOVE,
     MSG_LAV_TARGET,
     MSG_LAV_THREAT,
     NO_UPLOAD,
     REASON_CODES,
+    REASON_NONE,
     REASON_OTHER,
     REJECTED,
     REMOVE,
@@ -259,7 +260,7 @@ class Desk:
         text = _command_text(kind, msg, src, before, after)
         if kind == "LAV_THREAT":
             self._note_expiry(msg, src, now_s)
-        ack = Ack(src, command, seq, threat_id, action, ACCEPTED, 0, changed, text)
+        ack = Ack(src, command, seq, threat_id, action, ACCEPTED, REASON_NONE, changed, text)
         if not changed:
             return [ack, CycleReport(src, KIND_NO_REPLAN, "nothing changed: the plan in force stays",
                                      command=command, seq=seq, threat_id=threat_id)]
@@ -401,7 +402,7 @@ class Desk:
             errors=s.errors, holds=s.holds, mission_restores=s.mission_restores, threats=len(w.threats),
             vehicle_lost=bool(s.vehicle_lost),
             heartbeat_age_s=now_s - w.heartbeat_s if w.heartbeat_s is not None else math.nan,
-            autopilot=w.vehicle_autopilot if w.vehicle_autopilot is not None else MAV_AUTOPILOT_UNKNOWN,
+            autopilot=w.vehicle_autopilot if w.vehicle_autopilot is not None else AUTOPILOT_UNKNOWN,
             custom_mode=w.vehicle_mode or 0,
             lat_deg=v.lat_deg if v else 0.0, lon_deg=v.lon_deg if v else 0.0, rel_alt_m=v.rel_alt_m if v else 0.0,
             position_valid=v is not None, position_age_s=now_s - v.stamp_s if v else math.nan,

@@ -26,9 +26,9 @@ from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 
 from lavlink.bridge.world import FenceSet, ThreatTrack, World
-from lavlink.mavlink.items import MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION, MissionItem, MissionType, deg_to_e7
+from lavlink.mavlink.dialects.lavlink_v20 import MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION, MAV_FRAME_GLOBAL_INT
+from lavlink.mavlink.items import MissionItem, MissionType, deg_to_e7
 
-MAV_FRAME_GLOBAL_INT = 5
 MARGIN_M = 200.0                 # a threat this close to containing the vehicle is not mirrored
 MIRRORED_SOURCES = ("lav", "adsb")
 RADIUS_TOLERANCE_M = 0.5         # fence radii travel as float32

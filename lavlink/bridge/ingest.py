@@ -39,15 +39,18 @@ from lavlink.bridge.world import (
     World,
 )
 from lavlink.geo import LocalFrame
+from lavlink.mavlink.dialects.lavlink_v20 import (
+    ADSB_FLAGS_VALID_COORDS,
+    ADSB_FLAGS_VALID_HEADING,
+    ADSB_FLAGS_VALID_VELOCITY,
+    MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION,
+)
+from lavlink.operator.codes import ADD_OR_UPDATE, CLEAR_ALL, MOVE, REMOVE   # LAV_THREAT_ACTION (MOVE: issue 12)
 from lavlink.ratelog import CountingLog
 
 log = logging.getLogger(__name__)
 
-ADD_OR_UPDATE, REMOVE, CLEAR_ALL = 0, 1, 2
-MOVE = 3                        # issue 12: move a threat, keeping its radius, degree, velocity and expiry
 MAX_TTL_S = 7 * 24 * 3600.0     # LAV_THREAT.ttl (an extension field) at most a week
-ADSB_FLAGS_VALID_COORDS, ADSB_FLAGS_VALID_HEADING, ADSB_FLAGS_VALID_VELOCITY = 1, 4, 8
-MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION = 5004
 MAX_ALTITUDE_M = 20_000.0
 MAX_HEADING_CDEG = 35_999
 #: messages that change threats or the target: these need an allow-listed source

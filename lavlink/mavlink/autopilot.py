@@ -11,10 +11,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-MAV_AUTOPILOT_ARDUPILOTMEGA = 3
-MAV_AUTOPILOT_PX4 = 12
-MAV_MODE_FLAG_CUSTOM_MODE_ENABLED = 1
-MAV_CMD_DO_SET_MODE = 176
+from lavlink.mavlink.dialects.lavlink_v20 import (
+    MAV_AUTOPILOT_ARDUPILOTMEGA,
+    MAV_AUTOPILOT_PX4,
+    MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+)
 
 # ArduPlane's flight modes (HEARTBEAT.custom_mode, DO_SET_MODE param2)
 PLANE_AUTO, PLANE_RTL, PLANE_LOITER = 10, 11, 12

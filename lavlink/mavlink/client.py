@@ -47,6 +47,15 @@ import logging
 from collections.abc import Mapping, Sequence
 from typing import Any, ClassVar
 
+from lavlink.mavlink.dialects.lavlink_v20 import (
+    MAV_CMD_DO_SET_MISSION_CURRENT,
+    MAV_RESULT_ACCEPTED,
+    MAV_RESULT_DENIED,
+    MAV_RESULT_FAILED,
+    MAV_RESULT_IN_PROGRESS,
+    MAV_RESULT_TEMPORARILY_REJECTED,
+    MAV_RESULT_UNSUPPORTED,
+)
 from lavlink.mavlink.items import MissionItem, MissionType, check_sequence, item_problem
 from lavlink.mavlink.result import MissionResult
 from lavlink.mavlink.transfer import (
@@ -63,11 +72,11 @@ from lavlink.mavlink.transfer import (
 
 log = logging.getLogger(__name__)
 
-MAV_CMD_DO_SET_MISSION_CURRENT = 224
-MAV_RESULT_IN_PROGRESS = 5
-#: MAV_RESULT of a COMMAND_ACK -> the result a command operation ends with
-COMMAND_RESULTS = {0: MissionResult.ACCEPTED, 1: MissionResult.DENIED, 2: MissionResult.DENIED,
-                   3: MissionResult.UNSUPPORTED, 4: MissionResult.ERROR, 6: MissionResult.OPERATION_CANCELLED}
+#: MAV_RESULT of a COMMAND_ACK -> the result a command operation ends with (6 is MAV_RESULT_CANCELLED,
+#: which only development.xml defines: the dialect, built on common.xml, has no name for it)
+COMMAND_RESULTS = {MAV_RESULT_ACCEPTED: MissionResult.ACCEPTED, MAV_RESULT_TEMPORARILY_REJECTED: MissionResult.DENIED,
+                   MAV_RESULT_DENIED: MissionResult.DENIED, MAV_RESULT_UNSUPPORTED: MissionResult.UNSUPPORTED,
+                   MAV_RESULT_FAILED: MissionResult.ERROR, 6: MissionResult.OPERATION_CANCELLED}
 #: DO_SET_MISSION_CURRENT is sent this many times before the fallback to MISSION_SET_CURRENT: a
 #: vehicle that silently ignores the command must not cost the whole retry budget.
 SET_CURRENT_COMMAND_ATTEMPTS = 2
@@ -524,7 +533,7 @@ class CommandWork(Work):
         if msg.get_type() != "COMMAND_ACK" or int(msg.command) != self.command:
             return None
         code = int(msg.result)
-        if code == 0:
+        if code == MAV_RESULT_ACCEPTED:
             return self.Event.ACK_ACCEPTED
         return self.Event.ACK_IN_PROGRESS if code == MAV_RESULT_IN_PROGRESS else self.Event.ACK_REFUSED
 

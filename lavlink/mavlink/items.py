@@ -22,18 +22,19 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-MAV_FRAME_GLOBAL = 0
-MAV_FRAME_GLOBAL_RELATIVE_ALT = 3
-MAV_FRAME_GLOBAL_INT = 5
-MAV_FRAME_GLOBAL_RELATIVE_ALT_INT = 6
-MAV_FRAME_GLOBAL_TERRAIN_ALT = 10
-MAV_FRAME_GLOBAL_TERRAIN_ALT_INT = 11
-MAV_FRAME_MISSION = 2
-
-MAV_CMD_NAV_WAYPOINT = 16
-MAV_CMD_NAV_LOITER_UNLIM = 17
-MAV_CMD_NAV_FENCE_POLYGON_VERTEX_EXCLUSION = 5002
-MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION = 5004
+from lavlink.mavlink.dialects.lavlink_v20 import (
+    MAV_CMD_NAV_LOITER_UNLIM,
+    MAV_CMD_NAV_WAYPOINT,
+    MAV_FRAME_GLOBAL,
+    MAV_FRAME_GLOBAL_INT,
+    MAV_FRAME_GLOBAL_RELATIVE_ALT,
+    MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+    MAV_FRAME_GLOBAL_TERRAIN_ALT,
+    MAV_FRAME_GLOBAL_TERRAIN_ALT_INT,
+    MAV_MISSION_TYPE_FENCE,
+    MAV_MISSION_TYPE_MISSION,
+    MAV_MISSION_TYPE_RALLY,
+)
 
 #: The float frame code of each global frame family and its _INT twin: the same meaning (absolute,
 #: relative to home, relative to terrain), x/y in degrees (float) or degE7 (_INT).
@@ -57,9 +58,9 @@ WPL_HEADER = "QGC WPL 110"
 class MissionType(enum.IntEnum):
     """MAV_MISSION_TYPE: which of the vehicle's independent plans a transfer is about."""
 
-    MISSION = 0
-    FENCE = 1
-    RALLY = 2
+    MISSION = MAV_MISSION_TYPE_MISSION
+    FENCE = MAV_MISSION_TYPE_FENCE
+    RALLY = MAV_MISSION_TYPE_RALLY
 
 
 def _f32(value: float) -> float:
@@ -178,7 +179,7 @@ class MissionItem:
             frame=frame,
             current=msg.current,
             autocontinue=msg.autocontinue,
-            mission_type=MissionType(getattr(msg, "mission_type", 0)),
+            mission_type=MissionType(getattr(msg, "mission_type", MAV_MISSION_TYPE_MISSION)),
         )
 
 

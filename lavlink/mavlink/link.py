@@ -35,6 +35,13 @@ from pathlib import Path
 from typing import Any, Protocol
 
 from lavlink.mavlink.dialect import load
+from lavlink.mavlink.dialects.lavlink_v20 import (
+    MAV_AUTOPILOT_INVALID,
+    MAV_COMP_ID_AUTOPILOT1,
+    MAV_COMP_ID_MISSIONPLANNER,
+    MAV_STATE_ACTIVE,
+    MAV_TYPE_GCS,
+)
 from lavlink.mavlink.items import MissionItem, MissionType
 from lavlink.mavlink.result import MissionResult
 from lavlink.mavlink.tlog import TlogWriter
@@ -47,9 +54,6 @@ from lavlink.security import LinkSigning, SigningConfig, SigningState, SigningSt
 
 log = logging.getLogger(__name__)
 
-MAV_TYPE_GCS = 6
-MAV_AUTOPILOT_INVALID = 8
-MAV_COMP_ID_MISSIONPLANNER = 190
 _READ_WAIT_S = 0.05  # reader select() timeout: bounds how long close() waits for the thread
 MAX_PEERS = 16  # udpin: addresses a link answers at most (pymavlink would keep every sender forever)
 _CANCEL_POLL_S = 0.05  # a machine without a deadline is still polled this often, and cancels noticed
@@ -67,7 +71,7 @@ class Heartbeat:
     autopilot: int = MAV_AUTOPILOT_INVALID
     base_mode: int = 0
     custom_mode: int = 0
-    system_status: int = 4
+    system_status: int = MAV_STATE_ACTIVE
     interval_s: float = 1.0
 
 
@@ -511,7 +515,8 @@ def drive(link: MavLink, machine: Machine, start: Callable[[float], Step], finis
 class MissionLink:
     """Mission operations on one target vehicle over a :class:`MavLink` (blocking, one at a time)."""
 
-    def __init__(self, link: MavLink, target_system: int = 1, target_component: int = 1, config: TransferConfig | None = None) -> None:
+    def __init__(self, link: MavLink, target_system: int = 1, target_component: int = MAV_COMP_ID_AUTOPILOT1,
+                 config: TransferConfig | None = None) -> None:
         self.link = link
         self.target_system = target_system
         self.target_component = target_component

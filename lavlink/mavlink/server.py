@@ -35,11 +35,19 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any
 
-from lavlink.mavlink.items import (
-    GLOBAL_FRAMES,
+from lavlink.mavlink.dialects.lavlink_v20 import (
     MAV_CMD_NAV_LOITER_UNLIM,
     MAV_CMD_NAV_WAYPOINT,
+    MAV_FRAME_GLOBAL,
+    MAV_FRAME_GLOBAL_INT,
+    MAV_FRAME_GLOBAL_RELATIVE_ALT,
+    MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+    MAV_FRAME_GLOBAL_TERRAIN_ALT,
+    MAV_FRAME_GLOBAL_TERRAIN_ALT_INT,
     MAV_FRAME_MISSION,
+)
+from lavlink.mavlink.items import (
+    GLOBAL_FRAMES,
     MAX_ALT_M,
     MissionItem,
     MissionType,
@@ -61,7 +69,8 @@ from lavlink.mavlink.transfer import (
 
 log = logging.getLogger(__name__)
 
-_INT_TO_FLOAT_FRAME = {5: 0, 6: 3, 11: 10}
+_INT_TO_FLOAT_FRAME = {MAV_FRAME_GLOBAL_INT: MAV_FRAME_GLOBAL, MAV_FRAME_GLOBAL_RELATIVE_ALT_INT: MAV_FRAME_GLOBAL_RELATIVE_ALT,
+                       MAV_FRAME_GLOBAL_TERRAIN_ALT_INT: MAV_FRAME_GLOBAL_TERRAIN_ALT}
 
 
 def accept_any(item: MissionItem) -> MissionResult:

@@ -14,6 +14,7 @@ import enum
 from dataclasses import dataclass
 from typing import Any
 
+from lavlink.mavlink.dialects.lavlink_v20 import MAV_MISSION_TYPE_MISSION
 from lavlink.mavlink.items import MissionItem, MissionType
 from lavlink.mavlink.result import MissionResult
 
@@ -130,7 +131,7 @@ def default_mav() -> Any:
 
 
 def mission_type_of(msg: Any) -> int:
-    return int(getattr(msg, "mission_type", 0))
+    return int(getattr(msg, "mission_type", MAV_MISSION_TYPE_MISSION))     # absent from MAVLink 1 frames
 
 
 def peer_of(msg: Any) -> tuple[int, int]:

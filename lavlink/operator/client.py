@@ -15,6 +15,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from lavlink.mavlink.dialects.lavlink_v20 import MAV_COMP_ID_MISSIONPLANNER
 from lavlink.mavlink.link import Heartbeat, MavLink
 from lavlink.operator.protocol import (
     AckInfo,
@@ -32,7 +33,7 @@ log = logging.getLogger(__name__)
 
 DEFAULT_CONNECT = "udpout:127.0.0.1:14560"     # the bridge's documented listen port (README)
 DEFAULT_SYSID = 255
-DEFAULT_COMPID = 190                           # MAV_COMP_ID_MISSIONPLANNER
+DEFAULT_COMPID = MAV_COMP_ID_MISSIONPLANNER
 OPERATOR_LINK_ID = 7                           # our signing link id (streams are per link id, system, component)
 _POLL_S = 0.05
 

@@ -38,6 +38,17 @@ import time
 from collections.abc import Callable, Iterator, Sequence
 from typing import Any
 
+from lavlink.mavlink.dialects.lavlink_v20 import (
+    LAV_PLAN_STATE_ACTIVE,
+    LAV_PLAN_STATE_HOLDING,
+    LAV_PLAN_STATE_PLANNING,
+    MAV_CMD_NAV_LAND,
+    MAV_CMD_NAV_LOITER_TIME,
+    MAV_CMD_NAV_LOITER_TO_ALT,
+    MAV_CMD_NAV_LOITER_TURNS,
+    MAV_CMD_NAV_LOITER_UNLIM,
+    MAV_CMD_NAV_WAYPOINT,
+)
 from lavlink.mavlink.statustext import StatusTextAssembler
 from lavlink.operator.client import DEFAULT_CONNECT, DEFAULT_SYSID, OPERATOR_LINK_ID
 from lavlink.operator.protocol import (
@@ -55,7 +66,8 @@ THREAT_COLOUR, PLAN_COLOUR = (255, 64, 0), (255, 0, 255)
 MAP_REFRESH_S = 2.0            # the threat picture is asked for this often while a map is loaded
 EXCHANGE_TIMEOUT_S = 30.0
 MAX_PER_IDLE = 200             # messages handled per idle task call: MAVProxy's loop must keep turning
-NAV_COMMANDS = (16, 17, 18, 19, 21, 31)    # waypoint, loiters, land, loiter-to-alt: points of the route
+NAV_COMMANDS = (MAV_CMD_NAV_WAYPOINT, MAV_CMD_NAV_LOITER_UNLIM, MAV_CMD_NAV_LOITER_TURNS, MAV_CMD_NAV_LOITER_TIME,
+                MAV_CMD_NAV_LAND, MAV_CMD_NAV_LOITER_TO_ALT)    # the points of the route
 
 
 class MapDrawer:
@@ -270,7 +282,7 @@ def _module_class() -> type:
             elif kind == "LAV_PLAN_STATUS":
                 self._relay(msg)
                 state = int(msg.state)
-                if state == 1:          # the "planning" marker of each job: not news
+                if state == LAV_PLAN_STATE_PLANNING:    # the marker of each job: not news
                     return
                 if (msg.replan_count, state) != self._last_plan:
                     self._last_plan = (msg.replan_count, state)
@@ -279,7 +291,7 @@ def _module_class() -> type:
                     name = PLAN_STATES[state] if state < len(PLAN_STATES) else str(state)
                     cost = f"cost {msg.cost:.1f}, " if math.isfinite(msg.cost) else ""
                     self._say(f"lavlink plan: cycle {msg.replan_count} {name}, {cost}{msg.items} items")
-                    if state in (3, 6) and msg.replan_count > self._last_cycle:
+                    if state in (LAV_PLAN_STATE_ACTIVE, LAV_PLAN_STATE_HOLDING) and msg.replan_count > self._last_cycle:
                         self._last_cycle = msg.replan_count
                         self._plan_changed()
 

@@ -26,26 +26,42 @@ from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
+from lavlink.mavlink.dialects.lavlink_v20 import (
+    MAV_AUTOPILOT_ARDUPILOTMEGA,
+    MAV_AUTOPILOT_GENERIC,
+    MAV_AUTOPILOT_INVALID,
+    MAV_AUTOPILOT_PX4,
+)
 from lavlink.mavlink.items import deg_to_e7
+from lavlink.mavlink.result import MissionResult
 from lavlink.operator.codes import (
     ACCEPTED,
+    ADD_OR_UPDATE,
+    AUTOPILOT_UNKNOWN,
+    CLEAR_ALL,
     GROUP_NAMES,
     KIND_CYCLE,
     KIND_NAMES,
     KIND_NO_REPLAN,
     KIND_NOT_READY,
+    MOVE,
     MSG_LAV_TARGET,
     MSG_LAV_THREAT,
     NO_UPLOAD,
     PLAN_STATES,
     REASON_NAMES,
+    REMOVE,
     SOURCE_NAMES,
 )
 
-ADD, REMOVE, CLEAR, MOVE = 0, 1, 2, 3
-MISSION_RESULTS = {0: "ACCEPTED", 1: "ERROR", 2: "UNSUPPORTED_FRAME", 3: "UNSUPPORTED", 4: "NO_SPACE", 5: "INVALID",
-                   13: "INVALID_SEQUENCE", 14: "DENIED", 15: "OPERATION_CANCELLED"}
-AUTOPILOTS = {0: "generic", 3: "ArduPilot", 8: "none", 12: "PX4", 255: "unknown"}
+ADD, CLEAR = ADD_OR_UPDATE, CLEAR_ALL       # the LAV_THREAT_ACTIONs as the operator's commands name them
+#: LAV_CYCLE.upload (MAV_MISSION_RESULT) by name
+MISSION_RESULTS = {int(r): r.name for r in (
+    MissionResult.ACCEPTED, MissionResult.ERROR, MissionResult.UNSUPPORTED_FRAME, MissionResult.UNSUPPORTED,
+    MissionResult.NO_SPACE, MissionResult.INVALID, MissionResult.INVALID_SEQUENCE, MissionResult.DENIED,
+    MissionResult.OPERATION_CANCELLED)}
+AUTOPILOTS = {MAV_AUTOPILOT_GENERIC: "generic", MAV_AUTOPILOT_ARDUPILOTMEGA: "ArduPilot", MAV_AUTOPILOT_INVALID: "none",
+              MAV_AUTOPILOT_PX4: "PX4", AUTOPILOT_UNKNOWN: "unknown"}
 RESEND_S = 1.0
 _request_ids = itertools.count(int(time.time() * 1000) % 60000 + 1)
 

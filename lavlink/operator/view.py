@@ -14,9 +14,11 @@ import time
 from collections.abc import Sequence
 from typing import Any
 
+from lavlink.mavlink.dialects.lavlink_v20 import MAV_AUTOPILOT_ARDUPILOTMEGA
 from lavlink.operator.protocol import AUTOPILOTS, StatusInfo, ThreatInfo, status_json
 
-MODES = {3: {0: "MANUAL", 5: "FBWA", 10: "AUTO", 11: "RTL", 12: "LOITER", 15: "GUIDED"}}
+#: HEARTBEAT.custom_mode names by autopilot (ArduPlane's mode numbers: not in the common dialect)
+MODES = {MAV_AUTOPILOT_ARDUPILOTMEGA: {0: "MANUAL", 5: "FBWA", 10: "AUTO", 11: "RTL", 12: "LOITER", 15: "GUIDED"}}
 
 
 def _num(value: float | None, fmt: str, unit: str = "", none: str = "-") -> str:

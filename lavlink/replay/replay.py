@@ -43,6 +43,7 @@ from lavlink.bridge.core import HOUSEKEEPING_S, BridgeCore, CycleOutcome, Job, P
 from lavlink.bridge.problem import PlanningProblem
 from lavlink.bridge.world import HomeSet
 from lavlink.geo import LocalFrame
+from lavlink.mavlink.dialects.lavlink_v20 import MAV_MISSION_TYPE_MISSION
 from lavlink.mavlink.items import MissionItem
 from lavlink.mavlink.statustext import StatusTextAssembler
 from lavlink.missionize import Mission
@@ -467,7 +468,7 @@ def replay_log(path: Path | str, config: BridgeConfig, *, method: str | None = N
                 text = texts.add(msg)
                 if text and (m := _REASONS.match(text)) and int(m.group(1)) in live:
                     live[int(m.group(1))].reasons = tuple(r.strip() for r in m.group(2).split(",") if r.strip())
-            elif kind in ("MISSION_COUNT", "MISSION_ITEM_INT") and live and msg.mission_type == 0:
+            elif kind in ("MISSION_COUNT", "MISSION_ITEM_INT") and live and msg.mission_type == MAV_MISSION_TYPE_MISSION:
                 if kind == "MISSION_COUNT":
                     upload.start_mission(msg.count)
                 else:

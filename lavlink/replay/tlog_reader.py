@@ -18,15 +18,23 @@ from pathlib import Path
 from typing import Any
 
 from lavlink.mavlink.dialect import load
+from lavlink.mavlink.dialects.lavlink_v20 import (
+    HEADER_LEN_V1,
+    HEADER_LEN_V2,
+    MAVLINK_IFLAG_SIGNED,
+    MAVLINK_SIGNATURE_BLOCK_LEN,
+    PROTOCOL_MARKER_V1,
+    PROTOCOL_MARKER_V2,
+)
 from lavlink.mavlink.tlog import STAMP
 
 log = logging.getLogger(__name__)
 
-STX_V1, STX_V2 = 0xFE, 0xFD
-SIGNATURE_LEN = 13
+STX_V1, STX_V2 = PROTOCOL_MARKER_V1, PROTOCOL_MARKER_V2
+SIGNATURE_LEN = MAVLINK_SIGNATURE_BLOCK_LEN
 MAX_SKEW_US = 86_400 * 10**6      # a timestamp more than a day from its neighbours is not one
 #: the longest record: timestamp, MAVLink 2 header, 255-byte payload, CRC, signature
-MAX_RECORD = 8 + 10 + 255 + 2 + SIGNATURE_LEN
+MAX_RECORD = 8 + HEADER_LEN_V2 + 255 + 2 + SIGNATURE_LEN
 _WINDOW = MAX_RECORD + 16         # bytes kept ahead of the read position while the file goes on
 CHUNK_BYTES = 1 << 20
 
@@ -54,10 +62,10 @@ def _frame_length(data: bytes, at: int) -> int | None:
         return None
     stx, payload = data[at], data[at + 1]
     if stx == STX_V2:
-        signed = data[at + 2] & 0x01
-        return 10 + payload + 2 + (SIGNATURE_LEN if signed else 0)
+        signed = data[at + 2] & MAVLINK_IFLAG_SIGNED
+        return HEADER_LEN_V2 + payload + 2 + (SIGNATURE_LEN if signed else 0)
     if stx == STX_V1:
-        return 6 + payload + 2
+        return HEADER_LEN_V1 + payload + 2
     return None
 
 
