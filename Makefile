@@ -12,6 +12,8 @@ $(STAMP): pyproject.toml
 	$(PY) -m pip install --quiet --disable-pip-version-check -e '.[test]'
 	# MAVProxy 1.8 as a test peer (issue 12), without its GUI/3-D requirements (VTK, opencv-python)
 	$(PY) -m pip install --quiet --disable-pip-version-check --no-deps 'mavproxy>=1.8,<1.9'
+	# the 1.8 MB generated dialect compiled once (an editable install compiles nothing): 12 ms, not 230, per process
+	$(PY) -m compileall -q lavlink/mavlink/dialects
 	touch $(STAMP)
 
 # The whole suite, in 6 worker processes (its e2e tests mostly wait on their peers, so 6 share 2

@@ -56,6 +56,8 @@ from hashlib import sha256
 from pathlib import Path
 from typing import Any
 
+from lavlink.mavlink.dialects.lavlink_v20 import MAVLINK_SIGNATURE_BLOCK_LEN
+
 log = logging.getLogger(__name__)
 
 KEY_BYTES = 32
@@ -370,7 +372,7 @@ class LinkSigning:
         digest = sha256(signing.secret_key + bytes(msgbuf[:-6])).digest()[:6]
         if not hmac.compare_digest(digest, bytes(msgbuf[-6:])):
             return self._failed("wrong_key")
-        link_id = msgbuf[-13]
+        link_id = msgbuf[-MAVLINK_SIGNATURE_BLOCK_LEN]
         timestamp = int.from_bytes(bytes(msgbuf[-12:-6]), "little")
         now = self._now_ticks()
         if timestamp > now + self._future_ticks:

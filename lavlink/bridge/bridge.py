@@ -651,7 +651,7 @@ class Bridge:
             text = "; ".join(t for t in (note, done.note) if t)
             return CycleOutcome(**base, state=state, current_s=done.current_s, on_vehicle=True, note=text)  # type: ignore[arg-type]
         if done.result is CycleResult.ACCEPTED_NOT_CURRENT:
-            what = f"vehicle set to {hold}" if done.held else f"the vehicle may fly on from its old item"
+            what = f"vehicle set to {hold}" if done.held else "the vehicle may fly on from its old item"
             return CycleOutcome(**base, state=PlanState.HOLDING if done.held else PlanState.ERROR, on_vehicle=True,  # type: ignore[arg-type]
                                 note=f"ACCEPTED but the current item could not be set: {what}")
         partial = " (the mission on the vehicle may be partial; it is not flown)" if autopilot.writes_in_place else ""

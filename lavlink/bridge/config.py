@@ -17,6 +17,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
+from lavlink.mavlink.dialects.lavlink_v20 import MAV_COMP_ID_AUTOPILOT1, MAV_COMP_ID_PATHPLANNER
 from lavlink.plan import METHODS
 from lavlink.settings import ConfigError, build, read_toml, setting
 
@@ -37,9 +38,9 @@ def _host_ports(values: tuple[str, ...]) -> str | None:
 @dataclass(frozen=True)
 class Ids:
     system: int = setting(1, ge=1, le=255)
-    component: int = setting(195, ge=0, le=255)
+    component: int = setting(MAV_COMP_ID_PATHPLANNER, ge=0, le=255)
     vehicle_system: int = setting(1, ge=1, le=255)
-    vehicle_component: int = setting(1, ge=0, le=255)
+    vehicle_component: int = setting(MAV_COMP_ID_AUTOPILOT1, ge=0, le=255)
 
 
 @dataclass(frozen=True)

@@ -24,19 +24,20 @@ EXIT_USAGE = 2
 
 def add_mission_parser(subparsers: Any) -> argparse.ArgumentParser:
     """Register ``mission`` and its sub-commands (and ``keygen``) on the ``lavlink`` sub-parsers."""
+    from lavlink.mavlink.dialects.lavlink_v20 import MAV_COMP_ID_AUTOPILOT1, MAV_COMP_ID_MISSIONPLANNER
     from lavlink.mavlink.transfer import TransferConfig
 
     defaults = TransferConfig()
     common = argparse.ArgumentParser(add_help=False)
     common.add_argument("--connect", required=True, metavar="URL", help="e.g. udpout:127.0.0.1:14560, udpin:0.0.0.0:14550, tcp:HOST:PORT")
     common.add_argument("--target-system", type=int, default=1)
-    common.add_argument("--target-component", type=int, default=1)
+    common.add_argument("--target-component", type=int, default=MAV_COMP_ID_AUTOPILOT1)
     common.add_argument("--timeout", type=float, default=defaults.timeout_s, metavar="S", help="wait for each answer (default %(default)s)")
     common.add_argument("--item-timeout", type=float, default=defaults.item_timeout_s, metavar="S", help="wait for each item/request inside a transfer")
     common.add_argument("--retries", type=int, default=defaults.retries)
     common.add_argument("--type", choices=("mission", "fence"), default="mission", help="mission type (default mission)")
     common.add_argument("--source-system", type=int, default=255)
-    common.add_argument("--source-component", type=int, default=190)
+    common.add_argument("--source-component", type=int, default=MAV_COMP_ID_MISSIONPLANNER)
 
     m = subparsers.add_parser("mission", help="upload, download or clear a vehicle's mission (MAVLink)")
     msub = m.add_subparsers(dest="mission_command", required=True)

@@ -56,10 +56,7 @@ from lavlink.operator.codes import (
 
 ADD, CLEAR = ADD_OR_UPDATE, CLEAR_ALL       # the LAV_THREAT_ACTIONs as the operator's commands name them
 #: LAV_CYCLE.upload (MAV_MISSION_RESULT) by name
-MISSION_RESULTS = {int(r): r.name for r in (
-    MissionResult.ACCEPTED, MissionResult.ERROR, MissionResult.UNSUPPORTED_FRAME, MissionResult.UNSUPPORTED,
-    MissionResult.NO_SPACE, MissionResult.INVALID, MissionResult.INVALID_SEQUENCE, MissionResult.DENIED,
-    MissionResult.OPERATION_CANCELLED)}
+MISSION_RESULTS = {int(r): r.name for r in MissionResult if r < 100}     # the codes that travel on the wire
 AUTOPILOTS = {MAV_AUTOPILOT_GENERIC: "generic", MAV_AUTOPILOT_ARDUPILOTMEGA: "ArduPilot", MAV_AUTOPILOT_INVALID: "none",
               MAV_AUTOPILOT_PX4: "PX4", AUTOPILOT_UNKNOWN: "unknown"}
 RESEND_S = 1.0
