@@ -92,7 +92,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
 
     options = BenchOptions(quick=args.quick, seeds=args.seeds, out=Path(args.out), minutes=args.minutes,
                            evaluations=args.evals, steps=args.steps, workers=args.workers, autopilot=args.autopilot,
-                           scheduler=args.scheduler)
+                           scheduler=args.scheduler, vehicle=args.vehicle)
     names = ALL if args.experiment == "all" else (args.experiment,)
     for name in names:
         module = importlib.import_module(f"lavlink.bench.{EXPERIMENTS[name]}")
@@ -140,6 +140,8 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--steps", type=int, default=None, help="replanning steps (dynamic; default 20)")
     b.add_argument("--autopilot", choices=("ardupilot", "px4", "ideal"), default="ardupilot",
                    help="the SITL profile for mission, bridge and soak (default ardupilot)")
+    b.add_argument("--vehicle", default=None, metavar="URL",
+                   help="mission: measure this external vehicle instead (a real ArduPlane SITL: tcp:127.0.0.1:5762)")
     b.add_argument("--workers", type=int, default=None, help="run tasks on N worker processes (table2, static, dynamic)")
     b.add_argument("--scheduler", default=None, metavar="tcp://HOST:PORT", help="run tasks on this cluster")
     b.set_defaults(func=_cmd_bench)

@@ -255,6 +255,31 @@ def test_positions_beyond_the_planning_area_are_refused_and_the_frame_cannot_ali
     assert build_problem(w, config, 0.0) == "the target is beyond the planning area (500 km from home)"
 
 
+def test_a_world_that_cannot_be_planned_is_planned_once_not_at_every_vehicle_fix() -> None:
+    """Seen against the real ArduPlane: a target beyond the planning area started a cycle (and a
+    STATUSTEXT) at every GLOBAL_POSITION_INT. Only a change of the world may plan again."""
+    from lavlink.bridge.core import CycleOutcome
+    from lavlink.mavlink.dialects.lavlink_v20 import MAV_AUTOPILOT_ARDUPILOTMEGA
+    from lavlink.bridge.world import HeartbeatSeen
+
+    core = BridgeCore(unsigned_config(BridgeConfig()))
+    core.world = apply(world_at((0.0, 0.0), (0.0, 0.0)), HeartbeatSeen(0.0, MAV_AUTOPILOT_ARDUPILOTMEGA, 10))
+    core.world = apply(core.world, TargetSet(Target(-HOME[0], HOME[1] - 180.0, 120.0, 300.0)))   # unplannable
+    jobs = []
+    for k in range(20):                             # 4 s of 5 Hz fixes along the route
+        lat, lon = geo(0.0, 30.0 * k)
+        core.world = apply(core.world, VehicleFix(VehicleState(lat, lon, 120.0, 30.0, 0.0, 0.2 * k)))
+        if (job := core.poll(0.2 * k + 1.0)) is not None:
+            jobs.append(job)
+            problem = build_problem(job.world, core.config, 0.2 * k)
+            assert isinstance(problem, str)
+            core.on_outcome(CycleOutcome(job=job, state=PlanState.IDLE, note=problem))
+    assert [j.reasons for j in jobs] == [("initial",)]
+    core.world = apply(core.world, TargetSet(Target(*geo(20_000.0, 0.0), 120.0, 300.0)))          # now it can
+    job = core.poll(10.0) or core.poll(10.1)                   # after the debounce
+    assert job is not None and "target moved" in job.reasons
+
+
 # --- a vehicle inside a threat ------------------------------------------------------------------------
 
 def test_the_way_out_is_radial_and_leaves_every_disc() -> None:

@@ -35,5 +35,6 @@ class BenchOptions:
     evaluations: int | None = None   # planner budget override (smoke runs)
     steps: int | None = None         # replanning steps override (dynamic)
     autopilot: str = "ardupilot"     # the SITL profile the vehicle benches run against (sim.profiles)
+    vehicle: str | None = None       # bench mission: an external vehicle's URL instead (a real ArduPlane SITL)
     workers: int | None = None       # run the tasks on this many worker processes (lavlink.parallel)
     scheduler: str | None = None     # ... or on this existing cluster (tcp://HOST:PORT)

@@ -8,6 +8,10 @@ through the seeded lossy proxy at 10 %, 20 % and 30 % loss each way. Every uploa
 "success" means ACCEPTED *and* the vehicle holds that plan (by meaning). ``partial`` counts uploads
 after which the vehicle's storage was a partial write (ArduPilot writes in place: a failed upload
 leaves one; the bridge holds the vehicle when that happens, see ``bench bridge``).
+
+``--vehicle URL`` measures an external vehicle instead, e.g. a real ArduPlane SITL
+(``tcp:127.0.0.1:5762``): the loopback rows only (the lossy proxy is UDP), each upload checked by a
+download afterwards (not timed), so that our SITL profile's figures stand beside the real ones.
 """
 
 from __future__ import annotations
@@ -74,7 +78,54 @@ def _row(autopilot: str, condition: str, loss: float, items: int,
     }
 
 
+def _external_trials(gcs: MissionLink, home: tuple[float, float, float], home_seq0: bool, n: int, items: int,
+                     progress: Progress) -> list[tuple[MissionResult, float, bool, bool]]:
+    out = []
+    for k in range(n):
+        plan = mission(k, home, items, home_seq0)
+        t0 = time.perf_counter()
+        result = gcs.upload(plan).result
+        seconds = time.perf_counter() - t0
+        down = gcs.download()
+        held = down.items if down.result is MissionResult.ACCEPTED else ()
+        in_force = same_mission(held, plan, home_at_seq0=home_seq0)
+        out.append((result, seconds, result is MissionResult.ACCEPTED and in_force, in_force))
+        progress.step("external vehicle")
+    return out
+
+
+def run_external(options: BenchOptions) -> list[dict[str, Any]]:
+    """The loopback rows against the vehicle at ``options.vehicle``."""
+    from lavlink.mavlink.autopilot import detect
+
+    assert options.vehicle is not None
+    n = 10 if options.quick else 50
+    config = TransferConfig()
+    progress = Progress("mission", 2 * n)
+    with MavLink(options.vehicle) as link, link.subscribe() as sub:
+        peer = link.wait_heartbeat(30.0)
+        if peer is None:
+            raise RuntimeError(f"no autopilot HEARTBEAT from {options.vehicle} within 30 s")
+        flavour = detect(int(link.heartbeat_of(*peer).autopilot))
+        fix = sub.wait(lambda m: m.get_type() == "GLOBAL_POSITION_INT" and m.lat != 0, 30.0)
+        if fix is None or flavour is None:
+            raise RuntimeError(f"{options.vehicle}: no position, or an autopilot lavlink does not know")
+        home = (fix.lat / 1e7, fix.lon / 1e7, fix.alt / 1000.0)
+        gcs = MissionLink(link, peer[0], peer[1], config)
+        label = f"{flavour.name} at {options.vehicle}"
+        rows = [_row(label, "loopback", 0.0, size, _external_trials(gcs, home, flavour.home_at_seq0, n, size, progress))
+                for size in (FULL, REDUCED)]
+    title = (f"## mission: uploads to the external vehicle {options.vehicle} ({flavour.name}), default timeouts "
+             f"({config.timeout_s} s, {config.item_timeout_s} s/item, {config.retries} retries)\n\n")
+    table = markdown_table(rows, COLUMNS)
+    print(title + table)
+    write_results(options.out, rows, title + table)
+    return rows
+
+
 def run(options: BenchOptions) -> list[dict[str, Any]]:
+    if options.vehicle is not None:
+        return run_external(options)
     n_loopback = 10 if options.quick else 50
     n_loss = options.seeds or (10 if options.quick else 30)
     config = TransferConfig()  # the protocol defaults: what a real link gets

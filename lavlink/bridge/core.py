@@ -167,8 +167,11 @@ class BridgeCore:
             route = np.vstack([start_en_m(outcome.problem), outcome.mission.route_en_m])
             self.basis = PlanBasis(home=w.home, target=w.target, threats=w.threats, route_en_m=route)
             self._previous = (outcome.problem, outcome.result) if outcome.result is not None else None
-        elif self.basis is None and outcome.state in (PlanState.INFEASIBLE, PlanState.ERROR):
-            # nothing in force yet: remember the world that failed, so that only a change replans
+        elif self.basis is None and (outcome.state in (PlanState.INFEASIBLE, PlanState.ERROR)
+                                     or (outcome.state == PlanState.IDLE and outcome.problem is None)):
+            # nothing in force yet: remember the world that failed (no feasible path, or no problem
+            # at all: the target beyond the planning area, ...), so that only a change replans;
+            # else every vehicle fix would start another cycle, and another STATUSTEXT
             route = np.vstack([w.home.point_en(w.vehicle.lat_deg, w.vehicle.lon_deg),
                                w.home.point_en(w.target.lat_deg, w.target.lon_deg)])
             self.basis = PlanBasis(home=w.home, target=w.target, threats=w.threats, route_en_m=route)

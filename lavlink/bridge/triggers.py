@@ -52,7 +52,10 @@ def replan_reasons(basis: PlanBasis | None, world: World, config: BridgeConfig, 
     reasons: list[str] = []
     home, moved_m = world.home, config.replan.moved_m
     target_en = home.point_en(world.target.lat_deg, world.target.lon_deg)
-    if (float(np.hypot(*(target_en - home.point_en(basis.target.lat_deg, basis.target.lon_deg)))) > moved_m
+    shift_m = float(np.hypot(*(target_en - home.point_en(basis.target.lat_deg, basis.target.lon_deg))))
+    same_place = (world.target.lat_deg, world.target.lon_deg) == (basis.target.lat_deg, basis.target.lon_deg)
+    # "not <=": a target beyond the frame's range is NaN metres away, and a move from there is a move
+    if ((not same_place and not shift_m <= moved_m)
             or abs(world.target.loiter_radius_m - basis.target.loiter_radius_m) > moved_m):
         reasons.append("target moved")
     vehicle_en = home.point_en(world.vehicle.lat_deg, world.vehicle.lon_deg)
