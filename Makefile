@@ -17,13 +17,14 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 # The whole suite, in 6 worker processes (its e2e tests mostly wait on their peers, so 6 share 2
-# cores well); plain `pytest` runs the same tests in one process.
+# cores well); plain `pytest` runs the same tests in one process. Bytecode is written even where the
+# environment says not to: otherwise each worker compiles every module again (20 s of CPU).
 test: $(STAMP)
-	$(PY) -m pytest -q -n 6
+	PYTHONDONTWRITEBYTECODE= $(PY) -m pytest -q -n 6
 
 # The tests that need no socket, peer or child process: seconds, for the edit-test loop.
 test-fast: $(STAMP)
-	$(PY) -m pytest -q -n 2 -m "not e2e and not slow and not cluster"
+	PYTHONDONTWRITEBYTECODE= $(PY) -m pytest -q -n 2 -m "not e2e and not slow and not cluster"
 
 demo: $(STAMP)
 	$(VENV)/bin/lavlink demo --out demo-out
