@@ -12,8 +12,11 @@ $(STAMP): pyproject.toml
 	$(PY) -m pip install --quiet --disable-pip-version-check -e '.[test]'
 	# MAVProxy 1.8 as a test peer (issue 12), without its GUI/3-D requirements (VTK, opencv-python)
 	$(PY) -m pip install --quiet --disable-pip-version-check --no-deps 'mavproxy>=1.8,<1.9'
-	# the 1.8 MB generated dialect compiled once (an editable install compiles nothing): 12 ms, not 230, per process
-	$(PY) -m compileall -q lavlink/mavlink/dialects
+	# what a wheel install does once and an editable one leaves to every process: bytecode (the 1.8 MB
+	# generated dialect: 12 ms instead of 230 per process) and the planner's compiled kernels (numba's
+	# cache: 0.2 s instead of ~5 s for each test worker and each bridge's first replan)
+	$(PY) -m compileall -q lavlink sim
+	$(PY) -c "from lavlink.plan import warm_up; warm_up()"
 	touch $(STAMP)
 
 # The whole suite, in 6 worker processes (its e2e tests mostly wait on their peers, so 6 share 2
