@@ -24,6 +24,8 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from lavlink_sim.feed import ThreatFeed  # noqa: E402
+from lavlink_sim.vehicle import SitlVehicle, VehicleOptions  # noqa: E402
 from matplotlib.patches import Circle  # noqa: E402
 
 from lavlink.bridge.bridge import Bridge, PlanState  # noqa: E402
@@ -33,12 +35,11 @@ from lavlink.bridge.triggers import point_ahead  # noqa: E402
 from lavlink.geo import LocalFrame  # noqa: E402
 from lavlink.plan import plan  # noqa: E402
 from lavlink.plot import plot_plan  # noqa: E402
+from lavlink.polling import wait_until
 from lavlink.progress import StatusLine  # noqa: E402
 from lavlink.report import plan_table  # noqa: E402
 from lavlink.scenario import load_scenario  # noqa: E402
 from lavlink.security import SigningConfig, generate_key, load_key  # noqa: E402
-from lavlink_sim.feed import ThreatFeed  # noqa: E402
-from lavlink_sim.vehicle import SitlVehicle, VehicleOptions  # noqa: E402
 
 log = logging.getLogger(__name__)
 
@@ -117,7 +118,7 @@ def run_demo(out: Path, options: DemoOptions | None = None) -> int:
 
         for t in scenario.threats:
             put(t.id, *t.position, t.radius)
-        if not _wait(lambda: bridge.snapshot().uploads_accepted >= 1, 30.0):
+        if not wait_until(lambda: bridge.snapshot().uploads_accepted >= 1, 30.0):
             print("demo: the bridge accepted no plan within 30 s", file=sys.stderr)
             return 1
         t0 = vehicle.sim_time_s
@@ -156,15 +157,6 @@ def run_demo(out: Path, options: DemoOptions | None = None) -> int:
                                                "min_clearance_m")}, indent=1))
     print(f"demo-out: {tlog}, {out / 'track.png'}, {out / 'summary.json'}")
     return 0 if summary["arrived"] and summary["min_clearance_m"] >= 0 else 1
-
-
-def _wait(predicate: Any, timeout_s: float) -> bool:
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        if predicate():
-            return True
-        time.sleep(0.05)
-    return False
 
 
 def _ahead_on_route(bridge: Bridge, distance_m: float) -> tuple[float, float]:

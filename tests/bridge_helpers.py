@@ -3,12 +3,13 @@ and a rig of the SITL vehicle, the bridge and a threat feed over real UDP on 127
 
 from __future__ import annotations
 
-import time
 from collections.abc import Callable
 from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
+from lavlink_sim.feed import ThreatFeed
+from lavlink_sim.vehicle import SitlVehicle, VehicleOptions
 
 from lavlink.bridge.bridge import Bridge
 from lavlink.bridge.config import BridgeConfig, TargetConfig, unsigned_config
@@ -16,8 +17,7 @@ from lavlink.bridge.problem import distance_to_polyline
 from lavlink.geo import LocalFrame
 from lavlink.mavlink.dialect import load
 from lavlink.mavlink.items import MissionItem, deg_to_e7, same_mission
-from lavlink_sim.feed import ThreatFeed
-from lavlink_sim.vehicle import SitlVehicle, VehicleOptions
+from lavlink.polling import wait_until
 
 HOME = VehicleOptions().home     # the SITL vehicle starts over it
 FRAME = LocalFrame(*HOME)
@@ -71,15 +71,6 @@ def adsb(icao: int, lat: float, lon: float, *, flags: int = 1 | 4 | 8, heading_d
 
 
 TARGET_EN = (30_000.0, 0.0)
-
-
-def wait_until(predicate: Callable[[], bool], timeout_s: float, poll_s: float = 0.01) -> bool:
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        if predicate():
-            return True
-        time.sleep(poll_s)
-    return predicate()
 
 
 @dataclass

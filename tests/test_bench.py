@@ -5,6 +5,8 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import pytest
+
 from lavlink.cli import main
 
 REQUIRED = {"experiment", "method", "n", "seeds", "cost_median", "gap_median_pct", "feasible_rate",
@@ -55,3 +57,20 @@ def test_bench_tune_reproduces_its_tables_on_tuning_seeds(tmp_path: Path) -> Non
     assert {r["group"] for r in settings} == {"paper-table1 n=20", "random n=20", "random n=30"}
     assert any(r["setting"] == "default" for r in settings)
     assert "## tune" in (out / "results.md").read_text()
+
+
+@pytest.mark.e2e
+def test_bench_mission_measures_an_external_vehicle_and_checks_each_upload_by_download(tmp_path: Path) -> None:
+    """``--vehicle URL``: the way lavlink's figures are put beside a real autopilot's (here the SITL
+    vehicle stands in for it, as a separate peer reached only over UDP)."""
+    from lavlink_sim.vehicle import SitlVehicle, VehicleOptions
+
+    with SitlVehicle(VehicleOptions(listen="udpin:127.0.0.1:0", speedup=5.0)) as vehicle:
+        url = vehicle.url
+        assert main(["bench", "mission", "--vehicle", url, "--seeds", "2", "--out", str(tmp_path)]) == 0
+        held = vehicle.mission()
+    rows = json.loads((tmp_path / "results.json").read_text())
+    rows = rows if isinstance(rows, list) else rows["rows"]
+    assert [(r["items"], r["trials"], r["success_rate"]) for r in rows] == [(22, 2, 1.0), (7, 2, 1.0)]
+    assert all(r["autopilot"] == f"ardupilot at {url}" for r in rows)
+    assert len(held) == 7                     # the last upload is what the vehicle holds

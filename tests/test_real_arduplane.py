@@ -20,6 +20,7 @@ from dataclasses import replace
 from pathlib import Path
 
 import pytest
+from lavlink_sim.feed import ThreatFeed
 
 from lavlink.bridge.bridge import Bridge
 from lavlink.bridge.config import BridgeConfig, TargetConfig, unsigned_config
@@ -36,7 +37,7 @@ from lavlink.mavlink.dialects.lavlink_v20 import (
 from lavlink.mavlink.items import MissionItem, same_mission
 from lavlink.mavlink.link import MavLink, MissionLink
 from lavlink.mavlink.result import MissionResult
-from lavlink_sim.feed import ThreatFeed
+from lavlink.polling import wait_until
 
 OUT = os.environ.get("LAVLINK_ARDUPLANE_OUT")
 START = os.environ.get("LAVLINK_ARDUPLANE_START",
@@ -49,16 +50,6 @@ TARGET_EN = (8_000.0, 0.0)          # 8 km east of home
 THREAT_EN, THREAT_R = (4_000.0, 0.0), 700.0
 
 
-def wait_for(predicate, timeout_s: float, step_s: float = 0.2):  # type: ignore[no-untyped-def]
-    """Poll ``predicate`` (the autopilot signals nothing we could wait on) until it is truthy."""
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        if (value := predicate()):
-            return value
-        time.sleep(step_s)
-    return None
-
-
 def test_the_bridge_flies_a_real_arduplane_round_a_popup_threat() -> None:
     assert OUT is not None
     env = dict(os.environ, OUT=OUT, INSTANCE="0", SPEEDUP="1", WIPE="1")
@@ -66,13 +57,13 @@ def test_the_bridge_flies_a_real_arduplane_round_a_popup_threat() -> None:
                              stderr=subprocess.STDOUT)
     figures: dict[str, object] = {"vehicle": "ArduPlane V4.7.0-dev SITL (90700977), speedup 1"}
     try:
-        gcs_link = wait_for(lambda: _connect(GCS_URL), 60.0, 1.0)
+        gcs_link = wait_until(lambda: _connect(GCS_URL), 60.0, 1.0)
         assert gcs_link is not None, "ArduPlane did not open its SERIAL1 port"
         with gcs_link as gcs, gcs.subscribe() as sub:
             assert gcs.wait_heartbeat(60.0) == (1, 1)
             # home, not the first position: before its GPS and EKF settle ArduPlane reports positions
             # near (0, 0)
-            home = wait_for(lambda: _home(gcs, sub), 90.0, 0.0)
+            home = wait_until(lambda: _home(gcs, sub), 90.0, 0.0)
             assert home is not None, "no HOME_POSITION within 90 s"
             frame = LocalFrame(*home)
             missions = MissionLink(gcs, 1, 1)
@@ -81,12 +72,12 @@ def test_the_bridge_flies_a_real_arduplane_round_a_popup_threat() -> None:
                        MissionItem.waypoint(2, *_geo(frame, 1_000.0, 1_000.0), 120.0),
                        MissionItem.loiter(3, *_geo(frame, 0.0, 1_500.0), 120.0, 300.0)]
             assert missions.upload(takeoff).result is MissionResult.ACCEPTED
-            armed = wait_for(lambda: missions.command(MAV_CMD_COMPONENT_ARM_DISARM, (1,)).result
+            armed = wait_until(lambda: missions.command(MAV_CMD_COMPONENT_ARM_DISARM, (1,)).result
                              is MissionResult.ACCEPTED, 90.0, 2.0)
             assert armed, "ArduPlane refused to arm within 90 s"
             assert missions.command(MAV_CMD_DO_SET_MODE, (MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
                                                           ARDUPILOT.auto.custom_mode)).result is MissionResult.ACCEPTED
-            up = wait_for(lambda: (m := sub.wait(lambda m: m.get_type() == "GLOBAL_POSITION_INT", 1.0)) is not None
+            up = wait_until(lambda: (m := sub.wait(lambda m: m.get_type() == "GLOBAL_POSITION_INT", 1.0)) is not None
                           and m.relative_alt > 80_000, 180.0, 0.0)
             assert up, "no climb to 80 m within 180 s"
 
@@ -95,12 +86,12 @@ def test_the_bridge_flies_a_real_arduplane_round_a_popup_threat() -> None:
             target = TargetConfig(*_geo(frame, *TARGET_EN), 120.0, 300.0)
             with Bridge(config, BRIDGE_URL, "udpin:127.0.0.1:0", target=target) as bridge:
                 host, port = bridge.listen_link.local_address
-                assert wait_for(lambda: bridge.snapshot().uploads_accepted >= 1, 60.0), \
+                assert wait_until(lambda: bridge.snapshot().uploads_accepted >= 1, 60.0), \
                     f"no first plan ACCEPTED: {bridge.world.home} {bridge.world.vehicle} {bridge.world.target}"
                 with ThreatFeed(f"udpout:{host}:{port}") as feed:
                     sent = time.monotonic()
                     feed.threat(1, *_geo(frame, *THREAT_EN), THREAT_R)
-                    good = wait_for(lambda: (g := bridge.last_good) is not None and g.accepted_s is not None
+                    good = wait_until(lambda: (g := bridge.last_good) is not None and g.accepted_s is not None
                                     and g.job.world.threat("lav:250:1") is not None and g, 30.0)
                     assert good, "the threat's plan was not ACCEPTED within 30 s"
                     figures["threat_to_accepted_ms"] = 1000 * (good.accepted_s - sent)

@@ -27,8 +27,17 @@ import pytest
 from lavlink.cli import main
 from lavlink.mavlink.dialect import load
 from lavlink.mavlink.link import Heartbeat, LinkError, MavLink
-from lavlink.security import (TICKS_PER_S, LinkSigning, SigningConfig, SigningState, reset_streams,
-                              signed_frame, stream_filter, wall_ticks)
+from lavlink.polling import wait_until
+from lavlink.security import (
+    TICKS_PER_S,
+    LinkSigning,
+    SigningConfig,
+    SigningState,
+    reset_streams,
+    signed_frame,
+    stream_filter,
+    wall_ticks,
+)
 
 MAV = load()
 KEY = bytes(range(32))
@@ -37,15 +46,6 @@ DAY = 86_400 * TICKS_PER_S
 
 def threat(tid: int) -> object:
     return MAV.MAVLink_lav_threat_message(0, tid, 0, 475_000_000, 86_000_000, 800.0, 1.0, 0.0, 0.0)
-
-
-def wait_for(predicate, timeout_s: float) -> bool:  # type: ignore[no-untyped-def]
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        if predicate():
-            return True
-        time.sleep(0.01)        # polling another thread's counters: nothing to wait on
-    return bool(predicate())
 
 
 @pytest.fixture
@@ -179,7 +179,7 @@ def test_after_a_crash_the_stream_resumes_once_past_its_reservation(tmp_path: Pa
 def test_a_frame_dated_a_day_ahead_is_refused_and_new_senders_still_get_in(rx: MavLink, tmp_path: Path) -> None:
     with rx.subscribe() as sub, socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
         s.sendto(signed_frame(MAV, threat(1), KEY, (250, 190), timestamp=wall_ticks() + DAY), rx.local_address)
-        assert wait_for(lambda: rx.signing_stats().future == 1, 3.0)        # type: ignore[union-attr]
+        assert wait_until(lambda: rx.signing_stats().future == 1, 3.0)        # type: ignore[union-attr]
         # a genuine sender that starts now, on a stream never seen before
         s.sendto(signed_frame(MAV, threat(2), KEY, (251, 190)), rx.local_address)
         assert sub.wait(lambda m: m.get_type() == "LAV_THREAT" and m.threat_id == 2, 3.0) is not None
@@ -246,7 +246,7 @@ def test_an_unsigned_flood_from_40_ports_does_not_cut_off_a_signed_gcs() -> None
             for _ in range(5):
                 for s in flood:
                     s.sendto(unsigned, rx.local_address)
-            assert wait_for(lambda: rx.signing_stats().unsigned_rejected >= 150, 5.0)  # type: ignore[union-attr]
+            assert wait_until(lambda: rx.signing_stats().unsigned_rejected >= 150, 5.0)  # type: ignore[union-attr]
             sub.drain()
             # the link still answers the GCS after the flood, although the GCS sent nothing since
             assert sub.wait(lambda m: m.get_type() == "HEARTBEAT", 2.0) is not None
@@ -269,7 +269,7 @@ def test_configured_addresses_are_answered_before_they_speak_and_never_pushed_ou
             assert MAV.MAVLink(None).parse_buffer(data)[0].get_type() == "HEARTBEAT"
             other.sendto(signed_frame(MAV, threat(1), None, (250, 190)), link.local_address)  # unsigned link
             gcs.sendto(signed_frame(MAV, threat(2), None, (251, 190)), link.local_address)    # it speaks too
-            assert wait_for(lambda: link.received >= 2, 3.0)
+            assert wait_until(lambda: link.received >= 2, 3.0)
             # the pinned GCS once (not again as a learned peer), and the one learned peer allowed
             assert link.answered == {("127.0.0.1", gcs.getsockname()[1]), ("127.0.0.1", other.getsockname()[1])}
     with pytest.raises(LinkError, match="only apply to udpin"):

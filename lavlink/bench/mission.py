@@ -99,7 +99,7 @@ def run_external(options: BenchOptions) -> list[dict[str, Any]]:
     from lavlink.mavlink.autopilot import detect
 
     assert options.vehicle is not None
-    n = 10 if options.quick else 50
+    n = options.seeds or (10 if options.quick else 50)
     config = TransferConfig()
     progress = Progress("mission", 2 * n)
     with MavLink(options.vehicle) as link, link.subscribe() as sub:
@@ -115,12 +115,7 @@ def run_external(options: BenchOptions) -> list[dict[str, Any]]:
         label = f"{flavour.name} at {options.vehicle}"
         rows = [_row(label, "loopback", 0.0, size, _external_trials(gcs, home, flavour.home_at_seq0, n, size, progress))
                 for size in (FULL, REDUCED)]
-    title = (f"## mission: uploads to the external vehicle {options.vehicle} ({flavour.name}), default timeouts "
-             f"({config.timeout_s} s, {config.item_timeout_s} s/item, {config.retries} retries)\n\n")
-    table = markdown_table(rows, COLUMNS)
-    print(title + table)
-    write_results(options.out, rows, title + table)
-    return rows
+    return _report(options, rows, f"uploads to the external vehicle {options.vehicle} ({flavour.name})", config)
 
 
 def run(options: BenchOptions) -> list[dict[str, Any]]:
@@ -147,8 +142,13 @@ def run(options: BenchOptions) -> list[dict[str, Any]]:
                     trials = _trials(MissionLink(link, 1, 1, config), vehicle, n_loss, 1000 * i, size, progress,
                                      f"loss {loss:.0%}")
                     rows.append(_row(ap, f"loss {loss:.0%} each way", loss, size, trials))
-    title = (f"## mission: uploads to the SITL vehicle, {ap} profile at real-time pacing, default timeouts "
-             f"({config.timeout_s} s, {config.item_timeout_s} s/item, {config.retries} retries)\n\n")
+    return _report(options, rows, f"uploads to the SITL vehicle, {ap} profile at real-time pacing", config)
+
+
+def _report(options: BenchOptions, rows: list[dict[str, Any]], what: str, config: TransferConfig
+            ) -> list[dict[str, Any]]:
+    title = (f"## mission: {what}, default timeouts ({config.timeout_s} s, {config.item_timeout_s} s/item, "
+             f"{config.retries} retries)\n\n")
     table = markdown_table(rows, COLUMNS)
     print(title + table)
     write_results(options.out, rows, title + table)

@@ -33,6 +33,9 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
+from lavlink_sim.lossy import LossConfig, LossyProxy
+from lavlink_sim.vehicle import SitlVehicle, VehicleOptions
+
 from lavlink.bench import BenchOptions
 from lavlink.bench.report import markdown_table, write_results
 from lavlink.bridge.bridge import Bridge, PlanState
@@ -54,10 +57,9 @@ from lavlink.mavlink.dialects.lavlink_v20 import (
 from lavlink.mavlink.items import MissionItem, deg_to_e7, same_mission
 from lavlink.mavlink.link import Heartbeat, MavLink, MissionLink
 from lavlink.mavlink.result import MissionResult
+from lavlink.polling import wait_until
 from lavlink.progress import StatusLine
 from lavlink.security import SigningConfig, generate_key, load_key
-from lavlink_sim.lossy import LossConfig, LossyProxy
-from lavlink_sim.vehicle import SitlVehicle, VehicleOptions
 
 log = logging.getLogger(__name__)
 
@@ -72,15 +74,6 @@ LOSS = 0.3
 def _geo(e: float, n: float) -> tuple[float, float]:
     lat, lon = FRAME.to_geodetic(e, n)
     return float(lat), float(lon)
-
-
-def _wait(predicate: Any, timeout_s: float, poll_s: float = 0.02) -> bool:
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        if predicate():
-            return True
-        time.sleep(poll_s)      # polling another component's state; nothing here to wait on
-    return bool(predicate())
 
 
 # --- part 1: uploads at 30 % loss ------------------------------------------------------------------
@@ -105,7 +98,7 @@ def lossy_uploads(uploads: int, replans: int, seed: int = 0) -> list[dict[str, A
     with SitlVehicle(VehicleOptions(home=HOME, speed_mps=30.0)) as vehicle, \
             LossyProxy(("127.0.0.1", vehicle.port), loss, seed=seed) as proxy, \
             MavLink(proxy.url, source_system=255, source_component=MAV_COMP_ID_MISSIONPLANNER) as gcs:
-        _wait(lambda: gcs.wait_heartbeat(0.5, system=1) is not None, 10.0)
+        wait_until(lambda: gcs.wait_heartbeat(0.5, system=1) is not None, 10.0)
         client = MissionLink(gcs)
         results: Counter[str] = Counter()
         verified, durations = 0, []
@@ -132,20 +125,20 @@ def lossy_uploads(uploads: int, replans: int, seed: int = 0) -> list[dict[str, A
             Bridge(config, proxy.url, "udpin:127.0.0.1:0", target=TargetConfig(*_geo(*TARGET_EN))) as bridge:
         host, port = bridge.listen_link.local_address
         with MavLink(f"udpout:{host}:{port}", source_system=250, source_component=MAV_COMP_ID_MISSIONPLANNER) as feed:
-            _wait(lambda: bridge.snapshot().uploads_accepted >= 1, 60.0)
+            wait_until(lambda: bridge.snapshot().uploads_accepted >= 1, 60.0)
             for k in range(replans):
                 before = bridge.snapshot().cycles
                 lat, lon = _geo(15_000.0 + 2000.0 * k, 0.0)
                 feed.send(feed.mav.MAVLink_lav_threat_message(0, 1, LAV_THREAT_ACTION_ADD_OR_UPDATE, deg_to_e7(lat),
                                                               deg_to_e7(lon), 2500.0, 1.0, 0.0, 0.0))
-                _wait(lambda: bridge.snapshot().cycles > before and bridge.snapshot().state
+                wait_until(lambda: bridge.snapshot().cycles > before and bridge.snapshot().state
                       in (PlanState.ACTIVE, PlanState.ERROR, PlanState.INFEASIBLE), 60.0)
             snap = bridge.snapshot()
             good = bridge.last_good
             # compared by meaning: the ArduPilot profile keeps its own home at seq 0 and reports
             # frame 3 for items uploaded with frame 6, as ArduPilot does
             home0 = vehicle.options.home_seq0
-            consistent = _wait(lambda: good is not None and good.mission is not None
+            consistent = wait_until(lambda: good is not None and good.mission is not None
                                and same_mission(vehicle.mission(), good.mission.items, home_at_seq0=home0), 20.0)
             done = MissionResult.ERROR
             for _ in range(3):

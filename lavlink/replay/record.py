@@ -31,6 +31,8 @@ from typing import Any
 
 import numpy as np
 
+from lavlink.polling import wait_until
+
 log = logging.getLogger(__name__)
 
 BASE_HOME = (47.397742, 8.545594, 488.0)
@@ -108,15 +110,6 @@ def flight_script(seed: int) -> FlightScript:
                         popup_radius_m=float(rng.uniform(1000.0, 2000.0)))
 
 
-def _wait(predicate: Callable[[], bool], timeout_s: float, poll_s: float = 0.02) -> bool:
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        if predicate():
-            return True
-        time.sleep(poll_s)
-    return predicate()
-
-
 def _logged_outcomes(path: Path, system: int, component: int) -> set[int]:
     """The cycles whose outcome (a LAV_PLAN_STATUS other than planning) the log holds."""
     from lavlink.bridge.core import PlanState
@@ -135,13 +128,14 @@ def _logged_outcomes(path: Path, system: int, component: int) -> set[int]:
 
 def record_one(path: Path, seed: int, options: RecordOptions, key_dir: Path) -> RecordedLog:
     """Fly the script of ``seed`` with the SITL vehicle and the bridge; the bridge writes ``path``."""
+    from lavlink_sim.feed import ThreatFeed
+    from lavlink_sim.vehicle import SitlVehicle, VehicleOptions
+
     from lavlink.bridge.bridge import Bridge, PlanState
     from lavlink.bridge.config import BridgeConfig
     from lavlink.bridge.triggers import point_ahead
     from lavlink.geo import LocalFrame
     from lavlink.security import SigningConfig, generate_key, load_key
-    from lavlink_sim.feed import ThreatFeed
-    from lavlink_sim.vehicle import SitlVehicle, VehicleOptions
 
     script = flight_script(seed)
     frame = LocalFrame(*script.home)
@@ -175,15 +169,15 @@ def record_one(path: Path, seed: int, options: RecordOptions, key_dir: Path) -> 
         """
         before = bridge.snapshot().cycles
         change()
-        if not _wait(seen, options.wait_s):
+        if not wait_until(seen, options.wait_s):
             timed_out.append(what)
             log.warning("seed %d: the bridge did not see %s within %.0f s", seed, what, options.wait_s)
             return
-        if not _wait(lambda: bridge.snapshot().cycles > before or bridge.snapshot().state == PlanState.PLANNING,
+        if not wait_until(lambda: bridge.snapshot().cycles > before or bridge.snapshot().state == PlanState.PLANNING,
                      options.quiet_s):
             no_replan.append(what)
             return
-        if not _wait(lambda: bridge.snapshot().cycles > before, options.wait_s):
+        if not wait_until(lambda: bridge.snapshot().cycles > before, options.wait_s):
             timed_out.append(what)
             log.warning("seed %d: no plan within %.0f s after %s", seed, options.wait_s, what)
 
@@ -199,7 +193,7 @@ def record_one(path: Path, seed: int, options: RecordOptions, key_dir: Path) -> 
     def fly(sim_s: float) -> None:
         """Let the vehicle fly on (bounded in wall time by the speed-up)."""
         until = vehicle.sim_time_s + sim_s
-        _wait(lambda: vehicle.sim_time_s >= until, 2.0 + 2.0 * sim_s / options.speedup)
+        wait_until(lambda: vehicle.sim_time_s >= until, 2.0 + 2.0 * sim_s / options.speedup)
 
     try:
         after("target", lambda: feed.target(*geo(*script.target_en), 120.0, 300.0),
@@ -234,7 +228,7 @@ def record_one(path: Path, seed: int, options: RecordOptions, key_dir: Path) -> 
                 writer.flush()
             return wanted <= _logged_outcomes(path, config.ids.system, config.ids.component)
 
-        complete = _wait(logged, 3.0, poll_s=0.1)
+        complete = wait_until(logged, 3.0, poll_s=0.1)
         snap = bridge.snapshot()
         sim_s = vehicle.sim_time_s
     finally:
@@ -267,8 +261,9 @@ def damaged_copy(src: Path, dst: Path, seed: int) -> dict[str, Any]:
 
 def vehicle_profile(options: RecordOptions) -> dict[str, Any]:
     """What flew the logs: the SITL model and the options it ran with (for the manifest)."""
-    from lavlink.bridge.config import BridgeConfig
     from lavlink_sim.vehicle import VehicleOptions
+
+    from lavlink.bridge.config import BridgeConfig
 
     v = VehicleOptions(speed_mps=options.speed_mps, speedup=options.speedup, autopilot=options.autopilot)
     return {"vehicle": "lavlink_sim.vehicle.SitlVehicle", "autopilot": v.autopilot, "speed_mps": v.speed_mps,
