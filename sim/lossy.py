@@ -1,7 +1,10 @@
 """A lossy UDP link for fault tests: a proxy that drops, duplicates, reorders and delays datagrams.
 
 Clients send to the proxy's port; the proxy forwards to ``upstream`` (e.g. the SITL vehicle) from
-its own socket and sends the answers back to the last client address it heard from. Each
+its own socket and sends the answers back to the last client address it heard from. A vehicle that
+sends to a fixed port instead of listening (ArduPilot's ``--serial1 udpclient:127.0.0.1:14570``,
+pymavlink's ``udpout``) is reached by binding the proxy's upstream socket there (``back``) and
+leaving ``upstream`` None: the proxy then answers the address the vehicle last sent from. Each
 direction has its own :class:`Impairment` with its own seeded generator, so the fate of the n-th
 datagram in a direction depends only on the seed and n: runs with the same traffic see the same
 losses.
@@ -10,7 +13,8 @@ Targeted faults come from *rules*, checked before the random impairment: :class:
 n-th datagram carrying a given MAVLink message (one lost MISSION_REQUEST), :class:`CutAfter` cuts the
 link both ways for a while once a given message has passed n times (a link lost mid-upload).
 
-Run ``python -m sim.lossy --upstream 127.0.0.1:14560 --drop 0.2 --seed 1``; in-process use
+Run ``python -m sim.lossy --upstream 127.0.0.1:14560 --drop 0.2 --seed 1`` (or ``--back 127.0.0.1:14570``
+for a vehicle that sends there); in-process use
 ``LossyProxy(...).start()`` … ``.stop()``. One thread (owned by the proxy) does all the work.
 """
 
@@ -173,18 +177,21 @@ class Impairment:
 
 
 class LossyProxy:
-    """UDP proxy on 127.0.0.1 between clients and ``upstream``."""
+    """UDP proxy on 127.0.0.1 between clients and ``upstream`` (None: whoever sends to ``back``)."""
 
     def __init__(
         self,
-        upstream: tuple[str, int],
+        upstream: tuple[str, int] | None,
         up: LossConfig = LossConfig(),
         down: LossConfig | None = None,
         *,
         seed: int = 0,
         listen: tuple[str, int] = ("127.0.0.1", 0),
+        back: tuple[str, int] | None = None,
         rules: Sequence[Rule] = (),
     ) -> None:
+        if upstream is None and back is None:
+            raise ValueError("a proxy needs an upstream address, or a back address the vehicle sends to")
         self.upstream = upstream
         self.rules = tuple(rules)
         self.up = Impairment(up, f"{seed}-up")  # client -> upstream
@@ -192,13 +199,19 @@ class LossyProxy:
         self._front = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self._front.bind(listen)
         self._back = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self._back.bind((listen[0], 0))
+        try:
+            self._back.bind(back if back is not None else (listen[0], 0))
+        except OSError:   # e.g. the vehicle's port is held by another process: close what was opened
+            self._front.close()
+            self._back.close()
+            raise
         for s in (self._front, self._back):
             s.setblocking(False)
             # bursts (a whole mission's worth of datagrams) must wait here, not be dropped by the
             # kernel: losses are this proxy's to decide (the kernel caps the size silently)
             s.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 22)
         self._client: tuple[str, int] | None = None
+        self._learn_upstream = upstream is None
         self._queue: list[tuple[float, int, int, bytes]] = []  # (release, order, direction, data)
         self._order = 0
         self._worker = Worker(self._run, "lossy-proxy")
@@ -252,6 +265,8 @@ class LossyProxy:
                     direction = UP if sock is self._front else DOWN
                     if direction == UP:
                         self._client = addr
+                    elif self._learn_upstream:
+                        self.upstream = addr
                     if any([rule(direction, data, now) for rule in self.rules]):   # every rule sees every datagram
                         continue
                     self._schedule(self.up if direction == UP else self.down, direction, data, now)
@@ -259,8 +274,9 @@ class LossyProxy:
                 _, _, direction, data = heapq.heappop(self._queue)
                 try:
                     if direction == 0:
-                        self._back.sendto(data, self.upstream)
-                        self.up.stats.sent += 1
+                        if self.upstream is not None:   # else: the vehicle has not spoken yet, and it is lost
+                            self._back.sendto(data, self.upstream)
+                            self.up.stats.sent += 1
                     elif self._client is not None:
                         self._front.sendto(data, self._client)
                         self.down.stats.sent += 1
@@ -275,7 +291,10 @@ def _hostport(text: str) -> tuple[str, int]:
 
 def main(argv: Sequence[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m sim.lossy", description="seeded lossy UDP proxy")
-    p.add_argument("--upstream", type=_hostport, required=True, metavar="HOST:PORT")
+    where = p.add_mutually_exclusive_group(required=True)
+    where.add_argument("--upstream", type=_hostport, metavar="HOST:PORT", help="the vehicle listens here")
+    where.add_argument("--back", type=_hostport, metavar="HOST:PORT",
+                       help="the vehicle sends here (ArduPilot udpclient, pymavlink udpout)")
     p.add_argument("--listen", type=_hostport, default=("127.0.0.1", 0), metavar="HOST:PORT")
     p.add_argument("--drop", type=float, default=0.0)
     p.add_argument("--duplicate", type=float, default=0.0)
@@ -286,7 +305,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = p.parse_args(argv)
     logging.basicConfig(level=logging.INFO, stream=sys.stderr)
     cfg = LossConfig(args.drop, args.duplicate, args.reorder, args.delay, args.jitter)
-    with LossyProxy(args.upstream, cfg, seed=args.seed, listen=args.listen) as proxy:
+    with LossyProxy(args.upstream, cfg, seed=args.seed, listen=args.listen, back=args.back) as proxy:
         print(f"listening 127.0.0.1:{proxy.port} connect {proxy.url}", flush=True)
         try:
             threading.Event().wait()

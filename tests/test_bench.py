@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import socket
 from pathlib import Path
 
 import pytest
@@ -74,3 +75,32 @@ def test_bench_mission_measures_an_external_vehicle_and_checks_each_upload_by_do
     assert [(r["items"], r["trials"], r["success_rate"]) for r in rows] == [(22, 2, 1.0), (7, 2, 1.0)]
     assert all(r["autopilot"] == f"ardupilot at {url}" for r in rows)
     assert len(held) == 7                     # the last upload is what the vehicle holds
+
+
+@pytest.mark.e2e
+def test_bench_mission_runs_the_loss_rows_against_an_external_vehicle_that_sends_to_a_udp_port(
+        tmp_path: Path) -> None:
+    """A vehicle that sends to a fixed UDP port (ArduPilot's ``udpclient``; here the SITL vehicle's
+    ``udpout``) gets the loss rows too: the lossy proxy takes that port and learns where the vehicle
+    sends from, and each upload is still checked by a download through the loss. (One loss level of
+    the CLI's three, to keep the suite's time.)"""
+    from lavlink_sim.vehicle import SitlVehicle, VehicleOptions
+
+    from lavlink.bench import BenchOptions
+    from lavlink.bench.mission import run_external
+
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:   # a free port for the vehicle to send to
+        probe.bind(("127.0.0.1", 0))
+        port = probe.getsockname()[1]
+    url = f"udpin:127.0.0.1:{port}"
+    with SitlVehicle(VehicleOptions(listen=f"udpout:127.0.0.1:{port}", speedup=5.0)) as vehicle:
+        rows = run_external(BenchOptions(seeds=2, out=tmp_path, vehicle=url), losses=(0.2,))
+        held = vehicle.mission()
+    assert [(r["condition"], r["items"], r["trials"]) for r in rows] == [
+        ("loopback", 22, 2), ("loopback", 7, 2), ("loss 20% each way", 22, 2), ("loss 20% each way", 7, 2)]
+    assert all(r["autopilot"] == f"ardupilot at {url}" for r in rows)
+    assert all(r["unverified"] == 0 and r["partial"] == 0 for r in rows)   # every check got through the loss
+    assert [r["success_rate"] for r in rows[:2]] == [1.0, 1.0]
+    assert rows[2]["median_s"] > rows[0]["median_s"]      # the loss was there: it costs re-requests
+    assert rows[3]["success_rate"] < 1.0 or len(held) == 7   # the last upload, when it took, is in force
+    assert "| unverified |" in (tmp_path / "results.md").read_text()

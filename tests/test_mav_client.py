@@ -144,6 +144,55 @@ def test_lost_final_ack_repeats_the_last_item_then_resends_the_count() -> None:
     assert done(c.receive(ack(0), 1.4)).result is MissionResult.ACCEPTED
 
 
+def test_an_idle_ardupilots_error_to_the_repeated_last_item_restarts_the_upload_at_once() -> None:
+    """Not a verdict on the upload (it completed and its ACK was lost, or its NACK was lost): the
+    count goes out again without waiting, and the upload ends ACCEPTED."""
+    c = client()
+    c.upload(items(2), 0.0)
+    c.receive(request(0), 0.0)
+    c.receive(request(1), 0.1)
+    assert types(c.poll(c.deadline)) == ["MISSION_ITEM_INT"]                # the final ACK was lost
+    step = c.receive(ack(1), 1.7)                                            # ERROR: "not receiving"
+    assert types(step) == ["MISSION_COUNT"] and c.busy
+    c.receive(request(0), 1.8)
+    c.receive(request(1), 1.9)
+    assert done(c.receive(ack(0), 2.0)).result is MissionResult.ACCEPTED
+
+
+def test_error_to_the_last_item_sent_once_is_final() -> None:
+    c = client()
+    c.upload(items(2), 0.0)
+    c.receive(request(0), 0.0)
+    c.receive(request(1), 0.1)
+    assert done(c.receive(ack(1), 0.2)).result is MissionResult.ERROR
+
+
+def test_a_lost_final_ack_on_ardupilot_ends_accepted() -> None:
+    """Back to back with the ArduPilot profile, the first final ACK dropped."""
+    c, s = client(), MissionServer(behaviour=ARDUPILOT, config=CFG, mav=mav)
+    plan = items(3)
+    queue = [(m, "to_server") for m in c.upload(plan, 0.0).send]
+    now, end, dropped = 0.0, None, False
+    for _ in range(500):
+        if end is not None:
+            break
+        if not queue:
+            now = min(t for t in (c.deadline, s.deadline) if t is not None)
+            queue += [(m, "to_server") for m in c.poll(now).send] + [(m, "to_client") for m in s.poll(now).send]
+            continue
+        msg, where = queue.pop(0)
+        if where == "to_server":
+            queue += [(m, "to_client") for m in s.receive(g(msg), now).send]
+        elif msg.get_type() == "MISSION_ACK" and msg.type == MissionResult.ACCEPTED and not dropped:
+            dropped = True
+        else:
+            step = c.receive(v(msg), now)
+            queue += [(m, "to_server") for m in step.send]
+            end = next(iter(finished(step)), None)
+    assert dropped and end is not None and end.result is MissionResult.ACCEPTED
+    assert s.plan() == tuple(ARDUPILOT.store(it) for it in plan) and s.complete()
+
+
 def test_ack_before_last_item_is_protocol_error() -> None:
     c = client()
     c.upload(items(3), 0.0)

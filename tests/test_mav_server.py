@@ -225,11 +225,16 @@ def test_ardupilot_while_receiving_denies_downloads_and_ignores_a_cancel() -> No
     assert types(step) == ["MISSION_REQUEST"] and step.send[0].seq == 0
 
 
-def test_ardupilot_ignores_a_repeated_last_item_when_idle() -> None:
+def test_ardupilot_answers_an_item_when_idle_with_error_even_a_repeated_last_one() -> None:
+    """``GCS_MAVLINK::handle_mission_item``: not receiving -> MISSION_ACK ERROR (seen on the real
+    ArduPlane after a lost final ACK); the plan it holds is untouched."""
     s = server(ARDUPILOT)
     plan = items(2)
     upload_all(s, plan)
-    assert s.receive(item(plan[1]), 0.5) == Step()
+    for stray in (plan[1], plan[0]):
+        step = s.receive(item(stray), 0.5)
+        assert types(step) == ["MISSION_ACK"] and step.send[0].type == MissionResult.ERROR
+    assert s.plan() == tuple(ARDUPILOT.store(it) for it in plan) and s.complete()
 
 
 def test_ardupilot_downloads_are_stateless_with_float_frame_codes_and_stored_values() -> None:

@@ -9,15 +9,20 @@ through the seeded lossy proxy at 10 %, 20 % and 30 % loss each way. Every uploa
 after which the vehicle's storage was a partial write (ArduPilot writes in place: a failed upload
 leaves one; the bridge holds the vehicle when that happens, see ``bench bridge``).
 
-``--vehicle URL`` measures an external vehicle instead, e.g. a real ArduPlane SITL
-(``tcp:127.0.0.1:5762``): the loopback rows only (the lossy proxy is UDP), each upload checked by a
-download afterwards (not timed), so that our SITL profile's figures stand beside the real ones.
+``--vehicle URL`` measures an external vehicle instead, so that our SITL profile's figures stand
+beside the real ones, each upload checked by a download afterwards (not timed; ``unverified`` counts
+checks that never completed, and those trials are failures). Over TCP (a real ArduPlane SITL's
+``tcp:127.0.0.1:5762``) the loopback rows only. When the vehicle sends to a UDP port instead
+(ArduPlane started with ``--serial1 udpclient:127.0.0.1:14570``, measured with ``--vehicle
+udpin:127.0.0.1:14570``) the loss rows too: the lossy proxy takes that port, with the seeds the SITL
+rows use.
 """
 
 from __future__ import annotations
 
 import statistics
 import time
+from collections.abc import Sequence
 from typing import Any
 
 from lavlink.bench import BenchOptions
@@ -26,6 +31,8 @@ from lavlink.mavlink.items import MissionItem, same_mission
 from lavlink.mavlink.link import MavLink, MissionLink
 from lavlink.mavlink.result import MissionResult
 from lavlink.mavlink.transfer import TransferConfig
+from lavlink.mavlink.transport import parse_url
+from lavlink.polling import wait_until
 from lavlink.progress import Progress
 from lavlink_sim.lossy import LossConfig, LossyProxy
 from lavlink_sim.vehicle import SitlVehicle, VehicleOptions
@@ -78,44 +85,93 @@ def _row(autopilot: str, condition: str, loss: float, items: int,
     }
 
 
-def _external_trials(gcs: MissionLink, home: tuple[float, float, float], home_seq0: bool, n: int, items: int,
-                     progress: Progress) -> list[tuple[MissionResult, float, bool, bool]]:
-    out = []
-    for k in range(n):
+#: a check download may be lost on a lossy link, or DENIED while an abandoned upload is still open
+#: on the vehicle (ArduPilot gives up on it after 8 s): retry it for this long (not timed)
+CHECK_S = 30.0
+EXTERNAL_COLUMNS = [*COLUMNS, "unverified"]
+
+
+def _held(gcs: MissionLink) -> list[tuple[MissionItem, ...]]:
+    """The vehicle's mission by download: ``[items]``, or ``[]`` if no download completed in CHECK_S."""
+    def attempt() -> list[tuple[MissionItem, ...]]:
+        down = gcs.download()
+        return [tuple(down.items)] if down.result is MissionResult.ACCEPTED else []
+    return wait_until(attempt, CHECK_S, 0.5)
+
+
+def _external_trials(gcs: MissionLink, home: tuple[float, float, float], home_seq0: bool, n: int, first: int,
+                     items: int, progress: Progress, note: str) -> tuple[list[tuple[MissionResult, float, bool, bool]], int]:
+    """Timed uploads, each checked by a download afterwards; and how many checks never completed.
+
+    ``partial``: the vehicle holds neither the new plan nor the one it held before (an in-place write
+    cut short); a trial whose check did not complete counts as a failure, never as partial."""
+    out, unverified = [], 0
+    before = _held(gcs)
+    for k in range(first, first + n):
         plan = mission(k, home, items, home_seq0)
         t0 = time.perf_counter()
         result = gcs.upload(plan).result
         seconds = time.perf_counter() - t0
-        down = gcs.download()
-        held = down.items if down.result is MissionResult.ACCEPTED else ()
-        in_force = same_mission(held, plan, home_at_seq0=home_seq0)
-        out.append((result, seconds, result is MissionResult.ACCEPTED and in_force, in_force))
-        progress.step("external vehicle")
-    return out
+        after = _held(gcs)
+        unverified += not after
+        in_force = bool(after) and same_mission(after[0], plan, home_at_seq0=home_seq0)
+        intact = not after or in_force or (bool(before) and same_mission(after[0], before[0], home_at_seq0=home_seq0))
+        out.append((result, seconds, result is MissionResult.ACCEPTED and in_force, intact))
+        before = after
+        progress.step(note)
+    return out, unverified
 
 
-def run_external(options: BenchOptions) -> list[dict[str, Any]]:
-    """The loopback rows against the vehicle at ``options.vehicle``."""
+def _meet(link: MavLink, url: str) -> tuple[int, int, Any]:
+    """The autopilot on ``link``: (sysid, compid, flavour)."""
     from lavlink.mavlink.autopilot import detect
 
+    peer = link.wait_heartbeat(30.0)
+    if peer is None:
+        raise RuntimeError(f"no autopilot HEARTBEAT from {url} within 30 s")
+    flavour = detect(int(link.heartbeat_of(*peer).autopilot))
+    if flavour is None:
+        raise RuntimeError(f"{url}: an autopilot lavlink does not know")
+    return peer[0], peer[1], flavour
+
+
+def run_external(options: BenchOptions, losses: Sequence[float] = LOSSES[1:]) -> list[dict[str, Any]]:
+    """The rows against the vehicle at ``options.vehicle``: loopback, and when the vehicle sends to a
+    UDP port (``udpin:HOST:PORT``, e.g. ArduPilot's ``--serial1 udpclient:127.0.0.1:14570``) a row per
+    loss level too, with the seeded lossy proxy taking that port."""
     assert options.vehicle is not None
+    url = options.vehicle
+    address = parse_url(url)
+    back = (address.host, address.port) if address.scheme == "udpin" and address.port else None
     n = options.seeds or (10 if options.quick else 50)
+    n_loss = options.seeds or (10 if options.quick else 30)
     config = TransferConfig()
-    progress = Progress("mission", 2 * n)
-    with MavLink(options.vehicle) as link, link.subscribe() as sub:
-        peer = link.wait_heartbeat(30.0)
-        if peer is None:
-            raise RuntimeError(f"no autopilot HEARTBEAT from {options.vehicle} within 30 s")
-        flavour = detect(int(link.heartbeat_of(*peer).autopilot))
+    progress = Progress("mission", 2 * n + (2 * n_loss * len(losses) if back else 0))
+    rows: list[dict[str, Any]] = []
+    with MavLink(url) as link, link.subscribe() as sub:
+        sysid, compid, flavour = _meet(link, url)
         fix = sub.wait(lambda m: m.get_type() == "GLOBAL_POSITION_INT" and m.lat != 0, 30.0)
-        if fix is None or flavour is None:
-            raise RuntimeError(f"{options.vehicle}: no position, or an autopilot lavlink does not know")
+        if fix is None:
+            raise RuntimeError(f"{url}: no position within 30 s")
         home = (fix.lat / 1e7, fix.lon / 1e7, fix.alt / 1000.0)
-        gcs = MissionLink(link, peer[0], peer[1], config)
-        label = f"{flavour.name} at {options.vehicle}"
-        rows = [_row(label, "loopback", 0.0, size, _external_trials(gcs, home, flavour.home_at_seq0, n, size, progress))
-                for size in (FULL, REDUCED)]
-    return _report(options, rows, f"uploads to the external vehicle {options.vehicle} ({flavour.name})", config)
+        label = f"{flavour.name} at {url}"
+        for size in (FULL, REDUCED):
+            trials, unverified = _external_trials(MissionLink(link, sysid, compid, config), home, flavour.home_at_seq0,
+                                                  n, 0, size, progress, "loopback")
+            rows.append(_row(label, "loopback", 0.0, size, trials) | {"unverified": unverified})
+    if back is not None:
+        for loss in losses:
+            i = round(loss * 10)        # the SITL rows' seeds: 10 % -> 1, 20 % -> 2, 30 % -> 3
+            for size in (FULL, REDUCED):
+                # the same seeds as the SITL rows: the n-th datagram each way meets the same fate
+                with LossyProxy(None, LossConfig(drop=loss), seed=1000 + i, back=back) as proxy, \
+                        MavLink(proxy.url) as link:
+                    _meet(link, url)
+                    trials, unverified = _external_trials(MissionLink(link, sysid, compid, config), home,
+                                                          flavour.home_at_seq0, n_loss, 1000 * i, size, progress,
+                                                          f"loss {loss:.0%}")
+                    rows.append(_row(label, f"loss {loss:.0%} each way", loss, size, trials) | {"unverified": unverified})
+    return _report(options, rows, f"uploads to the external vehicle {url} ({flavour.name})", config, EXTERNAL_COLUMNS)
 
 
 def run(options: BenchOptions) -> list[dict[str, Any]]:
@@ -145,11 +201,11 @@ def run(options: BenchOptions) -> list[dict[str, Any]]:
     return _report(options, rows, f"uploads to the SITL vehicle, {ap} profile at real-time pacing", config)
 
 
-def _report(options: BenchOptions, rows: list[dict[str, Any]], what: str, config: TransferConfig
-            ) -> list[dict[str, Any]]:
+def _report(options: BenchOptions, rows: list[dict[str, Any]], what: str, config: TransferConfig,
+            columns: list[str] = COLUMNS) -> list[dict[str, Any]]:
     title = (f"## mission: {what}, default timeouts ({config.timeout_s} s, {config.item_timeout_s} s/item, "
              f"{config.retries} retries)\n\n")
-    table = markdown_table(rows, COLUMNS)
+    table = markdown_table(rows, columns)
     print(title + table)
     write_results(options.out, rows, title + table)
     return rows

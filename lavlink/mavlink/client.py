@@ -31,7 +31,11 @@ autopilot, see ``../shared/MAVLINK-notes.md``):
   ACCEPTED that precedes every request is the late answer to an older upload.
 - **A lost final ACK**: after a silence the last item is sent once more (PX4 and a vehicle still
   waiting for it answer with the ACK), and after a second silence MISSION_COUNT (an upload of the
-  same items is idempotent): an idle ArduPilot ignores a repeated last item.
+  same items is idempotent). An idle ArduPilot answers the repeated item with MISSION_ACK ERROR
+  (``GCS_MAVLINK::handle_mission_item``: "not receiving"), which is no verdict on our upload: it
+  either completed (its ACK lost) or refused the last item (its NACK lost), so MISSION_COUNT goes
+  out at once. Found by ``bench mission`` against the real ArduPlane at 20 % loss: an upload that
+  had taken reported ERROR.
 - **Set current** tries MAV_CMD_DO_SET_MISSION_CURRENT (twice) and falls back to the legacy
   MISSION_SET_CURRENT, confirmed by MISSION_CURRENT — but not when the vehicle already reported
   that item before: MISSION_CURRENT streams, so a report of the same seq proves nothing, and on
@@ -195,6 +199,7 @@ class UploadWork(Work):
         ACK_EARLY = "ACCEPTED before every item was asked for"
         ACK_INVALID_SEQUENCE = "INVALID_SEQUENCE (ArduPilot: the transfer stays open)"
         ACK_CANCELLED = "OPERATION_CANCELLED"
+        ACK_IDLE = "ERROR to the last item sent again (ArduPilot: not receiving)"
         ACK_REFUSED = "any other NACK"
         TIMEOUT = "silence, retries left"
         STALLED = "STALL_SILENCES silences in a row before the last item"
@@ -221,6 +226,7 @@ class UploadWork(Work):
         (S.ITEMS, E.ACK_EARLY): (S.DONE, "protocol_error"),
         (S.ITEMS, E.ACK_INVALID_SEQUENCE): (S.ITEMS, "ignore"),
         (S.ITEMS, E.ACK_CANCELLED): (S.DONE, "refused"),
+        (S.ITEMS, E.ACK_IDLE): (S.COUNT_SENT, "restart"),
         (S.ITEMS, E.ACK_REFUSED): (S.DONE, "refused"),
         (S.ITEMS, E.TIMEOUT): (S.ITEMS, "wait"),
         (S.ITEMS, E.STALLED): (S.COUNT_SENT, "restart"),
@@ -267,6 +273,8 @@ class UploadWork(Work):
                 return E.ACK_ACCEPTED if len(self._asked) == len(self.upload) else E.ACK_EARLY
             if result is MissionResult.INVALID_SEQUENCE:
                 return E.ACK_INVALID_SEQUENCE
+            if result is MissionResult.ERROR and self._repeated:
+                return E.ACK_IDLE
             return E.ACK_CANCELLED if result is MissionResult.OPERATION_CANCELLED else E.ACK_REFUSED
         return None
 
@@ -307,7 +315,7 @@ class UploadWork(Work):
         return self._resend(msg, now)
 
     def _restart(self, msg: Any, now: float) -> Step:
-        log.debug("upload: no answer after the last item; sending MISSION_COUNT again")
+        log.debug("upload: no final ACK for the last item; sending MISSION_COUNT again")
         self._asked.clear()
         self._highest, self._last_sent, self._repeated, self._silences = -1, -1, False, 0
         return self._send_count(now)

@@ -11,7 +11,8 @@ their sources (and, for ArduPilot, checked against ArduPlane 4.7-dev SITL):
   than the expected one gets MISSION_ACK INVALID_SEQUENCE and the transfer stays open; it
   re-requests the expected item every 1 s and gives up after 8 s with OPERATION_CANCELLED; while it
   receives it answers a download with DENIED and another peer's MISSION_COUNT with DENIED; it
-  ignores a GCS's cancel (MISSION_ACK is "not used") and a repeated last item when idle; downloads
+  ignores a GCS's cancel (MISSION_ACK is "not used"); an item when idle gets MISSION_ACK ERROR
+  (``GCS_MAVLINK::handle_mission_item`` in ``GCS_Common.cpp``, a repeated last item too); downloads
   are stateless and report the float frame codes (3 for 6, 0 for 5) with degE7 x/y; it stores
   waypoint acceptance radii as bytes, loiter radii as integers and altitudes in centimetres.
 - :data:`PX4` (``src/modules/mavlink/mavlink_mission.cpp``): uploads go to the inactive one of two
@@ -130,6 +131,7 @@ class ServerBehaviour:
     repeated_count_restarts: bool = True     # False (PX4): a repeated count restarts only before item 0 arrived
     float_frames_on_download: bool = False   # report global frames with their float codes (x/y stay degE7)
     ack_repeated_last_item: bool = True      # idle: a repeated last item is ACKed ACCEPTED (its ACK was lost)
+    idle_item_nack: MissionResult | None = None   # idle: any other item is NACKed with this (None: ignored)
     stateless_download: bool = False         # serve any item at any time, without a download session
     download_in_order: bool = False          # a download's requests must be the next item or a repeat
     store: Callable[[MissionItem], MissionItem] = field(default=lambda item: item, repr=False)
@@ -142,7 +144,8 @@ class ServerBehaviour:
 ARDUPILOT = ServerBehaviour(
     "ardupilot", writes_in_place=True, legacy_requests=True, nack_unexpected_item=True, rerequest_s=1.0,
     give_up_s=8.0, honours_cancel=False, busy_download="deny", busy_count=MissionResult.DENIED,
-    float_frames_on_download=True, ack_repeated_last_item=False, stateless_download=True,
+    float_frames_on_download=True, ack_repeated_last_item=False, idle_item_nack=MissionResult.ERROR,
+    stateless_download=True,
     store=store_like_ardupilot)
 PX4 = ServerBehaviour(
     "px4", rerequest_s=0.25, give_up_s=5.0, cancel_on_give_up=False, busy_download="ignore",
@@ -341,7 +344,7 @@ class MissionServer:
             if b.ack_repeated_last_item and last is not None and last == (peer, seq + 1):
                 return self._ack(peer, mtype, MissionResult.ACCEPTED)   # the client missed our final ACK
             log.debug("stray MISSION_ITEM %d of %s from %s", seq, mtype.name, peer)
-            return NOTHING
+            return self._ack(peer, mtype, b.idle_item_nack) if b.idle_item_nack is not None else NOTHING
         if up.peer != peer:
             log.debug("MISSION_ITEM %d from %s during %s's upload", seq, peer, up.peer)
             return self._ack(peer, mtype, MissionResult.DENIED) if b.busy_count is not None and b.nack_unexpected_item else NOTHING
