@@ -5,15 +5,17 @@ from __future__ import annotations
 
 import math
 import random
+from collections.abc import Callable
 from dataclasses import replace
+from typing import Any
 
 import pytest
 
 from lavlink.mavlink.client import UploadWork
 from lavlink.mavlink.items import MissionItem, MissionType
 from lavlink.mavlink.result import MissionResult
-from lavlink.mavlink.server import ARDUPILOT, IDEAL, PX4, MissionServer
-from lavlink.mavlink.transfer import Operation, Step, TransferProgress
+from lavlink.mavlink.server import ARDUPILOT, IDEAL, PX4, MissionServer, ServerBehaviour
+from lavlink.mavlink.transfer import Operation, Step, TransferDone, TransferProgress
 from lavlink.testing import from_peer
 from tests.mav_helpers import (
     CFG,
@@ -169,28 +171,18 @@ def test_error_to_the_last_item_sent_once_is_final() -> None:
 
 def test_a_lost_final_ack_on_ardupilot_ends_accepted() -> None:
     """Back to back with the ArduPilot profile, the first final ACK dropped."""
-    c, s = client(), MissionServer(behaviour=ARDUPILOT, config=CFG, mav=mav)
-    plan = items(3)
-    queue = [(m, "to_server") for m in c.upload(plan, 0.0).send]
-    now, end, dropped = 0.0, None, False
-    for _ in range(500):
-        if end is not None:
-            break
-        if not queue:
-            now = min(t for t in (c.deadline, s.deadline) if t is not None)
-            queue += [(m, "to_server") for m in c.poll(now).send] + [(m, "to_client") for m in s.poll(now).send]
-            continue
-        msg, where = queue.pop(0)
-        if where == "to_server":
-            queue += [(m, "to_client") for m in s.receive(g(msg), now).send]
-        elif msg.get_type() == "MISSION_ACK" and msg.type == MissionResult.ACCEPTED and not dropped:
-            dropped = True
-        else:
-            step = c.receive(v(msg), now)
-            queue += [(m, "to_server") for m in step.send]
-            end = next(iter(finished(step)), None)
+    dropped: list[Any] = []
+
+    def drop_first_final_ack(msg: Any, where: str) -> bool:
+        if where == "to_client" and msg.get_type() == "MISSION_ACK" and msg.type == MissionResult.ACCEPTED \
+                and not dropped:
+            dropped.append(msg)
+            return True
+        return False
+
+    end, s = back_to_back(ARDUPILOT, items(3), drop_first_final_ack)
     assert dropped and end is not None and end.result is MissionResult.ACCEPTED
-    assert s.plan() == tuple(ARDUPILOT.store(it) for it in plan) and s.complete()
+    assert s.plan() == tuple(ARDUPILOT.store(it) for it in items(3)) and s.complete()
 
 
 def test_ack_before_last_item_is_protocol_error() -> None:
@@ -354,14 +346,11 @@ def test_command_results(code: int, result: MissionResult) -> None:
 
 # --- client and server, back to back -------------------------------------------------------------------
 
-@pytest.mark.parametrize("behaviour", [IDEAL, PX4, ARDUPILOT], ids=lambda b: b.name)
-@pytest.mark.parametrize("loss,seed", [(0.0, 0)] + [(0.25, s) for s in range(5)])
-def test_client_and_server_talk_to_each_other(behaviour, loss: float, seed: int) -> None:
-    """The two machines wired together through a link that loses a seeded quarter of the messages
-    each way, on one clock: the upload ends ACCEPTED and the server holds exactly the plan."""
-    rng = random.Random(seed)
+def back_to_back(behaviour: ServerBehaviour, plan: list[MissionItem], drop: Callable[[Any, str], bool]
+                 ) -> tuple[TransferDone | None, MissionServer]:
+    """Upload ``plan`` from the client to a server of ``behaviour`` on one clock, through a link that
+    loses what ``drop(msg, "to_server" | "to_client")`` says; the upload's end and the server."""
     c, s = client(), MissionServer(behaviour=behaviour, config=CFG, mav=mav)
-    plan = items(7)
     queue = [(m, "to_server") for m in c.upload(plan, 0.0).send]
     now, end = 0.0, None
     for _ in range(5000):
@@ -372,7 +361,7 @@ def test_client_and_server_talk_to_each_other(behaviour, loss: float, seed: int)
             queue += [(m, "to_server") for m in c.poll(now).send] + [(m, "to_client") for m in s.poll(now).send]
             continue
         msg, where = queue.pop(0)
-        if rng.random() < loss:
+        if drop(msg, where):
             continue
         if where == "to_server":
             queue += [(m, "to_client") for m in s.receive(g(msg), now).send]
@@ -380,6 +369,17 @@ def test_client_and_server_talk_to_each_other(behaviour, loss: float, seed: int)
             step = c.receive(v(msg), now)
             queue += [(m, "to_server") for m in step.send]
             end = next(iter(finished(step)), None)
+    return end, s
+
+
+@pytest.mark.parametrize("behaviour", [IDEAL, PX4, ARDUPILOT], ids=lambda b: b.name)
+@pytest.mark.parametrize("loss,seed", [(0.0, 0)] + [(0.25, s) for s in range(5)])
+def test_client_and_server_talk_to_each_other(behaviour, loss: float, seed: int) -> None:
+    """The two machines wired together through a link that loses a seeded quarter of the messages
+    each way, on one clock: the upload ends ACCEPTED and the server holds exactly the plan."""
+    rng = random.Random(seed)
+    plan = items(7)
+    end, s = back_to_back(behaviour, plan, lambda msg, where: rng.random() < loss)
     assert end is not None and end.result is MissionResult.ACCEPTED
     assert s.plan() == tuple(behaviour.store(it) for it in plan) and s.complete()
 
