@@ -27,6 +27,7 @@ from typing import Any
 
 from lavlink.bench import BenchOptions
 from lavlink.bench.report import markdown_table, write_results
+from lavlink.mavlink.autopilot import Autopilot, detect
 from lavlink.mavlink.items import MissionItem, same_mission
 from lavlink.mavlink.link import MavLink, MissionLink
 from lavlink.mavlink.result import MissionResult
@@ -122,10 +123,8 @@ def _external_trials(gcs: MissionLink, home: tuple[float, float, float], home_se
     return out, unverified
 
 
-def _meet(link: MavLink, url: str) -> tuple[int, int, Any]:
+def _meet(link: MavLink, url: str) -> tuple[int, int, Autopilot]:
     """The autopilot on ``link``: (sysid, compid, flavour)."""
-    from lavlink.mavlink.autopilot import detect
-
     peer = link.wait_heartbeat(30.0)
     if peer is None:
         raise RuntimeError(f"no autopilot HEARTBEAT from {url} within 30 s")
