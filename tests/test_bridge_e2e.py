@@ -58,6 +58,22 @@ def test_threat_on_the_route_is_avoided_and_never_entered(fast_rig: Rig) -> None
     assert clearance > 0, clearance
 
 
+def test_sync_with_cycles_returns_when_what_was_taken_in_has_been_planned_and_uploaded(rig: Rig) -> None:
+    """``Bridge.sync(cycles=True)``: an event for "the world is quiet", so that a caller (the fuzz
+    harness, a test) need not guess how long planning and an upload take."""
+    assert rig.wait_accepted(1), "no initial plan"
+    assert rig.bridge.sync(10.0, cycles=True)
+    cycles = rig.bridge.snapshot().cycles
+    rig.threat(7, 10_000.0, 0.0, 1500.0)
+    assert wait_until(lambda: rig.bridge.world.threat("lav:250:7") is not None, 5.0)   # over UDP: taken in
+    assert rig.bridge.sync(10.0, cycles=True)
+    # no wait: the cycle on that world has ended, its plan is on the vehicle
+    good = rig.bridge.last_good
+    assert rig.bridge.snapshot().cycles > cycles
+    assert good is not None and good.mission is not None and good.job.world.threat("lav:250:7") is not None
+    assert rig.holds(good.mission.items)
+
+
 def test_remove_move_and_retarget_each_replan_sensibly(rig: Rig) -> None:
     assert rig.wait_accepted(1)
     rig.threat(1, 15_000.0, 0.0, 3000.0)

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from lavlink.bridge.config import BridgeConfig, load_bridge_config, parse_bridge_config
+from lavlink.bridge.core import vehicle_autopilot
 from lavlink.bridge.ingest import Ingestor, Rejected, fence_threats
 from lavlink.bridge.problem import build_problem, predicted_en
 from lavlink.bridge.triggers import PlanBasis, replan_reasons
@@ -22,6 +23,7 @@ from lavlink.bridge.world import (
     expire,
 )
 from lavlink.geo import LocalFrame
+from lavlink.mavlink.autopilot import ARDUPILOT
 from lavlink.mavlink.dialects.lavlink_v20 import MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION
 from lavlink.mavlink.items import MissionItem, MissionType, deg_to_e7
 from lavlink.missionize import mission_from_route
@@ -231,3 +233,20 @@ def test_a_heartbeat_naming_another_autopilot_is_refused_once_the_vehicles_is_kn
     assert isinstance(out, Rejected) and "another autopilot" in out.reason
     assert ing.rejected[out.reason] == 1
     assert feed(ing, world, ardupilot, now=2.0).heartbeat_s == 2.0      # the genuine one still counts
+
+
+def test_a_first_heartbeat_naming_an_unknown_autopilot_does_not_lock_the_real_one_out() -> None:
+    """A corrupted or spoofed first HEARTBEAT with the vehicle's ids (autopilot 17: no autopilot
+    lavlink knows) must not pin the flavour: the vehicle's ArduPilot HEARTBEAT that follows is taken,
+    and from then on the unknown one is refused."""
+    config = BridgeConfig()
+    ing = Ingestor(config)
+    vehicle = (config.ids.vehicle_system, config.ids.vehicle_component)
+    unknown = wire(MAV.MAVLink_heartbeat_message(1, 17, 0, 0, 4, 3), src=vehicle)
+    ardupilot = wire(MAV.MAVLink_heartbeat_message(1, 3, 0, 10, 4, 3), src=vehicle)
+    world = feed(ing, World(), unknown)
+    assert world.vehicle_autopilot == 17 and vehicle_autopilot(world, config) is None   # no missions yet
+    world = feed(ing, world, ardupilot, now=1.0)
+    assert world.vehicle_autopilot == 3 and vehicle_autopilot(world, config) is ARDUPILOT
+    out = ing.ingest(unknown, world, 2.0)
+    assert isinstance(out, Rejected) and "another autopilot" in out.reason

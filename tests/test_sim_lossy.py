@@ -86,7 +86,11 @@ def mission(k: int, n: int = 10) -> list[MissionItem]:
 
 @pytest.mark.sitl(speedup=20.0, transfer=FAST)
 def test_repeated_uploads_at_20_percent_loss_each_way(sitl_vehicle: SitlVehicle) -> None:
-    """Every upload is either in force exactly or a clear TIMEOUT; never a partial mission."""
+    """Every upload ends ACCEPTED with the plan in force, or fails clearly (TIMEOUT, or ArduPilot's
+    own OPERATION_CANCELLED after 8 s of simulated time: 0.4 s here, which a loaded machine can
+    reach). The ArduPilot profile writes in place, so a failed upload may leave a splice of two
+    plans, and then (only then) the vehicle marks its storage incomplete; the download agrees."""
+    assert sitl_vehicle.options.autopilot == "ardupilot"
     host, port = sitl_vehicle.link.local_address
     loss = LossConfig(drop=0.2)
     results = []
@@ -99,13 +103,16 @@ def test_repeated_uploads_at_20_percent_loss_each_way(sitl_vehicle: SitlVehicle)
             plan = mission(k)
             result = gcs.upload(plan).result
             results.append(result)
-            assert result in (MissionResult.ACCEPTED, MissionResult.TIMEOUT), result
+            assert result in (MissionResult.ACCEPTED, MissionResult.TIMEOUT, MissionResult.OPERATION_CANCELLED), result
             complete_plans.append(plan)
             held = sitl_vehicle.mission()
-            # the vehicle holds a whole plan (seq 0 home aside), never a part of one
-            assert any(same_mission(held[1:], p[1:]) for p in complete_plans) or held == ()
+            whole = held == () or any(same_mission(held[1:], p[1:]) for p in complete_plans)   # seq 0: home
             if result is MissionResult.ACCEPTED:
-                assert same_mission(held[1:], plan[1:])
+                assert same_mission(held[1:], plan[1:]) and sitl_vehicle.mission_complete()
+            else:
+                assert whole or not sitl_vehicle.mission_complete()
+                if whole:
+                    assert in_force is None or same_mission(held[1:], in_force[1:]) or same_mission(held[1:], plan[1:])
             down = None
             for _ in range(5):  # downloads go through the same lossy link
                 down = gcs.download()
@@ -113,11 +120,8 @@ def test_repeated_uploads_at_20_percent_loss_each_way(sitl_vehicle: SitlVehicle)
                     break
             assert down is not None and down.result is MissionResult.ACCEPTED
             assert same_mission(down.items, held)
-            if result is MissionResult.TIMEOUT:
-                assert in_force is None or same_mission(held[1:], in_force[1:]) or same_mission(held[1:], plan[1:])
             in_force = list(held)
         assert proxy.up.stats.dropped > 0 and proxy.down.stats.dropped > 0
-    print("results at 20 % loss:", [r.name for r in results])
     assert results.count(MissionResult.ACCEPTED) >= 3  # the protocol's retries work at 20 %
 
 

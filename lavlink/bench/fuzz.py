@@ -304,9 +304,12 @@ class FuzzTarget:
     # --- the end -----------------------------------------------------------------------------------
 
     def settle(self, timeout_s: float = 10.0) -> None:
-        """Wait (bounded) until the world thread has taken in what was fed."""
+        """Wait (bounded) until the world thread has taken in what was fed, then until the cycles it
+        started on the fuzzed worlds have ended (a planner or an upload may still be running)."""
         if not self.bridge.sync(timeout_s):
             self._fail(f"the world thread did not take in the fed frames within {timeout_s:g} s", crash=False)
+        elif not self.bridge.sync(timeout_s, cycles=True):
+            log.warning("fuzz: planning cycles still running or due %g s after the last frame", timeout_s)
 
     def finish(self) -> FuzzStats:
         """Settle, check a last time, collect the counters (the target keeps running)."""

@@ -210,6 +210,7 @@ class Bridge:
         self._total_trusted = True      # False once MISSION_CURRENT.total proved uninformative
         self._next_check = math.inf
         self._mailbox = _Mailbox()
+        self._quiet_waiters: list[threading.Event] = []   # sync(cycles=True) callers (world thread)
         self._lock = threading.Lock()
         self.stats = BridgeStats()
         self._last_good: CycleOutcome | None = None
@@ -375,12 +376,14 @@ class Bridge:
         """Count one dropped input under ``reason``; log it rate-limited."""
         self._drops.count(reason, time.monotonic(), text, exc_info=exc_info)
 
-    def sync(self, timeout_s: float = 10.0) -> bool:
-        """Wait until the world thread has taken in every message queued before this call (False
-        if it did not within ``timeout_s``)."""
+    def sync(self, timeout_s: float = 10.0, *, cycles: bool = False) -> bool:
+        """Wait until the world thread has taken in every message queued before this call; with
+        ``cycles``, also until no planning cycle is in flight, queued or waiting out its debounce
+        (what was taken in has been planned, and its upload has ended). False if that did not
+        happen within ``timeout_s``."""
         taken = threading.Event()
         try:
-            self._inbox.put(("sync", taken), timeout=timeout_s)
+            self._inbox.put(("sync", (taken, cycles)), timeout=timeout_s)
         except queue.Full:
             return False
         return taken.wait(timeout_s)
@@ -420,6 +423,10 @@ class Bridge:
                 # the marker that ties this job to the messages before it in the tlog
                 self._send_status(job.cycle, PlanState.PLANNING, math.nan, 0.0, 0, False)
                 self._mailbox.put(job)
+            if self._quiet_waiters and core.quiet() and not self._mailbox.pending():
+                for waiter in self._quiet_waiters:
+                    waiter.set()
+                self._quiet_waiters.clear()
 
     def _housekeeping(self, now: float) -> None:
         if self._holding and self._idle() and now - self._hold_retry_s >= HOLD_RETRY_S:
@@ -453,7 +460,11 @@ class Bridge:
             elif tag == "vehicle" and item.get_type() == "HEARTBEAT":
                 self._note_autopilot()
         elif tag == "sync":
-            item.set()
+            taken, cycles = item
+            if cycles:
+                self._quiet_waiters.append(taken)   # set by the loop once no cycle is in flight or due
+            else:
+                taken.set()
         elif tag == "outcome":
             core.on_outcome(item)
             self.desk.outcome(item, now)    # issue 12

@@ -198,6 +198,10 @@ class BridgeCore:
 
     # --- outputs -------------------------------------------------------------------------------------
 
+    def quiet(self) -> bool:
+        """No cycle in flight, and none due: no change waiting out its debounce, no resync."""
+        return self.in_flight is None and self._pending_since is None and not self._resync_due
+
     def wake_in(self, now: float) -> float:
         """Seconds until :meth:`poll` has something to do that no input will announce."""
         if self._pending_since is None:

@@ -39,6 +39,7 @@ from lavlink.bridge.world import (
     World,
 )
 from lavlink.geo import LocalFrame
+from lavlink.mavlink.autopilot import detect
 from lavlink.mavlink.dialects.lavlink_v20 import (
     ADSB_FLAGS_VALID_COORDS,
     ADSB_FLAGS_VALID_HEADING,
@@ -129,10 +130,13 @@ class Ingestor:
         if not self._from_vehicle(msg):
             return None
         autopilot = int(msg.autopilot)
-        if world.vehicle_autopilot is not None and autopilot != world.vehicle_autopilot:
+        known = world.vehicle_autopilot
+        if known is not None and detect(known) is not None and autopilot != known:
             # the vehicle's firmware does not change under a running bridge; a HEARTBEAT naming
             # another autopilot with the vehicle's ids is spoofed (it would change how missions are
-            # built): refused, counted. A vehicle really re-flashed needs a bridge restart.
+            # built): refused, counted. A vehicle really re-flashed needs a bridge restart. Only an
+            # autopilot lavlink knows is kept against the others: a first HEARTBEAT naming an unknown
+            # one (a corrupted frame, a spoof) must not lock the vehicle's real one out for good.
             return Rejected("HEARTBEAT names another autopilot than the vehicle's", "HEARTBEAT")
         return HeartbeatSeen(now_s, autopilot=autopilot, custom_mode=int(msg.custom_mode))
 
