@@ -90,24 +90,26 @@ def _row(autopilot: str, condition: str, loss: float, items: int,
 #: on the vehicle (ArduPilot gives up on it after 8 s): retry it for this long (not timed)
 CHECK_S = 30.0
 EXTERNAL_COLUMNS = [*COLUMNS, "unverified"]
+Held = list[tuple[MissionItem, ...]]     # what _held found: [items], or [] when no check completed
 
 
-def _held(gcs: MissionLink) -> list[tuple[MissionItem, ...]]:
+def _held(gcs: MissionLink) -> Held:
     """The vehicle's mission by download: ``[items]``, or ``[]`` if no download completed in CHECK_S."""
-    def attempt() -> list[tuple[MissionItem, ...]]:
+    def attempt() -> Held:
         down = gcs.download()
         return [tuple(down.items)] if down.result is MissionResult.ACCEPTED else []
     return wait_until(attempt, CHECK_S, 0.5)
 
 
 def _external_trials(gcs: MissionLink, home: tuple[float, float, float], home_seq0: bool, n: int, first: int,
-                     items: int, progress: Progress, note: str) -> tuple[list[tuple[MissionResult, float, bool, bool]], int]:
-    """Timed uploads, each checked by a download afterwards; and how many checks never completed.
+                     items: int, progress: Progress, note: str, before: Held
+                     ) -> tuple[list[tuple[MissionResult, float, bool, bool]], int, Held]:
+    """Timed uploads, each checked by a download afterwards, starting from the vehicle holding
+    ``before``; returns the trials, how many checks never completed, and what the vehicle holds.
 
     ``partial``: the vehicle holds neither the new plan nor the one it held before (an in-place write
     cut short); a trial whose check did not complete counts as a failure, never as partial."""
     out, unverified = [], 0
-    before = _held(gcs)
     for k in range(first, first + n):
         plan = mission(k, home, items, home_seq0)
         t0 = time.perf_counter()
@@ -120,7 +122,7 @@ def _external_trials(gcs: MissionLink, home: tuple[float, float, float], home_se
         out.append((result, seconds, result is MissionResult.ACCEPTED and in_force, intact))
         before = after
         progress.step(note)
-    return out, unverified
+    return out, unverified, before
 
 
 def _meet(link: MavLink, url: str) -> tuple[int, int, Autopilot]:
@@ -154,9 +156,11 @@ def run_external(options: BenchOptions, losses: Sequence[float] = LOSSES[1:]) ->
             raise RuntimeError(f"{url}: no position within 30 s")
         home = (fix.lat / 1e7, fix.lon / 1e7, fix.alt / 1000.0)
         label = f"{flavour.name} at {url}"
+        gcs = MissionLink(link, sysid, compid, config)
+        held = _held(gcs)
         for size in (FULL, REDUCED):
-            trials, unverified = _external_trials(MissionLink(link, sysid, compid, config), home, flavour.home_at_seq0,
-                                                  n, 0, size, progress, "loopback")
+            trials, unverified, held = _external_trials(gcs, home, flavour.home_at_seq0, n, 0, size, progress,
+                                                        "loopback", held)
             rows.append(_row(label, "loopback", 0.0, size, trials) | {"unverified": unverified})
     if back is not None:
         for loss in losses:
@@ -166,9 +170,9 @@ def run_external(options: BenchOptions, losses: Sequence[float] = LOSSES[1:]) ->
                 with LossyProxy(None, LossConfig(drop=loss), seed=1000 + i, back=back) as proxy, \
                         MavLink(proxy.url) as link:
                     _meet(link, url)
-                    trials, unverified = _external_trials(MissionLink(link, sysid, compid, config), home,
-                                                          flavour.home_at_seq0, n_loss, 1000 * i, size, progress,
-                                                          f"loss {loss:.0%}")
+                    trials, unverified, held = _external_trials(MissionLink(link, sysid, compid, config), home,
+                                                                flavour.home_at_seq0, n_loss, 1000 * i, size,
+                                                                progress, f"loss {loss:.0%}", held)
                     rows.append(_row(label, f"loss {loss:.0%} each way", loss, size, trials) | {"unverified": unverified})
     return _report(options, rows, f"uploads to the external vehicle {url} ({flavour.name})", config, EXTERNAL_COLUMNS)
 
