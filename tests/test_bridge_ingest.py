@@ -220,13 +220,17 @@ def test_bridge_config_file_and_errors(tmp_path) -> None:  # type: ignore[no-unt
     assert load_bridge_config(None) == BridgeConfig()          # no file: the documented defaults
 
 
+def vehicle_heartbeat(config: BridgeConfig, autopilot: int, custom_mode: int = 0) -> object:
+    """A HEARTBEAT (fixed wing) with the vehicle's ids naming ``autopilot``."""
+    return wire(MAV.MAVLink_heartbeat_message(1, autopilot, 0, custom_mode, 4, 3),
+                src=(config.ids.vehicle_system, config.ids.vehicle_component))
+
+
 def test_a_heartbeat_naming_another_autopilot_is_refused_once_the_vehicles_is_known() -> None:
     """Spoofed vehicle HEARTBEATs must not flip the mission conventions (home at seq 0 or not)."""
     config = BridgeConfig()
     ing = Ingestor(config)
-    vehicle = (config.ids.vehicle_system, config.ids.vehicle_component)
-    ardupilot = wire(MAV.MAVLink_heartbeat_message(1, 3, 0, 10, 4, 3), src=vehicle)
-    px4 = wire(MAV.MAVLink_heartbeat_message(1, 12, 0, 0, 4, 3), src=vehicle)
+    ardupilot, px4 = vehicle_heartbeat(config, 3, 10), vehicle_heartbeat(config, 12)
     world = feed(ing, World(), ardupilot)
     assert world.vehicle_autopilot == 3 and world.vehicle_mode == 10
     out = ing.ingest(px4, world, 1.0)
@@ -241,9 +245,7 @@ def test_a_first_heartbeat_naming_an_unknown_autopilot_does_not_lock_the_real_on
     and from then on the unknown one is refused."""
     config = BridgeConfig()
     ing = Ingestor(config)
-    vehicle = (config.ids.vehicle_system, config.ids.vehicle_component)
-    unknown = wire(MAV.MAVLink_heartbeat_message(1, 17, 0, 0, 4, 3), src=vehicle)
-    ardupilot = wire(MAV.MAVLink_heartbeat_message(1, 3, 0, 10, 4, 3), src=vehicle)
+    unknown, ardupilot = vehicle_heartbeat(config, 17), vehicle_heartbeat(config, 3, 10)
     world = feed(ing, World(), unknown)
     assert world.vehicle_autopilot == 17 and vehicle_autopilot(world, config) is None   # no missions yet
     world = feed(ing, world, ardupilot, now=1.0)

@@ -11,7 +11,7 @@ from typing import Any
 
 import pytest
 
-from lavlink.mavlink.client import UploadWork
+from lavlink.mavlink.client import MissionClient, UploadWork
 from lavlink.mavlink.items import MissionItem, MissionType
 from lavlink.mavlink.result import MissionResult
 from lavlink.mavlink.server import ARDUPILOT, IDEAL, PX4, MissionServer, ServerBehaviour
@@ -131,16 +131,21 @@ def test_invalid_sequence_is_not_final() -> None:
     assert done(c.receive(ack(0), 1.3)).result is MissionResult.ACCEPTED
 
 
-def test_lost_final_ack_repeats_the_last_item_then_resends_the_count() -> None:
+def last_item_sent() -> MissionClient:
+    """A client whose two-item upload has sent its last item (and waits for the final ACK)."""
     c = client()
-    plan = items(2)
-    c.upload(plan, 0.0)
+    c.upload(items(2), 0.0)
     c.receive(request(0), 0.0)
-    c.receive(request(1), 0.1)                               # the last item goes out; its ACK is lost
+    c.receive(request(1), 0.1)
+    return c
+
+
+def test_lost_final_ack_repeats_the_last_item_then_resends_the_count() -> None:
+    c = last_item_sent()                                     # ... and its ACK is lost
     step = c.poll(c.deadline)
     assert types(step) == ["MISSION_ITEM_INT"] and step.send[0].seq == 1   # PX4 would ACK this
     step = c.poll(c.deadline)
-    assert types(step) == ["MISSION_COUNT"]                                  # an idle ArduPilot does not
+    assert types(step) == ["MISSION_COUNT"]                  # a second silence: the repeat was lost too
     c.receive(request(0), 1.2)
     c.receive(request(1), 1.3)
     assert done(c.receive(ack(0), 1.4)).result is MissionResult.ACCEPTED
@@ -149,10 +154,7 @@ def test_lost_final_ack_repeats_the_last_item_then_resends_the_count() -> None:
 def test_an_idle_ardupilots_error_to_the_repeated_last_item_restarts_the_upload_at_once() -> None:
     """Not a verdict on the upload (it completed and its ACK was lost, or its NACK was lost): the
     count goes out again without waiting, and the upload ends ACCEPTED."""
-    c = client()
-    c.upload(items(2), 0.0)
-    c.receive(request(0), 0.0)
-    c.receive(request(1), 0.1)
+    c = last_item_sent()
     assert types(c.poll(c.deadline)) == ["MISSION_ITEM_INT"]                # the final ACK was lost
     step = c.receive(ack(1), 1.7)                                            # ERROR: "not receiving"
     assert types(step) == ["MISSION_COUNT"] and c.busy
@@ -162,10 +164,7 @@ def test_an_idle_ardupilots_error_to_the_repeated_last_item_restarts_the_upload_
 
 
 def test_error_to_the_last_item_sent_once_is_final() -> None:
-    c = client()
-    c.upload(items(2), 0.0)
-    c.receive(request(0), 0.0)
-    c.receive(request(1), 0.1)
+    c = last_item_sent()
     assert done(c.receive(ack(1), 0.2)).result is MissionResult.ERROR
 
 
