@@ -80,6 +80,12 @@ def frame_family(frame: int) -> int:
     return _FLOAT_TO_INT_FRAME.get(frame, frame)
 
 
+def float_frame(frame: int) -> int:
+    """The float code of a global frame, _INT or not (3 for 6 and for 3); other frames unchanged.
+    What WPL files hold, and what ArduPilot reports on download."""
+    return _INT_TO_FLOAT_FRAME.get(frame_family(frame), frame)
+
+
 @dataclass(frozen=True)
 class MissionItem:
     """One mission item (the fields of MISSION_ITEM_INT except the addressing)."""
@@ -255,7 +261,7 @@ def format_wpl(items: Sequence[MissionItem]) -> str:
     lines = [WPL_HEADER]
     for it in items:
         if it.frame in GLOBAL_FRAMES:
-            frame = _INT_TO_FLOAT_FRAME.get(it.frame, it.frame)
+            frame = float_frame(it.frame)
             lat, lon = f"{it.lat_e7 / 1e7:.7f}", f"{it.lon_e7 / 1e7:.7f}"
         else:
             frame, lat, lon = it.frame, str(it.lat_e7), str(it.lon_e7)
@@ -319,6 +325,6 @@ def read_wpl(path: Path | str, mission_type: MissionType = MissionType.MISSION) 
 
 
 __all__ = [
-    "MissionItem", "MissionType", "WplError", "check_sequence", "deg_to_e7", "format_wpl", "frame_family",
+    "MissionItem", "MissionType", "WplError", "check_sequence", "deg_to_e7", "float_frame", "format_wpl", "frame_family",
     "item_problem", "parse_wpl", "read_wpl", "same_meaning", "same_mission", "write_wpl",
 ]

@@ -39,12 +39,6 @@ from typing import Any
 from lavlink.mavlink.dialects.lavlink_v20 import (
     MAV_CMD_NAV_LOITER_UNLIM,
     MAV_CMD_NAV_WAYPOINT,
-    MAV_FRAME_GLOBAL,
-    MAV_FRAME_GLOBAL_INT,
-    MAV_FRAME_GLOBAL_RELATIVE_ALT,
-    MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
-    MAV_FRAME_GLOBAL_TERRAIN_ALT,
-    MAV_FRAME_GLOBAL_TERRAIN_ALT_INT,
     MAV_FRAME_MISSION,
 )
 from lavlink.mavlink.items import (
@@ -52,7 +46,7 @@ from lavlink.mavlink.items import (
     MAX_ALT_M,
     MissionItem,
     MissionType,
-    frame_family,
+    float_frame,
 )
 from lavlink.mavlink.result import MissionResult
 from lavlink.mavlink.transfer import (
@@ -69,9 +63,6 @@ from lavlink.mavlink.transfer import (
 )
 
 log = logging.getLogger(__name__)
-
-_INT_TO_FLOAT_FRAME = {MAV_FRAME_GLOBAL_INT: MAV_FRAME_GLOBAL, MAV_FRAME_GLOBAL_RELATIVE_ALT_INT: MAV_FRAME_GLOBAL_RELATIVE_ALT,
-                       MAV_FRAME_GLOBAL_TERRAIN_ALT_INT: MAV_FRAME_GLOBAL_TERRAIN_ALT}
 
 
 def accept_any(item: MissionItem) -> MissionResult:
@@ -292,10 +283,10 @@ class MissionServer:
     def _item_message(self, item: MissionItem, peer: tuple[int, int], legacy: bool) -> Any:
         frame = item.frame
         if self.behaviour.float_frames_on_download:
-            frame = _INT_TO_FLOAT_FRAME.get(frame_family(frame), frame)
+            frame = float_frame(frame)
         if legacy:
             return self._mav.MAVLink_mission_item_message(
-                peer[0], peer[1], item.seq, _INT_TO_FLOAT_FRAME.get(frame_family(frame), frame), item.command,
+                peer[0], peer[1], item.seq, float_frame(frame), item.command,
                 item.current, item.autocontinue, item.param1, item.param2, item.param3, item.param4,
                 item.lat_deg, item.lon_deg, item.alt_m, int(item.mission_type))
         msg = item.to_message(self._mav, peer[0], peer[1])
