@@ -190,6 +190,20 @@ class Transport:
                 pass
 
 
+def _udp_socket(url: str, host: str, port: int, *, bind: bool) -> tuple[socket.socket, tuple[str, int]]:
+    """A non-blocking UDP socket bound to (``bind``) or connected to the address, and the address;
+    :class:`LinkError` if the system refuses."""
+    address = _resolve(url, host, port)
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        (sock.bind if bind else sock.connect)(address)
+    except OSError as exc:
+        sock.close()
+        raise _os_error(url, exc, address) from None
+    sock.setblocking(False)
+    return sock, address
+
+
 class UdpIn(Transport):
     """A bound UDP socket answering the admitted peers and the configured ``answer`` addresses."""
 
@@ -198,15 +212,8 @@ class UdpIn(Transport):
 
     def __init__(self, url: str, host: str, port: int, *, max_peers: int, answer: tuple[tuple[str, int], ...] = ()) -> None:
         super().__init__(url)
-        address = _resolve(url, host, port)
-        sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        try:
-            sock.bind(address)        # deliberately without SO_REUSEADDR: the port is ours alone
-        except OSError as exc:
-            sock.close()
-            raise _os_error(url, exc, address) from None
-        sock.setblocking(False)
-        self.port = sock
+        # bound deliberately without SO_REUSEADDR: the port is ours alone
+        self.port, _ = _udp_socket(url, host, port, bind=True)
         self.max_peers = max_peers
         # as recvfrom reports senders (numeric), so that a configured GCS that speaks is not added twice
         self.pinned = tuple(dict.fromkeys(_resolve(url, h, p) for h, p in answer))
@@ -251,16 +258,7 @@ class UdpOut(Transport):
 
     def __init__(self, url: str, host: str, port: int) -> None:
         super().__init__(url)
-        address = _resolve(url, host, port)
-        sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        try:
-            sock.connect(address)
-        except OSError as exc:
-            sock.close()
-            raise _os_error(url, exc, address) from None
-        sock.setblocking(False)
-        self.port = sock
-        self.destination = address
+        self.port, self.destination = _udp_socket(url, host, port, bind=False)
 
     def read(self) -> tuple[bytes, Any] | None:
         try:
