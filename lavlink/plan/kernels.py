@@ -186,17 +186,23 @@ def grid_dp(grids: np.ndarray, xs: np.ndarray, ptr: np.ndarray, thr: np.ndarray,
     return idx, best, forward, backward
 
 
+@njit(cache=True)
+def _insertion_sort(v: np.ndarray) -> None:
+    """In place (numba's np.sort costs more than a second of compilation; these rows are short)."""
+    for i in range(1, v.size):
+        x = v[i]
+        j = i - 1
+        while j >= 0 and v[j] > x:
+            v[j + 1] = v[j]
+            j -= 1
+        v[j + 1] = x
+
+
 @njit(cache=True, inline="always")
 def _kth_smallest(row: np.ndarray, z: int, buf: np.ndarray) -> float:
-    """The z-th smallest value of ``row`` (insertion sort: numba's sort is slow on 20 values)."""
-    m = row.size
-    for i in range(m):
-        v = row[i]
-        j = i - 1
-        while j >= 0 and buf[j] > v:
-            buf[j + 1] = buf[j]
-            j -= 1
-        buf[j + 1] = v
+    """The z-th smallest value of ``row``, sorted in ``buf`` (scratch of the same size)."""
+    buf[:] = row
+    _insertion_sort(buf)
     return buf[z - 1]
 
 
@@ -244,18 +250,6 @@ def efwa_sparks(fireworks: np.ndarray, counts: np.ndarray, amps: np.ndarray, bes
             if out[s, d] < lo[d] or out[s, d] > hi[d]:
                 out[s, d] = lo[d] + mapping[s, d] * (hi[d] - lo[d])
     return out
-
-
-@njit(cache=True)
-def _insertion_sort(v: np.ndarray) -> None:
-    """In place (numba's np.sort costs more than a second of compilation; these rows are short)."""
-    for i in range(1, v.size):
-        x = v[i]
-        j = i - 1
-        while j >= 0 and v[j] > x:
-            v[j + 1] = v[j]
-            j -= 1
-        v[j + 1] = x
 
 
 @njit(cache=True)
