@@ -6,38 +6,24 @@ import argparse
 import importlib
 import json
 import logging
-import re
 import sys
 from collections.abc import Sequence
 from pathlib import Path
 
+from lavlink.foundations.argv import join_option_values
 from lavlink.mavlink.transport import LinkError
-from lavlink.scenario import ScenarioError, load_scenario
-from lavlink.settings import ConfigError
+from lavlink.plan.scenario import ScenarioError, load_scenario
+from lavlink.foundations.settings import ConfigError
 
 log = logging.getLogger("lavlink")
 
 EXIT_USAGE = 2
-_NUMBER_LIST = re.compile(r"^-[0-9.]+(?:[eE][-+]?[0-9]+)?(?:,[-+]?[0-9.]+(?:[eE][-+]?[0-9]+)?)+$")
-
-
-def join_option_values(argv: Sequence[str]) -> list[str]:
-    """``--target -35.3,149.2`` as ``--target=-35.3,149.2``: argparse takes a word that starts with
-    a minus for an option unless it is a single number, and ArduPilot's default SITL home is in the
-    southern hemisphere. A comma-separated list of numbers is never an option."""
-    out: list[str] = []
-    for word in argv:
-        if _NUMBER_LIST.match(word) and out and out[-1].startswith("--") and "=" not in out[-1]:
-            out[-1] = f"{out[-1]}={word}"
-        else:
-            out.append(word)
-    return out
 
 
 def _cmd_plan(args: argparse.Namespace) -> int:
     from lavlink.plan import plan
-    from lavlink.report import plan_to_json, plan_table
-    from lavlink.scenario import check_overrides
+    from lavlink.plan.report import plan_to_json, plan_table
+    from lavlink.plan.scenario import check_overrides
 
     check_overrides(args.n, args.evals, args.seed)      # ScenarioError: one line, exit 2 (main)
     scenario = load_scenario(args.scenario)
@@ -54,12 +40,12 @@ def _cmd_plan(args: argparse.Namespace) -> int:
     refused = bool(args.wpl) and not result.feasible and not args.allow_infeasible
 
     def write_plot(path: Path) -> None:
-        from lavlink.plot import plot_plan
+        from lavlink.plan.figures import plot_plan
 
         plot_plan(scenario, result, path)
 
     def write_mission(path: Path) -> None:
-        from lavlink.wpl import write_plan_wpl
+        from lavlink.mission.wpl import write_plan_wpl
 
         write_plan_wpl(path, scenario, result.waypoints)
 
@@ -101,7 +87,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:
-    from lavlink.demo import run_demo
+    from lavlink.demo.single import run_demo
 
     return run_demo(Path(args.out))
 
@@ -110,7 +96,8 @@ def build_parser() -> argparse.ArgumentParser:
     from lavlink.bench import EXPERIMENTS
     from lavlink.bridge.cli import add_bridge_parser
     from lavlink.replay.cli import add_replay_parser
-    from lavlink.mavlink.commands import add_mission_parser
+    from lavlink.operator.keygen_cli import add_keygen_parser
+    from lavlink.operator.mission_cli import add_mission_parser
     from lavlink.plan import METHODS
 
     parser = argparse.ArgumentParser(prog="lavlink", description=__doc__)
@@ -147,9 +134,10 @@ def build_parser() -> argparse.ArgumentParser:
     b.set_defaults(func=_cmd_bench)
 
     add_mission_parser(sub)
+    add_keygen_parser(sub)
     add_bridge_parser(sub)
     add_replay_parser(sub)
-    from lavlink.operator.cli import add_operator_parsers   # issue 12: threat, target, status
+    from lavlink.operator.cli import add_operator_parsers   # threat, target, status: the operator's tools
     add_operator_parsers(sub)
 
     d = sub.add_parser("demo", help="the main job, end to end")
@@ -166,7 +154,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         stream=sys.stderr,
     )
     logging.getLogger("matplotlib").setLevel(logging.WARNING)
-    from lavlink.parallel import ParallelError
+    from lavlink.foundations.parallel import ParallelError
 
     try:
         return int(args.func(args))

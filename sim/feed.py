@@ -17,7 +17,7 @@ from lavlink.mavlink.dialects.lavlink_v20 import (
 )
 from lavlink.mavlink.items import deg_to_e7
 from lavlink.mavlink.link import Heartbeat, MavLink
-from lavlink.security import SigningConfig
+from lavlink.mavlink.signing import SigningConfig
 
 ADD_OR_UPDATE, REMOVE, CLEAR_ALL = LAV_THREAT_ACTION_ADD_OR_UPDATE, LAV_THREAT_ACTION_REMOVE, LAV_THREAT_ACTION_CLEAR_ALL
 

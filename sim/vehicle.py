@@ -32,7 +32,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from lavlink.cli import join_option_values
+from lavlink.foundations.argv import join_option_values
 from lavlink.mavlink.dialects.lavlink_v20 import (
     MAVLINK_MSG_ID_AUTOPILOT_VERSION,
     MAVLINK_MSG_ID_GLOBAL_POSITION_INT,
@@ -69,7 +69,7 @@ from lavlink.mavlink.transport import LinkError
 from lavlink.mavlink.server import MissionServer, check_like_an_autopilot
 from lavlink.mavlink.transfer import PlanAccepted, PlanCleared, PlanWritten, TransferConfig
 from lavlink.mavlink.worker import Worker
-from lavlink.security import SigningConfig
+from lavlink.mavlink.signing import SigningConfig
 from .flight import STEP_S, FlightModel, FlightSettings
 from .profiles import PROFILES, VehicleProfile
 

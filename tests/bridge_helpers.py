@@ -14,10 +14,10 @@ from lavlink_sim.vehicle import SitlVehicle, VehicleOptions
 from lavlink.bridge.bridge import Bridge
 from lavlink.bridge.config import BridgeConfig, TargetConfig, unsigned_config
 from lavlink.bridge.problem import distance_to_polyline
-from lavlink.geo import LocalFrame
+from lavlink.foundations.geo import LocalFrame
 from lavlink.mavlink.dialect import load
 from lavlink.mavlink.items import MissionItem, deg_to_e7, same_mission
-from lavlink.polling import wait_until
+from lavlink.foundations.polling import wait_until
 
 HOME = VehicleOptions().home     # the SITL vehicle starts over it
 FRAME = LocalFrame(*HOME)

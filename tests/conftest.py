@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from lavlink.scenario import Scenario, load_scenario
+from lavlink.plan.scenario import Scenario, load_scenario
 
 CONFIGS = Path(__file__).resolve().parent.parent / "configs"
 

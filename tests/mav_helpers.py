@@ -8,7 +8,7 @@ from lavlink.mavlink.client import MissionClient
 from lavlink.mavlink.dialect import load
 from lavlink.mavlink.items import MissionItem, MissionType
 from lavlink.mavlink.transfer import Step, TransferConfig, TransferDone
-from lavlink.testing import from_peer
+from lavlink.testing.plugin import from_peer
 
 mav = load()
 GCS = (255, 190)

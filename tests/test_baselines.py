@@ -9,7 +9,7 @@ from lavlink.plan import plan
 from lavlink.plan.dp import DPOptions, grid_shortest_path
 from lavlink.plan.facpso import ChaoticStream, facpso, rank_scaled_fitness
 from lavlink.plan.objective import PathObjective
-from lavlink.scenario import Scenario, Threat
+from lavlink.plan.scenario import Scenario, Threat
 from tests.conftest import J_STAR
 
 

@@ -22,12 +22,12 @@ from lavlink.bridge.world import (
     apply,
     expire,
 )
-from lavlink.geo import LocalFrame
+from lavlink.foundations.geo import LocalFrame
 from lavlink.mavlink.autopilot import ARDUPILOT
 from lavlink.mavlink.dialects.lavlink_v20 import MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION
 from lavlink.mavlink.items import MissionItem, MissionType, deg_to_e7
-from lavlink.missionize import mission_from_route
-from lavlink.settings import ConfigError
+from lavlink.mission.route import mission_from_route
+from lavlink.foundations.settings import ConfigError
 from tests.bridge_helpers import FRAME, MAV, adsb, geo, home_position, position, target, threat, wire
 from tests.conftest import CONFIGS
 

@@ -23,10 +23,10 @@ from lavlink.bridge.ingest import Rejected
 from lavlink.bridge.persist import WorldFile
 from lavlink.bridge.problem import build_problem, route_clear, way_out
 from lavlink.bridge.world import HomeSet, TargetSet, ThreatTrack, ThreatUpsert, VehicleFix, VehicleState, World, apply, Target
-from lavlink.geo import LocalFrame
+from lavlink.foundations.geo import LocalFrame
 from lavlink.mavlink.link import MavLink, MissionLink
 from lavlink.mavlink.result import MissionResult
-from lavlink.missionize import mission_from_route
+from lavlink.mission.route import mission_from_route
 from lavlink_sim.lossy import LossConfig, LossyProxy
 from lavlink_sim.vehicle import SitlVehicle, VehicleOptions
 from tests.bridge_helpers import FRAME, HOME, avoids, geo, make_config, rig_context, threat, wait_until

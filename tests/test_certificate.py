@@ -10,9 +10,9 @@ import pytest
 from lavlink.plan import plan
 from lavlink.plan.planner import certificate
 from lavlink.plan.visibility import shortest_free_path, shortest_free_path_reference
-from lavlink.report import plan_to_json
-from lavlink.scenario import Scenario, Threat
-from lavlink.scenario_gen import GeneratorSettings, draw_scenario
+from lavlink.plan.report import plan_to_json
+from lavlink.plan.scenario import Scenario, Threat
+from lavlink.plan.random_scenarios import GeneratorSettings, draw_scenario
 
 
 def circles(sc: Scenario) -> tuple[np.ndarray, np.ndarray]:

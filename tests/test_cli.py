@@ -14,7 +14,7 @@ from pymavlink import mavwp
 
 from lavlink.cli import main
 from lavlink.plan.objective import PathObjective
-from lavlink.scenario import load_scenario
+from lavlink.plan.scenario import load_scenario
 from tests.conftest import CONFIGS
 
 PAPER = CONFIGS / "paper-table1.toml"

@@ -12,8 +12,8 @@ from lavlink.plan.dp import DPOptions, _refined_column, dp, grid_dp, grid_shorte
 from lavlink.plan import kernels
 from lavlink.plan.objective import PathObjective
 from lavlink.plan.planner import naive_bounds
-from lavlink.scenario import Scenario, Threat
-from lavlink.scenario_gen import GeneratorSettings, draw_scenario
+from lavlink.plan.scenario import Scenario, Threat
+from lavlink.plan.random_scenarios import GeneratorSettings, draw_scenario
 
 
 def small_world(rng: np.random.Generator, n: int) -> PathObjective:

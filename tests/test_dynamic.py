@@ -10,7 +10,7 @@ from lavlink.plan.dp import DPOptions
 from lavlink.plan.dynamic import remainder_ordinates, replan_dynamic, with_random_velocities
 from lavlink.plan.geometry import LineFrame
 from lavlink.plan.objective import PathObjective
-from lavlink.scenario import Scenario
+from lavlink.plan.scenario import Scenario
 
 
 def test_threats_move_by_their_velocity_and_each_plan_is_checked_against_its_own_step(

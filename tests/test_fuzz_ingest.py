@@ -21,7 +21,7 @@ from hypothesis import strategies as st
 from lavlink.bench.fuzz import (ATTACKS, KEY, Datagram, FrameGenerator, FuzzTarget, fuzz_config, run_fuzz,
                                 world_problems)
 from lavlink.bridge.world import ThreatTrack, World
-from lavlink.security import signed_frame, wall_ticks
+from lavlink.mavlink.signing import signed_frame, wall_ticks
 from tests.bridge_helpers import MAV
 
 FUZZ = settings(max_examples=120, deadline=None, derandomize=True,

@@ -12,8 +12,8 @@ from lavlink.plan import kernels
 from lavlink.plan import plan
 from lavlink.plan.objective import PathObjective
 from lavlink.plan.optimize import feasibility_ranked
-from lavlink.scenario import Scenario
-from lavlink.scenario_gen import GeneratorSettings, draw_scenario
+from lavlink.plan.scenario import Scenario
+from lavlink.plan.random_scenarios import GeneratorSettings, draw_scenario
 
 
 def worlds() -> list[Scenario]:

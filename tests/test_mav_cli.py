@@ -119,7 +119,8 @@ def test_a_bad_row_is_exit_2_naming_it_and_nothing_is_sent(tmp_path: Path, row: 
 
 
 def test_negative_latitudes_as_their_own_word() -> None:
-    from lavlink.cli import build_parser, join_option_values
+    from lavlink.cli import build_parser
+    from lavlink.foundations.argv import join_option_values
 
     args = build_parser().parse_args(join_option_values(
         ["bridge", "--vehicle", "udpout:127.0.0.1:5760", "--listen", "udpin:127.0.0.1:0", "--target", "-35.3,149.2"]))

@@ -16,7 +16,7 @@ from lavlink.mavlink.items import MissionItem, MissionType
 from lavlink.mavlink.result import MissionResult
 from lavlink.mavlink.server import ARDUPILOT, IDEAL, PX4, MissionServer, ServerBehaviour
 from lavlink.mavlink.transfer import Operation, Step, TransferDone, TransferProgress
-from lavlink.testing import from_peer
+from lavlink.testing.plugin import from_peer
 from tests.mav_helpers import (
     CFG,
     ack,

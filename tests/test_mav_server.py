@@ -8,7 +8,7 @@ from lavlink.mavlink.items import MissionItem, MissionType
 from lavlink.mavlink.result import MissionResult
 from lavlink.mavlink.server import ARDUPILOT, IDEAL, PX4, MissionServer, ServerBehaviour, check_like_an_autopilot
 from lavlink.mavlink.transfer import PlanAccepted, PlanCleared, PlanWritten, Step, UploadAborted
-from lavlink.testing import from_peer
+from lavlink.testing.plugin import from_peer
 from tests.mav_helpers import CFG, GCS, g, items, mav, types
 
 

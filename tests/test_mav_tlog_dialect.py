@@ -30,7 +30,7 @@ def test_dialect_ids_are_free_and_its_enums_are_the_ones_the_code_uses() -> None
     wire = {e.name.removeprefix("LAV_PLAN_STATE_").lower(): v for v, e in mav.enums["LAV_PLAN_STATE"].items()
             if e.name != "LAV_PLAN_STATE_ENUM_END"}
     assert wire == {name: i for i, name in enumerate(PlanState.NAMES)}
-    # ttl: a MAVLink 2 extension field (issue 12), outside the CRC: frames without it still parse
+    # ttl: a MAVLink 2 extension field, outside the CRC: frames without it still parse
     assert mav.MAVLink_lav_threat_message.fieldnames[-1] == "ttl"
     assert mav.MAVLINK_MSG_ID_MISSION_ITEM_INT == 73  # common.xml is included
 

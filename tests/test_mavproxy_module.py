@@ -1,5 +1,5 @@
-"""lavlink inside MAVProxy 1.8 (issue 12): headless MAVProxy between the SITL vehicle and the bridge
-(the bridge behind MAVProxy's ``--out``), the module loaded with ``module load lavlink.mavproxy``,
+"""lavlink inside MAVProxy 1.8: headless MAVProxy between the SITL vehicle and the bridge
+(the bridge behind MAVProxy's ``--out``), the module loaded with ``module load lavlink.operator.mavproxy``,
 the key from MAVProxy's own ``signing key PASSPHRASE``; and the map drawing through MAVProxy's map
 objects (no display)."""
 
@@ -24,7 +24,7 @@ from lavlink.bridge.bridge import Bridge
 from lavlink.bridge.config import TargetConfig
 from lavlink.mavlink.link import MavLink
 from lavlink.operator.keys import passphrase_key
-from lavlink.security import write_key
+from lavlink.mavlink.signing import write_key
 from lavlink.operator.mavproxy import MapDrawer, plan_points
 from lavlink.operator.protocol import ThreatInfo
 from lavlink_sim.vehicle import SitlVehicle, VehicleOptions
@@ -93,11 +93,11 @@ def layout(tmp_path: Path) -> Iterator[tuple[Bridge, Console, MavLink]]:
     proc = subprocess.Popen(
         [mavproxy_script(), f"--master=udpout:127.0.0.1:{vehicle.port}",
          f"--out=udpout:127.0.0.1:{bridge.vehicle_link.local_address[1]}",
-         f"--out=udpout:127.0.0.1:{gcs.local_address[1]}", "--no-state", "--load-module=lavlink.mavproxy"],
+         f"--out=udpout:127.0.0.1:{gcs.local_address[1]}", "--no-state", "--load-module=lavlink.operator.mavproxy"],
         stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env, cwd=tmp_path)
     console = Console(proc)
     try:
-        assert console.wait_for("Loaded module lavlink.mavproxy", 20.0), "\n".join(console.lines)
+        assert console.wait_for("Loaded module lavlink.operator.mavproxy", 20.0), "\n".join(console.lines)
         assert wait_until(lambda: bridge.snapshot().uploads_accepted >= 1, 15.0), "no initial plan through MAVProxy"
         console.send(f"lav set connect udpout:127.0.0.1:{bridge.listen_link.local_address[1]}")
         yield bridge, console, gcs
@@ -202,7 +202,7 @@ def test_the_module_loads_through_mavproxys_loader_and_answers_bad_commands_in_o
     """MAVProxy's own load path (MPState.load_module -> import_package(name) -> init(mpstate))."""
     from MAVProxy.mavproxy import import_package
 
-    module = import_package("lavlink.mavproxy")
+    module = import_package("lavlink.operator.mavproxy")
     said: list[str] = []
     state = SimpleNamespace(public_modules={}, command_map={}, completions={}, multi_instance={}, instance_count={},
                             console=SimpleNamespace(writeln=said.append), settings=SimpleNamespace(),

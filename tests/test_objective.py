@@ -9,7 +9,7 @@ import pytest
 
 from lavlink.plan.geometry import LineFrame
 from lavlink.plan.objective import PathObjective
-from lavlink.scenario import Scenario, Threat
+from lavlink.plan.scenario import Scenario, Threat
 
 
 def reference_parts(scenario: Scenario, y: list[float], k: float = 0.5) -> tuple[float, float, float, bool]:

@@ -27,7 +27,7 @@ from lavlink.bridge.ingest import Ingestor, Rejected
 from lavlink.bridge.world import FenceSet, ThreatTrack, ThreatUpsert, World, apply
 from lavlink.mavlink.items import deg_to_e7
 from lavlink.mavlink.result import MissionResult
-from lavlink.operator import codes
+from lavlink.mavlink import lav_codes as codes
 from lavlink.operator.protocol import (
     ADD,
     CLEAR,
@@ -40,7 +40,7 @@ from lavlink.operator.protocol import (
     ThreatCommand,
     status_json,
 )
-from lavlink.security import SigningStats
+from lavlink.mavlink.signing import SigningStats
 from tests.bridge_helpers import MAV, wire
 
 OPERATOR = (255, 190)

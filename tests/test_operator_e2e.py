@@ -1,5 +1,5 @@
 """The operator's commands against the SITL vehicle and a bridge with a signed listen link, over real
-UDP on 127.0.0.1 (issue 12's acceptance): ``lavlink threat add`` returns once the vehicle ACCEPTED an
+UDP on 127.0.0.1: ``lavlink threat add`` returns once the vehicle ACCEPTED an
 avoiding plan, ``threat list`` shows the threat, a wrong key is refused and changes nothing,
 ``threat remove`` brings back the direct route, ``status --json`` has the documented fields."""
 
@@ -20,8 +20,8 @@ from lavlink.bridge.bridge import Bridge
 from lavlink.bridge.config import BridgeConfig, TargetConfig
 from lavlink.bridge.desk_runtime import local_listen_url
 from lavlink.cli import main
-from lavlink.settings import ConfigError
-from lavlink.security import generate_key
+from lavlink.foundations.settings import ConfigError
+from lavlink.mavlink.signing import generate_key
 from lavlink_sim.vehicle import SitlVehicle, VehicleOptions
 from tests.bridge_helpers import HOME, TARGET_EN, avoids, geo, make_config, wait_until
 

@@ -1,4 +1,4 @@
-"""fence.mirror (issue 12): the threat picture as exclusion circles in the vehicle's geofence, beside
+"""fence.mirror: the threat picture as exclusion circles in the vehicle's geofence, beside
 the operator's own fence, never read back as threats, and the operator's fence restored at stop."""
 
 from __future__ import annotations

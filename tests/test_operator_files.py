@@ -13,8 +13,8 @@ from lavlink.cli import main
 from lavlink.operator.files import load_threats
 from lavlink.operator.keys import PassphraseError, passphrase_key
 from lavlink.operator.protocol import ADD
-from lavlink.settings import ConfigError
-from lavlink.security import load_key
+from lavlink.foundations.settings import ConfigError
+from lavlink.mavlink.signing import load_key
 
 
 def test_toml_csv_and_geojson_give_the_same_threats(tmp_path: Path) -> None:

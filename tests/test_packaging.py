@@ -36,7 +36,7 @@ def test_importing_lavlink_and_running_links_changes_nothing_in_pymavlink() -> N
 import os, sys
 from pymavlink import mavutil
 before = (mavutil.current_dialect, mavutil.mavlink)
-import lavlink, lavlink.cli, lavlink.bridge.bridge, lavlink.testing
+import lavlink, lavlink.cli, lavlink.bridge.bridge, lavlink.testing.plugin
 from lavlink.mavlink.link import MavLink
 with MavLink("udpin:127.0.0.1:0", heartbeat=None) as a, MavLink(f"udpout:127.0.0.1:{a.local_address[1]}") as b:
     assert a.wait_heartbeat(5.0, autopilot=False) is not None
@@ -137,8 +137,8 @@ def test_pymavlink_is_within_the_tested_range() -> None:
 
 
 # --- the pymavlink internals lavlink touches --------------------------------------------------------
-# Where each is used: lavlink/mavlink/link.py (parser object, datagram reset), lavlink/security.py
-# (signing state and the check_signature hook), lavlink/testing.py (_header), lavlink/bench/fuzz.py
+# Where each is used: lavlink/mavlink/link.py (parser object, datagram reset), lavlink/mavlink/signing.py
+# (signing state and the check_signature hook), lavlink/testing/plugin.py (_header), lavlink/bench/fuzz.py
 # (class field tables), lavlink/mavlink/dialect.py (mavgen, the bundled XML, mavutil registration).
 # lavlink no longer touches mavutil's connection objects (port, fd, clients, first_byte): it opens its
 # own sockets (lavlink/mavlink/transport.py).
@@ -189,7 +189,7 @@ def test_internal_signing_hooks() -> None:
     sender = MAV.MAVLink(None, srcSystem=250, srcComponent=190)
     s = sender.signing
     for attr in ("secret_key", "sign_outgoing", "link_id", "timestamp", "stream_timestamps", "allow_unsigned_callback"):
-        assert hasattr(s, attr), f"MAVLinkSigning.{attr} is gone (lavlink/security.py sets it)"
+        assert hasattr(s, attr), f"MAVLinkSigning.{attr} is gone (lavlink/mavlink/signing.py sets it)"
     s.secret_key, s.sign_outgoing, s.link_id, s.timestamp = key, True, 3, 1000
     frame = bytes(heartbeat().pack(sender))
     assert s.timestamp == 1001, "sign_packet no longer advances the timestamp by one per frame"
@@ -219,7 +219,7 @@ def test_internal_signing_hooks() -> None:
 
 def test_internal_header_and_field_tables() -> None:
     msg = heartbeat()
-    msg._header.srcSystem, msg._header.srcComponent = 42, 43           # lavlink.testing.from_peer
+    msg._header.srcSystem, msg._header.srcComponent = 42, 43           # lavlink.testing.plugin.from_peer
     assert (msg.get_srcSystem(), msg.get_srcComponent()) == (42, 43)
     cls = MAV.mavlink_map[MAV.MAVLINK_MSG_ID_LAV_THREAT]
     assert cls is MAV.MAVLink_lav_threat_message

@@ -1,4 +1,4 @@
-"""lavlink.parallel: sequential without Dask, an embedded LocalCluster with it, one-line errors."""
+"""lavlink.foundations.parallel: sequential without Dask, an embedded LocalCluster with it, one-line errors."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 
 from lavlink.cli import main
-from lavlink.parallel import (INSTALL_HINT, ClusterUnreachable, EngineMissing, ParallelError, dask_client,
+from lavlink.foundations.parallel import (INSTALL_HINT, ClusterUnreachable, EngineMissing, ParallelError, dask_client,
                               map_on_client, map_tasks)
 
 pytestmark = pytest.mark.e2e   # real UDP sockets, the SITL vehicle or child processes

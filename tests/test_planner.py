@@ -7,8 +7,8 @@ import pytest
 
 from lavlink.plan import plan
 from lavlink.plan.objective import PathObjective
-from lavlink.scenario import Scenario, Threat
-from lavlink.scenario_gen import GeneratorSettings, draw_scenario
+from lavlink.plan.scenario import Scenario, Threat
+from lavlink.plan.random_scenarios import GeneratorSettings, draw_scenario
 from tests.conftest import J_STAR
 
 

@@ -23,7 +23,7 @@ from lavlink.plan.prior import (
     split_space,
     threat_free_gaps,
 )
-from lavlink.scenario import Scenario
+from lavlink.plan.scenario import Scenario
 
 SQ2 = math.sqrt(2)
 DELTA20 = 100 * SQ2 / 21

@@ -3,8 +3,8 @@
 Set ``LAVLINK_ARDUPLANE_OUT`` to the folder ``../shared/tools/arduplane-sitl/build.sh`` built into
 (and ``LAVLINK_ARDUPLANE_START`` to its ``start-plane.sh`` if it is not beside this repository's
 shared tools): the test starts ArduPlane at real time (speedup 1), takes off with a mission of its
-own, hands the vehicle to a running bridge, pops a threat up on the route and checks what issue 10
-asks of the real autopilot: the plan ACCEPTED and flown clear of the threat, the periodic mission
+own, hands the vehicle to a running bridge, pops a threat up on the route and checks what a mission bridge
+must get from the real autopilot: the plan ACCEPTED and flown clear of the threat, the periodic mission
 check finding the plan intact (zero restores), and how long threat -> ACCEPTED takes. Without the
 variable it is skipped, and says so. Figures go to ``$LAVLINK_ARDUPLANE_OUT/lavlink-check.json``.
 """
@@ -24,7 +24,7 @@ from lavlink_sim.feed import ThreatFeed
 
 from lavlink.bridge.bridge import Bridge
 from lavlink.bridge.config import BridgeConfig, TargetConfig, unsigned_config
-from lavlink.geo import LocalFrame
+from lavlink.foundations.geo import LocalFrame
 from lavlink.mavlink.autopilot import ARDUPILOT
 from lavlink.mavlink.dialects.lavlink_v20 import (
     MAV_CMD_COMPONENT_ARM_DISARM,
@@ -37,7 +37,7 @@ from lavlink.mavlink.dialects.lavlink_v20 import (
 from lavlink.mavlink.items import MissionItem, same_mission
 from lavlink.mavlink.link import MavLink, MissionLink
 from lavlink.mavlink.result import MissionResult
-from lavlink.polling import wait_until
+from lavlink.foundations.polling import wait_until
 
 OUT = os.environ.get("LAVLINK_ARDUPLANE_OUT")
 START = os.environ.get("LAVLINK_ARDUPLANE_START",

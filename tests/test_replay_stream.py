@@ -1,5 +1,5 @@
 """The streaming tlog reader: the frames and counts of reading the file whole, in bounded memory;
-and ``lavlink replay`` of files that hold no MAVLink at all (issue 11, items 7 and 8)."""
+and ``lavlink replay`` of files that hold no MAVLink at all."""
 
 from __future__ import annotations
 

@@ -9,9 +9,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from lavlink.scenario import load_scenario
-from lavlink.settings import ConfigError
-from lavlink.scenario_gen import draw_scenario, draw_scenarios, load_generator
+from lavlink.plan.scenario import load_scenario
+from lavlink.foundations.settings import ConfigError
+from lavlink.plan.random_scenarios import draw_scenario, draw_scenarios, load_generator
 from tests.conftest import CONFIGS
 
 GOOD = """

@@ -1,4 +1,4 @@
-"""The signing faults of issue 11, each reproduced over real UDP on 127.0.0.1 and shown fixed.
+"""The signing faults found in review, each reproduced over real UDP on 127.0.0.1 and shown fixed.
 
 - A frame accepted just before a ``kill -9`` is a replay after the restart (the state is written
   before a frame is acted on, not every 5 s).
@@ -27,8 +27,8 @@ import pytest
 from lavlink.cli import main
 from lavlink.mavlink.dialect import load
 from lavlink.mavlink.link import Heartbeat, LinkError, MavLink
-from lavlink.polling import wait_until
-from lavlink.security import (
+from lavlink.foundations.polling import wait_until
+from lavlink.mavlink.signing import (
     TICKS_PER_S,
     LinkSigning,
     SigningConfig,
@@ -64,7 +64,7 @@ RECEIVER = r"""
 import json, sys, time
 from pathlib import Path
 from lavlink.mavlink.link import MavLink
-from lavlink.security import SigningConfig
+from lavlink.mavlink.signing import SigningConfig
 link = MavLink("udpin:127.0.0.1:0", source_system=1, source_component=195, heartbeat=None,
                signing=SigningConfig(bytes(range(32)), state_file=Path(sys.argv[1]))).start()
 sub = link.subscribe()
@@ -293,7 +293,7 @@ def test_reset_forgets_the_chosen_streams_and_refuses_while_a_link_runs(tmp_path
     assert reset_streams(state, stream_filter(system=250, component=191)) == ((1, 250, 191),)
     assert set(SigningState.read(state).streams) == {(1, 250, 190), (1, 251, 190)}
     with MavLink("udpin:127.0.0.1:0", heartbeat=None, signing=SigningConfig(KEY, state_file=state)):
-        from lavlink.security import SigningStateError
+        from lavlink.mavlink.signing import SigningStateError
         with pytest.raises(SigningStateError, match="in use"):
             reset_streams(state, stream_filter())
 

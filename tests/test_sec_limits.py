@@ -15,7 +15,7 @@ from lavlink.bridge.config import BridgeConfig, LimitsConfig, unsigned_config
 from lavlink.bridge.ingest import SourceRateLimiter
 from lavlink.mavlink.items import deg_to_e7
 from lavlink.mavlink.link import MavLink
-from lavlink.security import signed_frame
+from lavlink.mavlink.signing import signed_frame
 from tests.bridge_helpers import wait_until
 from tests.bridge_helpers import MAV
 

@@ -19,8 +19,8 @@ from lavlink.bridge.config import BridgeConfig, SecurityConfig
 from lavlink.cli import main
 from lavlink.mavlink.items import deg_to_e7, same_mission
 from lavlink.mavlink.link import Heartbeat, MavLink
-from lavlink.settings import ConfigError
-from lavlink.security import TICKS_PER_S, SigningConfig, SigningKeyError, generate_key, load_key, signed_frame, wall_ticks
+from lavlink.foundations.settings import ConfigError
+from lavlink.mavlink.signing import TICKS_PER_S, SigningConfig, SigningKeyError, generate_key, load_key, signed_frame, wall_ticks
 from lavlink_sim.feed import ThreatFeed
 from tests.bridge_helpers import wait_until
 from tests.bridge_helpers import MAV

@@ -7,7 +7,7 @@ from dataclasses import dataclass, field
 import pytest
 
 from lavlink.bridge.config import BridgeConfig, parse_bridge_config
-from lavlink.settings import ConfigError, build, setting
+from lavlink.foundations.settings import ConfigError, build, setting
 
 
 @dataclass(frozen=True)

@@ -46,7 +46,7 @@ def test_options(sitl_vehicle):
 
 
 def test_plugin_import_is_cheap() -> None:
-    code = "import sys, lavlink.testing; print(any(m.startswith(('pymavlink', 'sim', 'numpy', 'mavsdk')) for m in sys.modules))"
+    code = "import sys, lavlink.testing.plugin; print(any(m.startswith(('pymavlink', 'sim', 'numpy', 'mavsdk')) for m in sys.modules))"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60, check=True)
     assert out.stdout.strip() == "False"
 

@@ -1,4 +1,4 @@
-"""One vocabulary: every MAVLink number lavlink uses comes from the generated dialect (issue 13).
+"""One vocabulary: every MAVLink number lavlink uses comes from the generated dialect.
 
 ``lavlink/mavlink/dialects/lavlink_v20.py`` (mavgen's output for ``lavlink.xml`` and common.xml)
 defines every enum value and message id as a module-level int. A module that writes
@@ -20,7 +20,7 @@ from lavlink.bridge.core import PlanState
 from lavlink.mavlink import dialect
 from lavlink.mavlink.items import MissionType
 from lavlink.mavlink.result import MissionResult
-from lavlink.operator import codes
+from lavlink.mavlink import lav_codes as codes
 
 REPO = Path(__file__).resolve().parent.parent
 SCANNED = ("lavlink", "sim")

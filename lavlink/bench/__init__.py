@@ -36,5 +36,5 @@ class BenchOptions:
     steps: int | None = None         # replanning steps override (dynamic)
     autopilot: str = "ardupilot"     # the SITL profile the vehicle benches run against (sim.profiles)
     vehicle: str | None = None       # bench mission: an external vehicle's URL instead (a real ArduPlane SITL)
-    workers: int | None = None       # run the tasks on this many worker processes (lavlink.parallel)
+    workers: int | None = None       # run the tasks on this many worker processes (lavlink.foundations.parallel)
     scheduler: str | None = None     # ... or on this existing cluster (tcp://HOST:PORT)

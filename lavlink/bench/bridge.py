@@ -21,8 +21,8 @@ from lavlink.bench.report import markdown_table, write_results
 from lavlink.bridge.bridge import Bridge
 from lavlink.bridge.config import BridgeConfig, TargetConfig, unsigned_config
 from lavlink.bridge.triggers import point_ahead
-from lavlink.geo import LocalFrame
-from lavlink.progress import Progress
+from lavlink.foundations.geo import LocalFrame
+from lavlink.foundations.progress import Progress
 from lavlink_sim.feed import ThreatFeed
 from lavlink_sim.vehicle import SitlVehicle, VehicleOptions
 

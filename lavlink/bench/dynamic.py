@@ -8,7 +8,7 @@ Two parts, each seed giving the paper's threats random constant velocities:
 
 The vehicle flies the warm plans; at every step the same world is also planned cold, the two back
 to back in alternating order (:func:`lavlink.plan.dynamic.replan_paired`), and each is checked
-against the dp optimum of that world. Issue 3's version flew warm and cold as separate tasks on
+against the dp optimum of that world. An earlier version flew warm and cold as separate tasks on
 separate paths; with 3 seeds (``--quick``) a burst of load from another process during one task
 moved a variant's median (15.6 against 11.9 ms) although re-runs and paired runs showed no
 difference: pairing on one world and alternating the order removes both the load and the world
@@ -38,8 +38,8 @@ import numpy as np  # noqa: E402
 from lavlink.bench import BenchOptions  # noqa: E402
 from lavlink.bench.common import PAPER, gap_pct  # noqa: E402
 from lavlink.bench.report import markdown_table, write_results  # noqa: E402
-from lavlink.parallel import map_tasks  # noqa: E402
-from lavlink.progress import Progress  # noqa: E402
+from lavlink.foundations.parallel import map_tasks  # noqa: E402
+from lavlink.foundations.progress import Progress  # noqa: E402
 from lavlink.plan import PlanResult, plan, warm_up  # noqa: E402
 from lavlink.plan.dynamic import (  # noqa: E402
     WARM_COLD,
@@ -49,8 +49,8 @@ from lavlink.plan.dynamic import (  # noqa: E402
     with_random_velocities,
 )
 from lavlink.plan.planner import WARM_REPLAN  # noqa: E402
-from lavlink.plot import draw_plan, draw_threats, finish_axes  # noqa: E402
-from lavlink.scenario import load_scenario  # noqa: E402
+from lavlink.plan.figures import draw_plan, draw_threats, finish_axes  # noqa: E402
+from lavlink.plan.scenario import load_scenario  # noqa: E402
 
 STEPS, N = 20, 20
 #: part -> (evaluations per replan, dimensions shrink by one a step, variants; the first is flown)
@@ -87,7 +87,7 @@ _COLD_START = """
 import json, time
 t0 = time.perf_counter()
 from lavlink.plan import plan
-from lavlink.scenario import load_scenario
+from lavlink.plan.scenario import load_scenario
 t1 = time.perf_counter()
 scenario = load_scenario({paper!r})
 t2 = time.perf_counter()

@@ -61,8 +61,8 @@ from lavlink.bridge.ingest import MAX_ALTITUDE_M
 from lavlink.bridge.world import ThreatTrack, World
 from lavlink.mavlink.dialect import load
 from lavlink.mavlink.link import MavLink
-from lavlink.progress import StatusLine
-from lavlink.security import DEFAULT_MAX_FUTURE_S, TICKS_PER_S, signed_frame, wall_ticks
+from lavlink.foundations.progress import StatusLine
+from lavlink.mavlink.signing import DEFAULT_MAX_FUTURE_S, TICKS_PER_S, signed_frame, wall_ticks
 
 log = logging.getLogger(__name__)
 

@@ -33,8 +33,8 @@ from lavlink.mavlink.link import MavLink, MissionLink
 from lavlink.mavlink.result import MissionResult
 from lavlink.mavlink.transfer import TransferConfig
 from lavlink.mavlink.transport import parse_url
-from lavlink.polling import wait_until
-from lavlink.progress import Progress
+from lavlink.foundations.polling import wait_until
+from lavlink.foundations.progress import Progress
 from lavlink_sim.lossy import LossConfig, LossyProxy
 from lavlink_sim.vehicle import SitlVehicle, VehicleOptions
 

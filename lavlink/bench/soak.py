@@ -40,7 +40,7 @@ from lavlink.bench import BenchOptions
 from lavlink.bench.report import markdown_table, write_results
 from lavlink.bridge.bridge import Bridge, PlanState
 from lavlink.bridge.config import BridgeConfig, TargetConfig, unsigned_config
-from lavlink.geo import LocalFrame
+from lavlink.foundations.geo import LocalFrame
 from lavlink.mavlink.dialects.lavlink_v20 import (
     ADSB_ALTITUDE_TYPE_PRESSURE_QNH,
     ADSB_EMITTER_TYPE_LIGHT,
@@ -57,9 +57,9 @@ from lavlink.mavlink.dialects.lavlink_v20 import (
 from lavlink.mavlink.items import MissionItem, deg_to_e7, same_mission
 from lavlink.mavlink.link import Heartbeat, MavLink, MissionLink
 from lavlink.mavlink.result import MissionResult
-from lavlink.polling import wait_until
-from lavlink.progress import StatusLine
-from lavlink.security import SigningConfig, generate_key, load_key
+from lavlink.foundations.polling import wait_until
+from lavlink.foundations.progress import StatusLine
+from lavlink.mavlink.signing import SigningConfig, generate_key, load_key
 
 log = logging.getLogger(__name__)
 

@@ -4,7 +4,7 @@ Scenarios come from ``configs/random-static.toml``'s reporting seeds (``first_se
 setting was tuned on them, see ``bench tune``); redraws are counted. Per method and n: feasible
 rate, feasible rate where dp found a feasible path, median, 95th-percentile and worst gap to dp,
 how many plans were infeasible although a threat-free path exists, the median gap to the
-certificate's lower bound, median time. ``efwa-pk (paper bands)`` is issue 3's planner (the
+certificate's lower bound, median time. ``efwa-pk (paper bands)`` is the first planner (the
 paper's candidate spaces) for comparison. The figure shows six scenarios as the paper's Fig. 11.
 """
 
@@ -21,14 +21,14 @@ import numpy as np  # noqa: E402
 from lavlink.bench import BenchOptions  # noqa: E402
 from lavlink.bench.common import RANDOM_STATIC, gap_pct  # noqa: E402
 from lavlink.bench.report import markdown_table, write_results  # noqa: E402
-from lavlink.parallel import map_tasks  # noqa: E402
-from lavlink.progress import Progress  # noqa: E402
+from lavlink.foundations.parallel import map_tasks  # noqa: E402
+from lavlink.foundations.progress import Progress  # noqa: E402
 from lavlink.plan import PlanResult, PriorOptions, plan  # noqa: E402
 from lavlink.plan.efwa import EFWAOptions  # noqa: E402
-from lavlink.plot import draw_plan, draw_threats, finish_axes  # noqa: E402
+from lavlink.plan.figures import draw_plan, draw_threats, finish_axes  # noqa: E402
 from lavlink.bench.common import PAPER  # noqa: E402
-from lavlink.scenario import Scenario, load_scenario  # noqa: E402
-from lavlink.scenario_gen import (  # noqa: E402
+from lavlink.plan.scenario import Scenario, load_scenario  # noqa: E402
+from lavlink.plan.random_scenarios import (  # noqa: E402
     DrawnScenario,
     draw_scenarios,
     load_generator,
@@ -38,7 +38,7 @@ from lavlink.scenario_gen import (  # noqa: E402
 SIZES = (20, 30)
 METHODS = ("efwa-pk", "efwa-pk (paper bands)", "efwa", "facpso")
 PAPER_BANDS = PriorOptions(band="paper", seed_grid=0)
-#: issue 3's EFWA settings, which went with the paper bands
+#: the first planner's EFWA settings, which went with the paper bands
 PAPER_BANDS_EFWA = EFWAOptions(fireworks=3, amplitude_init_frac=0.15)
 VARIANT_COLUMNS = ["world", "n", "runs", "dp_cost", "lower_bound", "feasible_rate", "gap_median_pct",
                    "gap_max_pct"]

@@ -21,10 +21,10 @@ import numpy as np  # noqa: E402
 from lavlink.bench import BenchOptions  # noqa: E402
 from lavlink.bench.common import PAPER, WITHIN, gap_pct, median_reached, reach  # noqa: E402
 from lavlink.bench.report import markdown_table, write_results  # noqa: E402
-from lavlink.parallel import map_tasks  # noqa: E402
-from lavlink.progress import Progress  # noqa: E402
+from lavlink.foundations.parallel import map_tasks  # noqa: E402
+from lavlink.foundations.progress import Progress  # noqa: E402
 from lavlink.plan import PlanResult, plan, warm_up  # noqa: E402
-from lavlink.scenario import load_scenario  # noqa: E402
+from lavlink.plan.scenario import load_scenario  # noqa: E402
 
 SIZES = (10, 15, 20)
 METHODS = ("efwa-pk", "efwa", "facpso")

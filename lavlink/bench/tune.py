@@ -2,10 +2,10 @@
 
 Reproduces the figures of ``docs/planner-decisions.md``. Tuning worlds are the random §4.2 worlds
 of ``configs/random-static.toml``'s *tuning* seeds (disjoint from the seeds ``bench static``
-reports on; :func:`lavlink.scenario_gen.tuning_seeds` refuses an overlap) and paper-table1 with
+reports on; :func:`lavlink.plan.random_scenarios.tuning_seeds` refuses an overlap) and paper-table1 with
 run seeds 1000+ (``bench table2`` reports seeds 0-19).
 
-Two parts, both through :func:`lavlink.parallel.map_tasks` (one task per world and n):
+Two parts, both through :func:`lavlink.foundations.parallel.map_tasks` (one task per world and n):
 
 - **bands** (D2): how much worse the best path inside a band is than the global optimum (dp over
   the naive box), for the paper's candidate spaces (chosen by mid-seed, best by in-band optimum,
@@ -26,7 +26,7 @@ import numpy as np
 from lavlink.bench import BenchOptions
 from lavlink.bench.common import PAPER, RANDOM_STATIC, WITHIN, gap_pct, reach
 from lavlink.bench.report import markdown_table, write_results
-from lavlink.parallel import map_tasks
+from lavlink.foundations.parallel import map_tasks
 from lavlink.plan import PlanResult, PriorOptions, plan
 from lavlink.plan.dp import DPOptions, dp
 from lavlink.plan.efwa import EFWAOptions
@@ -41,9 +41,9 @@ from lavlink.plan.planner import (
     threats_in_frame,
 )
 from lavlink.plan.prior import free_path_space, prior_space
-from lavlink.progress import Progress
-from lavlink.scenario import Scenario, load_scenario
-from lavlink.scenario_gen import draw_scenario, load_generator, tuning_seeds
+from lavlink.foundations.progress import Progress
+from lavlink.plan.scenario import Scenario, load_scenario
+from lavlink.plan.random_scenarios import draw_scenario, load_generator, tuning_seeds
 
 SIZES = (20, 30)
 BUDGET = 4000
@@ -64,14 +64,14 @@ class Setting:
     efwa: EFWAOptions
 
 
-#: Issue 3's planner: the paper's candidate spaces, 3 fireworks, A_init 15 %.
-BEFORE = Setting("before (issue 3: paper bands, 3 fw, A_init 15 %)",
+#: The first planner: the paper's candidate spaces, 3 fireworks, A_init 15 %.
+BEFORE = Setting("before (paper bands, 3 fw, A_init 15 %)",
                  PriorOptions(band="paper", seed_grid=0), EFWAOptions(fireworks=3, amplitude_init_frac=0.15))
 DEFAULT = Setting("default", PRIOR, PATH_EFWA)
 SETTINGS: tuple[Setting, ...] = (
     BEFORE,
     DEFAULT,
-    Setting("issue 3's EFWA (3 fw, A_init 15 %)", PRIOR,
+    Setting("the first EFWA (3 fw, A_init 15 %)", PRIOR,
             replace(PATH_EFWA, fireworks=3, amplitude_init_frac=0.15)),
     Setting("fireworks 2", PRIOR, replace(PATH_EFWA, fireworks=2)),
     Setting("fireworks 3", PRIOR, replace(PATH_EFWA, fireworks=3)),

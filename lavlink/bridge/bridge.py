@@ -13,7 +13,7 @@
 
 The plan in force changes only when an upload is ACCEPTED; an infeasible or failed cycle keeps it.
 
-Reliability and security (issue 7):
+Reliability and security:
 
 - **Signing**: the listen link signs and requires MAVLink 2 signatures unless the config turns it
   off (``security.sign_listen``; a bridge without ``security.key_file`` refuses to start, naming the
@@ -85,11 +85,11 @@ from lavlink.mavlink.statustext import statustext_chunks
 from lavlink.mavlink.tlog import TlogWriter
 from lavlink.mavlink.transfer import TransferConfig
 from lavlink.mavlink.worker import Worker
-from lavlink.missionize import Mission
+from lavlink.mission.route import Mission
 from lavlink.plan import PlanResult, warm_up
-from lavlink.ratelog import CountingLog
-from lavlink.settings import ConfigError
-from lavlink.security import SigningConfig, SigningKeyError, SigningStats, load_key, state_file_for
+from lavlink.foundations.ratelog import CountingLog
+from lavlink.foundations.settings import ConfigError
+from lavlink.mavlink.signing import SigningConfig, SigningKeyError, SigningStats, load_key, state_file_for
 
 log = logging.getLogger(__name__)
 
@@ -223,7 +223,7 @@ class Bridge:
         self._world_worker = Worker(self._world_loop, "bridge-world")
         self._mission_worker = Worker(self._mission_loop, "bridge-mission")
         self._subs: list[Any] = []
-        self.desk = DeskRuntime(self)       # issue 12: answers to operator tools, the local listen link
+        self.desk = DeskRuntime(self)       # answers to operator tools, the local listen link
 
     # --- lifetime ------------------------------------------------------------------------------------
 
@@ -310,7 +310,7 @@ class Bridge:
     def stop(self) -> None:
         self._mission_worker.stop()
         self._world_worker.stop()
-        self.desk.stop()                    # issue 12
+        self.desk.stop()
         self._save_world(self.clock(), force=True)
         s = self.snapshot()
         log.info("bridge stopped: %d cycles, %d uploads accepted, %d failed, %d errors, %d mission restores; "
@@ -448,13 +448,13 @@ class Bridge:
 
     def _world_input(self, tag: str, item: Any, now: float) -> None:
         core = self.core
-        self.desk.tick(now)                 # issue 12: after the last poll
+        self.desk.tick(now)                 # after the last poll
         if tag in ("vehicle", "listen", "local"):
             if self.tlog is not None:
                 self.tlog.write_message(item)
             before = core.world
             ingested = core.on_message(item, now)
-            self.desk.message(tag, item, ingested, before, now)      # issue 12
+            self.desk.message(tag, item, ingested, before, now)
             if tag == "vehicle" and item.get_type() == "MISSION_CURRENT":
                 self._watch_mission(item, now)
             elif tag == "vehicle" and item.get_type() == "HEARTBEAT":
@@ -467,9 +467,9 @@ class Bridge:
                 taken.set()
         elif tag == "outcome":
             core.on_outcome(item)
-            self.desk.outcome(item, now)    # issue 12
+            self.desk.outcome(item, now)
         elif tag == "fence":
-            core.on_update(self.desk.fence_in(item))     # issue 12: never the fence mirror's own circles
+            core.on_update(self.desk.fence_in(item))     # never the fence mirror's own circles
         elif tag == "replan":
             core.demand(item, now)
 
@@ -780,7 +780,7 @@ class Bridge:
     def _send_both(self, msgs: list[Any]) -> None:
         self.vehicle_link.send_all(msgs)
         self.listen_link.send_all(msgs)
-        self.desk.send_local(msgs)          # issue 12
+        self.desk.send_local(msgs)
 
     def _set_state(self, state: int) -> None:
         with self._lock:

@@ -72,7 +72,7 @@ def add_signing_parser(sub: Any) -> argparse.ArgumentParser:
 def _state_files(args: argparse.Namespace) -> list[Path] | None:
     """The state files the command works on, or None (after one line on stderr)."""
     from lavlink.bridge.config import load_bridge_config
-    from lavlink.security import state_file_for
+    from lavlink.mavlink.signing import state_file_for
 
     if args.state:
         return list(args.state)
@@ -90,7 +90,7 @@ def _state_files(args: argparse.Namespace) -> list[Path] | None:
 
 
 def run_signing(args: argparse.Namespace) -> int:
-    from lavlink.security import SigningState, SigningStateError, describe_streams, reset_streams, stream_filter
+    from lavlink.mavlink.signing import SigningState, SigningStateError, describe_streams, reset_streams, stream_filter
 
     files = _state_files(args)
     if files is None:
@@ -131,7 +131,7 @@ def run_signing(args: argparse.Namespace) -> int:
 def run_bridge(args: argparse.Namespace) -> int:
     from lavlink.bridge.bridge import Bridge, PlanState
     from lavlink.bridge.config import TargetConfig, load_bridge_config
-    from lavlink.progress import StatusLine
+    from lavlink.foundations.progress import StatusLine
 
     config = load_bridge_config(args.config)
     target = None

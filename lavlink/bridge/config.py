@@ -1,8 +1,8 @@
 """Bridge settings (``configs/bridge.toml``): frozen dataclasses whose fields carry their rules.
 
 Each field is declared once, with its default, its type and what its value must satisfy
-(:func:`lavlink.settings.setting`); :func:`parse_bridge_config` is
-:func:`lavlink.settings.build` over :class:`BridgeConfig`, which refuses a bad file with one line
+(:func:`lavlink.foundations.settings.setting`); :func:`parse_bridge_config` is
+:func:`lavlink.foundations.settings.build` over :class:`BridgeConfig`, which refuses a bad file with one line
 naming the file, the field, what was expected and what it got.
 
 Security is on by default: the listen link (threat sources, target updates, ground stations) signs
@@ -19,7 +19,7 @@ from typing import Any
 
 from lavlink.mavlink.dialects.lavlink_v20 import MAV_COMP_ID_AUTOPILOT1, MAV_COMP_ID_PATHPLANNER
 from lavlink.plan import METHODS
-from lavlink.settings import ConfigError, build, read_toml, setting
+from lavlink.foundations.settings import ConfigError, build, read_toml, setting
 
 AUTOPILOTS = ("auto", "ardupilot", "px4")
 

@@ -31,7 +31,7 @@ from lavlink.bridge.world import (
     apply,
     expire,
 )
-from lavlink.missionize import Mission, mission_from_route, simplify_route
+from lavlink.mission.route import Mission, mission_from_route, simplify_route
 from lavlink.mavlink.autopilot import AUTOPILOTS, Autopilot, detect
 from lavlink.mavlink.dialects.lavlink_v20 import (
     LAV_PLAN_STATE_ACTIVE,

@@ -1,4 +1,4 @@
-"""The bridge's answers to operator tools (issue 12), sans-IO: what to say, never how to send it.
+"""The bridge's answers to operator tools, sans-IO: what to say, never how to send it.
 
 The operator's tools (``lavlink threat|target|status``, the MAVProxy module) send LAV_THREAT and
 LAV_TARGET and ask for the threat picture and the status. :class:`Desk` decides the answers:
@@ -37,7 +37,7 @@ from lavlink.bridge.ingest import Rejected
 from lavlink.bridge.problem import missing_input
 from lavlink.bridge.world import ThreatTrack, World
 from lavlink.mavlink.items import deg_to_e7
-from lavlink.operator.codes import (
+from lavlink.mavlink.lav_codes import (
     ACCEPTED,
     ADD_OR_UPDATE,
     AUTOPILOT_UNKNOWN,

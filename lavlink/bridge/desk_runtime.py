@@ -1,4 +1,4 @@
-"""The desk in the running bridge (issue 12): the glue between :class:`~lavlink.bridge.desk.Desk`
+"""The desk in the running bridge: the glue between :class:`~lavlink.bridge.desk.Desk`
 (sans-IO) and the bridge's links and world thread.
 
 The bridge calls it from a few one-line hooks: ``start``/``stop``, ``tick`` at every world-thread
@@ -32,7 +32,7 @@ from lavlink.bridge.desk import (
 )
 from lavlink.bridge.world import ThreatRemove, World
 from lavlink.mavlink.link import MavLink, normalise_url
-from lavlink.settings import ConfigError
+from lavlink.foundations.settings import ConfigError
 
 if TYPE_CHECKING:
     from lavlink.bridge.bridge import Bridge

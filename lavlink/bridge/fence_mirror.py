@@ -1,4 +1,4 @@
-"""The threat picture mirrored into the vehicle's geofence (issue 12, ``fence.mirror``; off by default).
+"""The threat picture mirrored into the vehicle's geofence (``fence.mirror``; off by default).
 
 GCSs draw the vehicle's geofence: QGroundControl and Mission Planner show exclusion circles on their
 maps, but know nothing of LAV_THREAT. With ``fence.mirror = true`` the bridge uploads a fence made

@@ -24,7 +24,7 @@ from lavlink.bridge.cycle import CyclePlan
 from lavlink.bridge.problem import PlanningProblem, build_problem, ground_speed, route_clear, start_en_m
 from lavlink.bridge.world import World
 from lavlink.mavlink.autopilot import Autopilot
-from lavlink.missionize import Mission
+from lavlink.mission.route import Mission
 
 
 def time_to_finish_item_s(world: World, in_force: Mission | None, config: BridgeConfig) -> float | None:

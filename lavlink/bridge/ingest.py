@@ -6,7 +6,7 @@ passed in). Every field the bridge acts on is checked (finite, in range, known e
 :class:`Ingestor` counts it by reason so that operators and tests can see what was dropped. Threat
 and target updates are accepted only from the allow-listed source systems (``security.sources``).
 
-Rejections are counted and logged by :class:`lavlink.ratelog.CountingLog` (the first of each reason
+Rejections are counted and logged by :class:`lavlink.foundations.ratelog.CountingLog` (the first of each reason
 at once, then a summary at most every few seconds): a flood of bad input stays a few log lines.
 
 :class:`SourceRateLimiter` (a token bucket per source system) is applied by the bridge on the
@@ -38,7 +38,7 @@ from lavlink.bridge.world import (
     VehicleState,
     World,
 )
-from lavlink.geo import LocalFrame
+from lavlink.foundations.geo import LocalFrame
 from lavlink.mavlink.autopilot import detect
 from lavlink.mavlink.dialects.lavlink_v20 import (
     ADSB_FLAGS_VALID_COORDS,
@@ -46,8 +46,8 @@ from lavlink.mavlink.dialects.lavlink_v20 import (
     ADSB_FLAGS_VALID_VELOCITY,
     MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION,
 )
-from lavlink.operator.codes import ADD_OR_UPDATE, CLEAR_ALL, MOVE, REMOVE   # LAV_THREAT_ACTION (MOVE: issue 12)
-from lavlink.ratelog import CountingLog
+from lavlink.mavlink.lav_codes import ADD_OR_UPDATE, CLEAR_ALL, MOVE, REMOVE   # LAV_THREAT_ACTION
+from lavlink.foundations.ratelog import CountingLog
 
 log = logging.getLogger(__name__)
 
@@ -176,7 +176,7 @@ class Ingestor:
             return ThreatsClear("lav", f"lav:{msg.get_srcSystem()}:")
         if msg.action == REMOVE:
             return ThreatRemove(key)
-        if msg.action == MOVE:      # issue 12 (lavlink threat move)
+        if msg.action == MOVE:      # lavlink threat move
             return self._move_lav_threat(msg, world.threat(key), now_s)
         if msg.action != ADD_OR_UPDATE:
             return Rejected("unknown action", "LAV_THREAT")

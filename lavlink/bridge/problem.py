@@ -22,9 +22,9 @@ import numpy as np
 
 from lavlink.bridge.config import BridgeConfig
 from lavlink.bridge.world import ThreatTrack, World
-from lavlink.geo import LocalFrame
+from lavlink.foundations.geo import LocalFrame
 from lavlink.plan import PlanResult
-from lavlink.scenario import PlannerSettings, Scenario, Threat
+from lavlink.plan.scenario import PlannerSettings, Scenario, Threat
 
 MIN_SPEED_MPS = 1.0
 ESCAPE_STEPS = 8                 # threats a way out may have to leave one after the other

@@ -15,7 +15,7 @@ import numpy as np
 from lavlink.bridge.config import BridgeConfig
 from lavlink.bridge.problem import distance_to_polyline, ground_speed, predicted_en
 from lavlink.bridge.world import Target, ThreatTrack, World
-from lavlink.geo import LocalFrame
+from lavlink.foundations.geo import LocalFrame
 from lavlink.plan.prior import INFLUENCE_RADII   # a threat that cannot shape the search space cannot trigger a replan
 
 

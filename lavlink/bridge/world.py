@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, replace
 
-from lavlink.geo import LocalFrame
+from lavlink.foundations.geo import LocalFrame
 
 
 @dataclass(frozen=True)

@@ -7,7 +7,7 @@ every frame is MAVLink 2 and pymavlink's process-wide state (its global dialect,
 never touched. Explicit system and component ids, one reader thread (exactly one reader per
 connection), one lock around sending and parsing (sequence numbers and the signing state are not
 thread-safe), messages addressed to another system/component dropped, optional heartbeat, optional
-tlog of both directions, optional MAVLink 2 signing (:mod:`lavlink.security`: signed outgoing
+tlog of both directions, optional MAVLink 2 signing (:mod:`lavlink.mavlink.signing`: signed outgoing
 frames; unsigned, wrongly signed, replayed and far-future frames rejected and counted; the
 timestamps persisted before a frame is acted on). A ``udpin`` link answers a sender only after one
 of its frames passed the signature check, plus the configured ``answer`` addresses. Consumers take
@@ -50,7 +50,7 @@ from lavlink.mavlink.transfer import Step, TransferConfig, TransferDone, Transfe
 from lavlink.mavlink.transport import (LinkAddress, LinkError, Transport, UdpIn, normalise_url, open_transport,
                                        parse_host_port, parse_url)
 from lavlink.mavlink.worker import Worker
-from lavlink.security import LinkSigning, SigningConfig, SigningState, SigningStateError, SigningStats
+from lavlink.mavlink.signing import LinkSigning, SigningConfig, SigningState, SigningStateError, SigningStats
 
 log = logging.getLogger(__name__)
 

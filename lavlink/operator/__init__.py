@@ -1,2 +1,2 @@
-"""The operator's tools (issue 12): ``lavlink threat|target|status``, their client library, the
-passphrase keys and the MAVProxy module (``module load lavlink.mavproxy``)."""
+"""The operator's tools: ``lavlink threat|target|status``, their client library, the
+passphrase keys and the MAVProxy module (``module load lavlink.operator.mavproxy``)."""

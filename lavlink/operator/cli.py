@@ -9,7 +9,6 @@ arguments (one line naming the problem).
 from __future__ import annotations
 
 import argparse
-import getpass
 import json
 import math
 import sys
@@ -26,7 +25,7 @@ from lavlink.operator.client import (
     read_key,
 )
 from lavlink.operator.protocol import ADD, CLEAR, MOVE, REMOVE, TargetCommand, ThreatCommand
-from lavlink.settings import ConfigError
+from lavlink.foundations.settings import ConfigError
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
 DEFAULT_TIMEOUT_S = 30.0
@@ -146,7 +145,7 @@ def add_operator_parsers(sub: Any, common: argparse.ArgumentParser | None = None
 # --- shared --------------------------------------------------------------------------------------
 
 def _key(args: argparse.Namespace) -> bytes | None:
-    from lavlink.security import SigningKeyError
+    from lavlink.mavlink.signing import SigningKeyError
 
     if args.unsigned:
         return None
@@ -278,34 +277,4 @@ def _status(args: argparse.Namespace) -> int:
         print(json.dumps(status_json(info, args.connect)))
     else:
         print(status_text(info, args.connect))
-    return EXIT_OK
-
-
-# --- keygen --passphrase -------------------------------------------------------------------------
-
-def run_keygen_passphrase(args: argparse.Namespace) -> int:
-    from lavlink.mavlink.commands import save_key
-    from lavlink.operator.keys import MIN_GOOD_LENGTH, PassphraseError, passphrase_key, weak
-
-    passphrase = args.passphrase
-    if not passphrase:
-        if sys.stdin.isatty():
-            passphrase = getpass.getpass("passphrase: ")
-            if getpass.getpass("again: ") != passphrase:
-                print("lavlink: error: the passphrases differ", file=sys.stderr)
-                return EXIT_USAGE
-        else:
-            passphrase = sys.stdin.readline().rstrip("\r\n")
-    try:
-        key = passphrase_key(passphrase)
-    except PassphraseError as exc:
-        print(f"lavlink: error: {exc}", file=sys.stderr)
-        return EXIT_USAGE
-    if (failed := save_key(args.file, key, force=args.force)) is not None:
-        return failed
-    if weak(passphrase):
-        print(f"lavlink: warning: a passphrase of {len(passphrase)} characters can be guessed offline from one "
-              f"captured signed frame; use {MIN_GOOD_LENGTH} or more random characters", file=sys.stderr)
-    print(f"signing key written to {args.file} (mode 600), derived from the passphrase as MAVProxy's "
-          "`signing key PASSPHRASE` derives it")
     return EXIT_OK

@@ -27,7 +27,7 @@ from lavlink.operator.protocol import (
     StatusInfo,
     ThreatInfo,
 )
-from lavlink.security import SigningConfig
+from lavlink.mavlink.signing import SigningConfig
 
 log = logging.getLogger(__name__)
 
@@ -158,6 +158,6 @@ class OperatorClient:
 
 def read_key(path: Path | str) -> bytes:
     """The bridge's key file, checked as the bridge checks it (32 bytes or 64 hex digits, mode 0600)."""
-    from lavlink.security import load_key
+    from lavlink.mavlink.signing import load_key
 
     return load_key(Path(path).expanduser())

@@ -10,7 +10,7 @@
   Coordinates are GeoJSON's ``[lon, lat]``. Other geometries are refused: a polygon is not a circle.
 
 Every value is checked (finite, in range, integer ids) and a bad one is refused with one message
-naming the file, the entry and the field, as :class:`lavlink.settings.ConfigError`.
+naming the file, the entry and the field, as :class:`lavlink.foundations.settings.ConfigError`.
 """
 
 from __future__ import annotations
@@ -24,7 +24,7 @@ from pathlib import Path
 from typing import Any
 
 from lavlink.operator.protocol import ADD, ThreatCommand
-from lavlink.settings import ConfigError, read_toml
+from lavlink.foundations.settings import ConfigError, read_toml
 
 MAX_THREAT_ID = 2**32 - 1
 

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import hashlib
 
-from lavlink.security import KEY_BYTES
+from lavlink.mavlink.signing import KEY_BYTES
 
 MIN_GOOD_LENGTH = 20     # characters; shorter ones are accepted with a warning
 

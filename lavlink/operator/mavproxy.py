@@ -1,9 +1,9 @@
-"""lavlink inside MAVProxy: ``module load lavlink.mavproxy`` (after ``pip install lavlink``).
+"""lavlink inside MAVProxy: ``module load lavlink.operator.mavproxy`` (after ``pip install lavlink``).
 
 MAVProxy's loader (``MAVProxy/mavproxy.py``, ``MPState.load_module``) imports
 ``MAVProxy.modules.mavproxy_NAME`` and, failing that, ``NAME`` itself as a dotted module path, and
-calls its ``init(mpstate)``: so ``lavlink.mavproxy`` (a one-line shim re-exporting :func:`init`)
-loads from any installed lavlink, with nothing copied into MAVProxy's folder.
+calls its ``init(mpstate)``: so this module loads from any installed lavlink by its own dotted
+path, with nothing copied into MAVProxy's folder.
 
 Commands (the arguments of ``lavlink threat|target|status``, without the link options)::
 
@@ -145,7 +145,7 @@ def _module_class() -> type:
         # --- the link to the bridge -----------------------------------------------------------------
 
         def _key(self) -> bytes | None:
-            from lavlink.security import load_key
+            from lavlink.mavlink.signing import load_key
 
             if self.lav_settings.keyfile:
                 return load_key(self.lav_settings.keyfile)
@@ -154,7 +154,7 @@ def _module_class() -> type:
 
         def connect(self) -> bool:
             from lavlink.mavlink.link import MavLink
-            from lavlink.security import SigningConfig, SigningKeyError
+            from lavlink.mavlink.signing import SigningConfig, SigningKeyError
 
             self.disconnect()
             try:
@@ -229,7 +229,7 @@ def _module_class() -> type:
                 cmds = [ThreatCommand(CLEAR)]
             else:
                 from lavlink.operator.files import load_threats
-                from lavlink.settings import ConfigError
+                from lavlink.foundations.settings import ConfigError
 
                 try:
                     cmds = list(load_threats(ns.file))
@@ -286,7 +286,7 @@ def _module_class() -> type:
                     return
                 if (msg.replan_count, state) != self._last_plan:
                     self._last_plan = (msg.replan_count, state)
-                    from lavlink.operator.codes import PLAN_STATES
+                    from lavlink.mavlink.lav_codes import PLAN_STATES
 
                     name = PLAN_STATES[state] if state < len(PLAN_STATES) else str(state)
                     cost = f"cost {msg.cost:.1f}, " if math.isfinite(msg.cost) else ""
@@ -373,5 +373,5 @@ def _status_text(ex: Any, connect: str) -> str:
 
 
 def init(mpstate: Any) -> Any:
-    """MAVProxy's module entry point (``module load lavlink.mavproxy``)."""
+    """MAVProxy's module entry point (``module load lavlink.operator.mavproxy``)."""
     return _module_class()(mpstate)

@@ -34,7 +34,7 @@ from lavlink.mavlink.dialects.lavlink_v20 import (
 )
 from lavlink.mavlink.items import deg_to_e7
 from lavlink.mavlink.result import MissionResult
-from lavlink.operator.codes import (
+from lavlink.mavlink.lav_codes import (
     ACCEPTED,
     ADD_OR_UPDATE,
     AUTOPILOT_UNKNOWN,

@@ -21,7 +21,7 @@ import numpy as np
 from lavlink.plan.efwa import EFWAOptions
 from lavlink.plan.geometry import Array, LineFrame
 from lavlink.plan.planner import PlanResult, plan
-from lavlink.scenario import Scenario
+from lavlink.plan.scenario import Scenario
 
 
 @dataclass(frozen=True, eq=False)

@@ -20,7 +20,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from lavlink.plan import kernels
 from lavlink.plan.geometry import Array, LineFrame
-from lavlink.scenario import Threat
+from lavlink.plan.scenario import Threat
 
 SAMPLE_FRACTIONS = np.array([0.1, 0.3, 0.5, 0.7, 0.9])
 DISTANCE_EPS = 1e-9

@@ -20,19 +20,19 @@ from lavlink.plan.dp import DPOptions, band_seed, dp
 from lavlink.plan.efwa import EFWAOptions, efwa
 from lavlink.plan.facpso import FACPSOOptions, facpso
 from lavlink.plan.geometry import Array, LineFrame
+from lavlink.plan.methods import METHODS
 from lavlink.plan.objective import PathObjective
 from lavlink.plan.optimize import SearchResult, StopReason, better
 from lavlink.plan.prior import SearchSpace, ThreatInFrame, free_path_space, prior_space
 from lavlink.plan.visibility import FreePath, shortest_free_paths
-from lavlink.scenario import Scenario, Threat
+from lavlink.plan.scenario import Scenario, Threat
 
-METHODS: tuple[str, ...] = ("efwa-pk", "efwa", "facpso", "dp")
 
 #: Evaluation budget when neither the caller nor the scenario names one (see the README's bench table).
 DEFAULT_EVALUATIONS: dict[str, int] = {"efwa-pk": 10_000, "efwa": 10_000, "facpso": 10_000, "dp": 0}
 
-#: EFWA as the planner runs it: SPEC §3's defaults (5 fireworks, A_init 2 %). Issue 2 ran 3
-#: fireworks and A_init 15 % to make up for bands that missed the optimum; in the free-path band
+#: EFWA as the planner runs it: SPEC §3's defaults (5 fireworks, A_init 2 %). The first planner
+#: ran 3 fireworks and A_init 15 % to make up for the paper's bands, which missed the optimum; in the free-path band
 #: with its in-band seed the SPEC's values are better on every tuning figure (median, p95 and
 #: worst gap, paper-table1 and random n = 20, 30; docs/planner-decisions.md D3, ``bench tune``).
 PATH_EFWA = EFWAOptions()

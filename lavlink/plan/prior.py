@@ -1,6 +1,6 @@
 """The prior-knowledge search spaces: paper §3 / SPEC §4, and the band round the free path.
 
-Since issue 15 efwa-pk's default space is :func:`free_path_space`, the band round the shortest
+efwa-pk's default space is :func:`free_path_space`, the band round the shortest
 threat-free path (docs/planner-decisions.md, D2); the paper's spaces below remain its fallback and
 ``PriorOptions(band="paper")``.
 

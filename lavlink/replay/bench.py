@@ -64,7 +64,7 @@ def scaling(folder: Path, out: Path, *, methods: Sequence[str], workers: Sequenc
     line per measured run."""
     say = report or (lambda text: log.info("%s", text))
     from lavlink.bridge.config import BridgeConfig, TargetConfig
-    from lavlink.parallel import dask_client, map_on_client
+    from lavlink.foundations.parallel import dask_client, map_on_client
     from lavlink.replay.fleet import find_logs, fleet_tasks, replay_task
 
     config = BridgeConfig()

@@ -45,9 +45,9 @@ def _error(text: str) -> int:
 
 def run_replay(args: argparse.Namespace) -> int:
     from lavlink.bridge.config import TargetConfig, load_bridge_config
-    from lavlink.parallel import EngineMissing, ParallelError, check_engine
+    from lavlink.foundations.parallel import EngineMissing, ParallelError, check_engine
     from lavlink.plan import METHODS
-    from lavlink.settings import ConfigError
+    from lavlink.foundations.settings import ConfigError
 
     config = load_bridge_config(args.config)
     methods = args.method.split(",") if args.method else [config.planner.method]
@@ -80,7 +80,7 @@ def run_replay(args: argparse.Namespace) -> int:
 
 def _replay_one(args: argparse.Namespace, config: Any, methods: list[str], target: Any, workers: int | None,
                 scheduler: str | None) -> int:
-    from lavlink.parallel import is_sequential, map_tasks
+    from lavlink.foundations.parallel import is_sequential, map_tasks
     from lavlink.replay.replay import LogUnreadable, replay_method_task, replay_methods
     from lavlink.replay.report import summary_rows, write_report
 
@@ -111,7 +111,7 @@ def _replay_one(args: argparse.Namespace, config: Any, methods: list[str], targe
 
 def _replay_fleet(args: argparse.Namespace, config: Any, methods: list[str], target: Any, workers: int | None,
                   scheduler: str | None) -> int:
-    from lavlink.progress import Progress
+    from lavlink.foundations.progress import Progress
     from lavlink.replay.fleet import find_logs, fleet_tasks, method_rows, replay_fleet
     from lavlink.replay.fleet_report import write_fleet_report
 

@@ -1,4 +1,4 @@
-"""Replaying a fleet's logs at once: one task per log, run through :func:`lavlink.parallel.map_tasks`.
+"""Replaying a fleet's logs at once: one task per log, run through :func:`lavlink.foundations.parallel.map_tasks`.
 
 A task replays one log with every method asked for (:func:`~lavlink.replay.replay.replay_methods`)
 and returns what the fleet report needs, as plain picklable values: each replan's JSON row (the
@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 
 from lavlink.bridge.config import BridgeConfig, TargetConfig
-from lavlink.parallel import is_sequential, map_tasks
+from lavlink.foundations.parallel import is_sequential, map_tasks
 from lavlink.replay.replay import LogUnreadable, replay_methods
 
 log = logging.getLogger(__name__)

@@ -31,7 +31,7 @@ from typing import Any
 
 import numpy as np
 
-from lavlink.polling import wait_until
+from lavlink.foundations.polling import wait_until
 
 log = logging.getLogger(__name__)
 
@@ -134,8 +134,8 @@ def record_one(path: Path, seed: int, options: RecordOptions, key_dir: Path) -> 
     from lavlink.bridge.bridge import Bridge, PlanState
     from lavlink.bridge.config import BridgeConfig
     from lavlink.bridge.triggers import point_ahead
-    from lavlink.geo import LocalFrame
-    from lavlink.security import SigningConfig, generate_key, load_key
+    from lavlink.foundations.geo import LocalFrame
+    from lavlink.mavlink.signing import SigningConfig, generate_key, load_key
 
     script = flight_script(seed)
     frame = LocalFrame(*script.home)
@@ -293,7 +293,7 @@ def record_fleet(out: Path, options: RecordOptions | None = None,
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    from lavlink.progress import Progress
+    from lavlink.foundations.progress import Progress
 
     p = argparse.ArgumentParser(prog="python -m lavlink.replay.record", description=__doc__.split("\n\n")[0])
     p.add_argument("out", type=Path, help="folder for the logs and manifest.json")

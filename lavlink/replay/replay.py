@@ -42,11 +42,11 @@ from lavlink.bridge.config import BridgeConfig, TargetConfig
 from lavlink.bridge.core import HOUSEKEEPING_S, BridgeCore, CycleOutcome, Job, PlanState, job_mission, plan_job
 from lavlink.bridge.problem import PlanningProblem
 from lavlink.bridge.world import HomeSet
-from lavlink.geo import LocalFrame
+from lavlink.foundations.geo import LocalFrame
 from lavlink.mavlink.dialects.lavlink_v20 import MAV_MISSION_TYPE_MISSION
 from lavlink.mavlink.items import MissionItem
 from lavlink.mavlink.statustext import StatusTextAssembler
-from lavlink.missionize import Mission
+from lavlink.mission.route import Mission
 from lavlink.plan import PlanResult
 from lavlink.replay.tlog_reader import Frame, ReadStats, TlogReader
 
@@ -498,6 +498,6 @@ def replay_methods(path: Path | str, config: BridgeConfig, methods: Sequence[str
 
 def replay_method_task(task: tuple[str, BridgeConfig, str, int | None, TargetConfig | None, bool]) -> ReplayRun:
     """``(path, config, method, seed, target, realtime)`` replayed: one method of a single-log replay
-    as a task of :func:`lavlink.parallel.map_tasks`."""
+    as a task of :func:`lavlink.foundations.parallel.map_tasks`."""
     path, config, method, seed, target, realtime = task
     return replay_log(path, config, method=method, seed=seed, target=target, realtime=realtime)

@@ -3,7 +3,7 @@
   The lavlink dialect: common.xml plus the messages the lavlink bridge exchanges with ground stations
   and operator tools. Message ids 43000-43099 sit in a block that no dialect shipped with pymavlink
   uses (checked against pymavlink's `all` dialect): 43000-43002 are the threat, target and plan status,
-  43003-43009 the operator's side (issue 12: answers to commands, the threat picture and the bridge's
+  43003-43009 the operator's side (answers to commands, the threat picture and the bridge's
   status on request); 43010-43099 are kept for later lavlink messages.
   A peer without this dialect sees these frames as BAD_DATA (CRC) and routers still forward them.
 

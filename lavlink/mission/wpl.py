@@ -1,7 +1,7 @@
 """Planned paths as QGC WPL 110 mission files (QGroundControl, Mission Planner, MAVProxy ``wp load``).
 
 Map units become metres east/north of the scenario's origin (``units_m`` each), then WGS-84 through
-:class:`lavlink.geo.LocalFrame`. The items are those the bridge uploads (:mod:`lavlink.missionize`):
+:class:`lavlink.foundations.geo.LocalFrame`. The items are those the bridge uploads (:mod:`lavlink.mission.route`):
 home at line 0, as ArduPilot and MAVProxy expect, NAV_WAYPOINTs at the cruise altitude above home,
 and a LOITER_UNLIM at the target.
 """
@@ -14,10 +14,10 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import ArrayLike
 
-from lavlink.geo import LocalFrame
+from lavlink.foundations.geo import LocalFrame
 from lavlink.mavlink.items import format_wpl
-from lavlink.missionize import mission_from_route
-from lavlink.scenario import Scenario, ScenarioError
+from lavlink.mission.route import mission_from_route
+from lavlink.plan.scenario import Scenario, ScenarioError
 
 
 def plan_wpl_text(scenario: Scenario, waypoints: ArrayLike, *, source: str = "<scenario>",

@@ -4,11 +4,6 @@ Each prints the result name (``ACCEPTED``, ``TIMEOUT``, ``DENIED``, ``NO_SPACE``
 only on ACCEPTED (1 on any other result, 2 on a bad file or a bad ``--connect``: an unknown scheme,
 a port out of range, a refused connection, a missing device, a port in use, each in one line). ``download`` without ``-o`` writes the
 QGC WPL 110 text to stdout and the result line to stderr, so the output can be redirected.
-
-``lavlink keygen FILE`` writes a new MAVLink 2 signing key (32 random bytes, mode 0600) and
-refuses to overwrite an existing file unless ``--force``: replacing a key locks out every peer that
-still holds the old one. ``--passphrase`` derives the key from a passphrase as MAVProxy's
-``signing key PASSPHRASE`` does (:mod:`lavlink.operator.keys`, issue 12).
 """
 
 from __future__ import annotations
@@ -48,7 +43,6 @@ def add_mission_parser(subparsers: Any) -> argparse.ArgumentParser:
     down.add_argument("-o", "--output", type=Path, default=None, metavar="FILE.waypoints")
     msub.add_parser("clear", parents=[common], help="clear the vehicle's plan")
     m.set_defaults(func=run_mission_command)
-    add_keygen_parser(subparsers)   # the key the links sign with: one registration point for MAVLink commands
     return m
 
 
@@ -99,47 +93,3 @@ def run_mission_command(args: argparse.Namespace) -> int:
             out = sys.stderr
     print(done.result.name, file=out)
     return 0 if done.result is MissionResult.ACCEPTED else EXIT_FAILED
-
-
-def add_keygen_parser(subparsers: Any) -> argparse.ArgumentParser:
-    """Register ``keygen`` on the ``lavlink`` sub-parsers."""
-    k = subparsers.add_parser("keygen", help="create a MAVLink 2 signing key file (32 random bytes, mode 0600)")
-    k.add_argument("file", type=Path, metavar="FILE")
-    k.add_argument("--force", action="store_true", help="replace an existing key file")
-    # issue 12: the key MAVProxy's `signing key PASSPHRASE` uses (lavlink.operator.keys)
-    k.add_argument("--passphrase", nargs="?", const="", default=None, metavar="WORD",
-                   help="derive the key from a passphrase as MAVProxy does (SHA-256 of the ASCII word); "
-                        "without WORD it is read from the terminal or from one line of stdin")
-    k.set_defaults(func=run_keygen)
-    return k
-
-
-def save_key(path: Path, key: bytes, *, force: bool) -> int | None:
-    """Write a key file for ``lavlink keygen``: None when written, else the exit code (said in one line)."""
-    from lavlink.security import write_key
-
-    try:
-        write_key(path, key, force=force)
-    except FileExistsError:
-        print(f"lavlink: error: {path} exists; pass --force to replace the key "
-              "(peers holding the old key will be locked out)", file=sys.stderr)
-        return EXIT_FAILED
-    except OSError as exc:
-        print(f"lavlink: error: {path}: {exc.strerror or exc}", file=sys.stderr)
-        return EXIT_USAGE
-    return None
-
-
-def run_keygen(args: argparse.Namespace) -> int:
-    import secrets
-
-    from lavlink.security import KEY_BYTES
-
-    if args.passphrase is not None:
-        from lavlink.operator.cli import run_keygen_passphrase
-
-        return run_keygen_passphrase(args)
-    if (failed := save_key(args.file, secrets.token_bytes(KEY_BYTES), force=args.force)) is not None:
-        return failed
-    print(f"signing key written to {args.file} (mode 600)")
-    return 0

@@ -32,14 +32,14 @@ from lavlink.bridge.bridge import Bridge, PlanState  # noqa: E402
 from lavlink.bridge.config import BridgeConfig, TargetConfig  # noqa: E402
 from lavlink.bridge.problem import start_en_m  # noqa: E402
 from lavlink.bridge.triggers import point_ahead  # noqa: E402
-from lavlink.geo import LocalFrame  # noqa: E402
+from lavlink.foundations.geo import LocalFrame  # noqa: E402
 from lavlink.plan import plan  # noqa: E402
-from lavlink.plot import plot_plan  # noqa: E402
-from lavlink.polling import wait_until
-from lavlink.progress import StatusLine  # noqa: E402
-from lavlink.report import plan_table  # noqa: E402
-from lavlink.scenario import load_scenario  # noqa: E402
-from lavlink.security import SigningConfig, generate_key, load_key  # noqa: E402
+from lavlink.plan.figures import plot_plan  # noqa: E402
+from lavlink.foundations.polling import wait_until
+from lavlink.foundations.progress import StatusLine  # noqa: E402
+from lavlink.plan.report import plan_table  # noqa: E402
+from lavlink.plan.scenario import load_scenario  # noqa: E402
+from lavlink.mavlink.signing import SigningConfig, generate_key, load_key  # noqa: E402
 
 log = logging.getLogger(__name__)
 

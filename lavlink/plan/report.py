@@ -12,7 +12,7 @@ from typing import Any
 
 from lavlink.plan import PlanResult
 from lavlink.plan.facpso import LABEL as FACPSO_LABEL
-from lavlink.scenario import Scenario
+from lavlink.plan.scenario import Scenario
 
 METHOD_LABELS = {
     "efwa-pk": "EFWA on prior knowledge",

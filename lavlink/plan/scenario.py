@@ -18,7 +18,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-from lavlink.settings import ConfigError, read_toml, refuse_unknown
+from lavlink.foundations.settings import ConfigError, read_toml, refuse_unknown
 
 Point = tuple[float, float]
 
@@ -46,7 +46,7 @@ LIMITS = Limits()
 
 
 class ScenarioError(ConfigError):
-    """A scenario file or value is malformed (a :class:`lavlink.settings.ConfigError`: the message
+    """A scenario file or value is malformed (a :class:`lavlink.foundations.settings.ConfigError`: the message
     names the source, the field and the rule)."""
 
 
@@ -247,7 +247,7 @@ def _within(reader: TableReader, key: str, values: Sequence[float], extent: floa
 
 def parse_planner(pl: TableReader) -> PlannerSettings:
     """The ``[planner]`` table."""
-    from lavlink.plan import METHODS  # the planner owns its list of method names
+    from lavlink.plan.methods import METHODS
 
     pl.check_keys(_PLANNER_KEYS)
     evaluations = pl.optional_integer("evaluations", minimum=1)

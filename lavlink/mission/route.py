@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
-from lavlink.geo import LocalFrame
+from lavlink.foundations.geo import LocalFrame
 from lavlink.mavlink.dialects.lavlink_v20 import MAV_CMD_NAV_WAYPOINT, MAV_FRAME_GLOBAL_INT
 from lavlink.mavlink.items import MissionItem, deg_to_e7
 

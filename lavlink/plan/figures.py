@@ -18,7 +18,7 @@ from matplotlib.patches import Circle, Polygon  # noqa: E402
 
 from lavlink.plan import PlanResult  # noqa: E402
 from lavlink.plan.geometry import LineFrame  # noqa: E402
-from lavlink.scenario import Scenario, Threat  # noqa: E402
+from lavlink.plan.scenario import Scenario, Threat  # noqa: E402
 
 
 def draw_threats(ax: Axes, threats: Sequence[Threat], *, alpha: float = 0.25, label: bool = True) -> None:

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from lavlink.scenario import (
+from lavlink.plan.scenario import (
     REQUIRED,
     PlannerSettings,
     Point,

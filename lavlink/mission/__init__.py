@@ -1,0 +1,1 @@
+"""Missions: planned routes as MAVLink mission items and as QGC WPL files."""

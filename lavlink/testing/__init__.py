@@ -1,0 +1,1 @@
+"""Support for engineers' tests: the pytest plugin with the SITL vehicle fixtures (:mod:`lavlink.testing.plugin`)."""
