@@ -34,9 +34,9 @@ def test_fence_exclusion_circle_is_avoided() -> None:
         config = replace(config, fence=replace(config.fence, enabled=True))
         target = TargetConfig(*geo(30_000.0, 0.0), 120.0, 300.0)
         with Bridge(config, vehicle.url, "udpin:127.0.0.1:0", target=target) as bridge:
-            assert wait_until(lambda: bridge.world.threat("fence:0") is not None, 5.0)
+            assert wait_until(lambda: bridge.world.threat("fence:1:0") is not None, 5.0)
             assert wait_until(lambda: (g := bridge.last_good) is not None
-                              and g.job.world.threat("fence:0") is not None, 5.0)
+                              and g.job.world.threat("fence:1:0") is not None, 5.0)
             good = bridge.last_good
             assert good is not None and good.mission is not None
             route = np.array([[float(c) for c in FRAME.to_enu(it.lat_deg, it.lon_deg)]
@@ -61,14 +61,14 @@ def test_a_changed_fence_is_read_again_and_planned_around() -> None:
         target = TargetConfig(*geo(30_000.0, 0.0), 120.0, 300.0)
         with Bridge(config, vehicle.url, "udpin:127.0.0.1:0", target=target) as bridge:
             assert wait_until(lambda: (g := bridge.last_good) is not None
-                              and g.job.world.threat("fence:0") is not None, 5.0)
+                              and g.job.world.threat("fence:1:0") is not None, 5.0)
             # another ground station moves the exclusion circle
             with MavLink(vehicle.url, source_system=254) as gcs:
                 assert MissionLink(gcs).upload(circle(second, 3000.0), MissionType.FENCE).result \
                     is MissionResult.ACCEPTED
             def planned_with_the_new_fence() -> bool:
                 good = bridge.last_good
-                track = good.job.world.threat("fence:0") if good is not None else None
+                track = good.job.world.threat("fence:1:0") if good is not None else None
                 return track is not None and track.radius_m == 3000.0
 
             assert wait_until(planned_with_the_new_fence, 10.0)

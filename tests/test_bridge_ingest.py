@@ -122,7 +122,7 @@ def test_fence_exclusion_circles_become_threats() -> None:
                          frame=5, mission_type=MissionType.FENCE)]
     fence = fence_threats(items, 50_000.0)
     assert fence_threats(items, 50_000.0) == fence            # downloaded again: the same world
-    assert [t.key for t in fence.tracks] == ["fence:0"] and fence.tracks[0].radius_m == 800.0
+    assert [t.key for t in fence.tracks] == ["fence:0:0"] and fence.tracks[0].radius_m == 800.0
     w = apply(apply(World(), ThreatUpsert(ThreatTrack("lav:1:1", "lav", 47.4, 8.5, 10.0))), fence)
     assert {t.source for t in w.threats} == {"lav", "fence"}
     assert apply(w, ThreatsClear("lav")).threats == fence.tracks

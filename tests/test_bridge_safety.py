@@ -122,11 +122,11 @@ def test_the_world_file_restores_threats_ages_and_forgets_stale_adsb(tmp_path: P
     f = WorldFile(tmp_path / "world.json")
     w = world_at((0.0, 0.0), (10_000.0, 0.0), track("lav:250:1", 5000.0, 0.0, 800.0, vn=10.0),
                  ThreatTrack("adsb:ABCDEF", "adsb", *geo(1000.0, 1000.0), 1500.0, stamp_s=95.0),
-                 ThreatTrack("fence:0", "fence", *geo(2000.0, 0.0), 300.0))
+                 ThreatTrack("fence:1:0", "fence", *geo(2000.0, 0.0), 300.0))
     w = apply(w, ThreatUpsert(replace(w.threat("lav:250:1"), stamp_s=90.0)))   # observed 10 s ago
-    f.save(w, now_s=100.0, wall_s=1_000_000.0)
+    f.save(w, {1: w.target}, now_s=100.0, wall_s=1_000_000.0)
     back = f.load(now_s=5.0, wall_s=1_000_002.0, adsb_stale_s=10.0, max_count=64)
-    assert back is not None and back.target == w.target
+    assert back is not None and back.targets == {1: w.target}
     assert [t.key for t in back.threats] == ["adsb:ABCDEF", "lav:250:1"]            # the fence is re-read
     assert back.threats[1].stamp_s == pytest.approx(5.0 - 12.0)                       # 12 s old now
     later = f.load(now_s=5.0, wall_s=1_000_020.0, adsb_stale_s=10.0, max_count=64)

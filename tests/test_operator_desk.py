@@ -176,7 +176,7 @@ def test_threat_list_answers_every_source_with_age_and_expiry_and_is_throttled()
     rig = Rig()
     rig.send(lav_threat(4, ttl=60.0), now=10.0)
     w = apply(rig.world, ThreatUpsert(ThreatTrack("adsb:00ABCD", "adsb", 47.2, 8.2, 1500.0, stamp_s=11.0)))
-    w = apply(w, FenceSet((ThreatTrack("fence:3", "fence", 47.1, 8.1, 800.0),)))
+    w = apply(w, FenceSet((ThreatTrack("fence:1:3", "fence", 47.1, 8.1, 800.0),), 1))
     request = wire(MAV.MAVLink_lav_threat_list_request_message(*BRIDGE, 77), OPERATOR)
     view = BridgeView(world=w, stats=BridgeStats(), last_good=None, uptime_s=1.0, listen_signed=True,
                       vehicle_signed=False)

@@ -34,14 +34,14 @@ def test_the_mirror_keeps_the_operators_items_first_and_skips_threats_around_the
     w = apply(World(), VehicleFix(VehicleState(*geo(0.0, 0.0), 100.0, 0.0, 0.0, 0.0)))
     w = apply(w, ThreatUpsert(ThreatTrack("lav:255:1", "lav", *geo(10_000.0, 0.0), 2000.0)))
     w = apply(w, ThreatUpsert(ThreatTrack("lav:255:2", "lav", *geo(300.0, 0.0), 500.0)))     # holds the vehicle
-    w = apply(w, ThreatUpsert(ThreatTrack("fence:0", "fence", *geo(-20_000.0, 0.0), 1000.0)))
+    w = apply(w, ThreatUpsert(ThreatTrack("fence:1:0", "fence", *geo(-20_000.0, 0.0), 1000.0)))
     fence = mirror_fence(operator, w, 700)
     assert fence.items[0] == operator[0] and len(fence.items) == 2 and fence.skipped == ("lav:255:2",)
     assert fence.items[1].command == EXCLUSION and fence.items[1].param1 == 2000.0 and fence.items[1].seq == 1
     # read back, the mirror's circle is not a threat; the operator's is
     assert strip_own(fence.items, fence.circles) == operator
-    tracks = strip_own_tracks(fence_threats(fence.items, 50_000.0), fence.circles).tracks
-    assert [t.key for t in tracks] == ["fence:0"]
+    tracks = strip_own_tracks(fence_threats(fence.items, 50_000.0, owner=1), fence.circles).tracks
+    assert [t.key for t in tracks] == ["fence:1:0"]
     assert mirror_fence(operator, w, 1).items == operator                   # the limit never drops theirs
     assert Circle(1, 2, 100.0).matches(1, 2, 100.3) and not Circle(1, 2, 100.0).matches(1, 3, 100.0)
 
@@ -60,7 +60,7 @@ def test_threats_go_into_the_vehicles_fence_and_the_operators_fence_comes_back_a
 
             host, port = bridge.listen_link.local_address
             with ThreatFeed(f"udpout:{host}:{port}") as feed:
-                assert wait_until(lambda: bridge.world.threat("fence:0") is not None, 5.0)
+                assert wait_until(lambda: bridge.world.threat("fence:1:0") is not None, 5.0)
                 feed.threat(1, *geo(10_000.0, 0.0), 2000.0)
 
                 def mirrored() -> bool:
@@ -73,7 +73,7 @@ def test_threats_go_into_the_vehicles_fence_and_the_operators_fence_comes_back_a
                 checks = bridge.snapshot().mission_checks
                 assert wait_until(lambda: bridge.desk.mirror.uploads >= 1 and
                                   bridge.snapshot().mission_checks >= checks + 1, 10.0)
-                assert sorted(t.key for t in bridge.world.threats) == ["fence:0", "lav:250:1"]
+                assert sorted(t.key for t in bridge.world.threats) == ["fence:1:0", "lav:250:1"]
                 feed.remove(1)
                 assert wait_until(lambda: len(vehicle.mission(MissionType.FENCE)) == 1, 10.0)
                 feed.threat(2, *geo(12_000.0, 1000.0), 1000.0)

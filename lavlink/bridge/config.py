@@ -150,6 +150,47 @@ class TargetConfig:
     loiter_radius_m: float = setting(300.0, ge=0)
 
 
+def _lat_lon(value: tuple[float, ...]) -> str | None:
+    if value and (len(value) != 2 or not -90.0 <= value[0] <= 90.0 or not -180.0 <= value[1] <= 180.0):
+        return "[lat, lon] in degrees (latitude -90..90, longitude -180..180)"
+    return None
+
+
+@dataclass(frozen=True)
+class VehicleConfig:
+    """One ``[[vehicle]]`` table: a vehicle of the fleet and what is its own. Unset values come from
+    the shared settings (``--target``/``[target]``, ``mission.altitude_m``, ``mission.loiter_radius_m``)."""
+
+    system: int = setting(ge=1, le=255)                  # the autopilot's system id (SYSID_THISMAV, MAV_SYS_ID)
+    component: int = setting(MAV_COMP_ID_AUTOPILOT1, ge=1, le=255)
+    link: int = setting(0, ge=0)                         # which --vehicle link it is on (1 = the first); 0: any
+    target: tuple[float, ...] = setting((), check=_lat_lon)   # [lat, lon]
+    altitude_m: float | None = setting(None, gt=0)       # its cruise altitude above home
+    priority: int = setting(0, ge=-1000, le=1000)        # higher plans first; the others give way to it
+    loiter_radius_m: float | None = setting(None, gt=0)  # its loiter at the target
+
+
+def _distinct_systems(vehicles: tuple[VehicleConfig, ...]) -> str | None:
+    seen: set[int] = set()
+    for v in vehicles:
+        if v.system in seen:
+            return f"one [[vehicle]] table per system id (system {v.system} appears twice)"
+        seen.add(v.system)
+    return None
+
+
+@dataclass(frozen=True)
+class FleetConfig:
+    """Several vehicles on one bridge (:mod:`lavlink.bridge.fleet`)."""
+
+    max_vehicles: int = setting(16, ge=1, le=255)        # a vehicle beyond this is refused (one log line)
+    discover: bool = True                                # an autopilot HEARTBEAT on a vehicle link adds a vehicle
+    separation_m: float = setting(300.0, ge=0)           # horizontal separation kept at every moment of the horizon
+    vertical_separation_m: float = setting(100.0, gt=0)  # cruise altitudes this far apart need no horizontal separation
+    speed_uncertainty: float = setting(0.02, ge=0, le=0.5)   # the buffer: +/- this fraction of each speed, times look-ahead
+    check_interval_s: float = setting(1.0, gt=0)         # the predicted separation is re-checked this often
+
+
 @dataclass(frozen=True)
 class BridgeConfig:
     ids: Ids = field(default_factory=Ids)
@@ -163,6 +204,8 @@ class BridgeConfig:
     limits: LimitsConfig = field(default_factory=LimitsConfig)
     target: TargetConfig | None = None
     desk: DeskConfig = field(default_factory=DeskConfig)
+    fleet: FleetConfig = field(default_factory=FleetConfig)
+    vehicle: tuple[VehicleConfig, ...] = setting((), check=_distinct_systems)
 
     def __post_init__(self) -> None:
         if self.planner.watchdog_s <= self.planner.timeout_s:

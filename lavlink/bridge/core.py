@@ -1,9 +1,11 @@
-"""The bridge's decisions, sans-IO: messages, outcomes and the time in; planning jobs out.
+"""One vehicle's decisions, sans-IO: messages, outcomes and the time in; planning jobs out.
 
-:class:`BridgeCore` owns the world model and decides when to replan: it ingests messages, applies
-the triggers, debounces them, and hands out :class:`Job` snapshots. It never touches a socket, a
-thread or a clock, so the live bridge (one world thread) and the offline replay (a tlog read in
-timestamp order) run the very same code and fire the same replans.
+:class:`BridgeCore` owns one vehicle's world model and decides when to replan it: it ingests
+messages, applies the triggers, debounces them, and hands out :class:`Job` snapshots. It never
+touches a socket, a thread or a clock, so the live bridge (one world thread) and the offline replay
+(a tlog read in timestamp order) run the very same code and fire the same replans. A fleet
+(:mod:`lavlink.bridge.fleet`) holds one per vehicle, each with the vehicle's own settings (its ids,
+altitude, loiter radius: :func:`lavlink.bridge.fleet.vehicle_settings`) and one shared cycle count.
 """
 
 from __future__ import annotations
@@ -12,6 +14,7 @@ import itertools
 import logging
 import math
 from dataclasses import dataclass, replace
+from collections.abc import Callable, Iterator
 from typing import Any
 
 import numpy as np
@@ -45,6 +48,7 @@ from lavlink.mavlink.dialects.lavlink_v20 import (
 from lavlink.mavlink.result import MissionResult
 from lavlink.plan import PlanResult, plan
 from lavlink.plan.planner import PATH_EFWA, WARM_REPLAN
+from lavlink.plan.traffic import Deconfliction
 
 log = logging.getLogger(__name__)
 
@@ -83,6 +87,7 @@ class Job:
     queued_s: float
     resync: bool = False        # the vehicle link came back: check the vehicle's mission first
     previous: PlanResult | None = None   # the plan in force, in this world's map frame: a warm start
+    system: int = 0             # the vehicle it plans for (its system id)
 
 
 @dataclass(frozen=True, eq=False)
@@ -103,13 +108,16 @@ class CycleOutcome:
     on_vehicle: bool = False             # the vehicle holds this cycle's mission (ACCEPTED), current or not
     held: bool = False                   # the vehicle is in its hold mode, put there by the bridge
     note: str = ""
+    separation: tuple[Any, ...] = ()     # the plan's closest predicted approach to each other vehicle (intent.Separation)
 
 
 class BridgeCore:
     """World model, triggers and debounce for one bridge. Single-threaded: its owner calls it."""
 
-    def __init__(self, config: BridgeConfig, target: TargetConfig | None = None) -> None:
+    def __init__(self, config: BridgeConfig, target: TargetConfig | None = None,
+                 cycles: Iterator[int] | None = None) -> None:
         self.config = config
+        self.system = config.ids.vehicle_system
         self.ingestor = Ingestor(config)
         self.world = World()
         initial = target or config.target
@@ -121,7 +129,8 @@ class BridgeCore:
         self.vehicle_lost = False
         self.link_losses = 0
         self.resyncs = 0
-        self._cycles = itertools.count(1)
+        self._cycles = cycles if cycles is not None else itertools.count(1)
+        self.plan_in_force: Mission | None = None     # the bridge's plan the vehicle holds (ACCEPTED)
         self._pending_since: float | None = None
         self._last_change = 0.0
         self._reasons: tuple[str, ...] = ()
@@ -163,6 +172,8 @@ class BridgeCore:
         w = outcome.job.world
         if w.home is None or w.target is None or w.vehicle is None:
             return
+        if outcome.on_vehicle and outcome.mission is not None:
+            self.plan_in_force = outcome.mission
         if outcome.on_vehicle and outcome.problem is not None and outcome.mission is not None:
             route = np.vstack([start_en_m(outcome.problem), outcome.mission.route_en_m])
             self.basis = PlanBasis(home=w.home, target=w.target, threats=w.threats, route_en_m=route)
@@ -176,9 +187,14 @@ class BridgeCore:
                                w.home.point_en(w.target.lat_deg, w.target.lon_deg)])
             self.basis = PlanBasis(home=w.home, target=w.target, threats=w.threats, route_en_m=route)
 
+    def busy(self) -> bool:
+        """A cycle is in flight or waiting out its debounce."""
+        return self.in_flight is not None or self._pending_since is not None or self._resync_due
+
     def demand(self, reason: str, now: float) -> None:
         """Plan again now for ``reason``, whatever the triggers say (the vehicle's mission was
-        replaced and the plan in force no longer clears the threats)."""
+        replaced and the plan in force no longer clears the threats; another vehicle's plan came
+        too close)."""
         self._pending_since = now if self._pending_since is None else self._pending_since
         self._last_change = now
         self._reasons = (reason,)
@@ -217,7 +233,8 @@ class BridgeCore:
         if self._resync_due:
             self._resync_due = False
             self._pending_since = None
-            return self._submit(Job(next(self._cycles), self.world, ("link restored",), now, resync=True))
+            return self._submit(Job(next(self._cycles), self.world, ("link restored",), now, resync=True,
+                                    system=self.system))
         world = self.world
         if vehicle_autopilot(world, self.config) is None:
             return None          # missions cannot be built before the vehicle says what it is
@@ -225,7 +242,7 @@ class BridgeCore:
         if force:
             self._checked, self._checked_at, self._pending_since = (world.version, fix), now, None
             reasons = replan_reasons(self.basis, world, self.config, now)
-            return self._submit(Job(next(self._cycles), world, tuple(reasons), now)) if reasons else None
+            return self._submit(Job(next(self._cycles), world, tuple(reasons), now, system=self.system)) if reasons else None
         # threats, target and home bump the version; a new vehicle fix matters at once while
         # nothing is planned yet, and about once a second after that (has it left its route?)
         if (world.version, fix) != self._checked and (
@@ -242,7 +259,7 @@ class BridgeCore:
         if self._pending_since is not None and (now - self._last_change >= debounce
                                                 or now - self._pending_since >= MAX_DELAY_DEBOUNCES * debounce):
             self._pending_since = None
-            return self._submit(Job(next(self._cycles), world, self._reasons, now))
+            return self._submit(Job(next(self._cycles), world, self._reasons, now, system=self.system))
         return None
 
     def _submit(self, job: Job) -> Job:
@@ -264,13 +281,18 @@ def vehicle_autopilot(world: World, config: BridgeConfig) -> Autopilot | None:
     return detect(world.vehicle_autopilot) if world.vehicle_autopilot is not None else None
 
 
-def plan_job(job: Job, config: BridgeConfig, now: float) -> tuple[PlanningProblem | str, PlanResult | None]:
-    """Plan the job's world (the configured method, seed and budget); a str says why it cannot."""
+def plan_job(job: Job, config: BridgeConfig, now: float,
+             traffic: Callable[[PlanningProblem], Deconfliction | None] | None = None
+             ) -> tuple[PlanningProblem | str, PlanResult | None]:
+    """Plan the job's world (the configured method, seed and budget); a str says why it cannot.
+    ``traffic`` says what the problem's path must keep clear of in time (a fleet's other vehicles)."""
     if vehicle_autopilot(job.world, config) is None:
         return "no HEARTBEAT of a known autopilot yet (mission.autopilot = auto)", None
     problem = build_problem(job.world, config, now)
     if isinstance(problem, str):
         return problem, None
+    if traffic is not None and (d := traffic(problem)) is not None:
+        problem = replace(problem, scenario=replace(problem.scenario, deconfliction=d))
     p = config.planner
     warm = job.previous
     options = replace(WARM_REPLAN if warm is not None else PATH_EFWA, max_seconds=p.timeout_s)
@@ -281,14 +303,30 @@ def plan_job(job: Job, config: BridgeConfig, now: float) -> tuple[PlanningProble
 
 def job_mission(job: Job, problem: PlanningProblem, result: PlanResult, config: BridgeConfig) -> Mission:
     """The mission a plan becomes: the coded waypoints that a clear straight leg cannot replace
-    (``mission.simplify_m``), at the cruise altitude, and the loiter at the target."""
+    (``mission.simplify_m``; in a fleet, only where the straighter route still keeps the
+    separation), at the cruise altitude, and the loiter at the target."""
     target = job.world.target
     autopilot = vehicle_autopilot(job.world, config)
     assert target is not None and autopilot is not None
     m = config.mission
     points = np.vstack([start_en_m(problem), route_en_m(problem, result)])
-    route = simplify_route(points, lambda a, b: route_clear(problem, np.vstack([a, b])), m.simplify_m)[1:]
+    d = problem.scenario.deconfliction
+    for tolerance_m in (m.simplify_m, m.simplify_m / 2, m.simplify_m / 4, 0.0):
+        route = simplify_route(points, lambda a, b: route_clear(problem, np.vstack([a, b])), tolerance_m)[1:]
+        # in a fleet, straighter legs change when the vehicle is where: they must still keep the
+        # separation (where the coded path keeps it)
+        if d is None or len(route) == len(points) - 1 or _separated(np.vstack([points[0], route]), problem, d) \
+                or not _separated(points, problem, d):
+            break
     return mission_from_route(problem.home, route, altitude_m=m.altitude_m,
                               loiter_radius_m=target.loiter_radius_m, target_alt_m=target.alt_m,
                               acceptance_radius_m=m.acceptance_radius_m, autopilot=autopilot.name,
                               coded_points=len(points) - 1)
+
+
+def _separated(points_en_m: np.ndarray, problem: PlanningProblem, d: Deconfliction) -> bool:
+    """Whether the route through ``points_en_m`` (the vehicle first) keeps the separation of ``d``."""
+    from lavlink.plan.traffic import encounters
+
+    flown = replace(d, start_delay_s=0.0)
+    return all(e.separated for e in encounters(points_en_m / problem.unit_m, flown))

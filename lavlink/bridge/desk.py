@@ -434,8 +434,8 @@ def threat_identity(key: str) -> tuple[int, int, int]:
             return SOURCE_LAV, int(parts[1]), int(parts[2])
         if parts[0] == "adsb" and len(parts) == 2:
             return SOURCE_ADSB, 0, int(parts[1], 16)
-        if parts[0] == "fence" and len(parts) == 2:
-            return SOURCE_FENCE, 0, int(parts[1])
+        if parts[0] == "fence" and len(parts) == 3:
+            return SOURCE_FENCE, int(parts[1]), int(parts[2])     # the vehicle whose fence it is
     except ValueError:
         pass
     return SOURCE_LAV, 0, 0

@@ -19,7 +19,7 @@ import logging
 import math
 from collections import OrderedDict
 from collections.abc import Sequence
-from typing import TYPE_CHECKING, Any
+from typing import Any, Protocol
 
 from lavlink.bridge.core import vehicle_autopilot
 from lavlink.bridge.desk import (
@@ -33,9 +33,6 @@ from lavlink.bridge.desk import (
 from lavlink.bridge.world import ThreatRemove, World
 from lavlink.mavlink.link import MavLink, normalise_url
 from lavlink.foundations.settings import ConfigError
-
-if TYPE_CHECKING:
-    from lavlink.bridge.bridge import Bridge
 
 log = logging.getLogger(__name__)
 
@@ -68,10 +65,33 @@ def local_listen_url(url: str) -> str:
     return url
 
 
+class DeskHost(Protocol):
+    """What the desk needs of the bridge around it (the bridge is the one that builds the desk)."""
+
+    config: Any
+    clock: Any
+    listen_link: MavLink
+    tlog: Any
+    fleet: Any               # lavlink.bridge.fleet.FleetCore: world, in_flight, wake_in, on_update
+    vehicle_link: Any
+
+    @property
+    def missions(self) -> Any: ...          # the first vehicle's MissionLink (None until it is heard)
+
+    @property
+    def last_good(self) -> Any: ...
+
+    def post(self, tag: str, item: Any) -> None: ...
+
+    def inbox_subscription(self, link: MavLink, tag: str) -> Any: ...
+
+    def snapshot(self) -> Any: ...
+
+
 class DeskRuntime:
     """The desk of one :class:`~lavlink.bridge.bridge.Bridge`."""
 
-    def __init__(self, bridge: Bridge) -> None:
+    def __init__(self, bridge: DeskHost) -> None:
         self.bridge = bridge
         config = bridge.config
         self.desk = Desk(config)
@@ -96,8 +116,7 @@ class DeskRuntime:
         self._started_s = self.bridge.clock()
         if self.local_link is not None:     # first: a port in use fails the start before any thread runs
             self.local_link.start()
-            self._sub = self.local_link.subscribe(into=self.bridge._inbox, tag="local",
-                                                  accept=self.bridge._listen_filter)
+            self._sub = self.bridge.inbox_subscription(self.local_link, "local")
         if self.mirror is not None:
             self.mirror.start()
 
@@ -113,7 +132,7 @@ class DeskRuntime:
 
     def tick(self, now: float) -> None:
         """Expire threats whose ttl ran out; answer commands no cycle will carry."""
-        core = self.bridge.core
+        core = self.bridge.fleet
         for key in self.desk.expired(core.world, now):
             log.info("threat %s expired (its ttl ran out): removed", key)
             core.on_update(ThreatRemove(key))
@@ -142,7 +161,7 @@ class DeskRuntime:
         while len(self._where) > MAX_ADDRESSES:
             self._where.popitem(last=False)
         if kind in COMMANDS:
-            answers = self.desk.on_command(msg, outcome, before, self.bridge.core.world, now)
+            answers = self.desk.on_command(msg, outcome, before, self.bridge.fleet.world, now)
         elif self._for_us(msg):
             answers = self.desk.on_request(msg, self.view(now), now)
         else:
@@ -161,7 +180,7 @@ class DeskRuntime:
 
     def view(self, now: float) -> BridgeView:
         b = self.bridge
-        return BridgeView(world=b.core.world, stats=b.snapshot(), last_good=b.last_good,
+        return BridgeView(world=b.fleet.world, stats=b.snapshot(), last_good=b.last_good,
                           uptime_s=now - self._started_s, listen_signed=b.listen_link.signed,
                           vehicle_signed=b.vehicle_link.signed, fence_mirror=b.config.fence.mirror)
 
@@ -194,7 +213,7 @@ class FenceMirrorRuntime:
 
     RETRY_S = 2.0
 
-    def __init__(self, bridge: Bridge) -> None:
+    def __init__(self, bridge: DeskHost) -> None:
         import threading
 
         self.bridge = bridge
@@ -233,10 +252,13 @@ class FenceMirrorRuntime:
         from lavlink.mavlink.items import MissionType
         from lavlink.mavlink.result import MissionResult
 
-        missions = self.bridge.missions
         check_s = self.bridge.config.mission.check_interval_s or 30.0
         next_check = 0.0
         while not self._stopping.is_set():
+            missions = self.bridge.missions
+            if missions is None:                # the first vehicle is not heard yet
+                self._stopping.wait(self.RETRY_S)
+                continue
             now = _time.monotonic()
             if self.operator_items is None or now >= next_check:
                 done = missions.download(MissionType.FENCE)
@@ -256,7 +278,7 @@ class FenceMirrorRuntime:
                     self.uploaded = None        # our circles are not all there (a reboot?): upload again
                 self.operator_items = theirs
                 next_check = now + check_s
-            world = self.bridge.core.world
+            world = self.bridge.fleet.world
             fence = mirror_fence(self.operator_items, world, self.bridge.config.limits.mission_items)
             if self.uploaded is None or not same_circles(fence.circles, self.uploaded):
                 with self._lock:
@@ -289,7 +311,10 @@ class FenceMirrorRuntime:
             self._thread.join(timeout=30.0)
         if self.operator_items is None or not self.uploads:
             return
-        done = self.bridge.missions.upload(restore_items(self.operator_items), MissionType.FENCE)
+        missions = self.bridge.missions
+        if missions is None:
+            return
+        done = missions.upload(restore_items(self.operator_items), MissionType.FENCE)
         if done.result is MissionResult.ACCEPTED:
             log.info("fence mirror: the operator's fence (%d items) restored", len(self.operator_items))
         else:

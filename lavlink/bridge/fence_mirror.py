@@ -108,7 +108,8 @@ def strip_own_tracks(fence: FenceSet, own: Iterable[Circle]) -> FenceSet:
     mirror's circles, so that they are never planned around twice nor kept after their threat went."""
     own = tuple(own)
     return FenceSet(tuple(t for t in fence.tracks
-                          if not any(c.matches(deg_to_e7(t.lat_deg), deg_to_e7(t.lon_deg), t.radius_m) for c in own)))
+                          if not any(c.matches(deg_to_e7(t.lat_deg), deg_to_e7(t.lon_deg), t.radius_m) for c in own)),
+                    fence.owner)
 
 
 def restore_items(operator_items: Sequence[MissionItem]) -> tuple[MissionItem, ...]:

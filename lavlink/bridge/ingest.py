@@ -19,6 +19,7 @@ import logging
 import math
 from collections import Counter
 from dataclasses import dataclass, replace
+from collections.abc import Sequence
 from typing import Any
 
 from lavlink.bridge.config import BridgeConfig
@@ -92,8 +93,12 @@ class Ingestor:
         self.accepted: Counter[str] = Counter()
         self._rejections = CountingLog(log)
         self._sources = frozenset(config.security.sources)
+        self._homes: Sequence[LocalFrame] | None = None
 
-    def ingest(self, msg: Any, world: World, now_s: float) -> Outcome:
+    def ingest(self, msg: Any, world: World, now_s: float, homes: Sequence[LocalFrame] | None = None) -> Outcome:
+        """What ``msg`` does to ``world``. ``homes``: the homes of every vehicle a threat or target
+        may be for (a fleet's); by default ``world.home``."""
+        self._homes = homes
         kind = msg.get_type()
         handler = getattr(self, f"_on_{kind.lower()}", None)
         if handler is None:
@@ -115,10 +120,11 @@ class Ingestor:
         return self._rejections.counts()
 
     def _beyond_area(self, world: World, pos: tuple[float, float]) -> bool:
-        """Farther from home than ``limits.area_km`` (unknown until home is known: then the problem
-        builder leaves such threats out)."""
-        home = world.home
-        return home is not None and float(home.distance_m(*pos)) > self.config.limits.area_km * 1000.0
+        """Farther from every home than ``limits.area_km`` (unknown until a home is known: then the
+        problem builder leaves such threats out)."""
+        homes = self._homes if self._homes is not None else [h for h in (world.home,) if h is not None]
+        area_m = self.config.limits.area_km * 1000.0
+        return bool(homes) and all(float(home.distance_m(*pos)) > area_m for home in homes)
 
     def _from_vehicle(self, msg: Any) -> bool:
         ids = self.config.ids
@@ -224,7 +230,8 @@ class Ingestor:
         if not 0.0 <= msg.loiter_radius <= self.config.threats.max_radius_m:
             return Rejected("loiter radius out of range", "LAV_TARGET")
         radius = float(msg.loiter_radius) or self.config.mission.loiter_radius_m
-        return TargetSet(Target(pos[0], pos[1], float(msg.alt), radius))
+        # the extension field: 0 (every vehicle) from senders without it
+        return TargetSet(Target(pos[0], pos[1], float(msg.alt), radius), int(getattr(msg, "vehicle", 0)))
 
     def _on_adsb_vehicle(self, msg: Any, world: World, now_s: float) -> Outcome:
         cfg = self.config.adsb
@@ -258,9 +265,9 @@ class Ingestor:
                                         vel_east_mps=ve, stamp_s=now_s - float(msg.tslc)))
 
 
-def fence_threats(items: Any, max_radius_m: float, max_count: int | None = None) -> FenceSet:
-    """The exclusion circles of a downloaded geofence as threats (other fence items are kept out),
-    at most ``max_count`` of them (the rest is logged and ignored).
+def fence_threats(items: Any, max_radius_m: float, max_count: int | None = None, owner: int = 0) -> FenceSet:
+    """The exclusion circles of vehicle ``owner``'s downloaded geofence as threats (other fence
+    items are kept out), at most ``max_count`` of them (the rest is logged and ignored).
 
     Fences do not move, so their tracks carry no observation time: the same fence downloaded again
     is the same world, and only a changed fence wakes the triggers."""
@@ -275,9 +282,9 @@ def fence_threats(items: Any, max_radius_m: float, max_count: int | None = None)
         if isinstance(pos, str) or not _finite(item.param1) or not 0 < item.param1 <= max_radius_m:
             log.warning("fence item %d ignored: not a valid exclusion circle", item.seq)
             continue
-        tracks.append(ThreatTrack(key=f"fence:{item.seq}", source="fence", lat_deg=pos[0], lon_deg=pos[1],
+        tracks.append(ThreatTrack(key=f"fence:{owner}:{item.seq}", source="fence", lat_deg=pos[0], lon_deg=pos[1],
                                   radius_m=float(item.param1)))
-    return FenceSet(tuple(tracks))
+    return FenceSet(tuple(tracks), owner)
 
 
 class SourceRateLimiter:

@@ -1,8 +1,10 @@
 """The threat picture on disk, so that what the bridge was told survives a crash or a restart.
 
 What is kept: every threat a source reported (LAV_THREAT) or an ADS-B receiver tracked, with its
-source, position, radius, degree, velocity and the wall-clock time it was observed, and the target
-(LAV_TARGET). The vehicle's geofence is not kept: it is read from the vehicle at every start.
+source, position, radius, degree, velocity and the wall-clock time it was observed, and each
+vehicle's target (LAV_TARGET), by system id. The vehicles' geofences are not kept: they are read from
+the vehicles at every start. A file of format 1 (one vehicle) holds one target: it is restored for
+every vehicle.
 
 Expiry: a LAV_THREAT has no lifetime — it stays in force until its source removes or clears it, so it
 is restored whatever its age. An ADS-B track expires ``adsb.stale_s`` after it was last heard, on
@@ -23,27 +25,33 @@ import math
 import os
 from dataclasses import dataclass
 from pathlib import Path
+from collections.abc import Mapping
 from typing import Any
 
 from lavlink.bridge.world import Target, ThreatTrack, World
 
 log = logging.getLogger(__name__)
 
-FORMAT = 1
+FORMAT = 2
+READABLE = (1, 2)
 COALESCE_S = 0.2
 KEPT_SOURCES = ("lav", "adsb")
 
 
-def kept(world: World) -> tuple[tuple[ThreatTrack, ...], Target | None]:
-    """The part of the world the file keeps."""
-    return tuple(t for t in world.threats if t.source in KEPT_SOURCES), world.target
+Picture = tuple[tuple[ThreatTrack, ...], tuple[tuple[int, Target], ...]]
+
+
+def kept(picture: World, targets: Mapping[int, Target | None]) -> Picture:
+    """The part of the fleet's world the file keeps: the kept threats, and the targets by system id."""
+    return (tuple(t for t in picture.threats if t.source in KEPT_SOURCES),
+            tuple(sorted((s, g) for s, g in targets.items() if g is not None)))
 
 
 @dataclass(frozen=True)
 class Restored:
     threats: tuple[ThreatTrack, ...]
-    target: Target | None
-    forgotten: int          # ADS-B tracks too old to restore
+    targets: dict[int, Target]     # by system id; 0: every vehicle (a file of format 1)
+    forgotten: int                 # ADS-B tracks too old to restore
 
 
 class WorldFile:
@@ -53,16 +61,16 @@ class WorldFile:
     def __init__(self, path: Path) -> None:
         self.path = Path(path)
 
-    def save(self, world: World, now_s: float, wall_s: float) -> None:
-        threats, target = kept(world)
+    def save(self, picture: World, targets: Mapping[int, Target | None], now_s: float, wall_s: float) -> None:
+        threats, by_system = kept(picture, targets)
         data = {
             "format": FORMAT, "saved_wall_s": wall_s,
             "threats": [{"key": t.key, "source": t.source, "lat_deg": t.lat_deg, "lon_deg": t.lon_deg,
                          "radius_m": t.radius_m, "degree": t.degree, "vel_north_mps": t.vel_north_mps,
                          "vel_east_mps": t.vel_east_mps, "observed_wall_s": wall_s - (now_s - t.stamp_s)}
                         for t in threats],
-            "target": None if target is None else {"lat_deg": target.lat_deg, "lon_deg": target.lon_deg,
-                                                   "alt_m": target.alt_m, "loiter_radius_m": target.loiter_radius_m},
+            "targets": {str(s): {"lat_deg": g.lat_deg, "lon_deg": g.lon_deg, "alt_m": g.alt_m,
+                                 "loiter_radius_m": g.loiter_radius_m} for s, g in by_system},
         }
         self.path.parent.mkdir(parents=True, exist_ok=True)
         tmp = self.path.with_name(f".{self.path.name}.{os.getpid()}.tmp")
@@ -90,8 +98,8 @@ class WorldFile:
 
     @staticmethod
     def _parse(data: Any, now_s: float, wall_s: float, adsb_stale_s: float, max_count: int) -> Restored:
-        if data.get("format") != FORMAT:
-            raise ValueError(f"format {data.get('format')!r}, expected {FORMAT}")
+        if data.get("format") not in READABLE:
+            raise ValueError(f"format {data.get('format')!r}, expected one of {READABLE}")
         threats, forgotten = [], 0
         for t in data["threats"][:max_count]:
             age = wall_s - float(t["observed_wall_s"])
@@ -106,8 +114,11 @@ class WorldFile:
             threats.append(ThreatTrack(key=str(t["key"]), source=str(t["source"]), lat_deg=values[0],
                                        lon_deg=values[1], radius_m=values[2], degree=values[3],
                                        vel_north_mps=values[4], vel_east_mps=values[5], stamp_s=now_s - age))
-        target = None
-        if data.get("target") is not None:
-            g = data["target"]
-            target = Target(float(g["lat_deg"]), float(g["lon_deg"]), float(g["alt_m"]), float(g["loiter_radius_m"]))
-        return Restored(tuple(threats), target, forgotten)
+        found = {"0": data["target"]} if data.get("target") is not None else dict(data.get("targets") or {})
+        targets = {}
+        for system, g in found.items():
+            values = [float(g[k]) for k in ("lat_deg", "lon_deg", "alt_m", "loiter_radius_m")]
+            if not all(math.isfinite(v) for v in values) or not 0 <= int(system) <= 255:
+                raise ValueError(f"target of vehicle {system!r} has invalid numbers")
+            targets[int(system)] = Target(*values)
+        return Restored(tuple(threats), targets, forgotten)

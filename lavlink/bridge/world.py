@@ -14,7 +14,8 @@ from lavlink.foundations.geo import LocalFrame
 
 @dataclass(frozen=True)
 class ThreatTrack:
-    """A threat disc: ``key`` is "lav:<sysid>:<threat_id>", "adsb:<icao>" or "fence:<seq>"."""
+    """A threat disc: ``key`` is "lav:<sysid>:<threat_id>", "adsb:<icao>" or "fence:<vehicle>:<seq>"
+    (an exclusion circle of vehicle ``<vehicle>``'s geofence)."""
 
     key: str
     source: str
@@ -109,12 +110,17 @@ class ThreatsClear:
 
 @dataclass(frozen=True)
 class FenceSet:
+    """The exclusion circles of one vehicle's geofence (keys "fence:<owner>:<seq>"): they replace
+    that vehicle's earlier ones; the fences of other vehicles stay."""
+
     tracks: tuple[ThreatTrack, ...]
+    owner: int = 0
 
 
 @dataclass(frozen=True)
 class TargetSet:
     target: Target
+    system: int = 0               # the vehicle it is for (0: every vehicle)
 
 
 Update = (HomeSet | VehicleFix | HeartbeatSeen | MissionCurrentSet | ThreatUpsert | ThreatRemove
@@ -139,7 +145,7 @@ def apply(world: World, update: Update) -> World:
             return replace(world, mission_current=seq, mission_total=total)
         case HomeSet(home):
             return world if home == world.home else replace(world, home=home, version=world.version + 1)
-        case TargetSet(target):
+        case TargetSet(target, _):
             return world if target == world.target else replace(world, target=target,
                                                                  version=world.version + 1)
         case ThreatUpsert(track):
@@ -149,8 +155,10 @@ def apply(world: World, update: Update) -> World:
         case ThreatsClear(source, prefix):
             return _with_threats(world, [t for t in world.threats
                                          if t.source != source or not t.key.startswith(prefix)])
-        case FenceSet(tracks):
-            return _with_threats(world, [t for t in world.threats if t.source != "fence"] + list(tracks))
+        case FenceSet(tracks, owner):
+            prefix = f"fence:{owner}:"
+            return _with_threats(world, [t for t in world.threats if t.source != "fence" or not t.key.startswith(prefix)]
+                                 + list(tracks))
     raise TypeError(f"not a world update: {update!r}")
 
 

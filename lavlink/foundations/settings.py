@@ -6,8 +6,8 @@ expected: ``b.toml: planner.k: expected a number <= 1.0, got 2``.
 
 A settings section is a frozen dataclass whose fields carry their rule: ``n: int = setting(20,
 ge=1)``. :func:`build` is the one validator: it reads a TOML table into the dataclass, field by
-field, from the field's type (bool, int, float, str, tuples of int or str, a nested section, an
-optional section) and its :class:`Rule`; a key the dataclass does not have is refused with a
+field, from the field's type (bool, int, float, str, an optional one of these, tuples of int or
+str, a nested section, an optional section, an array of sections) and its :class:`Rule`; a key the dataclass does not have is refused with a
 "did you mean", so that a misspelt setting is never silently ignored.
 
 Why not pydantic or msgspec: both would carry the same schema, but their errors name neither the
@@ -96,17 +96,20 @@ def _rule(f: dataclasses.Field[Any]) -> Rule:
 
 
 def _kind(hint: Any) -> tuple[str, Any]:
-    """("section" | "optional section" | "tuple" | "scalar", the inner type) of a field's type."""
+    """("section" | "optional section" | "sections" | "tuple" | "scalar" | "optional scalar", the
+    inner type) of a field's type. "sections" is a TOML array of tables (``[[vehicle]]``)."""
     args = typing.get_args(hint)
     if isinstance(hint, types.UnionType) or typing.get_origin(hint) is typing.Union:
         inner = [a for a in args if a is not type(None)]
         if len(inner) == 1 and dataclasses.is_dataclass(inner[0]):
             return "optional section", inner[0]
+        if len(inner) == 1 and inner[0] in (bool, int, float, str):
+            return "optional scalar", inner[0]
         raise TypeError(f"unsupported setting type {hint!r}")
     if dataclasses.is_dataclass(hint):
         return "section", hint
     if typing.get_origin(hint) is tuple:
-        return "tuple", args[0]
+        return ("sections" if dataclasses.is_dataclass(args[0]) else "tuple"), args[0]
     return "scalar", hint
 
 
@@ -198,6 +201,13 @@ def build(cls: type, table: Any, source: str, prefix: str = "", *, keys_are: str
         value, rule = table[f.name], _rule(f)
         if kind in ("section", "optional section"):
             values[f.name] = build(inner, value, source, name)
+            continue
+        if kind == "sections":
+            if not isinstance(value, list):
+                raise ConfigError(source, name, f"an array of tables ([[{f.name}]])", type(value).__name__)
+            values[f.name] = tuple(build(inner, item, source, f"{name}[{i}]") for i, item in enumerate(value))
+            if rule.check is not None and (expected := rule.check(values[f.name])) is not None:
+                raise ConfigError(source, name, expected)
             continue
         value = _tuple(source, name, inner, value, rule) if kind == "tuple" else _scalar(source, name, inner, value, rule)
         if rule.check is not None and (expected := rule.check(value)) is not None:

@@ -4,6 +4,12 @@
 ``t_k (R_k / d)^4`` along every segment that enters threat ``k``'s circle. A path is feasible when no
 segment enters any circle. Everything is computed in the line frame, where the abscissae are fixed.
 
+With other vehicles' trajectories (:class:`~lavlink.plan.traffic.Deconfliction`, a fleet's
+prioritised planning) a path is also infeasible where it comes closer to one of them than the
+required separation, and its cost grows with the shortfall (``SEPARATION_PENALTY`` per map unit):
+feasibility-first ranking then leads the search out of the conflict as it leads it out of threats.
+A separated path's cost is exactly the threat-and-fuel cost above.
+
 Two implementations compute the same numbers: the numpy one below (``backend="numpy"``, the test
 oracle) and the numba kernels of :mod:`lavlink.plan.kernels` (``backend="numba"``, the default: the
 populations are small, so per-call overhead dominates numpy's cost).
@@ -21,10 +27,14 @@ from numpy.typing import ArrayLike, NDArray
 from lavlink.plan import kernels
 from lavlink.plan.geometry import Array, LineFrame
 from lavlink.plan.scenario import Threat
+from lavlink.plan.traffic import Deconfliction, TrafficTable, separation_violation
 
 SAMPLE_FRACTIONS = np.array([0.1, 0.3, 0.5, 0.7, 0.9])
 DISTANCE_EPS = 1e-9
 BACKENDS = ("numba", "numpy")
+#: cost per map unit of separation shortfall: 100 m short (0.1 km) costs 10, more than any detour
+#: that gives way
+SEPARATION_PENALTY = 100.0
 
 
 @dataclass(frozen=True, eq=False)
@@ -35,6 +45,7 @@ class CostParts:
     threat_cost: Array
     fuel_cost: Array
     feasible: NDArray[np.bool_]
+    separation_shortfall: Array | None = None     # map units; None without traffic
 
 
 @dataclass(frozen=True, eq=False)
@@ -53,18 +64,25 @@ class PathObjective:
     degrees: Array
     k: float = 0.5
     backend: str = "numba"
+    traffic: TrafficTable | None = None
 
     @classmethod
     def build(cls, start: ArrayLike, target: ArrayLike, threats: Sequence[Threat], n: int,
-              k: float = 0.5, backend: str = "numba") -> PathObjective:
+              k: float = 0.5, backend: str = "numba", deconfliction: Deconfliction | None = None) -> PathObjective:
         if backend not in BACKENDS:
             raise ValueError(f"unknown backend {backend!r}; expected one of {', '.join(BACKENDS)}")
         frame = LineFrame.between(start, target)
         centres = np.array([t.position for t in threats], dtype=float).reshape(-1, 2)
         along, cross = frame.to_frame(centres)
+        table = None
+        if deconfliction is not None and deconfliction.traffic:
+            # the naive box [-L/2, L/2] bounds every search space the planner uses
+            table = TrafficTable.build(deconfliction, frame, frame.length / 2)
+            table = None if table.empty else table
         return cls(frame=frame, n=n, centres_along=along, centres_cross=cross,
                    radii=np.array([t.radius for t in threats], dtype=float),
-                   degrees=np.array([t.degree for t in threats], dtype=float), k=k, backend=backend)
+                   degrees=np.array([t.degree for t in threats], dtype=float), k=k, backend=backend,
+                   traffic=table)
 
     @cached_property
     def table(self) -> PairTable:
@@ -88,6 +106,10 @@ class PathObjective:
             y = np.ascontiguousarray(np.atleast_2d(ordinates), dtype=float)
             self._check_shape(y)
             cost, _, _, infeasible = self._kernel_parts(y)
+            if self.traffic is not None:
+                short = separation_violation(self.traffic, self._xs, y)
+                cost = cost + SEPARATION_PENALTY * short
+                infeasible = infeasible | (short > 0.0)
             return cost, infeasible
         parts = self.parts(ordinates)
         return parts.cost, ~parts.feasible
@@ -126,6 +148,15 @@ class PathObjective:
             raise ValueError(f"expected ordinates of length {self.n}, got shape {y.shape}")
 
     def parts(self, ordinates: ArrayLike) -> CostParts:
+        parts = self._threat_fuel_parts(ordinates)
+        if self.traffic is None:
+            return parts
+        short = separation_violation(self.traffic, self._xs, np.atleast_2d(np.asarray(ordinates, dtype=float)))
+        return CostParts(cost=parts.cost + SEPARATION_PENALTY * short, threat_cost=parts.threat_cost,
+                         fuel_cost=parts.fuel_cost, feasible=parts.feasible & (short <= 0.0),
+                         separation_shortfall=short)
+
+    def _threat_fuel_parts(self, ordinates: ArrayLike) -> CostParts:
         y = np.atleast_2d(np.asarray(ordinates, dtype=float))
         self._check_shape(y)
         if self.backend == "numba":

@@ -24,6 +24,8 @@ from lavlink.plan.methods import METHODS
 from lavlink.plan.objective import PathObjective
 from lavlink.plan.optimize import SearchResult, StopReason, better
 from lavlink.plan.prior import SearchSpace, ThreatInFrame, free_path_space, prior_space
+from lavlink.plan.traffic import Deconfliction, Traffic, encounters
+from lavlink.plan.traffic_space import widen_for_traffic
 from lavlink.plan.visibility import FreePath, shortest_free_paths
 from lavlink.plan.scenario import Scenario, Threat
 
@@ -323,7 +325,8 @@ def plan(scenario: Scenario, n: int | None = None, method: str | None = None,
     budget = evaluations or settings.evaluations or DEFAULT_EVALUATIONS[method]
     rng = np.random.default_rng(seed)
     started = time.perf_counter()
-    objective = PathObjective.build(scenario.start, scenario.target, scenario.threats, n, k)
+    objective = PathObjective.build(scenario.start, scenario.target, scenario.threats, n, k,
+                                    deconfliction=scenario.deconfliction)
     grown: FreePath | None = None
     if method == "efwa-pk" and (prior or PRIOR).grow:
         # the certificate's exact free path and the band's grown one in one graph pass
@@ -346,9 +349,12 @@ def plan(scenario: Scenario, n: int | None = None, method: str | None = None,
     seeds: Array | None
     if method == "efwa-pk":
         space, seeds, extra = efwa_pk_space(scenario, objective, cert, pk, budget, grown)
-        bounds = space.bounds
         if warm is not None:
             seeds = np.vstack([warm, seeds])
+        if objective.traffic is not None:
+            space, seeds, more = widen_for_traffic(objective, space, seeds)
+            extra += more
+        bounds = space.bounds
     else:
         bounds = naive_bounds(objective.frame.length, n)
         seeds = warm
@@ -374,5 +380,9 @@ def warm_up() -> float:
     scenario = Scenario(name="warm-up", start=(0.0, 0.0), target=(40.0, 0.0),
                         threats=(Threat(1, (20.0, 1.0), 5.0),))
     plan(scenario, n=4, method="efwa-pk", evaluations=200, seed=0)
+    crossing = Traffic("warm-up", (0.0, 2.0), ((20.0, -20.0), (20.0, 20.0)))
+    plan(replace(scenario, deconfliction=Deconfliction((crossing,), speed=20.0, separation=2.0)), n=4,
+         method="efwa-pk", evaluations=200, seed=0)
+    encounters(np.array([[0.0, 0.0], [40.0, 0.0]]), Deconfliction((crossing,), speed=20.0, separation=2.0))
     plan(scenario, n=4, method="dp", dp_options=DPOptions(grid=11, refine_grid=7, max_passes=2))
     return time.perf_counter() - started

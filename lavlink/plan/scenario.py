@@ -16,9 +16,12 @@ import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from lavlink.foundations.settings import ConfigError, read_toml, refuse_unknown
+
+if TYPE_CHECKING:
+    from lavlink.plan.traffic import Deconfliction
 
 Point = tuple[float, float]
 
@@ -103,6 +106,8 @@ class Scenario:
     origin: Origin | None = None
     altitude_m: float = 100.0
     planner: PlannerSettings = field(default_factory=PlannerSettings)
+    #: other vehicles' trajectories to keep clear of, in time (a fleet's planning); None: none
+    deconfliction: Deconfliction | None = None
 
     @property
     def length(self) -> float:

@@ -3,8 +3,11 @@
   The lavlink dialect: common.xml plus the messages the lavlink bridge exchanges with ground stations
   and operator tools. Message ids 43000-43099 sit in a block that no dialect shipped with pymavlink
   uses (checked against pymavlink's `all` dialect): 43000-43002 are the threat, target and plan status,
-  43003-43009 the operator's side (answers to commands, the threat picture and the bridge's
-  status on request); 43010-43099 are kept for later lavlink messages.
+  43003-43010 the operator's side (answers to commands, the threat picture and the bridge's status
+  on request, one LAV_VEHICLE_STATUS per vehicle of a fleet); 43011-43099 are kept for later lavlink
+  messages. Version 4 added the fleet: LAV_TARGET.vehicle, LAV_PLAN_STATUS.vehicle and its separation
+  certificate, LAV_STATUS.vehicles_sent, LAV_VEHICLE_STATUS (all extensions or new: version-3 peers
+  still parse every frame).
   A peer without this dialect sees these frames as BAD_DATA (CRC) and routers still forward them.
 
   The operator's side, in short (lavlink/bridge/desk.py answers, lavlink/operator/ asks):
@@ -23,7 +26,7 @@
 -->
 <mavlink>
   <include>common.xml</include>
-  <version>3</version>
+  <version>4</version>
   <dialect>0</dialect>
   <enums>
     <enum name="LAV_THREAT_ACTION">
@@ -177,6 +180,8 @@
       <field type="int32_t" name="lon" units="degE7">Longitude of the target.</field>
       <field type="float" name="alt" units="m">Altitude above home.</field>
       <field type="float" name="loiter_radius" units="m">Loiter radius at the target.</field>
+      <extensions/>
+      <field type="uint8_t" name="vehicle">System id of the vehicle this target is for; 0: every vehicle of the bridge (a MAVLink 2 extension: senders without it send 0).</field>
     </message>
     <message id="43002" name="LAV_PLAN_STATUS">
       <description>Sent by the bridge after every planning cycle.</description>
@@ -190,6 +195,11 @@
       <field type="float" name="lower_bound">The cycle's certificate: (1 - k) times the shortest threat-free path length, a lower bound on the cost of every feasible path (NaN if no threat-free path exists).</field>
       <field type="float" name="gap_to_bound_pct" units="%">How far the plan's cost lies above the lower bound (NaN without a bound).</field>
       <field type="uint8_t" name="free_path_exists">1 if a threat-free path exists; with feasible = 0 the planner missed it.</field>
+      <field type="uint8_t" name="vehicle">System id of the vehicle this cycle planned for (a bridge serves several).</field>
+      <field type="float" name="separation" units="m">The separation certificate: the smallest predicted distance between this plan and any other vehicle of the bridge within the horizon (NaN: no other vehicle, or all vertically separated).</field>
+      <field type="uint8_t" name="separation_system">System id of the vehicle at that smallest distance (0: none).</field>
+      <field type="float" name="separation_time" units="s">When that smallest distance is predicted, seconds after the cycle planned (NaN: none).</field>
+      <field type="float" name="separation_required" units="m">The separation required at that moment: fleet.separation_m plus the buffer that grows with look-ahead (NaN: none).</field>
     </message>
     <message id="43003" name="LAV_ACK">
       <description>The bridge's immediate answer to a LAV_THREAT or LAV_TARGET that passed its signature check: accepted or rejected (with the reason). An accepted command is followed by one LAV_CYCLE with the same command, seq and threat_id.</description>
@@ -242,7 +252,7 @@
       <field type="uint16_t" name="count">Number of threats in the picture.</field>
       <field type="uint32_t" name="threat_id">The sender's threat_id (LAV), ICAO address (ADSB) or fence item seq (FENCE).</field>
       <field type="uint8_t" name="source" enum="LAV_THREAT_SOURCE">Where the threat came from.</field>
-      <field type="uint8_t" name="source_system">System id of the LAV_THREAT's sender (0 for other sources).</field>
+      <field type="uint8_t" name="source_system">System id of the LAV_THREAT's sender, or of the vehicle whose geofence holds the circle (FENCE); 0 for ADSB.</field>
       <field type="int32_t" name="lat" units="degE7">Latitude of the centre when last observed.</field>
       <field type="int32_t" name="lon" units="degE7">Longitude of the centre when last observed.</field>
       <field type="float" name="radius" units="m">Radius.</field>
@@ -297,6 +307,8 @@
       <field type="uint8_t" name="fence_mirror">1 if the bridge mirrors its threat picture into the vehicle's geofence.</field>
       <field type="uint8_t" name="cycles_sent">Number of LAV_CYCLEs that follow (the recent cycles).</field>
       <field type="uint8_t" name="counters_sent">Number of LAV_COUNTERs that follow.</field>
+      <extensions/>
+      <field type="uint8_t" name="vehicles_sent">Number of LAV_VEHICLE_STATUSes that follow, one per vehicle of the bridge (the vehicle fields above describe the first).</field>
     </message>
     <message id="43009" name="LAV_COUNTER">
       <description>One counter of the bridge's, in a status answer.</description>
@@ -308,6 +320,46 @@
       <field type="uint8_t" name="group" enum="LAV_COUNTER_GROUP">What it counts.</field>
       <field type="uint32_t" name="value">The count.</field>
       <field type="char[48]" name="name">The reason or counter name ("radius out of range", "listen wrong_key").</field>
+    </message>
+    <message id="43010" name="LAV_VEHICLE_STATUS">
+      <description>One vehicle of the bridge, in a status answer (after LAV_STATUS, before the LAV_CYCLEs).</description>
+      <field type="uint8_t" name="target_system">System id of the requester.</field>
+      <field type="uint8_t" name="target_component">Component id of the requester.</field>
+      <field type="uint16_t" name="request_id">request_id of the LAV_STATUS_REQUEST answered.</field>
+      <field type="uint8_t" name="index">Position in the answer (0 .. count-1, by system id).</field>
+      <field type="uint8_t" name="count">Number of vehicles in the answer.</field>
+      <field type="uint8_t" name="system">The vehicle's system id.</field>
+      <field type="uint8_t" name="link">The bridge's vehicle link it is on (1: the first --vehicle; 0: not heard yet).</field>
+      <field type="uint8_t" name="autopilot" enum="MAV_AUTOPILOT">Its autopilot (HEARTBEAT.autopilot; 255 unknown).</field>
+      <field type="uint32_t" name="custom_mode">Its HEARTBEAT.custom_mode.</field>
+      <field type="uint8_t" name="lost">1 if no heartbeat for 5 s.</field>
+      <field type="float" name="heartbeat_age" units="s">Time since its last heartbeat (NaN: none yet).</field>
+      <field type="uint8_t" name="position_valid">1 if the bridge has its position.</field>
+      <field type="float" name="position_age" units="s">Time since that position (NaN: none).</field>
+      <field type="int32_t" name="lat" units="degE7">Latitude (0 with position_valid 0).</field>
+      <field type="int32_t" name="lon" units="degE7">Longitude.</field>
+      <field type="float" name="rel_alt" units="m">Altitude above home.</field>
+      <field type="float" name="ground_speed" units="m/s">Ground speed.</field>
+      <field type="int16_t" name="mission_current">The item it flies (-1 unknown).</field>
+      <field type="uint8_t" name="state" enum="LAV_PLAN_STATE">How its last cycle ended.</field>
+      <field type="uint32_t" name="plan_cycle">Cycle of its plan in force (0: none).</field>
+      <field type="uint16_t" name="plan_items">Mission items of its plan in force.</field>
+      <field type="float" name="plan_cost">Cost of its plan in force (NaN: none).</field>
+      <field type="uint32_t" name="last_cycle">Its last cycle (0: none).</field>
+      <field type="float" name="last_cycle_age" units="s">How long ago its last cycle ended (NaN: none).</field>
+      <field type="float" name="separation" units="m">Smallest predicted distance of its plan in force to another vehicle (NaN: none).</field>
+      <field type="uint8_t" name="separation_system">The vehicle at that distance (0: none).</field>
+      <field type="float" name="separation_time" units="s">When, seconds from now (NaN: none).</field>
+      <field type="float" name="separation_required" units="m">The separation required then (NaN: none).</field>
+      <field type="int16_t" name="priority">Its priority ([[vehicle]] priority: higher plans first, the others give way).</field>
+      <field type="float" name="altitude" units="m">Its cruise altitude above home.</field>
+      <field type="uint8_t" name="target_valid">1 if it has a target.</field>
+      <field type="int32_t" name="target_lat" units="degE7">Its target's latitude.</field>
+      <field type="int32_t" name="target_lon" units="degE7">Its target's longitude.</field>
+      <field type="uint32_t" name="cycles">Its planning cycles.</field>
+      <field type="uint32_t" name="uploads_accepted">Its uploads ACCEPTED.</field>
+      <field type="uint32_t" name="uploads_failed">Its uploads that failed.</field>
+      <field type="uint32_t" name="mission_restores">Times the bridge restored its plan on it.</field>
     </message>
   </messages>
 </mavlink>
