@@ -252,7 +252,7 @@ def test_positions_beyond_the_planning_area_are_refused_and_the_frame_cannot_ali
     assert core.ingestor.rejected["beyond the planning area"] == 1 and core.world.threats == ()
     w = world_at((0.0, 0.0), (0.0, 0.0))
     w = apply(w, TargetSet(Target(-HOME[0], HOME[1] - 180.0, 120.0, 300.0)))    # the antipode of home
-    assert build_problem(w, config, 0.0) == "the target is beyond the planning area (500 km from home)"
+    assert build_problem(w, config, 0.0).startswith("the target (") and "beyond the planning area (limits.area_km = 500)" in build_problem(w, config, 0.0)
 
 
 def test_a_world_that_cannot_be_planned_is_planned_once_not_at_every_vehicle_fix() -> None:

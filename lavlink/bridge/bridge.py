@@ -72,21 +72,24 @@ class _Rounds:
         self._intents: dict[int, Intent] = {}
         self._order: tuple[int, ...] = ()
         self._known: dict[int, int] = {}
+        self._stuck: frozenset[int] = frozenset()
 
     def put(self, jobs: Sequence[Job], intents: dict[int, Intent], order: tuple[int, ...],
-            known: dict[int, int]) -> None:
+            known: dict[int, int], stuck: frozenset[int]) -> None:
         """``known``: per vehicle, the newest cycle whose plan the world thread knew of when it
-        predicted ``intents`` (a plan made since is newer than its intent there)."""
+        predicted ``intents`` (a plan made since is newer than its intent there); ``stuck``: the
+        vehicles that cannot give way, whom every plan keeps clear of."""
         with self._cond:
             for job in jobs:
                 old = self._jobs.get(job.system)
                 if old is not None and old.resync and not job.resync:
                     job = replace(job, resync=True, reasons=tuple(dict.fromkeys(old.reasons + job.reasons)))
                 self._jobs[job.system] = job
-            self._intents, self._order, self._known = intents, order, known
+            self._intents, self._order, self._known, self._stuck = intents, order, known, stuck
             self._cond.notify()
 
-    def take(self, timeout_s: float) -> tuple[list[Job], dict[int, Intent], tuple[int, ...], dict[int, int]] | None:
+    def take(self, timeout_s: float) -> tuple[list[Job], dict[int, Intent], tuple[int, ...], dict[int, int],
+                                              frozenset[int]] | None:
         with self._cond:
             if not self._jobs:
                 self._cond.wait(timeout_s)
@@ -95,7 +98,7 @@ class _Rounds:
             rank = {s: i for i, s in enumerate(self._order)}
             jobs = sorted(self._jobs.values(), key=lambda j: rank.get(j.system, len(rank)))
             self._jobs = {}
-            return jobs, self._intents, self._order, self._known
+            return jobs, self._intents, self._order, self._known, self._stuck
 
     def waiting(self, system: int) -> Job | None:
         with self._cond:
@@ -423,8 +426,10 @@ class Bridge:
             mark = PlanStatus(job.cycle, PlanState.PLANNING, math.nan, 0.0, 0, False, vehicle=job.system)
             self._send_on(rt, [mark.message(self.listen_link.mav)])
         vehicles = self.fleet.ordered()
-        self._rounds.put(jobs, self.fleet.intents(), tuple(v.system for v in vehicles),
-                         {v.system: v.planned_cycle for v in vehicles})
+        intents = self.fleet.intents()
+        stuck = self.fleet.stuck_systems(intents) - {job.system for job in jobs}
+        self._rounds.put(jobs, intents, tuple(v.system for v in vehicles),
+                         {v.system: v.planned_cycle for v in vehicles}, stuck)
 
     def _housekeeping(self, now: float) -> None:
         for system, todo in self.fleet.housekeeping(now):
@@ -487,7 +492,7 @@ class Bridge:
             got = self._rounds.take(TICK_S)
             if got is None:
                 continue
-            jobs, intents, order, known = got
+            jobs, intents, order, known, stuck = got
             # a plan made after the world thread predicted the round is what that vehicle will fly
             fresh = {s: i for s, (cycle, i) in made.items() if cycle > known.get(s, 0)}
             for job in jobs:
@@ -497,7 +502,8 @@ class Bridge:
                 if rt is None:
                     continue
                 ahead = order[:order.index(job.system)] if job.system in order else ()
-                give_way_to = [i for s in ahead if (i := fresh.get(s) or intents.get(s)) is not None]
+                keep_clear = [*ahead, *(s for s in order if s in stuck and s not in ahead and s != job.system)]
+                give_way_to = [i for s in keep_clear if (i := fresh.get(s) or intents.get(s)) is not None]
                 everyone = {**intents, **fresh}
                 try:
                     planned = self._watchdog.run(

@@ -186,6 +186,7 @@ class FleetConfig:
     max_vehicles: int = setting(16, ge=1, le=255)        # a vehicle beyond this is refused (one log line)
     discover: bool = True                                # an autopilot HEARTBEAT on a vehicle link adds a vehicle
     separation_m: float = setting(300.0, ge=0)           # horizontal separation kept at every moment of the horizon
+    plan_margin_m: float = setting(30.0, ge=0)           # plans keep this much more, so that the next prediction finds them clear
     vertical_separation_m: float = setting(100.0, gt=0)  # cruise altitudes this far apart need no horizontal separation
     speed_uncertainty: float = setting(0.02, ge=0, le=0.5)   # the buffer: +/- this fraction of each speed, times look-ahead
     check_interval_s: float = setting(1.0, gt=0)         # the predicted separation is re-checked this often
@@ -208,6 +209,9 @@ class BridgeConfig:
     vehicle: tuple[VehicleConfig, ...] = setting((), check=_distinct_systems)
 
     def __post_init__(self) -> None:
+        if len(self.vehicle) > self.fleet.max_vehicles:
+            raise ConfigError("<bridge config>", "vehicle", f"at most fleet.max_vehicles = {self.fleet.max_vehicles} "
+                              "[[vehicle]] tables", len(self.vehicle))
         if self.planner.watchdog_s <= self.planner.timeout_s:
             raise ConfigError("<bridge config>", "planner.watchdog_s", f"a number > planner.timeout_s "
                               f"({self.planner.timeout_s})", self.planner.watchdog_s)
@@ -221,7 +225,12 @@ def unsigned_config(config: BridgeConfig) -> BridgeConfig:
 
 def parse_bridge_config(data: dict[str, Any], source: str = "<bridge config>") -> BridgeConfig:
     """The settings of a parsed TOML file (``source`` names it in errors)."""
-    config: BridgeConfig = build(BridgeConfig, data, source, keys_are="table")
+    try:
+        config: BridgeConfig = build(BridgeConfig, data, source, keys_are="table")
+    except ConfigError as exc:
+        if exc.source != "<bridge config>":
+            raise
+        raise ConfigError(source, exc.field_name, exc.expected, exc.got) from None   # a rule across sections
     return config
 
 

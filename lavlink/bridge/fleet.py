@@ -21,8 +21,10 @@ commands to cycles by it).
 
 Who gives way: vehicles are ordered by ``priority`` (higher first), then by system id (lower
 first). A vehicle's plan keeps clear of the trajectories of every vehicle before it
-(:mod:`lavlink.bridge.intent`); :meth:`FleetCore.separation_check` re-predicts every pair from the
-latest fixes and makes the later vehicle of a pair whose separation broke plan again.
+(:mod:`lavlink.bridge.intent`), and of every vehicle that cannot give way (:meth:`FleetVehicle.stuck`:
+one that flies no plan and has none coming). :meth:`FleetCore.separation_check` re-predicts every
+pair from the latest fixes and makes the vehicle that gives way plan again: the later one, unless it
+is stuck.
 """
 
 from __future__ import annotations
@@ -85,6 +87,11 @@ class FleetVehicle:
     def order(self) -> tuple[int, int]:
         """Sort key: who plans first (the others give way to it)."""
         return -self.declared.priority, self.declared.system
+
+    def stuck(self, intent: Intent | None) -> bool:
+        """It flies no plan of the bridge's and none is coming (its target is unreachable, it is
+        lost, it holds): it cannot give way, so the others keep clear of it whatever their priority."""
+        return intent is not None and not intent.flying_plan and self.planned is None and not self.core.busy()
 
     def intent(self) -> Intent | None:
         world = self.core.world
@@ -317,10 +324,15 @@ class FleetCore:
                 s = closest(b, a, self.config, first.core.world.home, now)
                 if s.kept:
                     continue
-                broken.append((later.system, first.system, s))
-                if not later.core.busy() and now - later.gave_way_s >= GIVE_WAY_AGAIN_S \
-                        and later.core.plan_in_force is not None:
-                    later.gave_way_s = now
-                    later.core.demand(f"separation from vehicle {first.system}", now)
+                gives, to = (first, later) if later.stuck(b) and not first.stuck(a) else (later, first)
+                broken.append((gives.system, to.system, s))
+                if not gives.core.busy() and now - gives.gave_way_s >= GIVE_WAY_AGAIN_S \
+                        and gives.core.plan_in_force is not None:
+                    gives.gave_way_s = now
+                    gives.core.demand(f"separation from vehicle {to.system}", now)
         return broken
+
+    def stuck_systems(self, intents: dict[int, Intent]) -> frozenset[int]:
+        """The vehicles that cannot give way now (see :meth:`FleetVehicle.stuck`)."""
+        return frozenset(v.system for v in self.vehicles.values() if v.stuck(intents.get(v.system)))
 

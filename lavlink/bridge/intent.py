@@ -116,7 +116,9 @@ def growth_per_s(config: BridgeConfig, speed_a_mps: float, speed_b_mps: float) -
 def deconfliction(problem: PlanningProblem, own_altitude_m: float, others: Iterable[Intent], config: BridgeConfig,
                   now_s: float, loiter_radius_m: float) -> Deconfliction | None:
     """What the plan of ``problem`` must keep clear of: the intents of ``others`` within the
-    vertical separation of ``own_altitude_m`` (None: nothing to keep clear of)."""
+    vertical separation of ``own_altitude_m`` (None: nothing to keep clear of). Plans keep
+    ``fleet.plan_margin_m`` more than the separation the re-check asks for, so that a vehicle that
+    just gave way is not found short by the next prediction, a second later."""
     unit = problem.unit_m
     near = [o for o in others if abs(o.altitude_m - own_altitude_m) < config.fleet.vertical_separation_m]
     if not near or config.fleet.separation_m <= 0:
@@ -127,7 +129,7 @@ def deconfliction(problem: PlanningProblem, own_altitude_m: float, others: Itera
     if problem.escaping:
         delay = float(np.hypot(*(np.asarray(problem.scenario.start) * unit - start_en_m(problem)))) / speed
     return Deconfliction(traffic=tuple(o.in_frame(problem.home, unit, now_s) for o in near), speed=speed / unit,
-                         separation=config.fleet.separation_m / unit,
+                         separation=(config.fleet.separation_m + config.fleet.plan_margin_m) / unit,
                          growth_per_s=growth_per_s(config, speed, fastest) / unit,
                          horizon_s=config.replan.horizon_s, start_delay_s=delay,
                          loiter_radius=loiter_radius_m / unit)

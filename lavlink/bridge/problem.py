@@ -131,10 +131,11 @@ def build_problem(world: World, config: BridgeConfig, now_s: float) -> PlanningP
     assert world.home is not None and world.vehicle is not None and world.target is not None
     home, unit = world.home, config.planner.unit_m
     area_m = config.limits.area_km * 1000.0
-    if float(home.distance_m(world.vehicle.lat_deg, world.vehicle.lon_deg)) > area_m:
-        return f"the vehicle is beyond the planning area ({config.limits.area_km:g} km from home)"
-    if float(home.distance_m(world.target.lat_deg, world.target.lon_deg)) > area_m:
-        return f"the target is beyond the planning area ({config.limits.area_km:g} km from home)"
+    for what, lat, lon in (("vehicle", world.vehicle.lat_deg, world.vehicle.lon_deg),
+                           ("target", world.target.lat_deg, world.target.lon_deg)):
+        if (away := float(home.distance_m(lat, lon))) > area_m:
+            return (f"the {what} ({lat:.6f}, {lon:.6f}) is {away / 1000:.0f} km from home, beyond the planning "
+                    f"area (limits.area_km = {config.limits.area_km:g})")
     vehicle = home.point_en(world.vehicle.lat_deg, world.vehicle.lon_deg)
     target = home.point_en(world.target.lat_deg, world.target.lon_deg)
     if float(np.hypot(*(target - vehicle))) < 1.0:

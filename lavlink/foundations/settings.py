@@ -37,6 +37,7 @@ class ConfigError(ValueError):
         self.source = source
         self.field_name = field_name
         self.expected = expected
+        self.got = got
         detail = f"{source}: {field_name}: expected {expected}"
         if got is not None:
             detail += f", got {got!r}"
