@@ -29,8 +29,10 @@ test: $(STAMP)
 test-fast: $(STAMP)
 	PYTHONDONTWRITEBYTECODE= $(PY) -m pytest -q -n 2 -m "not e2e and not slow and not cluster"
 
+# the single vehicle through the paper's threats, then three vehicles crossing through one centre
 demo: $(STAMP)
 	$(VENV)/bin/lavlink demo --out demo-out
+	$(VENV)/bin/lavlink demo --vehicles 3 --out demo-out
 
 bench: $(STAMP)
 	$(VENV)/bin/lavlink bench all --quick --out bench-out

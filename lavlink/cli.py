@@ -87,6 +87,10 @@ def _cmd_bench(args: argparse.Namespace) -> int:
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:
+    if args.vehicles > 1:
+        from lavlink.demo.fleet import FleetDemoOptions, run_fleet_demo
+
+        return run_fleet_demo(Path(args.out), FleetDemoOptions(vehicles=args.vehicles))
     from lavlink.demo.single import run_demo
 
     return run_demo(Path(args.out))
@@ -142,6 +146,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     d = sub.add_parser("demo", help="the main job, end to end")
     d.add_argument("--out", default="demo-out")
+    d.add_argument("--vehicles", type=int, default=1, choices=range(1, 9), metavar="N",
+                   help="N > 1: N vehicles crossing through a common centre, one bridge (1..8; default 1)")
     d.set_defaults(func=_cmd_demo)
     return parser
 

@@ -37,6 +37,7 @@ from typing import Any
 
 from lavlink.bridge.config import BridgeConfig, TargetConfig
 from lavlink.bridge.core import HOUSEKEEPING_S, CycleOutcome, Job, PlanState, plan_job
+from lavlink.bridge.desk_fleet import VehicleView
 from lavlink.bridge.desk_runtime import DeskRuntime
 from lavlink.bridge.fleet import FleetCore, FleetVehicle
 from lavlink.bridge.ingest import SourceRateLimiter
@@ -322,6 +323,16 @@ class Bridge:
         total.signing = {link.name: st for link in (self.listen_link, *self.vehicle_links)
                          if (st := link.signing_stats()) is not None}
         return total
+
+    def vehicle_views(self, now: float) -> tuple[VehicleView, ...]:
+        """Every vehicle as a status answer reports it (world thread)."""
+        out = []
+        for v in self.fleet.ordered():
+            rt = self.vehicle(v.system)
+            out.append(VehicleView(v.system, v.link, v.core.world, rt.snapshot() if rt else BridgeStats(),
+                                   rt.last_good if rt else None, v.core.vehicle_lost, v.declared.priority,
+                                   v.config.mission.altitude_m))
+        return tuple(out)
 
     # --- the listen link's reader thread -------------------------------------------------------------
 

@@ -33,6 +33,7 @@ from dataclasses import dataclass, replace
 from typing import Any
 
 from lavlink.bridge.config import BridgeConfig
+from lavlink.bridge.desk_fleet import VehicleItem, VehicleView, vehicle_items, vehicle_message
 from lavlink.bridge.ingest import Rejected
 from lavlink.bridge.problem import missing_input
 from lavlink.bridge.world import ThreatTrack, World
@@ -174,6 +175,7 @@ class StatusAnswer:
     fence_mirror: bool
     cycles_sent: int
     counters_sent: int
+    vehicles_sent: int = 0
 
 
 @dataclass(frozen=True)
@@ -189,7 +191,7 @@ class CounterItem:
     value: int
 
 
-Answer = Ack | CycleReport | ThreatItem | StatusAnswer | CounterItem
+Answer = Ack | CycleReport | ThreatItem | StatusAnswer | CounterItem | VehicleItem
 
 
 @dataclass(frozen=True)
@@ -213,6 +215,7 @@ class BridgeView:
     listen_signed: bool
     vehicle_signed: bool
     fence_mirror: bool = False
+    vehicles: tuple[VehicleView, ...] = ()     # every vehicle of the fleet (LAV_VEHICLE_STATUS)
 
 
 @dataclass
@@ -394,6 +397,7 @@ class Desk:
         cycles = [replace(c, request_id=request_id, index=i, count=len(cycles)) for i, c in enumerate(cycles)]
         counters = _counters(s)[:MAX_COUNTERS]
         items = [CounterItem(target, request_id, i, len(counters), g, name, v) for i, (g, name, v) in enumerate(counters)]
+        fleet = vehicle_items(list(view.vehicles), target, request_id, now_s, self._ended)
         v = w.vehicle
         plan = good.result if good is not None else None
         answer = StatusAnswer(
@@ -415,8 +419,8 @@ class Desk:
             rejected=sum(s.rejected.values()), dropped=sum(s.dropped.values()),
             signing_rejected=sum(st.rejected for st in s.signing.values()),
             listen_signed=view.listen_signed, vehicle_signed=view.vehicle_signed, fence_mirror=view.fence_mirror,
-            cycles_sent=len(cycles), counters_sent=len(items))
-        return [answer, *cycles, *items]
+            cycles_sent=len(cycles), counters_sent=len(items), vehicles_sent=len(fleet))
+        return [answer, *fleet, *cycles, *items]
 
 
 # --- helpers -------------------------------------------------------------------------------------
@@ -546,7 +550,9 @@ def to_mavlink(answer: Answer, mav: Any) -> Any:
             max(-1, min(a.mission_current, 0x7FFF)), deg_to_e7(a.target_lat_deg), deg_to_e7(a.target_lon_deg),
             int(a.target_valid), a.plan_cycle, min(a.plan_items, 0xFFFF), _f(a.plan_cost),
             a.rejected & 0xFFFFFFFF, a.dropped & 0xFFFFFFFF, a.signing_rejected & 0xFFFFFFFF, int(a.listen_signed),
-            int(a.vehicle_signed), int(a.fence_mirror), a.cycles_sent, a.counters_sent)
+            int(a.vehicle_signed), int(a.fence_mirror), a.cycles_sent, a.counters_sent, a.vehicles_sent)
+    if isinstance(a, VehicleItem):
+        return vehicle_message(a, mav)
     if isinstance(a, CounterItem):
         return mav.MAVLink_lav_counter_message(ts, tc, a.request_id & 0xFFFF, a.index, a.count, a.group,
                                                a.value & 0xFFFFFFFF, _text(a.name, 48))

@@ -87,6 +87,8 @@ class DeskHost(Protocol):
 
     def snapshot(self) -> Any: ...
 
+    def vehicle_views(self, now: float) -> Any: ...
+
 
 class DeskRuntime:
     """The desk of one :class:`~lavlink.bridge.bridge.Bridge`."""
@@ -180,7 +182,7 @@ class DeskRuntime:
 
     def view(self, now: float) -> BridgeView:
         b = self.bridge
-        return BridgeView(world=b.fleet.world, stats=b.snapshot(), last_good=b.last_good,
+        return BridgeView(world=b.fleet.world, stats=b.snapshot(), last_good=b.last_good, vehicles=b.vehicle_views(now),
                           uptime_s=now - self._started_s, listen_signed=b.listen_link.signed,
                           vehicle_signed=b.vehicle_link.signed, fence_mirror=b.config.fence.mirror)
 

@@ -43,7 +43,7 @@ from lavlink.mavlink.signing import SigningConfig, generate_key, load_key  # noq
 
 log = logging.getLogger(__name__)
 
-PAPER_SCENARIO = Path(__file__).resolve().parent.parent / "configs" / "paper-table1.toml"
+PAPER_SCENARIO = Path(__file__).resolve().parents[2] / "configs" / "paper-table1.toml"
 
 
 @dataclass(frozen=True)
