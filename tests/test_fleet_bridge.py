@@ -146,3 +146,31 @@ def test_a_target_beyond_the_planning_area_is_one_clear_line_and_the_other_vehic
         note = next(o.note for o in fleet.bridge.snapshot(2).outcomes if "beyond" in o.note)
         assert "target (48.900000, 8.550000) is 169 km from home" in note and "limits.area_km = 100" in note
         assert fleet.bridge.vehicle(2).last_good is None and fleet.vehicles[1].mission() == ()   # type: ignore[union-attr]
+
+
+def test_lavlink_bridge_takes_one_vehicle_link_per_repeated_vehicle_option(tmp_path: Path) -> None:
+    """The command line as an operator types it: two --vehicle URLs, a target for both, one bridge."""
+    import subprocess
+    import sys
+
+    from lavlink_sim.vehicle import SitlVehicle, VehicleOptions
+
+    from tests.fleet_helpers import geo
+
+    homes, targets = crossing(2)
+    cfg = tmp_path / "fleet.toml"
+    cfg.write_text("[security]\nsign_listen = false\n[fleet]\nseparation_m = 300\n")
+    vehicles = [SitlVehicle(VehicleOptions(home=(*geo(*h), 488.0), sysid=s, speed_mps=25.0, speedup=5.0)).start()
+                for s, h in zip((1, 2), homes)]
+    try:
+        lat, lon = geo(*targets[0])
+        proc = subprocess.run([sys.executable, "-m", "lavlink.cli", "bridge", "--config", str(cfg),
+                               "--vehicle", vehicles[0].url, "--vehicle", vehicles[1].url,
+                               "--listen", "udpin:127.0.0.1:0", "--target", f"{lat:.7f},{lon:.7f}",
+                               "--duration", "4"], capture_output=True, text=True, timeout=60)
+        assert proc.returncode == 0, proc.stderr[-2000:]
+        assert all(len(v.mission()) >= 2 for v in vehicles), proc.stderr[-2000:]
+        assert "vehicle 2: " in proc.stderr and "2 vehicles" in proc.stderr
+    finally:
+        for v in vehicles:
+            v.stop()

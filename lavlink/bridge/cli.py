@@ -39,10 +39,13 @@ def parse_latlon(text: str) -> tuple[float, float]:
 
 def add_bridge_parser(sub: Any) -> None:
     p = sub.add_parser("bridge", help="run the mission-planning bridge (Ctrl-C stops it)")
-    p.add_argument("--vehicle", required=True, help="link to the autopilot, e.g. udpout:127.0.0.1:14550")
+    p.add_argument("--vehicle", required=True, action="append", metavar="URL",
+                   help="link to the autopilot(s), e.g. udpout:127.0.0.1:14550; repeat it for one link per vehicle "
+                        "(one link may carry several autopilots, each with its own system id)")
     p.add_argument("--listen", required=True, help="where threat sources and GCSs connect, e.g. udpin:0.0.0.0:14560")
     p.add_argument("--config", type=Path, default=None, help="bridge settings (configs/bridge.toml)")
-    p.add_argument("--target", type=parse_latlon, default=None, metavar="LAT,LON")
+    p.add_argument("--target", type=parse_latlon, default=None, metavar="LAT,LON",
+                   help="where to fly: every vehicle without a target of its own ([[vehicle]] target)")
     p.add_argument("--log", type=Path, default=None, metavar="FILE.tlog",
                    help="telemetry log of both links (what the bridge sent and received)")
     p.add_argument("--duration", type=float, default=None, help="stop after this many seconds")
@@ -147,10 +150,14 @@ def run_bridge(args: argparse.Namespace) -> int:
         status = StatusLine(every_s=30.0)
         while not stop.wait(1.0):
             s = bridge.snapshot()
-            status.show(f"[bridge] {time.monotonic() - started:6.0f} s  threats {len(bridge.world.threats):3d}  "
+            n = len(bridge.fleet.vehicles)
+            lost = [v.system for v in bridge.fleet.vehicles.values() if v.core.vehicle_lost]
+            who = f"  {n} vehicles" if n > 1 else ""
+            gone = (f"  VEHICLE{'S' if len(lost) > 1 else ''} LOST{' ' + ', '.join(map(str, lost)) if n > 1 else ''}"
+                    if lost else "")
+            status.show(f"[bridge] {time.monotonic() - started:6.0f} s{who}  threats {len(bridge.fleet.picture.threats):3d}  "
                         f"replans {s.cycles:4d}  accepted {s.uploads_accepted:4d}  "
-                        f"rejected {sum(s.rejected.values()):4d}  {PlanState.NAMES[s.state]}"
-                        f"{'  VEHICLE LOST' if s.vehicle_lost else ''}")
+                        f"rejected {sum(s.rejected.values()):4d}  {PlanState.NAMES[s.state]}{gone}")
             if args.duration is not None and time.monotonic() - started >= args.duration:
                 break
         status.close()
