@@ -43,7 +43,7 @@ from lavlink.replay.flown import closest_flown, flown_tracks
 CENTRE = LocalFrame(47.397742, 8.545594, 488.0)
 SIZES = (1, 3, 10, 30)
 QUICK_SIZES = (1, 3)
-SPACING_M = 500.0                 # between neighbours on the circle
+SPACING_M = 1300.0                # between neighbours: room for two loiters (300 m) and the separation
 CHORD_DEG = 135.0                 # each flies to the point this far round the circle: routes cross
 THREAT_RADIUS_M = 250.0
 COLUMNS = ["vehicles", "threats", "affected_mean", "accepted_p50_ms", "accepted_p90_ms", "round_p50_ms",

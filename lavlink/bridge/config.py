@@ -188,7 +188,8 @@ class FleetConfig:
     separation_m: float = setting(300.0, ge=0)           # horizontal separation kept at every moment of the horizon
     plan_margin_m: float = setting(30.0, ge=0)           # plans keep this much more, so that the next prediction finds them clear
     vertical_separation_m: float = setting(100.0, gt=0)  # cruise altitudes this far apart need no horizontal separation
-    speed_uncertainty: float = setting(0.02, ge=0, le=0.5)   # the buffer: +/- this fraction of each speed, times look-ahead
+    speed_uncertainty: float = setting(0.02, ge=0, le=0.5)   # the buffer: +/- this fraction of each speed, times look-ahead ...
+    buffer_max_m: float = setting(200.0, ge=0)           # ... up to this (predictions are renewed every check_interval_s)
     check_interval_s: float = setting(1.0, gt=0)         # the predicted separation is re-checked this often
 
 

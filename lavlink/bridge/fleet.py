@@ -33,7 +33,7 @@ import itertools
 import logging
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 from lavlink.bridge.config import BridgeConfig, TargetConfig, VehicleConfig
@@ -49,6 +49,7 @@ log = logging.getLogger(__name__)
 
 SHARED = ("LAV_THREAT", "LAV_TARGET", "ADSB_VEHICLE")
 GIVE_WAY_AGAIN_S = 3.0        # a vehicle that gave way is not asked again sooner (its new plan is on its way)
+NO_WORSE_M = 50.0             # a known shortfall is not replanned for unless it grows by more than this
 
 
 def vehicle_settings(config: BridgeConfig, vehicle: VehicleConfig) -> BridgeConfig:
@@ -78,6 +79,7 @@ class FleetVehicle:
     planned: Mission | None = None    # a plan made for it and on its way to the vehicle ...
     planned_cycle: int = 0            # ... in this cycle
     gave_way_s: float = -math.inf
+    known_short: dict[int, float] = field(default_factory=dict)   # its plan in force is this short of each (m)
 
     @property
     def system(self) -> int:
@@ -262,6 +264,8 @@ class FleetCore:
             return
         if outcome.job.cycle >= vehicle.planned_cycle:
             vehicle.planned = None       # on the vehicle (plan_in_force), or not: it flies the old one
+        if outcome.on_vehicle:
+            vehicle.known_short = {s.system: s.margin_m for s in outcome.separation if not s.kept}
         vehicle.core.on_outcome(outcome)
 
     def on_planned(self, system: int, cycle: int, mission: Mission | None) -> None:
@@ -326,6 +330,11 @@ class FleetCore:
                     continue
                 gives, to = (first, later) if later.stuck(b) and not first.stuck(a) else (later, first)
                 broken.append((gives.system, to.system, s))
+                # a plan that was already the least short one there was: asking again would only
+                # upload the same shortfall every few seconds, unless it got worse
+                known = gives.known_short.get(to.system)
+                if known is not None and s.margin_m >= known - NO_WORSE_M:
+                    continue
                 if not gives.core.busy() and now - gives.gave_way_s >= GIVE_WAY_AGAIN_S \
                         and gives.core.plan_in_force is not None:
                     gives.gave_way_s = now

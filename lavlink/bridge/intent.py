@@ -131,7 +131,7 @@ def deconfliction(problem: PlanningProblem, own_altitude_m: float, others: Itera
     return Deconfliction(traffic=tuple(o.in_frame(problem.home, unit, now_s) for o in near), speed=speed / unit,
                          separation=(config.fleet.separation_m + config.fleet.plan_margin_m) / unit,
                          growth_per_s=growth_per_s(config, speed, fastest) / unit,
-                         horizon_s=config.replan.horizon_s, start_delay_s=delay,
+                         buffer_max=config.fleet.buffer_max_m / unit, horizon_s=config.replan.horizon_s, start_delay_s=delay,
                          loiter_radius=loiter_radius_m / unit)
 
 
@@ -159,7 +159,7 @@ def closest(a: Intent, b: Intent, config: BridgeConfig, frame: LocalFrame, now_s
     if config.fleet.separation_m <= 0:      # deconfliction off: the distance alone, nothing required
         ta, tb = replace(ta, tail_radius=0.0), replace(tb, tail_radius=0.0)
     e = closest_encounter(ta, tb, config.fleet.separation_m, growth_per_s(config, a.speed_mps, b.speed_mps),
-                          config.replan.horizon_s)
+                          config.replan.horizon_s, config.fleet.buffer_max_m)
     return Separation(b.system, e.distance, e.at_s, e.required, e.margin)
 
 

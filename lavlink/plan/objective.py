@@ -18,7 +18,7 @@ populations are small, so per-call overhead dominates numpy's cost).
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import cached_property
 
 import numpy as np
@@ -65,6 +65,7 @@ class PathObjective:
     k: float = 0.5
     backend: str = "numba"
     traffic: TrafficTable | None = None
+    _deconfliction: Deconfliction | None = None
 
     @classmethod
     def build(cls, start: ArrayLike, target: ArrayLike, threats: Sequence[Threat], n: int,
@@ -82,7 +83,16 @@ class PathObjective:
         return cls(frame=frame, n=n, centres_along=along, centres_cross=cross,
                    radii=np.array([t.radius for t in threats], dtype=float),
                    degrees=np.array([t.degree for t in threats], dtype=float), k=k, backend=backend,
-                   traffic=table)
+                   traffic=table, _deconfliction=deconfliction)
+
+    def narrowed(self, bounds: Array) -> PathObjective:
+        """The same objective for a search within ``bounds`` ((n, 2) ordinates): traffic that can come
+        near no path of the box is left out of the kernel (it cannot change a cost there)."""
+        if self.traffic is None or self._deconfliction is None:
+            return self
+        reach = float(np.max(np.abs(bounds)))
+        table = TrafficTable.build(self._deconfliction, self.frame, reach)
+        return replace(self, traffic=None if table.empty else table)
 
     @cached_property
     def table(self) -> PairTable:

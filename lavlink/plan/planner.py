@@ -354,6 +354,7 @@ def plan(scenario: Scenario, n: int | None = None, method: str | None = None,
         if objective.traffic is not None:
             space, seeds, more = widen_for_traffic(objective, space, seeds)
             extra += more
+            objective = objective.narrowed(space.bounds)
         bounds = space.bounds
     else:
         bounds = naive_bounds(objective.frame.length, n)

@@ -8,11 +8,13 @@ trajectory comes from the coded path: waypoint ``W_j`` is reached at ``T_j = del
 
 The separation a path must keep from traffic ``k`` at look-ahead ``t`` seconds is
 
-    required_k(t) = separation + growth_per_s * t  (+ either side's loiter radius once it loiters)
+    required_k(t) = separation + min(growth_per_s * t, buffer_max)  (+ either side's loiter radius once it loiters)
 
 The growth is the buffer for what is flown rather than planned: a speed error of ±ε moves a vehicle
 ±ε·v·t along its track by time ``t``, so two vehicles drift apart in time by up to ε(v_i + v_j)·t.
-Beyond ``horizon_s`` nothing is checked (the bridge replans long before).
+The buffer stops growing at ``buffer_max``: the bridge re-predicts every vehicle from its latest fix
+every second, so far ahead only the drift until the next prediction has to be covered, not the whole
+look-ahead's. Beyond ``horizon_s`` nothing is checked (the bridge replans long before).
 
 Between consecutive knots of either trajectory both move linearly, so their distance is the norm of
 a linear function of time and its minimum over the interval has a closed form. The required
@@ -27,6 +29,7 @@ separation certificate the bridge reports with every plan.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -64,7 +67,8 @@ class Deconfliction:
     traffic: tuple[Traffic, ...]
     speed: float                       # own ground speed, map units per second
     separation: float                  # required at look-ahead 0
-    growth_per_s: float = 0.0          # added per second of look-ahead
+    growth_per_s: float = 0.0          # added per second of look-ahead ...
+    buffer_max: float = math.inf       # ... up to this
     horizon_s: float = 600.0
     start_delay_s: float = 0.0         # the own vehicle reaches the coded start this long from now
     loiter_radius: float = 0.0         # the own vehicle's loiter at the target
@@ -72,8 +76,8 @@ class Deconfliction:
     def __post_init__(self) -> None:
         if not self.speed > 0:
             raise ValueError("speed must be > 0")
-        if self.separation < 0 or self.growth_per_s < 0 or not self.horizon_s > 0:
-            raise ValueError("separation and growth must be >= 0, the horizon > 0")
+        if self.separation < 0 or self.growth_per_s < 0 or self.buffer_max < 0 or not self.horizon_s > 0:
+            raise ValueError("separation, growth and buffer must be >= 0, the horizon > 0")
 
 
 @dataclass(frozen=True)
@@ -109,13 +113,14 @@ class TrafficTable:
     separation: float
     growth: float
     horizon: float
+    cap: float
     delay: float
     own_tail: float
     kept_out: tuple[str, ...] = field(default=())
 
     @classmethod
     def build(cls, d: Deconfliction, frame: LineFrame, cross_reach: float) -> TrafficTable:
-        worst = d.separation + d.growth_per_s * d.horizon_s + d.loiter_radius
+        worst = d.separation + min(d.growth_per_s * d.horizon_s, d.buffer_max) + d.loiter_radius
         ptr, ts, al, cr, tails, names, out = [0], [], [], [], [], [], []
         for tr in d.traffic:
             along, cross = frame.to_frame(np.asarray(tr.points, dtype=float).reshape(-1, 2))
@@ -131,7 +136,7 @@ class TrafficTable:
         return cls(ptr=np.asarray(ptr, dtype=np.int64), t=np.asarray(ts, dtype=float),
                    a=np.asarray(al, dtype=float), c=np.asarray(cr, dtype=float),
                    tail=np.asarray(tails, dtype=float), names=tuple(names), speed=d.speed,
-                   separation=d.separation, growth=d.growth_per_s, horizon=d.horizon_s,
+                   separation=d.separation, growth=d.growth_per_s, horizon=d.horizon_s, cap=d.buffer_max,
                    delay=d.start_delay_s, own_tail=d.loiter_radius, kept_out=tuple(out))
 
     @property
@@ -160,23 +165,23 @@ def separation_violation(table: TrafficTable, xs: Array, ordinates: NDArray[np.f
         from lavlink.plan.traffic_kernels import population_violation
 
         population_violation(y, np.ascontiguousarray(xs, dtype=float), table.ptr, table.t, table.a, table.c,
-                             table.tail, table.speed, table.separation, table.growth, table.horizon, table.delay,
-                             table.own_tail, out)
+                             table.tail, table.speed, table.separation, table.growth, table.horizon, table.cap,
+                             table.delay, table.own_tail, out)
     return out
 
 
-def closest_encounter(a: Traffic, b: Traffic, separation: float, growth_per_s: float, horizon_s: float
-                      ) -> Encounter:
+def closest_encounter(a: Traffic, b: Traffic, separation: float, growth_per_s: float, horizon_s: float,
+                      buffer_max: float = math.inf) -> Encounter:
     """The closest approach of two trajectories timed from now, within the horizon, and the
-    separation due then (``separation + growth_per_s · t``, plus each one's tail radius once it
-    loiters). Knots before now are passed over: a trajectory may begin in the past."""
+    separation due then (``separation + min(growth_per_s · t, buffer_max)``, plus each one's tail
+    radius once it loiters). Knots before now are passed over: a trajectory may begin in the past."""
     from lavlink.plan.traffic_kernels import pair_walk
 
     pa = np.asarray(a.points, dtype=float).reshape(-1, 2)
     pb = np.asarray(b.points, dtype=float).reshape(-1, 2)
     worst, at, dist, req = pair_walk(np.asarray(a.times_s, dtype=float), pa[:, 0].copy(), pa[:, 1].copy(), 0,
                                      len(pb), np.asarray(b.times_s, dtype=float), pb[:, 0].copy(), pb[:, 1].copy(),
-                                     b.tail_radius, a.tail_radius, separation, growth_per_s, horizon_s)
+                                     b.tail_radius, a.tail_radius, separation, growth_per_s, horizon_s, buffer_max)
     return Encounter(b.name, float(dist), float(at), float(req), float(worst))
 
 
@@ -190,7 +195,8 @@ def encounters(waypoints: NDArray[np.float64], d: Deconfliction) -> tuple[Encoun
     """The closest approach of the path through ``waypoints`` (map units, start first, target
     last) to every traffic vehicle of ``d``: the separation certificate of a plan."""
     own = path_traffic(waypoints, d)
-    return tuple(closest_encounter(own, tr, d.separation, d.growth_per_s, d.horizon_s) for tr in d.traffic)
+    return tuple(closest_encounter(own, tr, d.separation, d.growth_per_s, d.horizon_s, d.buffer_max)
+                 for tr in d.traffic)
 
 
 def trajectory(points: NDArray[np.float64], speed: float, start_s: float = 0.0) -> tuple[float, ...]:

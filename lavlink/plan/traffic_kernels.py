@@ -13,10 +13,11 @@ from numba import njit
 @njit(cache=True)
 def pair_walk(ot: np.ndarray, oa: np.ndarray, oc: np.ndarray, t0: int, t1: int, tt: np.ndarray,
               ta: np.ndarray, tc: np.ndarray, tail: float, own_tail: float, sep: float, growth: float,
-              horizon: float) -> tuple[float, float, float, float]:
+              horizon: float, cap: float) -> tuple[float, float, float, float]:
     """The own trajectory (knots ot/oa/oc) against traffic knots [t0, t1): (the smallest margin
     (distance minus required, the requirement taken at each interval's end), the time of the
-    closest approach, the distance then, the separation required then)."""
+    closest approach, the distance then, the separation required then). The buffer grows by
+    ``growth`` per second of look-ahead, up to ``cap``."""
     n_own = ot.size
     i = 0
     j = t0
@@ -76,7 +77,7 @@ def pair_walk(ot: np.ndarray, oa: np.ndarray, oc: np.ndarray, t0: int, t1: int, 
         ey = da_c + s * dd_c
         dist = np.sqrt(ex * ex + ey * ey)
         at = t + s * (tn - t)
-        req = sep + growth * tn
+        req = sep + min(growth * tn, cap)
         if i + 1 >= n_own and t >= ot[n_own - 1]:
             req += own_tail                 # arrived: it loiters round its last point
         if j + 1 > last_j and t >= tt[last_j]:
@@ -86,7 +87,7 @@ def pair_walk(ot: np.ndarray, oa: np.ndarray, oc: np.ndarray, t0: int, t1: int, 
         if dist < best_d:
             best_t = at
             best_d = dist
-            best_req = req - growth * (tn - at)
+            best_req = req - min(growth * tn, cap) + min(growth * at, cap)
         t = tn
     return worst, best_t, best_d, best_req
 
@@ -111,7 +112,7 @@ def _own_knots(y: np.ndarray, xs: np.ndarray, speed: float, delay: float,
 @njit(cache=True)
 def population_violation(y: np.ndarray, xs: np.ndarray, ptr: np.ndarray, tt: np.ndarray, ta: np.ndarray,
                          tc: np.ndarray, tail: np.ndarray, speed: float, sep: float, growth: float,
-                         horizon: float, delay: float, own_tail: float, out: np.ndarray) -> None:
+                         horizon: float, cap: float, delay: float, own_tail: float, out: np.ndarray) -> None:
     """For each path of the (P, n) population: the sum over traffic of the deepest shortfall of
     separation (map units; 0 for a separated path) into ``out``."""
     p_count, n = y.shape
@@ -123,7 +124,7 @@ def population_violation(y: np.ndarray, xs: np.ndarray, ptr: np.ndarray, tt: np.
         total = 0.0
         for k in range(ptr.size - 1):
             margin, _, _, _ = pair_walk(ot, oa, oc, ptr[k], ptr[k + 1], tt, ta, tc, tail[k], own_tail, sep,
-                                         growth, horizon)
+                                         growth, horizon, cap)
             if margin < 0.0:
                 total -= margin
         out[p] = total
