@@ -121,7 +121,10 @@ class Bridge:
         self.config = config
         self.clock = clock
         urls = [vehicle_url] if isinstance(vehicle_url, str) else list(vehicle_url)
-        self.tlog = TlogWriter(tlog) if tlog else None
+        # the log's stamps on the bridge's clock (the epoch's seconds at 1x): a replay sees the
+        # times the bridge planned with, also beside a sped-up SITL
+        wall0, clock0 = time.time(), clock()
+        self.tlog = TlogWriter(tlog, clock=lambda: wall0 + (clock() - clock0)) if tlog else None
         self.vehicle_links, self.listen_link = bridge_links(config, urls, listen_url, self.tlog)
         self.fleet = FleetCore(config, target, links=[link.url for link in self.vehicle_links])
         self._explicit_targets = {v.system for v in self.fleet.vehicles.values() if v.core.world.target is not None}
@@ -537,7 +540,7 @@ class Bridge:
                     fresh[job.system] = planned.intent
                     made[job.system] = (job.cycle, planned.intent)
                 if planned.mission is not None:
-                    self.post("planned", (job.system, job.cycle, planned.mission))
+                    self.post("planned", (job.system, job.cycle, planned.mission, planned.intent))
                 rt.give(planned)
 
     # --- reporting -----------------------------------------------------------------------------------

@@ -76,7 +76,7 @@ class FleetVehicle:
     config: BridgeConfig              # the bridge's settings with this vehicle's own
     core: BridgeCore
     link: int | None                  # index of the vehicle link it is on (None: not heard yet)
-    planned: Mission | None = None    # a plan made for it and on its way to the vehicle ...
+    planned: Intent | None = None     # a plan made for it and on its way to the vehicle, as made ...
     planned_cycle: int = 0            # ... in this cycle
     gave_way_s: float = -math.inf
     known_short: dict[int, float] = field(default_factory=dict)   # its plan in force is this short of each (m)
@@ -96,11 +96,12 @@ class FleetVehicle:
         return intent is not None and not intent.flying_plan and self.planned is None and not self.core.busy()
 
     def intent(self) -> Intent | None:
-        world = self.core.world
-        autopilot = vehicle_autopilot(world, self.config)
+        """Where it will be: a plan on its way, as the planner made it (so that every later round
+        sees the same trajectory whenever its post arrived), else the plan in force from its fix."""
         if self.planned is not None:
-            return intent_of(self.system, world, self.planned, autopilot, self.config, from_first=True)
-        return intent_of(self.system, world, self.core.plan_in_force, autopilot, self.config)
+            return self.planned
+        world = self.core.world
+        return intent_of(self.system, world, self.core.plan_in_force, vehicle_autopilot(world, self.config), self.config)
 
 
 def _target(config: TargetConfig | None, vehicle: VehicleConfig, base: BridgeConfig) -> TargetConfig | None:
@@ -268,11 +269,11 @@ class FleetCore:
             vehicle.known_short = {s.system: s.margin_m for s in outcome.separation if not s.kept}
         vehicle.core.on_outcome(outcome)
 
-    def on_planned(self, system: int, cycle: int, mission: Mission | None) -> None:
-        """Cycle ``cycle`` made a plan for ``system`` that goes to the vehicle now: until its
-        outcome, the others predict the vehicle on it."""
+    def on_planned(self, system: int, cycle: int, mission: Mission | None, intent: Intent | None) -> None:
+        """Cycle ``cycle`` made a plan (``mission``, flown as ``intent``) for ``system`` that goes to
+        the vehicle now: until its outcome, the others predict the vehicle on it."""
         if (vehicle := self.vehicles.get(system)) is not None and cycle >= vehicle.planned_cycle:
-            vehicle.planned, vehicle.planned_cycle = mission, cycle
+            vehicle.planned, vehicle.planned_cycle = intent, cycle
 
     def demand(self, system: int, reason: str, now: float) -> None:
         if (vehicle := self.vehicles.get(system)) is not None:

@@ -14,6 +14,7 @@ import struct
 import threading
 import time
 from pathlib import Path
+from collections.abc import Callable
 from typing import Any
 
 log = logging.getLogger(__name__)
@@ -28,17 +29,22 @@ def record(frame: bytes, stamp_us: int) -> bytes:
 
 
 class TlogWriter:
-    """Appends frames with timestamps; safe to call from several threads (one lock)."""
+    """Appends frames with timestamps; safe to call from several threads (one lock).
 
-    def __init__(self, path: Path | str) -> None:
+    ``clock`` gives the stamps (seconds since the epoch; default: the wall clock). A program whose
+    own clock runs faster than the wall's, as a bridge beside a sped-up SITL does, stamps with it, so
+    that a replay sees the times it saw."""
+
+    def __init__(self, path: Path | str, clock: Callable[[], float] = time.time) -> None:
         self.path = Path(path)
+        self.clock = clock
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._fh = self.path.open("wb")
         self._lock = threading.Lock()
         self.frames = 0
 
     def write(self, frame: bytes, timestamp_s: float | None = None) -> None:
-        stamp = time.time() if timestamp_s is None else timestamp_s
+        stamp = self.clock() if timestamp_s is None else timestamp_s
         with self._lock:
             if self._fh.closed:
                 return
