@@ -471,7 +471,7 @@ class Bridge:
         if tag.startswith("vehicle:") or tag in ("listen", "local"):
             if self.tlog is not None:
                 self.tlog.write_message(item)
-            before = fleet.primary.core.world
+            before = fleet.world_for(item)
             link = int(tag[8:]) if tag.startswith("vehicle:") else None
             ingested = fleet.on_message(item, now, link)
             self.desk.message(tag, item, ingested, before, now)

@@ -163,7 +163,7 @@ class DeskRuntime:
         while len(self._where) > MAX_ADDRESSES:
             self._where.popitem(last=False)
         if kind in COMMANDS:
-            answers = self.desk.on_command(msg, outcome, before, self.bridge.fleet.world, now)
+            answers = self.desk.on_command(msg, outcome, before, self.bridge.fleet.world_for(msg), now)
         elif self._for_us(msg):
             answers = self.desk.on_request(msg, self.view(now), now)
         else:

@@ -167,6 +167,13 @@ class FleetCore:
         """The first vehicle's world (a single-vehicle bridge's world)."""
         return self.primary.core.world
 
+    def world_for(self, msg: Any) -> World:
+        """The world a command changes, as the operator's desk describes it: the vehicle a LAV_TARGET
+        names, else the first vehicle's (threats are in every world alike)."""
+        system = int(getattr(msg, "vehicle", 0) or 0) if msg.get_type() == "LAV_TARGET" else 0
+        vehicle = self.vehicles.get(system) or self.primary
+        return vehicle.core.world
+
     @property
     def in_flight(self) -> Job | None:
         """The newest job in flight of any vehicle (the one that planned the newest world)."""
