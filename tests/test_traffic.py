@@ -105,3 +105,19 @@ def test_a_loitering_vehicle_counts_its_loiter_circle() -> None:
     e = closest_encounter(passer, parked, 0.3, 0.0, 2000.0)
     assert e.distance == pytest.approx(0.5) and e.required == pytest.approx(0.6) and not e.separated
     assert math.isclose(e.at_s, 500.0, rel_tol=1e-6)
+
+
+def test_the_population_kernel_scores_each_path_as_its_encounters_say() -> None:
+    """The optimisers' hot path (bounding-box skips included) against the one-path certificate."""
+    scenario, other = crossing()
+    far = Traffic("3", trajectory(np.array([[0.0, 8.0], [3.0, 8.0]]), 0.02), ((0.0, 8.0), (3.0, 8.0)))
+    near = Traffic("4", (0.0, 40.0), ((2.0, 1.7), (2.0, 1.4)), 0.2)
+    d = Deconfliction((other, far, near), speed=0.02, separation=0.3, growth_per_s=0.001, buffer_max=0.1,
+                      loiter_radius=0.3)
+    objective = PathObjective.build(scenario.start, scenario.target, (), 20, deconfliction=d)
+    rng = np.random.default_rng(5)
+    paths = rng.uniform(-0.8, 0.8, size=(40, 20))
+    parts = objective.parts(paths)
+    for y, short in zip(paths, parts.separation_shortfall):  # type: ignore[arg-type]
+        expected = sum(max(0.0, -e.margin) for e in encounters(objective.frame.decode(y), d))
+        assert short == pytest.approx(expected, abs=1e-9)

@@ -74,23 +74,25 @@ class _Rounds:
         self._order: tuple[int, ...] = ()
         self._known: dict[int, int] = {}
         self._stuck: frozenset[int] = frozenset()
+        self._yields: dict[int, frozenset[int]] = {}
 
     def put(self, jobs: Sequence[Job], intents: dict[int, Intent], order: tuple[int, ...],
-            known: dict[int, int], stuck: frozenset[int]) -> None:
+            known: dict[int, int], stuck: frozenset[int], yields: dict[int, frozenset[int]]) -> None:
         """``known``: per vehicle, the newest cycle whose plan the world thread knew of when it
         predicted ``intents`` (a plan made since is newer than its intent there); ``stuck``: the
-        vehicles that cannot give way, whom every plan keeps clear of."""
+        vehicles that cannot give way, whom every plan keeps clear of; ``yields``: per vehicle, later
+        ones it keeps clear of all the same."""
         with self._cond:
             for job in jobs:
                 old = self._jobs.get(job.system)
                 if old is not None and old.resync and not job.resync:
                     job = replace(job, resync=True, reasons=tuple(dict.fromkeys(old.reasons + job.reasons)))
                 self._jobs[job.system] = job
-            self._intents, self._order, self._known, self._stuck = intents, order, known, stuck
+            self._intents, self._order, self._known, self._stuck, self._yields = intents, order, known, stuck, yields
             self._cond.notify()
 
     def take(self, timeout_s: float) -> tuple[list[Job], dict[int, Intent], tuple[int, ...], dict[int, int],
-                                              frozenset[int]] | None:
+                                              frozenset[int], dict[int, frozenset[int]]] | None:
         with self._cond:
             if not self._jobs:
                 self._cond.wait(timeout_s)
@@ -99,7 +101,7 @@ class _Rounds:
             rank = {s: i for i, s in enumerate(self._order)}
             jobs = sorted(self._jobs.values(), key=lambda j: rank.get(j.system, len(rank)))
             self._jobs = {}
-            return jobs, self._intents, self._order, self._known, self._stuck
+            return jobs, self._intents, self._order, self._known, self._stuck, self._yields
 
     def waiting(self, system: int) -> Job | None:
         with self._cond:
@@ -443,7 +445,7 @@ class Bridge:
         intents = self.fleet.intents()
         stuck = self.fleet.stuck_systems(intents) - {job.system for job in jobs}
         self._rounds.put(jobs, intents, tuple(v.system for v in vehicles),
-                         {v.system: v.planned_cycle for v in vehicles}, stuck)
+                         {v.system: v.planned_cycle for v in vehicles}, stuck, self.fleet.yields())
 
     def _housekeeping(self, now: float) -> None:
         for system, todo in self.fleet.housekeeping(now):
@@ -506,7 +508,7 @@ class Bridge:
             got = self._rounds.take(TICK_S)
             if got is None:
                 continue
-            jobs, intents, order, known, stuck = got
+            jobs, intents, order, known, stuck, yields = got
             # a plan made after the world thread predicted the round is what that vehicle will fly
             fresh = {s: i for s, (cycle, i) in made.items() if cycle > known.get(s, 0)}
             for job in jobs:
@@ -516,7 +518,8 @@ class Bridge:
                 if rt is None:
                     continue
                 ahead = order[:order.index(job.system)] if job.system in order else ()
-                keep_clear = [*ahead, *(s for s in order if s in stuck and s not in ahead and s != job.system)]
+                extra = stuck | yields.get(job.system, frozenset())
+                keep_clear = [*ahead, *(s for s in order if s in extra and s not in ahead and s != job.system)]
                 give_way_to = [i for s in keep_clear if (i := fresh.get(s) or intents.get(s)) is not None]
                 everyone = {**intents, **fresh}
                 try:

@@ -24,7 +24,8 @@ first). A vehicle's plan keeps clear of the trajectories of every vehicle before
 (:mod:`lavlink.bridge.intent`), and of every vehicle that cannot give way (:meth:`FleetVehicle.stuck`:
 one that flies no plan and has none coming). :meth:`FleetCore.separation_check` re-predicts every
 pair from the latest fixes and makes the vehicle that gives way plan again: the later one, unless it
-is stuck.
+is stuck, or unless it already found no way round: then the earlier one keeps clear of it instead
+(:meth:`FleetCore.yields`).
 """
 
 from __future__ import annotations
@@ -80,6 +81,7 @@ class FleetVehicle:
     planned_cycle: int = 0            # ... in this cycle
     gave_way_s: float = -math.inf
     known_short: dict[int, float] = field(default_factory=dict)   # its plan in force is this short of each (m)
+    yields_to: set[int] = field(default_factory=set)   # later vehicles it keeps clear of: they found no way round it
 
     @property
     def system(self) -> int:
@@ -274,6 +276,8 @@ class FleetCore:
             vehicle.planned = None       # on the vehicle (plan_in_force), or not: it flies the old one
         if outcome.on_vehicle:
             vehicle.known_short = {s.system: s.margin_m for s in outcome.separation if not s.kept}
+            # what it yielded to and now keeps clear of needs no more yielding
+            vehicle.yields_to -= {s.system for s in outcome.separation if s.kept}
         vehicle.core.on_outcome(outcome)
 
     def on_planned(self, system: int, cycle: int, mission: Mission | None, intent: Intent | None) -> None:
@@ -338,16 +342,25 @@ class FleetCore:
                     continue
                 gives, to = (first, later) if later.stuck(b) and not first.stuck(a) else (later, first)
                 broken.append((gives.system, to.system, s))
-                # a plan that was already the least short one there was: asking again would only
-                # upload the same shortfall every few seconds, unless it got worse
                 known = gives.known_short.get(to.system)
                 if known is not None and s.margin_m >= known - NO_WORSE_M:
-                    continue
+                    # it found no way round: asking it again would only upload the same shortfall.
+                    # The other one gives way to it this time (prioritised planning's usual remedy:
+                    # the blocked vehicle goes first)
+                    gives, to = to, gives
+                    if to.system in gives.yields_to or to.system in gives.known_short:
+                        continue
+                    gives.yields_to.add(to.system)
                 if not gives.core.busy() and now - gives.gave_way_s >= GIVE_WAY_AGAIN_S \
                         and gives.core.plan_in_force is not None:
                     gives.gave_way_s = now
                     gives.core.demand(f"separation from vehicle {to.system}", now)
         return broken
+
+    def yields(self) -> dict[int, frozenset[int]]:
+        """Per vehicle, the vehicles after it in the order that it keeps clear of all the same:
+        they could find no way round it."""
+        return {v.system: frozenset(v.yields_to) for v in self.vehicles.values() if v.yields_to}
 
     def stuck_systems(self, intents: dict[int, Intent]) -> frozenset[int]:
         """The vehicles that cannot give way now (see :meth:`FleetVehicle.stuck`)."""

@@ -95,10 +95,12 @@ def planned_intent(system: int, world: World, problem: PlanningProblem, mission:
     """A plan just made, as it will be flown: from the start it was planned from, now."""
     assert world.home is not None
     start = start_en_m(problem)
-    route = np.vstack([start, mission.route_en_m])
-    lat, lon = world.home.to_geodetic(route[:, 0], route[:, 1])
+    lat0, lon0 = world.home.to_geodetic(start[0], start[1])
+    nav = [it for it in mission.items if it.seq >= mission.first_seq]    # the items hold the route's points
     tail = abs(mission.items[-1].param3) or config.mission.loiter_radius_m
-    return _route_intent(system, world, list(lat), list(lon), tail, config.mission.altitude_m, problem.speed_mps, now_s)
+    return _route_intent(system, world, [float(lat0)] + [it.lat_deg for it in nav],
+                         [float(lon0)] + [it.lon_deg for it in nav], tail, config.mission.altitude_m,
+                         problem.speed_mps, now_s)
 
 
 def separated_vertically(a: Intent, b: Intent, config: BridgeConfig) -> bool:

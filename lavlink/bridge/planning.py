@@ -8,8 +8,9 @@ the live bridge runs it on its planner thread, the replay in its loop, alike.
 
 A plan whose path avoids every threat but cannot keep the separation (every way round comes too
 close) is still the best the planner found, and it is flown rather than a plan in force that is
-worse; the shortfall is reported with it (its certificate says "SHORT"). A plan that enters a
-threat is never flown.
+worse; the shortfall is reported with it (its certificate says "SHORT"). Where giving way and the
+threats cannot both be had, the vehicle is planned round the threats alone: threats come first. A
+plan that enters a threat is never flown.
 
 :class:`Watchdog` runs a planning call on a daemon thread and abandons it after
 ``planner.watchdog_s``: a planner that never returns must not stop the bridge.
@@ -87,6 +88,13 @@ def plan_vehicle(job: Job, config: BridgeConfig, give_way_to: Sequence[Intent], 
     d = problem.scenario.deconfliction
     gave_way = tuple(int(tr.name) for tr in d.traffic) if d is not None else ()
     threat_free = result.feasible or _threat_free(problem, result)
+    if not threat_free and d is not None:
+        # no way round the traffic that also avoids the threats: the threats come first
+        problem, result = planner(job, config, now, None)
+        planning_ms = 1000 * (time.perf_counter() - started)
+        if isinstance(problem, str) or result is None:
+            return Planned(job, str(problem), None, planning_ms=planning_ms)
+        threat_free = result.feasible
     if not threat_free:
         return Planned(job, problem, result, planning_ms=planning_ms, gave_way_to=gave_way)
     mission = job_mission(job, problem, result, config)

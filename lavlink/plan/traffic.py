@@ -107,6 +107,9 @@ class TrafficTable:
     t: Array                    # knot times, seconds
     a: Array                    # knot along-track coordinates
     c: Array                    # knot cross-track coordinates
+    va: Array                   # velocity of the segment from each knot (along, cross; 0 at a last knot)
+    vc: Array
+    box: Array                  # (K, 4): bounding box (along lo, hi, cross lo, hi) grown by the most it could need
     tail: Array                 # (K,) loiter radius after the last knot
     names: tuple[str, ...]
     speed: float
@@ -121,10 +124,13 @@ class TrafficTable:
     @classmethod
     def build(cls, d: Deconfliction, frame: LineFrame, cross_reach: float) -> TrafficTable:
         worst = d.separation + min(d.growth_per_s * d.horizon_s, d.buffer_max) + d.loiter_radius
-        ptr, ts, al, cr, tails, names, out = [0], [], [], [], [], [], []
+        from lavlink.plan.traffic_kernels import velocities
+
+        ptr, ts, al, cr, tails, names, out, boxes = [0], [], [], [], [], [], [], []
         for tr in d.traffic:
             along, cross = frame.to_frame(np.asarray(tr.points, dtype=float).reshape(-1, 2))
-            if _segments_far(along, cross, frame.length, cross_reach, worst + tr.tail_radius):
+            reach = worst + tr.tail_radius
+            if _segments_far(along, cross, frame.length, cross_reach, reach):
                 out.append(tr.name)
                 continue
             ts += list(tr.times_s)
@@ -133,8 +139,13 @@ class TrafficTable:
             tails.append(tr.tail_radius)
             names.append(tr.name)
             ptr.append(len(ts))
-        return cls(ptr=np.asarray(ptr, dtype=np.int64), t=np.asarray(ts, dtype=float),
-                   a=np.asarray(al, dtype=float), c=np.asarray(cr, dtype=float),
+            boxes.append((along.min() - reach, along.max() + reach, cross.min() - reach, cross.max() + reach))
+        t, a, c = np.asarray(ts, dtype=float), np.asarray(al, dtype=float), np.asarray(cr, dtype=float)
+        va, vc = np.zeros(len(ts)), np.zeros(len(ts))
+        for k in range(len(ptr) - 1):
+            velocities(t, a, c, ptr[k], ptr[k + 1], va, vc)
+        return cls(ptr=np.asarray(ptr, dtype=np.int64), t=t, a=a, c=c, va=va, vc=vc,
+                   box=np.asarray(boxes, dtype=float).reshape(-1, 4),
                    tail=np.asarray(tails, dtype=float), names=tuple(names), speed=d.speed,
                    separation=d.separation, growth=d.growth_per_s, horizon=d.horizon_s, cap=d.buffer_max,
                    delay=d.start_delay_s, own_tail=d.loiter_radius, kept_out=tuple(out))
@@ -165,8 +176,8 @@ def separation_violation(table: TrafficTable, xs: Array, ordinates: NDArray[np.f
         from lavlink.plan.traffic_kernels import population_violation
 
         population_violation(y, np.ascontiguousarray(xs, dtype=float), table.ptr, table.t, table.a, table.c,
-                             table.tail, table.speed, table.separation, table.growth, table.horizon, table.cap,
-                             table.delay, table.own_tail, out)
+                             table.va, table.vc, table.box, table.tail, table.speed, table.separation, table.growth,
+                             table.horizon, table.cap, table.delay, table.own_tail, out)
     return out
 
 
