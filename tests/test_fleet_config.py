@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 
 from lavlink.bridge.config import parse_bridge_config
@@ -68,3 +69,52 @@ def test_a_listen_link_never_makes_a_vehicle_and_a_gcs_heartbeat_is_no_autopilot
 def test_the_planning_order_is_priority_then_system_id() -> None:
     config = parse_bridge_config({"vehicle": [{"system": 5}, {"system": 2}, {"system": 9, "priority": 3}]})
     assert [v.system for v in FleetCore(config, links=("a", "b", "c")).ordered()] == [9, 2, 5]
+
+
+def crossing_fleet():  # type: ignore[no-untyped-def]
+    """Two vehicles of a FleetCore flying plans (in AUTO) that meet in the middle at the same moment."""
+    from lavlink.bridge.world import HeartbeatSeen, HomeSet, MissionCurrentSet, VehicleFix, VehicleState
+    from lavlink.foundations.geo import LocalFrame
+    from lavlink.mavlink.autopilot import ARDUPILOT, PLANE_AUTO
+    from lavlink.mission.route import mission_from_route
+
+    fleet = FleetCore(parse_bridge_config({"vehicle": [{"system": 1, "link": 1}, {"system": 2, "link": 2}]}),
+                      links=("a", "b"))
+    home = LocalFrame(*geo(0.0, 0.0), 488.0)
+    for system, start, end, vel in ((1, (-1500.0, 0.0), (1500.0, 0.0), (0.0, 25.0)),
+                                    (2, (0.0, -1500.0), (0.0, 1500.0), (25.0, 0.0))):
+        core = fleet.vehicles[system].core
+        lat, lon = geo(*start)
+        for update in (HomeSet(home), HeartbeatSeen(0.0, ARDUPILOT.mav_autopilot, PLANE_AUTO), MissionCurrentSet(1, 2),
+                       VehicleFix(VehicleState(lat, lon, 120.0, vel[0], vel[1], 0.0))):
+            core.on_update(update)
+        core.plan_in_force = mission_from_route(home, np.array([end]), altitude_m=120.0, loiter_radius_m=300.0)
+    return fleet
+
+
+def test_the_separation_check_makes_the_later_vehicle_give_way() -> None:
+    fleet = crossing_fleet()
+    broken = fleet.separation_check(0.0)
+    assert [(gives, to) for gives, to, _ in broken] == [(2, 1)] and broken[0][2].distance_m < 50.0
+    assert fleet.vehicles[2].core.busy() and not fleet.vehicles[1].core.busy()
+    assert fleet.separation_check(0.5) and not fleet.vehicles[1].core.busy()     # asked once
+
+
+def test_a_vehicle_that_found_no_way_round_makes_the_other_keep_clear_of_it() -> None:
+    margin = crossing_fleet().separation_check(0.0)[0][2].margin_m
+    fleet = crossing_fleet()
+    fleet.vehicles[2].known_short = {1: margin}        # its plan in force is the least short there was
+    fleet.separation_check(0.0)
+    assert fleet.yields() == {1: frozenset({2})} and fleet.vehicles[1].core.busy()
+    assert not fleet.vehicles[2].core.busy()
+
+
+def test_a_vehicle_that_cannot_give_way_is_given_way_to() -> None:
+    from lavlink.bridge.world import VehicleFix, VehicleState
+
+    fleet = crossing_fleet()
+    core = fleet.vehicles[2].core
+    core.plan_in_force = None                       # flies nothing of the bridge's: it holds where it is,
+    core.on_update(VehicleFix(VehicleState(*geo(300.0, 0.0), 120.0, 0.0, 0.0, 0.0)))   # on vehicle 1's route
+    broken = fleet.separation_check(0.0)
+    assert broken and broken[0][:2] == (1, 2) and fleet.vehicles[1].core.busy()
