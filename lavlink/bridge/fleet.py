@@ -40,7 +40,7 @@ from typing import Any
 from lavlink.bridge.config import BridgeConfig, TargetConfig, VehicleConfig
 from lavlink.bridge.core import BridgeCore, CycleOutcome, Job, vehicle_autopilot
 from lavlink.bridge.ingest import Ingestor, Outcome, Rejected
-from lavlink.bridge.intent import Intent, Separation, closest, intent_of
+from lavlink.bridge.intent import Intent, Separation, boxes_meet, closest, intent_of, reach_box
 from lavlink.bridge.world import Target, TargetSet, ThreatTrack, ThreatUpsert, Update, World, apply, expire
 from lavlink.foundations.ratelog import CountingLog
 from lavlink.mavlink.dialects.lavlink_v20 import MAV_AUTOPILOT_INVALID, MAV_TYPE_GCS
@@ -328,16 +328,21 @@ class FleetCore:
             return []
         intents = self.intents()
         order = self.ordered()
+        homes = self.homes()
+        if not homes:
+            return []
+        frame = homes[0]        # one frame for every pair: each intent is projected once
+        boxes = {s: reach_box(i, frame, now, self.config) for s, i in intents.items()}
         broken = []
         for i, first in enumerate(order):
             a = intents.get(first.system)
-            if a is None or first.core.world.home is None:
+            if a is None:
                 continue
             for later in order[i + 1:]:
                 b = intents.get(later.system)
-                if b is None:
+                if b is None or not boxes_meet(boxes[first.system], boxes[later.system]):
                     continue
-                s = closest(b, a, self.config, first.core.world.home, now)
+                s = closest(b, a, self.config, frame, now)
                 if s.kept:
                     continue
                 gives, to = (first, later) if later.stuck(b) and not first.stuck(a) else (later, first)

@@ -19,7 +19,8 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterable, Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
+from typing import Any
 
 import numpy as np
 
@@ -48,12 +49,20 @@ class Intent:
     speed_mps: float
     flying_plan: bool            # False: holding or flying something that is not the bridge's
 
-    def in_frame(self, home: LocalFrame, unit_m: float, now_s: float, name: str | None = None) -> Traffic:
+    _seen: dict[Any, Traffic] = field(default_factory=dict, repr=False)   # in_frame's answers: a round asks often
+
+    def in_frame(self, home: LocalFrame, unit_m: float, now_s: float) -> Traffic:
         """This intent as the planner's traffic: map units of ``home``'s frame, seconds from ``now_s``."""
+        key = (home, unit_m, now_s)
+        if (done := self._seen.get(key)) is not None:
+            return done
         east, north = home.to_enu(self.lat_deg, self.lon_deg)
         points = tuple((float(e) / unit_m, float(n) / unit_m) for e, n in zip(np.atleast_1d(east), np.atleast_1d(north)))
         times = tuple(float(t - now_s) for t in self.times_s)
-        return Traffic(name or str(self.system), times, points, self.tail_radius_m / unit_m)
+        traffic = Traffic(str(self.system), times, points, self.tail_radius_m / unit_m)
+        if len(self._seen) < 64:
+            self._seen[key] = traffic
+        return traffic
 
 
 def _route_intent(system: int, world: World, lat: Sequence[float], lon: Sequence[float], tail_m: float,
@@ -163,6 +172,20 @@ def closest(a: Intent, b: Intent, config: BridgeConfig, frame: LocalFrame, now_s
     e = closest_encounter(ta, tb, config.fleet.separation_m, growth_per_s(config, a.speed_mps, b.speed_mps),
                           config.replan.horizon_s, config.fleet.buffer_max_m)
     return Separation(b.system, e.distance, e.at_s, e.required, e.margin)
+
+
+def reach_box(intent: Intent, frame: LocalFrame, now_s: float, config: BridgeConfig) -> tuple[float, float, float, float]:
+    """The east/north box (metres in ``frame``) that an intent's trajectory, grown by half the most
+    separation any pair could need, never leaves: two vehicles whose boxes do not meet are kept."""
+    tr = intent.in_frame(frame, 1.0, now_s)
+    pts = np.asarray(tr.points)
+    grow = intent.tail_radius_m + (config.fleet.separation_m + config.fleet.buffer_max_m) / 2 + HOLD_RADIUS_M
+    return (float(pts[:, 0].min()) - grow, float(pts[:, 0].max()) + grow,
+            float(pts[:, 1].min()) - grow, float(pts[:, 1].max()) + grow)
+
+
+def boxes_meet(a: tuple[float, float, float, float], b: tuple[float, float, float, float]) -> bool:
+    return a[0] <= b[1] and b[0] <= a[1] and a[2] <= b[3] and b[2] <= a[3]
 
 
 def certificate(own: Intent, others: Iterable[Intent], config: BridgeConfig, frame: LocalFrame,
