@@ -35,10 +35,21 @@ class Mission:
     coded_points: int = 0          # the planner's waypoints (with the target) before simplification
 
 
-def _point_segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
-    ab = b - a
-    t = float(np.clip(np.dot(p - a, ab) / max(float(np.dot(ab, ab)), 1e-12), 0.0, 1.0))
-    return float(np.hypot(*(a + t * ab - p)))
+def _farthest_skipped(pts: np.ndarray, i: int) -> np.ndarray:
+    """For every k > i + 1: the largest distance of the points strictly between i and k from the
+    straight leg i-k (all legs at once: one (K, M) array instead of a loop per leg)."""
+    a = pts[i]
+    ends = pts[i + 2:]                                   # k = i+2 .. n-1
+    mids = pts[i + 1:-1]                                 # m = i+1 .. n-2
+    ab = ends - a                                        # (K, 2)
+    am = mids - a                                        # (M, 2)
+    t = np.clip((ab @ am.T) / np.maximum(np.einsum("kj,kj->k", ab, ab), 1e-12)[:, None], 0.0, 1.0)   # (K, M)
+    dx = a[0] + t * ab[:, :1] - mids[:, 0]
+    dy = a[1] + t * ab[:, 1:] - mids[:, 1]
+    d = np.hypot(dx, dy)
+    # leg i-k skips the points m < k only
+    skipped = np.arange(len(mids))[None, :] < np.arange(1, len(ends) + 1)[:, None]
+    return np.where(skipped, d, 0.0).max(axis=1)
 
 
 def simplify_route(points_en_m: ArrayLike, leg_clear: Callable[[np.ndarray, np.ndarray], bool],
@@ -54,11 +65,12 @@ def simplify_route(points_en_m: ArrayLike, leg_clear: Callable[[np.ndarray, np.n
     i = 0
     while i < len(pts) - 1:
         j = i + 1
-        for k in range(len(pts) - 1, i + 1, -1):
-            close = all(_point_segment_distance(pts[m], pts[i], pts[k]) <= tolerance_m for m in range(i + 1, k))
-            if close and leg_clear(pts[i], pts[k]):
-                j = k
-                break
+        if i + 2 < len(pts):
+            close = _farthest_skipped(pts, i) <= tolerance_m
+            for k in range(len(pts) - 1, i + 1, -1):
+                if close[k - i - 2] and leg_clear(pts[i], pts[k]):
+                    j = k
+                    break
         kept.append(j)
         i = j
     return pts[kept]
