@@ -9,7 +9,7 @@ from typing import Any
 import pytest
 
 from lavlink.bridge.cycle import TRANSITIONS, CycleDone, CyclePlan, CycleResult, Event, State, UploadCycle
-from lavlink.mavlink.autopilot import ARDUPILOT, PLANE_AUTO, PLANE_LOITER
+from lavlink.mavlink.autopilot import ARDUPILOT, PLANE_AUTO, PLANE_LOITER, PX4
 from lavlink.mavlink.client import MissionClient
 from lavlink.mavlink.result import MissionResult
 from lavlink.mavlink.transfer import Step, TransferConfig
@@ -78,10 +78,13 @@ def backoff_over(c: UploadCycle) -> Step:
 
 # -- states, reached from a fresh cycle --------------------------------------------------------------
 
-SETUPS: dict[State, Callable[[], UploadCycle]] = {}
+SETUPS: dict[State | tuple[State, Event], Callable[[], UploadCycle]] = {}
 
 
-def _setup(state: State, **plan: Any) -> Callable[[Callable[[UploadCycle], Any]], None]:
+def _setup(state: State, key: State | tuple[State, Event] | None = None,
+           **plan: Any) -> Callable[[Callable[[UploadCycle], Any]], None]:
+    """Register how to bring a fresh cycle into ``state`` (for the rows of ``key``: one row, or
+    every row of the state)."""
     def register(steps: Callable[[UploadCycle], Any]) -> None:
         def make() -> UploadCycle:
             c = cycle(**plan)
@@ -89,13 +92,15 @@ def _setup(state: State, **plan: Any) -> Callable[[Callable[[UploadCycle], Any]]
             steps(c)
             assert c.state is state, (state, c.state)
             return c
-        SETUPS[state] = make
+        SETUPS[key if key is not None else state] = make
     return register
 
 
 _setup(State.HOLDING, hold_first=True)(lambda c: None)
 _setup(State.WRITING, watch_advance=True)(lambda c: None)
 _setup(State.SETTING_CURRENT)(write_ok)
+_setup(State.CONFIRMING, autopilot=PX4)(write_ok)
+_setup(State.WRITING, (State.WRITING, Event.WRITE_OK_CHECK), autopilot=PX4)(lambda c: None)
 _setup(State.BACKOFF)(write_nack)
 _setup(State.SECURING, attempts=1)(write_nack)
 
@@ -113,10 +118,32 @@ def _resuming() -> UploadCycle:
 SETUPS[State.RESUMING] = _resuming
 
 
+def px4_current(c: UploadCycle, seq: int, state: int, at: float = 1.0) -> Step:
+    """PX4's MISSION_CURRENT about the plan of ``c`` (its item count), ``at`` seconds in."""
+    return c.receive(v(mav.MAVLink_mission_current_message(seq, len(PLAN_ITEMS), state, 2)), at)
+
+
+def held_in(c: UploadCycle, mode: int) -> None:
+    c.held = True
+    c.receive(heartbeat(mode), 0.2)
+
+
+PX4_LOITER = PX4.hold.custom_mode
+# in CONFIRMING the vehicle's verdict is the trigger: MISSION_CURRENT.mission_state after the settle
+VERDICTS: dict[tuple[State, Event], Callable[[UploadCycle], Step]] = {
+    (State.CONFIRMING, Event.VERDICT_FLOWN): lambda c: px4_current(c, 2, 2),
+    (State.CONFIRMING, Event.VERDICT_REFUSED): lambda c: px4_current(c, 0, 1),
+    (State.CONFIRMING, Event.CURRENT_OK): lambda c: px4_current(c, 1, 2),
+    (State.CONFIRMING, Event.CURRENT_OK_HELD): lambda c: (held_in(c, PX4_LOITER), px4_current(c, 1, 2))[1],
+    (State.CONFIRMING, Event.CURRENT_OK_MODE_CHANGED): lambda c: (held_in(c, PX4.auto.custom_mode),
+                                                                  px4_current(c, 1, 2))[1],
+}
+
 TRIGGERS: dict[Event, Callable[[UploadCycle], Step]] = {
     Event.HOLD_OK: command_ok,
     Event.HOLD_REFUSED: command_refused,
     Event.WRITE_OK: write_ok,
+    Event.WRITE_OK_CHECK: write_ok,
     Event.WRITE_FAILED: write_nack,
     Event.WRITE_FAILED_LAST: lambda c: (setattr(c, "writes", c.plan.attempts), write_nack(c))[1],
     Event.ADVANCED: lambda c: c.receive(mission_current(2), 0.2),
@@ -142,11 +169,11 @@ ROWS = [(state, event, nxt, action) for (state, event), (nxt, action) in TRANSIT
 
 @pytest.mark.parametrize("state,event,nxt,action", ROWS, ids=[f"{s.name}+{e.name}" for s, e, _, _ in ROWS])
 def test_every_row(state: State, event: Event, nxt: State, action: str) -> None:
-    c = SETUPS[state]()
+    c = SETUPS.get((state, event), SETUPS[state])()
     seen: list[Event] = []
     fire = c.fire
     c.fire = lambda e, now: (seen.append(e), fire(e, now))[1]  # type: ignore[method-assign]
-    step = TRIGGERS[event](c)
+    step = VERDICTS.get((state, event), TRIGGERS.get(event))(c)  # type: ignore[misc]
     assert event in seen, f"the trigger fired {seen}, not {event}"
     assert seen[0] is event
     if nxt is State.DONE:
@@ -269,3 +296,82 @@ def test_cancel_while_setting_current_sends_no_hold() -> None:
     write_ok(c)
     step = c.cancel(0.3)
     assert [m.get_type() for m in step.send] == [] and not ended(step).held  # type: ignore[union-attr]
+
+
+# -- PX4: its navigator's verdict after ACCEPTED -------------------------------------------------------
+
+def px4_event(name: str) -> Any:
+    """An EVENT frame of PX4's, as the link hands it over (pymavlink: MAVLink_unknown)."""
+    from lavlink.mavlink.px4_wire import EventMessage, Px4Event, event_id
+
+    enc = mav.MAVLink(None, srcSystem=VEHICLE[0], srcComponent=VEHICLE[1])
+    frame = EventMessage(Px4Event(event_id(name), 1000, 1, 0, 0, 0x33, b"")).pack(enc)
+    return mav.MAVLink(None, 255, 190).parse_buffer(frame)[0]
+
+
+def test_px4_uploads_flag_the_item_to_continue_from_and_a_verdict_there_needs_no_set_current() -> None:
+    c = cycle(autopilot=PX4, current_seq=1)
+    c.start(0.0)
+    c.receive(request(0, legacy=True), 0.1)
+    sent = c.receive(request(1, legacy=True), 0.1).send[0]
+    assert sent.seq == 1 and sent.current == 1
+    c.receive(request(2, legacy=True), 0.1)
+    assert ended(c.receive(ack(0), 0.2)) is None and c.state is State.CONFIRMING
+    assert ended(px4_current(c, 1, 2, at=0.3)) is None          # within the settle: may be the old mission's
+    done = ended(px4_current(c, 1, 2, at=0.8))                  # NOT_STARTED, at the item asked for
+    assert done is not None and done.result is CycleResult.ACCEPTED and done.upload is MissionResult.ACCEPTED
+
+
+def test_px4_sets_another_current_item_with_mission_set_current_alone() -> None:
+    c = cycle(autopilot=PX4, current_seq=1)
+    c.start(0.0)
+    write_ok(c)
+    step = px4_current(c, 2, 3, at=1.0)                         # ACTIVE, but flying item 2
+    assert c.state is State.SETTING_CURRENT and [m.get_type() for m in step.send] == ["MISSION_SET_CURRENT"]
+    done = ended(c.receive(mission_current(1), 1.2))
+    assert done is not None and done.result is CycleResult.ACCEPTED
+
+
+def test_px4_refusing_the_plan_after_accepted_ends_the_cycle_refused_with_its_reason() -> None:
+    c = cycle(autopilot=PX4)
+    c.start(0.0)
+    write_ok(c)
+    c.receive(px4_event("navigator_mis_land_missing"), 0.3)
+    done = ended(px4_current(c, 0, 1, at=1.0))                   # NO_MISSION although it holds 3 items
+    assert done is not None and done.result is CycleResult.REFUSED and done.upload is MissionResult.REFUSED
+    assert done.refusal == "Mission rejected: Landing waypoint/pattern required" and not done.held
+
+
+def test_px4_refusal_heard_as_statustext_alone() -> None:
+    c = cycle(autopilot=PX4)
+    c.start(0.0)
+    write_ok(c)
+    c.receive(v(mav.MAVLink_statustext_message(2, b"Mission rejected: starts with landing.\t")), 0.3)
+    done = ended(px4_current(c, 0, 1, at=0.9))
+    assert done is not None and done.refusal == "Mission rejected: starts with landing"
+
+
+def test_px4_without_mission_state_is_unconfirmed_then_set_current() -> None:
+    c = cycle(autopilot=PX4)
+    c.start(0.0)
+    write_ok(c)
+    c.receive(mission_current(0), 1.0)                           # no state reported: not a verdict
+    step = c.poll(0.2 + c.plan.confirm_timeout_s)
+    assert c.state is State.SETTING_CURRENT and [m.get_type() for m in step.send] == ["MISSION_SET_CURRENT"]
+
+
+def test_px4_set_current_failing_ends_accepted_not_current_without_holding() -> None:
+    """An atomic autopilot already flies the new plan: holding it (and retrying every 2 s, the
+    replan storm first seen on PX4) would help nothing."""
+    c = cycle(autopilot=PX4, current_seq=1, current_attempts=1)
+    c.start(0.0)
+    write_ok(c)
+    px4_current(c, 2, 3, at=1.0)
+    step = Step()
+    for _ in range(10):
+        if c.done or c.deadline is None:
+            break
+        step = c.poll(c.deadline)
+    done = ended(step)
+    assert done is not None and done.result is CycleResult.ACCEPTED_NOT_CURRENT and not done.held
+    assert not any(m.get_type() == "COMMAND_LONG" for m in step.send)

@@ -281,7 +281,8 @@ def test_px4_re_requests_every_quarter_second_and_gives_up_silently() -> None:
 def test_px4_ignores_a_download_while_receiving_and_a_repeated_count_after_item_0() -> None:
     s = server(PX4)
     s.receive(count_msg(3), 0.0)
-    assert types(s.receive(count_msg(3), 0.1)) == ["MISSION_REQUEST_INT"]   # item 0 not in yet: asked again
+    assert types(s.receive(count_msg(3), 0.1)) == ["MISSION_REQUEST"]       # item 0 not in yet: asked again
+    #                                                                           (legacy: a fresh link)
     s.receive(item(items(3)[0]), 0.2)
     assert s.receive(request_list(), 0.3) == Step()
     step = s.receive(count_msg(3), 0.4)
@@ -296,4 +297,4 @@ def test_px4_acks_a_repeated_last_item_and_its_downloads_follow_the_sequence() -
     s.receive(request_list(), 1.0)
     assert types(s.receive(request_int(0), 1.0)) == ["MISSION_ITEM_INT"]
     assert types(s.receive(request_int(0), 1.0)) == ["MISSION_ITEM_INT"]    # a repeat is fine
-    assert s.receive(request_int(2), 1.0).send[0].type == MissionResult.INVALID_SEQUENCE
+    assert s.receive(request_int(2), 1.0).send[0].type == MissionResult.ERROR

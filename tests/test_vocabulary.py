@@ -114,7 +114,7 @@ def test_wrapped_enums_are_defined_from_the_dialect_not_copied() -> None:
     """Only the values that never travel on the wire are written as numbers in these classes."""
     assert _class_literals(REPO / "lavlink/mavlink/items.py", "MissionType") == {}
     assert _class_literals(REPO / "lavlink/mavlink/result.py", "MissionResult") == {
-        "TIMEOUT": 100, "CANCELLED": 101, "PROTOCOL_ERROR": 102, "NO_ITEMS": 103, "BUSY": 104}
+        "TIMEOUT": 100, "CANCELLED": 101, "PROTOCOL_ERROR": 102, "NO_ITEMS": 103, "BUSY": 104, "REFUSED": 105}
     assert _class_literals(REPO / "lavlink/bridge/core.py", "PlanState") == {"SUPERSEDED": -1}
 
 

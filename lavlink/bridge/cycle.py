@@ -14,14 +14,24 @@ A plan becomes the vehicle's in up to four steps, each an operation of one
 2. **write** — the upload, retried after ``backoff_s`` up to ``attempts`` times. An unheld write is
    watched: should the vehicle move on to another item meanwhile (MISSION_CURRENT), the write is
    abandoned, the vehicle held, and the write begun again.
-3. **set current** — the waypoint to continue from (DO_SET_MISSION_CURRENT, then the legacy
-   message), retried on its own: the plan is already on the vehicle.
-4. **resume** — DO_SET_MODE back to AUTO, if this cycle (or an earlier one) held the vehicle and
+3. **confirm** — only on an autopilot whose navigator checks a mission after ACCEPTING it (PX4,
+   :attr:`~lavlink.mavlink.autopilot.Autopilot.checks_after_accept`): wait for its verdict
+   (:class:`~lavlink.mavlink.flight_check.FlightCheck`: MISSION_CURRENT's ``mission_state``, and the
+   reason from an EVENT or STATUSTEXT). A plan it refuses ends the cycle ``REFUSED``: the vehicle
+   holds it but will not fly it, and it is never reported ACCEPTED. PX4 makes an item flagged
+   ``current`` in the upload the current one, so the verdict's MISSION_CURRENT usually already shows
+   the waypoint to continue from, and step 4 is skipped.
+4. **set current** — the waypoint to continue from (DO_SET_MISSION_CURRENT, then the legacy
+   message; on PX4 the legacy message alone), retried on its own: the plan is already on the vehicle.
+5. **resume** — DO_SET_MODE back to AUTO, if this cycle (or an earlier one) held the vehicle and
    the operator has not chosen another mode since.
 
 When the write or the set-current fails for good, and :attr:`CyclePlan.secure_on_failure` says the
 vehicle may now fly something unsafe (a partial mission, or a plan in force that no longer clears
-the threats), the cycle **secures** the vehicle: it commands the hold mode and ends ``HELD``.
+the threats), the cycle **secures** the vehicle: it commands the hold mode and ends ``HELD``. A
+set-current that fails on an atomic autopilot (PX4) secures nothing: the vehicle already flies the
+new plan, from the same index as before (``MissionBase::updateMavlinkMission``), so the cycle
+ends ``ACCEPTED_NOT_CURRENT`` and the bridge does not retry it every few seconds.
 
 The table :data:`TRANSITIONS` maps (state, event) to (next state, action). Events are classified
 from the inner operations' results and from what the vehicle reports (its mode, its current item);
@@ -33,12 +43,13 @@ from __future__ import annotations
 import enum
 import logging
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 from lavlink.mavlink.autopilot import Autopilot
 from lavlink.mavlink.dialects.lavlink_v20 import MAV_CMD_DO_SET_MODE
 from lavlink.mavlink.client import MissionClient
+from lavlink.mavlink.flight_check import FlightCheck, FlightVerdict, Verdict
 from lavlink.mavlink.items import MissionItem
 from lavlink.mavlink.result import MissionResult
 from lavlink.mavlink.transfer import NOTHING, Operation, Step, TransferDone
@@ -60,11 +71,25 @@ class CyclePlan:
     attempts: int = 4              # writes at most
     backoff_s: float = 0.5         # before the second write; doubling after each failure
     current_attempts: int = 2      # set-current operations at most
+    confirm_settle_s: float = 0.5  # a MISSION_CURRENT this soon after the ACK may describe the old mission
+    confirm_timeout_s: float = 3.0  # no verdict by then: UNCONFIRMED (an autopilot that reports no state)
+
+    @property
+    def confirm(self) -> bool:
+        return self.autopilot.checks_after_accept
+
+    @property
+    def upload_items(self) -> tuple[MissionItem, ...]:
+        """What goes over the wire: on PX4 the item to continue from flagged ``current``."""
+        if not self.autopilot.current_in_upload:
+            return self.items
+        return tuple(replace(it, current=int(it.seq == self.current_seq)) for it in self.items)
 
 
 class CycleResult(enum.Enum):
     ACCEPTED = "the plan is on the vehicle and current"
     ACCEPTED_NOT_CURRENT = "the plan is on the vehicle but could not be made current"
+    REFUSED = "the vehicle ACCEPTED the upload, then refused to fly the plan"
     HELD = "the upload failed; the vehicle was put in its hold mode"
     FAILED = "the upload failed"
     CANCELLED = "cancelled (the bridge is stopping)"
@@ -81,11 +106,13 @@ class CycleDone:
     accepted_s: float | None = None  # the vehicle ACKed the upload
     current_s: float | None = None   # ... and confirmed the current item
     note: str = ""
+    refusal: str = ""                # REFUSED: the vehicle's reason, in its words ("" if it gave none)
 
 
 class State(enum.Enum):
     HOLDING = "hold mode commanded, before the write"
     WRITING = "upload under way"
+    CONFIRMING = "upload ACCEPTED: waiting for the vehicle's verdict on flying it"
     SETTING_CURRENT = "set-current under way"
     RESUMING = "AUTO commanded"
     BACKOFF = "waiting before the next write"
@@ -97,6 +124,9 @@ class Event(enum.Enum):
     HOLD_OK = "the hold mode was accepted"
     HOLD_REFUSED = "the hold mode was refused or unanswered"
     WRITE_OK = "the upload was ACCEPTED"
+    WRITE_OK_CHECK = "the upload was ACCEPTED; the vehicle checks it before flying it"
+    VERDICT_FLOWN = "the vehicle will fly the plan (or said nothing against it); the current item to set"
+    VERDICT_REFUSED = "the vehicle refuses to fly the plan"
     WRITE_FAILED = "the upload failed, writes left"
     WRITE_FAILED_LAST = "the upload failed, no writes left"
     ADVANCED = "the vehicle moved on to another item during an unheld in-place write"
@@ -120,10 +150,17 @@ TRANSITIONS: Mapping[tuple[State, Event], tuple[State, str]] = {
     (S.HOLDING, E.HOLD_REFUSED): (S.WRITING, "write"),          # still better than not replanning
     (S.HOLDING, E.CANCEL): (S.DONE, "cancel"),
     (S.WRITING, E.WRITE_OK): (S.SETTING_CURRENT, "set_current"),
+    (S.WRITING, E.WRITE_OK_CHECK): (S.CONFIRMING, "confirm"),
     (S.WRITING, E.WRITE_FAILED): (S.BACKOFF, "back_off"),
     (S.WRITING, E.WRITE_FAILED_LAST): (S.SECURING, "secure"),
     (S.WRITING, E.ADVANCED): (S.HOLDING, "abandon_and_hold"),
     (S.WRITING, E.CANCEL): (S.DONE, "cancel"),
+    (S.CONFIRMING, E.VERDICT_FLOWN): (S.SETTING_CURRENT, "set_current"),
+    (S.CONFIRMING, E.CURRENT_OK): (S.DONE, "accepted"),                 # already flies the item asked for
+    (S.CONFIRMING, E.CURRENT_OK_HELD): (S.RESUMING, "resume"),
+    (S.CONFIRMING, E.CURRENT_OK_MODE_CHANGED): (S.DONE, "accepted_operator_mode"),
+    (S.CONFIRMING, E.VERDICT_REFUSED): (S.DONE, "refused"),
+    (S.CONFIRMING, E.CANCEL): (S.DONE, "cancel"),
     (S.SETTING_CURRENT, E.CURRENT_OK): (S.DONE, "accepted"),
     (S.SETTING_CURRENT, E.CURRENT_OK_HELD): (S.RESUMING, "resume"),
     (S.SETTING_CURRENT, E.CURRENT_OK_MODE_CHANGED): (S.DONE, "accepted_operator_mode"),
@@ -164,6 +201,8 @@ class UploadCycle:
         self._wake: float | None = None  # end of a backoff
         self._from: State | None = None  # the state the last transition left
         self._note = ""
+        self._check: FlightCheck | None = None   # CONFIRMING: the vehicle's verdict
+        self.verdict: FlightVerdict | None = None
 
     # -- the machine's face --
     @property
@@ -172,7 +211,8 @@ class UploadCycle:
 
     @property
     def deadline(self) -> float | None:
-        times = [t for t in (self.client.deadline, self._wake) if t is not None]
+        check = self._check.deadline if self._check is not None and self.state is State.CONFIRMING else None
+        times = [t for t in (self.client.deadline, self._wake, check) if t is not None]
         return min(times) if times else None
 
     def start(self, now: float) -> Step:
@@ -192,6 +232,10 @@ class UploadCycle:
                 self.seq = int(msg.seq)
                 if (self.state is State.WRITING and self._watched_seq is not None and self.seq != self._watched_seq):
                     return self._settle(self.fire(Event.ADVANCED, now), now)
+        if self.state is State.CONFIRMING and self._check is not None:
+            verdict = self._check.receive(msg, now)      # checks the sender itself (EVENT frames carry no ids)
+            if verdict is not None:
+                return self._settle(self.fire(self.classify_verdict(verdict), now), now)
         return self._settle(client.receive(msg, now), now)
 
     def poll(self, now: float) -> Step:
@@ -201,6 +245,10 @@ class UploadCycle:
             self._wake = None
             event = Event.RETRY_HOLD if self.plan.hold_first and not self.held else Event.RETRY_WRITE
             return self._settle(self.fire(event, now), now)
+        if self.state is State.CONFIRMING and self._check is not None:
+            verdict = self._check.poll(now)
+            if verdict is not None:
+                return self._settle(self.fire(self.classify_verdict(verdict), now), now)
         return self._settle(self.client.poll(now), now)
 
     def cancel(self, now: float) -> Step:
@@ -228,17 +276,30 @@ class UploadCycle:
         if self.state is State.WRITING and done.operation is Operation.UPLOAD:
             self.upload = done.result
             if ok:
-                return Event.WRITE_OK
+                return Event.WRITE_OK_CHECK if self.plan.confirm else Event.WRITE_OK
             return Event.WRITE_FAILED if self.writes < self.plan.attempts else Event.WRITE_FAILED_LAST
         if self.state is State.SETTING_CURRENT and done.operation is Operation.SET_CURRENT:
             if not ok:
                 return Event.CURRENT_FAILED if self.current_tries < self.plan.current_attempts else Event.CURRENT_FAILED_LAST
-            if not self.held:
-                return Event.CURRENT_OK
-            if self.mode is not None and self.mode != self.plan.autopilot.hold.custom_mode:
-                return Event.CURRENT_OK_MODE_CHANGED
-            return Event.CURRENT_OK_HELD
+            return self._current_ok()
         return None
+
+    def classify_verdict(self, verdict: FlightVerdict) -> Event:
+        """The cycle event the vehicle's verdict on the plan is."""
+        self.verdict = verdict
+        if verdict.verdict is Verdict.REFUSED:
+            return Event.VERDICT_REFUSED
+        if verdict.seq is not None and verdict.seq == self.plan.current_seq:
+            self.current_s = verdict.decided_s
+            return self._current_ok()
+        return Event.VERDICT_FLOWN
+
+    def _current_ok(self) -> Event:
+        if not self.held:
+            return Event.CURRENT_OK
+        if self.mode is not None and self.mode != self.plan.autopilot.hold.custom_mode:
+            return Event.CURRENT_OK_MODE_CHANGED
+        return Event.CURRENT_OK_HELD
 
     # -- actions: each starts the next inner operation, or ends the cycle --
     def _hold(self, now: float) -> Step:
@@ -252,7 +313,7 @@ class UploadCycle:
     def _write(self, now: float) -> Step:
         self.writes += 1
         self._watched_seq = self.seq if self.plan.watch_advance and not self.held else None
-        return self.client.upload(self.plan.items, now)
+        return self.client.upload(self.plan.upload_items, now)
 
     def _abandon_and_hold(self, now: float) -> Step:
         log.warning("upload cycle: the vehicle moved on to item %s during the write: holding it", self.seq)
@@ -265,11 +326,26 @@ class UploadCycle:
                  self._wake - now)
         return NOTHING
 
+    def _confirm(self, now: float) -> Step:
+        self.accepted_s = now
+        c, p = self.client, self.plan
+        self._check = FlightCheck(c.target_system, c.target_component, len(p.items), now,
+                                  settle_s=p.confirm_settle_s, timeout_s=p.confirm_timeout_s)
+        return NOTHING
+
     def _set_current(self, now: float) -> Step:
         if self.accepted_s is None:
             self.accepted_s = now
+        if self.verdict is not None and self.verdict.verdict is Verdict.UNCONFIRMED:
+            self._note = "the vehicle gave no verdict on the plan (no MISSION_CURRENT.mission_state)"
         self.current_tries += 1
-        return self.client.set_current(self.plan.current_seq, now, vehicle_seq=self.seq)
+        return self.client.set_current(self.plan.current_seq, now, vehicle_seq=self.seq,
+                                       command=self.plan.autopilot.set_current_command)
+
+    def _refused(self, now: float) -> Step:
+        assert self.verdict is not None
+        self.upload = MissionResult.REFUSED
+        return self._end(CycleResult.REFUSED, refusal=self.verdict.reason)
 
     def _resume(self, now: float) -> Step:
         self.current_s = now
@@ -278,6 +354,8 @@ class UploadCycle:
     def _secure(self, now: float) -> Step:
         if not self.plan.secure_on_failure or self.held:
             return self._failed(now)
+        if self.accepted_s is not None and not self.plan.autopilot.writes_in_place:
+            return self._failed(now)      # atomic: the vehicle flies the new plan already, safe
         return self._hold(now)
 
     def _accepted(self, now: float) -> Step:
@@ -318,11 +396,11 @@ class UploadCycle:
             self._note = f"stopped mid-write: vehicle set to {hold.name}"
         return step + self._end(CycleResult.CANCELLED)
 
-    def _end(self, result: CycleResult) -> Step:
+    def _end(self, result: CycleResult, refusal: str = "") -> Step:
         self.state = State.DONE
         self._wake = None
         return Step(events=(CycleDone(result, self.upload, self.writes, self.held, self.accepted_s,
-                                      self.current_s, self._note),))
+                                      self.current_s, self._note, refusal),))
 
     # -- plumbing --
     def _settle(self, step: Step, now: float) -> Step:

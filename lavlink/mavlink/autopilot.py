@@ -3,8 +3,14 @@
 ArduPilot and PX4 differ where a mission planner notices: ArduPilot keeps home at seq 0 (an upload
 carries a placeholder there) and reports ``MISSION_CURRENT.total`` without it; it writes an upload
 into the stored mission item by item, so a vehicle flying in AUTO can read a half-written mission;
-and the two number their flight modes differently. :data:`ARDUPILOT` (ArduPlane's mode numbers)
-and :data:`PX4` hold these facts; :func:`detect` picks one from ``HEARTBEAT.autopilot``.
+and the two number their flight modes differently. PX4 keeps uploads atomic, but its navigator
+checks a mission only after the mission manager ACCEPTED it, and may refuse to fly it
+(:mod:`lavlink.mavlink.flight_check`); its commander answers MAV_CMD_DO_SET_MISSION_CURRENT with
+UNSUPPORTED (``Commander::handle_command``: no case for it), while its mission manager takes the
+legacy MISSION_SET_CURRENT (``MavlinkMissionManager::handle_mission_set_current``) and an item
+flagged ``current`` in the upload itself (``_transfer_current_seq``); it reports
+``MISSION_CURRENT.total`` 65535 for no mission. :data:`ARDUPILOT` (ArduPlane's mode numbers) and
+:data:`PX4` hold these facts; :func:`detect` picks one from ``HEARTBEAT.autopilot``.
 """
 
 from __future__ import annotations
@@ -49,6 +55,14 @@ class Autopilot:
     auto: Mode                  # flies the mission
     hold: Mode                  # circles where it is
     rtl: Mode
+    checks_after_accept: bool = False     # its navigator may refuse a mission it ACCEPTED (PX4)
+    set_current_command: bool = True      # takes MAV_CMD_DO_SET_MISSION_CURRENT (PX4: MISSION_SET_CURRENT only)
+    current_in_upload: bool = False       # makes an uploaded item flagged ``current`` the current one
+    no_mission_total: int | None = None   # MISSION_CURRENT.total that means "no mission" (PX4: 65535)
+
+    def mission_total(self, total: int | None) -> int | None:
+        """MISSION_CURRENT.total as an item count (PX4's 65535 is 0 items)."""
+        return 0 if total is not None and total == self.no_mission_total else total
 
     def mode_named(self, custom_mode: int) -> str:
         for mode in (self.auto, self.hold, self.rtl):
@@ -69,7 +83,8 @@ PX4 = Autopilot(
     hold=Mode("AUTO.LOITER", px4_custom_mode(PX4_MAIN_AUTO, PX4_SUB_LOITER),
               (MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, PX4_MAIN_AUTO, PX4_SUB_LOITER)),
     rtl=Mode("AUTO.RTL", px4_custom_mode(PX4_MAIN_AUTO, PX4_SUB_RTL),
-             (MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, PX4_MAIN_AUTO, PX4_SUB_RTL)))
+             (MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, PX4_MAIN_AUTO, PX4_SUB_RTL)),
+    checks_after_accept=True, set_current_command=False, current_in_upload=True, no_mission_total=0xFFFF)
 AUTOPILOTS: dict[str, Autopilot] = {a.name: a for a in (ARDUPILOT, PX4)}
 
 

@@ -128,12 +128,13 @@ class MissionClient:
     def clear(self, mission_type: MissionType, now: float) -> Step:
         return self._begin(ClearWork(self._target, MissionType(mission_type)), now)
 
-    def set_current(self, seq: int, now: float, *, vehicle_seq: int | None = None) -> Step:
-        """Make ``seq`` the current item (DO_SET_MISSION_CURRENT, then MISSION_SET_CURRENT);
-        ``vehicle_seq`` is the item the vehicle reported last, if known."""
+    def set_current(self, seq: int, now: float, *, vehicle_seq: int | None = None, command: bool = True) -> Step:
+        """Make ``seq`` the current item (DO_SET_MISSION_CURRENT, then MISSION_SET_CURRENT;
+        ``command=False``: MISSION_SET_CURRENT only, as PX4 wants); ``vehicle_seq`` is the item the
+        vehicle reported last, if known."""
         if seq < 0:
             return self._refuse(Operation.SET_CURRENT, MissionType.MISSION, MissionResult.INVALID_SEQUENCE)
-        return self._begin(SetCurrentWork(self._target, seq, vehicle_seq), now)
+        return self._begin(SetCurrentWork(self._target, seq, vehicle_seq, command=command), now)
 
     def command(self, command: int, params: Sequence[float], now: float) -> Step:
         """Send one COMMAND_LONG (up to 7 params) until its COMMAND_ACK."""

@@ -135,10 +135,18 @@ class SetCurrentWork(CommandWork):
     }
     del S, E
 
-    def __init__(self, target: _Target, seq: int, vehicle_seq: int | None = None) -> None:
+    def __init__(self, target: _Target, seq: int, vehicle_seq: int | None = None, *, command: bool = True) -> None:
         super().__init__(target, MAV_CMD_DO_SET_MISSION_CURRENT, (float(seq),))
         self.seq = seq
         self._confirms = vehicle_seq != seq   # a stream of the seq it had says nothing
+        # False: straight to MISSION_SET_CURRENT (PX4's commander answers the command UNSUPPORTED)
+        self._command_first = command
+
+    def start(self, now: float) -> Step:
+        if self._command_first:
+            return super().start(now)
+        self.state = self.State.LEGACY_SENT
+        return self._send_legacy(None, now)
 
     def classify(self, msg: Any) -> Event | None:
         if msg.get_type() == "MISSION_CURRENT":
@@ -155,7 +163,8 @@ class SetCurrentWork(CommandWork):
         return event  # type: ignore[return-value]
 
     def _send_legacy(self, msg: Any, now: float) -> Step:
-        log.debug("DO_SET_MISSION_CURRENT not accepted; falling back to MISSION_SET_CURRENT")
+        if self._command_first:
+            log.debug("DO_SET_MISSION_CURRENT not accepted; falling back to MISSION_SET_CURRENT")
         self.retries = 0
         t = self.t
         return self._send_last(t.mav.MAVLink_mission_set_current_message(t.system, t.component, self.seq), now)

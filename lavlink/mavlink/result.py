@@ -53,6 +53,7 @@ class MissionResult(enum.IntEnum):
     PROTOCOL_ERROR = 102
     NO_ITEMS = 103
     BUSY = 104
+    REFUSED = 105       # the vehicle ACCEPTED the upload, then its navigator refused to fly it (PX4)
 
     @classmethod
     def from_ack(cls, code: int) -> MissionResult:

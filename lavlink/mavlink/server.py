@@ -15,12 +15,17 @@ their sources (and, for ArduPilot, checked against ArduPlane 4.7-dev SITL):
   (``GCS_MAVLINK::handle_mission_item`` in ``GCS_Common.cpp``, a repeated last item too); downloads
   are stateless and report the float frame codes (3 for 6, 0 for 5) with degE7 x/y; it stores
   waypoint acceptance radii as bytes, loiter radii as integers and altitudes in centimetres.
-- :data:`PX4` (``src/modules/mavlink/mavlink_mission.cpp``): uploads go to the inactive one of two
-  storage slots and switch over when complete (atomic); MISSION_REQUEST_INT; an unexpected item is
-  ignored; re-request every 0.25 s; gives up silently after 5 s; a download during an upload is
-  ignored, another peer's count gets ERROR, and a repeated count is honoured only before item 0
-  arrived; a repeated last item when idle is ACKed ACCEPTED; a download's requests must come in
-  order (a repeat allowed).
+- :data:`PX4` (``src/modules/mavlink/mavlink_mission.cpp``, ``MavlinkMissionManager``; checked
+  against PX4 SITL, see ``docs/autopilots.md``): uploads go to the inactive one of two storage slots
+  and switch over when complete (atomic); items are requested with the legacy MISSION_REQUEST until a
+  MISSION_ITEM_INT (or MISSION_REQUEST_INT) switches the link to int mode (``_int_mode``); an
+  unexpected item is ignored; re-request every 0.25 s; gives up silently after 5 s; a download
+  during an upload is ignored, another peer's count gets ERROR, and a repeated count is honoured
+  only before item 0 arrived; a count while a download is open gets ERROR (``IGN MISSION_COUNT:
+  Busy``); when idle, a repeated last item is ACKed ACCEPTED and any other item gets ERROR — but
+  only from the last transfer's partner, anyone else gets nothing (``partner id mismatch``); a
+  download's requests must come in order (a repeat allowed), else ERROR; a clear while busy is
+  ignored. It keeps only what ``mission_item_s`` holds (:mod:`lavlink.mavlink.px4_items`).
 - :data:`IDEAL`: lavlink's own forgiving vehicle (atomic, re-requests at the transfer config's item
   timeout, serves the old plan during an upload), for unit tests of lavlink's machines only.
 
@@ -48,6 +53,7 @@ from lavlink.mavlink.items import (
     MissionType,
     float_frame,
 )
+from lavlink.mavlink.px4_items import store_like_px4
 from lavlink.mavlink.result import MissionResult
 from lavlink.mavlink.transfer import (
     NOTHING,
@@ -123,6 +129,10 @@ class ServerBehaviour:
     float_frames_on_download: bool = False   # report global frames with their float codes (x/y stay degE7)
     ack_repeated_last_item: bool = True      # idle: a repeated last item is ACKed ACCEPTED (its ACK was lost)
     idle_item_nack: MissionResult | None = None   # idle: any other item is NACKed with this (None: ignored)
+    partner_only: bool = False               # idle items are answered only from the last transfer's partner
+    legacy_until_int: bool = False           # legacy requests until a MISSION_ITEM_INT/REQUEST_INT arrives (PX4)
+    busy_download_count: MissionResult | None = None   # a count while a download is open (None: it starts the upload)
+    download_nack: MissionResult = MissionResult.INVALID_SEQUENCE   # a download's request out of order
     stateless_download: bool = False         # serve any item at any time, without a download session
     download_in_order: bool = False          # a download's requests must be the next item or a repeat
     store: Callable[[MissionItem], MissionItem] = field(default=lambda item: item, repr=False)
@@ -140,7 +150,9 @@ ARDUPILOT = ServerBehaviour(
     store=store_like_ardupilot)
 PX4 = ServerBehaviour(
     "px4", rerequest_s=0.25, give_up_s=5.0, cancel_on_give_up=False, busy_download="ignore",
-    busy_count=MissionResult.ERROR, repeated_count_restarts=False, download_in_order=True)
+    busy_count=MissionResult.ERROR, repeated_count_restarts=False, download_in_order=True,
+    idle_item_nack=MissionResult.ERROR, partner_only=True, legacy_until_int=True,
+    busy_download_count=MissionResult.ERROR, download_nack=MissionResult.ERROR, store=store_like_px4)
 IDEAL = ServerBehaviour("ideal")
 BEHAVIOURS: dict[str, ServerBehaviour] = {b.name: b for b in (ARDUPILOT, PX4, IDEAL)}
 
@@ -191,6 +203,8 @@ class MissionServer:
         self._downloads: dict[MissionType, _Download] = {}
         # per type: (peer, count) of the last accepted upload, to answer a repeated last item
         self._last_accepted: dict[MissionType, tuple[tuple[int, int], int]] = {}
+        self._int_mode = not behaviour.legacy_until_int   # PX4's _int_mode: this link's request flavour
+        self._partner: tuple[int, int] | None = None       # the last transfer's peer (PX4's _transfer_partner)
 
     # -- what the vehicle holds --
     def plan(self, mission_type: MissionType = MissionType.MISSION) -> tuple[MissionItem, ...]:
@@ -230,6 +244,9 @@ class MissionServer:
         try:
             if mtype not in self.types:
                 return self._ack(peer_of(msg), mtype, MissionResult.UNSUPPORTED)
+            kind = msg.get_type()
+            if self.behaviour.legacy_until_int and kind in _INT_SWITCHES:
+                self._int_mode = _INT_SWITCHES[kind]   # PX4 follows the flavour the peer speaks
             return handler(self, msg, mtype, now)
         except (AttributeError, TypeError, ValueError, OverflowError) as exc:
             log.warning("dropping malformed %s: %s", msg.get_type(), exc)
@@ -269,8 +286,8 @@ class MissionServer:
 
     def _request(self, up: _Upload, mtype: MissionType, now: float) -> Step:
         up.next_request = now + self._rerequest_s()
-        cls = (self._mav.MAVLink_mission_request_message if self.behaviour.legacy_requests
-               else self._mav.MAVLink_mission_request_int_message)
+        legacy = self.behaviour.legacy_requests or not self._int_mode
+        cls = self._mav.MAVLink_mission_request_message if legacy else self._mav.MAVLink_mission_request_int_message
         return Step((cls(up.peer[0], up.peer[1], up.expected, int(mtype)),))
 
     def _abort(self, mtype: MissionType, up: _Upload, result: MissionResult) -> Step:
@@ -307,9 +324,13 @@ class MissionServer:
                     return self._request(current, mtype, now)   # our first request was lost
                 return self._ack(peer, mtype, MissionResult.ERROR)   # busy: the upload goes on
             del self._uploads[mtype]   # the same peer starts over
+        if mtype in self._downloads and b.busy_download_count is not None:
+            log.info("count from %s refused: a download is open", peer)
+            return self._ack(peer, mtype, b.busy_download_count)
         if count > self.capacity:
             return self._ack(peer, mtype, MissionResult.NO_SPACE)
         self._downloads.pop(mtype, None)
+        self._partner = peer
         step = NOTHING
         if self._in_place(mtype) and len(self._plans[mtype]) > count:
             self._plans[mtype] = self._plans[mtype][:count]   # AP_Mission::truncate
@@ -332,6 +353,9 @@ class MissionServer:
         up = self._uploads.get(mtype)
         if up is None:
             last = self._last_accepted.get(mtype)
+            if b.partner_only and peer != self._partner:
+                log.debug("MISSION_ITEM %d from %s, who is not the last transfer's partner", seq, peer)
+                return NOTHING
             if b.ack_repeated_last_item and last is not None and last == (peer, seq + 1):
                 return self._ack(peer, mtype, MissionResult.ACCEPTED)   # the client missed our final ACK
             log.debug("stray MISSION_ITEM %d of %s from %s", seq, mtype.name, peer)
@@ -383,7 +407,11 @@ class MissionServer:
         busy = self._busy_answer(peer, mtype)
         if busy is not None:
             return busy
+        open_download = self._downloads.get(mtype)
+        if self.behaviour.partner_only and open_download is not None and open_download.peer != peer:
+            return NOTHING            # "Mission download request ignored, already active"
         plan = self._plans[mtype]
+        self._partner = peer
         if plan and not self.behaviour.stateless_download:
             self._downloads[mtype] = _Download(peer, plan, give_up=now + self._give_up_s())
         return Step((self._mav.MAVLink_mission_count_message(peer[0], peer[1], len(plan), int(mtype)),))
@@ -407,7 +435,7 @@ class MissionServer:
         out_of_order = self.behaviour.download_in_order and seq not in (down.next_seq, down.next_seq - 1)
         if not 0 <= seq < len(down.items) or out_of_order:
             del self._downloads[mtype]
-            return self._ack(peer, mtype, MissionResult.INVALID_SEQUENCE)
+            return self._ack(peer, mtype, self.behaviour.download_nack)
         down.next_seq = max(down.next_seq, seq + 1)
         down.give_up = now + self._give_up_s()
         return Step((self._item_message(down.items[seq], peer, legacy),))
@@ -427,8 +455,8 @@ class MissionServer:
 
     def _on_clear(self, msg: Any, mtype: MissionType, now: float) -> Step:
         peer = peer_of(msg)
-        if mtype in self._uploads:
-            # ArduPilot: "success = !receiving"; PX4 ignores a clear while busy
+        if mtype in self._uploads or (self.behaviour.partner_only and mtype in self._downloads):
+            # ArduPilot: "success = !receiving"; PX4 ignores a clear unless idle (its download too)
             return self._ack(peer, mtype, MissionResult.ERROR) if self.behaviour.busy_download == "deny" else NOTHING
         self._downloads.pop(mtype, None)
         self._plans[mtype] = ()
@@ -436,6 +464,10 @@ class MissionServer:
         self._last_accepted.pop(mtype, None)
         return self._ack(peer, mtype, MissionResult.ACCEPTED) + Step(events=(PlanCleared(mtype, peer),))
 
+
+#: PX4: the message kinds that set a link's int mode (True) or float mode (False)
+_INT_SWITCHES = {"MISSION_ITEM_INT": True, "MISSION_REQUEST_INT": True, "MISSION_ITEM": False,
+                 "MISSION_REQUEST": False}
 
 _HANDLERS: dict[str, Callable[[MissionServer, Any, MissionType, float], Step]] = {
     "MISSION_COUNT": MissionServer._on_count,

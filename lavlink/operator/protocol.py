@@ -56,7 +56,7 @@ from lavlink.mavlink.lav_codes import (
 
 ADD, CLEAR = ADD_OR_UPDATE, CLEAR_ALL       # the LAV_THREAT_ACTIONs as the operator's commands name them
 #: LAV_CYCLE.upload (MAV_MISSION_RESULT) by name
-MISSION_RESULTS = {int(r): r.name for r in MissionResult if r < 100}     # the codes that travel on the wire
+MISSION_RESULTS = {int(r): r.name for r in MissionResult}   # LAV_CYCLE.upload carries lavlink's own outcomes too
 AUTOPILOTS = {MAV_AUTOPILOT_GENERIC: "generic", MAV_AUTOPILOT_ARDUPILOTMEGA: "ArduPilot", MAV_AUTOPILOT_INVALID: "none",
               MAV_AUTOPILOT_PX4: "PX4", AUTOPILOT_UNKNOWN: "unknown"}
 RESEND_S = 1.0
@@ -173,13 +173,19 @@ class CycleInfo:
     def settled_ok(self) -> bool:
         """The change is in force without a failure: a cycle whose plan the vehicle ACCEPTED, or no
         cycle needed (nothing changed, far from the route, or the bridge cannot plan yet)."""
-        return (self.kind == KIND_NAMES[KIND_CYCLE] and self.on_vehicle) or \
+        return (self.kind == KIND_NAMES[KIND_CYCLE] and self.on_vehicle and not self.refused) or \
             self.kind in (KIND_NAMES[KIND_NO_REPLAN], KIND_NAMES[KIND_NOT_READY])
+
+    @property
+    def refused(self) -> bool:
+        """The vehicle holds the plan but its navigator refused to fly it (PX4)."""
+        return self.upload == MissionResult.REFUSED.name
 
     def line(self) -> str:
         if self.kind != KIND_NAMES[KIND_CYCLE]:
             return f"{self.kind}: {self.text}"
-        verdict = "the vehicle ACCEPTED the new plan" if self.on_vehicle else "the vehicle did NOT take a new plan"
+        verdict = ("the vehicle REFUSED to fly the new plan" if self.refused else
+                   "the vehicle ACCEPTED the new plan" if self.on_vehicle else "the vehicle did NOT take a new plan")
         return f"{self.text}: {verdict}"
 
     def to_json(self) -> dict[str, Any]:
