@@ -10,7 +10,13 @@ the autopilot does with a mission:
   whatever the storage holds (``AP_Mission::replace_cmd``). At the end of the mission it switches to
   RTL. ``MISSION_CURRENT.total`` leaves home out.
 - ``px4``: PX4's mission manager handles each item on the MAVLink receive thread as it arrives (no
-  pacing modelled), switches to a new mission atomically, holds at the last item when done.
+  pacing modelled), switches to a new mission atomically, holds at the last item when done. It
+  takes only the frames and commands PX4's does (:func:`lavlink.mavlink.px4_items.check_like_px4`),
+  and its navigator (:mod:`sim.px4_navigator`) checks every new mission after the ACK, as PX4's
+  does: a fixed-wing's ``MIS_TKO_LAND_REQ 2`` refuses one without a landing (an EVENT, MISSION_CURRENT
+  NO_MISSION, AUTO.MISSION falls back to AUTO.LOITER). ``MISSION_CURRENT.total`` is 65535 without
+  a mission; DO_SET_MISSION_CURRENT is UNSUPPORTED, MISSION_SET_CURRENT and an item flagged
+  ``current`` in the upload set the current item; parameters are read and set bytewise.
 - ``ideal``: lavlink's own forgiving vehicle (atomic, immediate, holds at the last item, home at
   seq 0 like ArduPilot): for unit tests of lavlink's own machines only; every end-to-end test,
   bench and the demo use a realistic profile.
@@ -20,9 +26,14 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from collections.abc import Callable
+
 from lavlink.mavlink import server
 from lavlink.mavlink.autopilot import ARDUPILOT, PX4, Autopilot
-from lavlink.mavlink.server import ServerBehaviour
+from lavlink.mavlink.items import MissionItem
+from lavlink.mavlink.px4_items import check_like_px4
+from lavlink.mavlink.result import MissionResult
+from lavlink.mavlink.server import ServerBehaviour, check_like_an_autopilot
 
 
 @dataclass(frozen=True)
@@ -33,6 +44,8 @@ class VehicleProfile:
     tick_s: float = 0.0             # MAVLink input handled once per tick of simulated time (0: at once)
     rtl_at_mission_end: bool = False
     total_excludes_home: bool = False
+    validate: Callable[[MissionItem], MissionResult] = check_like_an_autopilot   # per item, at upload
+    navigator: bool = False         # checks a mission after the ACK and may refuse it (PX4: sim.px4_navigator)
 
     @property
     def home_at_seq0(self) -> bool:
@@ -47,6 +60,6 @@ class VehicleProfile:
 PROFILES: dict[str, VehicleProfile] = {
     "ardupilot": VehicleProfile("ardupilot", ARDUPILOT, server.ARDUPILOT, tick_s=0.02, rtl_at_mission_end=True,
                                 total_excludes_home=True),
-    "px4": VehicleProfile("px4", PX4, server.PX4),
+    "px4": VehicleProfile("px4", PX4, server.PX4, validate=check_like_px4, navigator=True),
     "ideal": VehicleProfile("ideal", ARDUPILOT, server.IDEAL, total_excludes_home=True),
 }

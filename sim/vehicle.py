@@ -56,6 +56,7 @@ from lavlink.mavlink.dialects.lavlink_v20 import (
     MAV_RESULT_ACCEPTED,
     MAV_RESULT_DENIED,
     MAV_RESULT_FAILED,
+    MAV_RESULT_TEMPORARILY_REJECTED,
     MAV_RESULT_UNSUPPORTED,
     MAV_STATE_ACTIVE,
     MAV_TYPE_FIXED_WING,
@@ -66,12 +67,13 @@ from lavlink.mavlink.dialects.lavlink_v20 import (
 from lavlink.mavlink.items import MissionItem, MissionType, deg_to_e7
 from lavlink.mavlink.link import MavLink
 from lavlink.mavlink.transport import LinkError
-from lavlink.mavlink.server import MissionServer, check_like_an_autopilot
+from lavlink.mavlink.server import MissionServer
 from lavlink.mavlink.transfer import PlanAccepted, PlanCleared, PlanWritten, TransferConfig
 from lavlink.mavlink.worker import Worker
 from lavlink.mavlink.signing import SigningConfig
 from .flight import STEP_S, FlightModel, FlightSettings
 from .profiles import PROFILES, VehicleProfile
+from .px4_side import Px4Side
 
 log = logging.getLogger(__name__)
 
@@ -99,7 +101,8 @@ class VehicleOptions:
     climb_mps: float = 5.0
     position_rate_hz: float = 5.0
     capacity: int = 700
-    set_current_command: bool = True  # False: refuse MAV_CMD_DO_SET_MISSION_CURRENT (UNSUPPORTED)
+    set_current_command: bool = True  # False: refuse MAV_CMD_DO_SET_MISSION_CURRENT (UNSUPPORTED; PX4 always does)
+    params: tuple[tuple[str, float], ...] = ()   # px4: parameters other than the fixed-wing defaults
     signing_key: bytes | None = field(default=None, repr=False)  # MAVLink 2 signing: sign, require signatures
     transfer: TransferConfig = field(default_factory=TransferConfig)   # the ideal profile's timings
 
@@ -141,12 +144,13 @@ class SitlVehicle:
     def _boot(self, sim_time: float) -> None:
         o, p = self.options, self.profile
         self.server = MissionServer(behaviour=p.server, config=o.transfer, mav=self.mav, capacity=o.capacity,
-                                    validate=check_like_an_autopilot)
+                                    validate=p.validate)
         settings = FlightSettings(home=o.home, speed_mps=o.speed_mps, start_alt_m=o.start_alt_m,
                                   loiter_radius_m=o.loiter_radius_m, bank_deg=o.bank_deg, climb_mps=o.climb_mps,
                                   home_at_seq0=p.home_at_seq0, rtl_at_mission_end=p.rtl_at_mission_end)
         self.model = FlightModel(settings, self._stored_mission)
         self.model.time_s = sim_time
+        self.px4 = Px4Side(self.model, self.mav, o.home[2], dict(o.params)) if p.navigator else None
         self._reached: list[int] = []
         self._next = {"heartbeat": sim_time, "position": sim_time, "current": sim_time}
         self._last_current: int | None = None
@@ -283,6 +287,8 @@ class SitlVehicle:
                             break
                         for seq in self.model.step():
                             self._reached.append(seq)
+                            if self.px4 is not None:
+                                self.px4.reached(seq)
                             self.link.send(self.mav.MAVLink_mission_item_reached_message(seq))
                         self._periodic()
                     self._lock.notify_all()
@@ -323,12 +329,14 @@ class SitlVehicle:
     def _send_current(self) -> None:
         m = self.model
         count = len(self.server.plan(MissionType.MISSION))
+        self._last_current = m.current
+        if self.px4 is not None:
+            return self.link.send(self.px4.mission_current(count))
         total = max(count - 1, 0) if self.profile.total_excludes_home else count
         if not count:
             state = MISSION_STATE_NO_MISSION
         else:
             state = MISSION_STATE_COMPLETE if m.complete else MISSION_STATE_ACTIVE
-        self._last_current = m.current
         self.link.send(self.mav.MAVLink_mission_current_message(m.current, total, state, 0))
 
     def _heartbeat(self) -> Any:
@@ -369,16 +377,22 @@ class SitlVehicle:
                     continue
                 if isinstance(event, (PlanWritten, PlanAccepted)):
                     self._keep_home()
-                if isinstance(event, PlanAccepted) and not self.profile.caches_active_item:
+                if isinstance(event, PlanAccepted) and self.px4 is not None:
+                    self._send(self.px4.mission_accepted(event.items))
+                elif isinstance(event, PlanAccepted) and not self.profile.caches_active_item:
                     self.model.mission_replaced()
                 elif isinstance(event, PlanAccepted) and self.model.active is None:
                     self.model.set_current(self.model.first_seq)   # a first mission: start flying it
                 elif isinstance(event, PlanCleared):
                     self.model.mission_cleared()
-                if isinstance(event, (PlanAccepted, PlanCleared, PlanWritten)):
-                    self._send_current()
+                    if self.px4 is not None:
+                        self.px4.mission_cleared()
+                if isinstance(event, (PlanAccepted, PlanCleared, PlanWritten)) and self.px4 is None:
+                    self._send_current()   # PX4 reports at 1 Hz, and at once only when the item changes
             handler = self._handlers.get(msg.get_type())
-            if handler is not None:
+            if self.px4 is not None and msg.get_type() in ("PARAM_REQUEST_READ", "PARAM_SET"):
+                self._send(self.px4.param(msg))
+            elif handler is not None:
                 handler(msg)
         except Exception:  # bad input is logged and dropped, never fatal
             log.exception("SITL: dropped %s", msg.get_type())
@@ -401,7 +415,7 @@ class SitlVehicle:
             return self._ack(msg, MAV_RESULT_FAILED)
         p1, p2, p3 = params[:3]
         if cmd == MAV_CMD_DO_SET_MISSION_CURRENT:
-            if not self.options.set_current_command:
+            if not self.options.set_current_command or not self.profile.autopilot.set_current_command:
                 return self._ack(msg, MAV_RESULT_UNSUPPORTED)
             ok = self.model.set_current(int(p1))
             self._ack(msg, MAV_RESULT_ACCEPTED if ok else MAV_RESULT_DENIED)
@@ -411,6 +425,8 @@ class SitlVehicle:
             mode = self._mode_for(p2, p3)
             if mode is None:
                 return self._ack(msg, MAV_RESULT_DENIED)
+            if mode == "auto" and self.px4 is not None and not self.px4.nav.valid:
+                return self._ack(msg, MAV_RESULT_TEMPORARILY_REJECTED)   # no valid mission: no AUTO.MISSION
             self.model.set_mode(mode)
             self._ack(msg, MAV_RESULT_ACCEPTED)
             self.link.send(self._heartbeat())
@@ -447,6 +463,8 @@ class SitlVehicle:
         return None
 
     def _on_mission_set_current(self, msg: Any) -> None:
+        if self.px4 is not None and self.server.uploading():
+            return             # PX4: "WPM: IGN WP CURR CMD: Busy"
         if self.model.set_current(int(msg.seq)):
             self._send_current()
 

@@ -13,6 +13,8 @@ from collections.abc import Iterator
 
 import pytest
 
+from lavlink.mavlink.autopilot import PX4
+from lavlink.mavlink.dialects.lavlink_v20 import MAV_CMD_DO_SET_MODE
 from lavlink.mavlink.items import MissionItem, MissionType, same_mission
 from lavlink.mavlink.link import MavLink, MissionLink
 from lavlink.mavlink.result import MissionResult
@@ -100,13 +102,16 @@ def test_timeout_when_nobody_listens() -> None:
             assert MissionLink(link, 1, 1, cfg).upload(square(2)).result is MissionResult.TIMEOUT
 
 
-@pytest.mark.sitl(speedup=40.0, autopilot="px4")
+# a mission without a landing: PX4 flies it only with MIS_TKO_LAND_REQ 0 (its fixed-wing default, 2, refuses it)
+@pytest.mark.sitl(speedup=40.0, autopilot="px4", params=(("MIS_TKO_LAND_REQ", 0),))
 def test_vehicle_flies_five_waypoints_and_reports_each_reached_in_order(sitl_vehicle: SitlVehicle, gcs: MissionLink) -> None:
     lat, lon, _ = HOME
     plan = [MissionItem.waypoint(i, lat + 0.003 * math.cos(i), lon + 0.004 * math.sin(i), 100.0 + 5 * i) for i in range(5)]
     plan.append(MissionItem.loiter(5, lat, lon, 100.0, 100.0))
     with gcs.link.subscribe() as sub:
         assert gcs.upload(plan).result is MissionResult.ACCEPTED
+        # PX4 waits in AUTO.LOITER until told to fly the mission
+        assert gcs.command(MAV_CMD_DO_SET_MODE, PX4.auto.set_mode_params).result is MissionResult.ACCEPTED
         assert sitl_vehicle.wait_for(lambda v: 5 in v.reached(), timeout_s=30.0), sitl_vehicle.reached()
         reached: list[int] = []
 
