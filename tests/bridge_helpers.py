@@ -114,14 +114,16 @@ class rig_context:
 
     def __init__(self, config: BridgeConfig | None = None, target_en: tuple[float, float] | None = TARGET_EN,
                  speedup: float = 5.0, listen: str = "udpin:127.0.0.1:0", tlog: object = None,
-                 autopilot: str = "ardupilot", vehicle_url: Callable[[SitlVehicle], str] | None = None) -> None:
+                 autopilot: str = "ardupilot", vehicle_url: Callable[[SitlVehicle], str] | None = None,
+                 vehicle_params: tuple[tuple[str, float], ...] = ()) -> None:
         self.config = config or make_config()
         self.target_en, self.speedup, self.listen, self.tlog = target_en, speedup, listen, tlog
-        self.autopilot, self.vehicle_url = autopilot, vehicle_url
+        self.autopilot, self.vehicle_url, self.vehicle_params = autopilot, vehicle_url, vehicle_params
 
     def __enter__(self) -> Rig:
         self.vehicle = SitlVehicle(VehicleOptions(listen=self.listen, home=HOME, speed_mps=30.0,
-                                                  speedup=self.speedup, autopilot=self.autopilot)).start()
+                                                  speedup=self.speedup, autopilot=self.autopilot,
+                                                  params=self.vehicle_params)).start()
         target = TargetConfig(*geo(*self.target_en), 120.0, 300.0) if self.target_en else None
         url = self.vehicle_url(self.vehicle) if self.vehicle_url is not None else self.vehicle.url
         self.bridge = Bridge(self.config, url, "udpin:127.0.0.1:0", target=target, tlog=self.tlog).start()

@@ -375,3 +375,16 @@ def test_px4_set_current_failing_ends_accepted_not_current_without_holding() -> 
     done = ended(step)
     assert done is not None and done.result is CycleResult.ACCEPTED_NOT_CURRENT and not done.held
     assert not any(m.get_type() == "COMMAND_LONG" for m in step.send)
+
+
+def test_px4_no_mission_at_a_later_item_after_an_earlier_refusal_is_unconfirmed_not_refused() -> None:
+    """PX4 keeps reporting its earlier NO_MISSION for a valid mission flown from an item other than
+    0 outside AUTO.MISSION: without a refusal EVENT that proves nothing."""
+    c = cycle(autopilot=PX4, current_seq=1)
+    c.start(0.0)
+    c.receive(v(mav.MAVLink_mission_current_message(0, 5, 1, 2)), 0.05)     # the earlier plan: refused
+    write_ok(c)
+    step = px4_current(c, 1, 1, at=1.0)
+    assert c.verdict is not None and c.verdict.verdict.name == "UNCONFIRMED"
+    done = ended(step)
+    assert done is not None and done.result is CycleResult.ACCEPTED and "no verdict" in done.note

@@ -65,7 +65,8 @@ from lavlink.bridge.guard import clears_newer_world, cycle_plan
 from lavlink.bridge.ingest import SourceRateLimiter, fence_threats
 from lavlink.bridge.persist import COALESCE_S, WorldFile, kept
 from lavlink.bridge.problem import PlanningProblem, build_problem, route_clear, start_en_m
-from lavlink.bridge.world import World
+from lavlink.bridge.px4_rules import param_requests, refusal_before_upload, refusal_note, refused, requirement_notice
+from lavlink.bridge.world import ParamSeen, World
 from lavlink.mavlink.autopilot import Autopilot
 from lavlink.mavlink.dialects.lavlink_v20 import (
     MAV_AUTOPILOT_INVALID,
@@ -85,6 +86,7 @@ from lavlink.mavlink.statustext import statustext_chunks
 from lavlink.mavlink.tlog import TlogWriter
 from lavlink.mavlink.transfer import TransferConfig
 from lavlink.mavlink.worker import Worker
+from lavlink.mission.landing import route_items
 from lavlink.mission.route import Mission
 from lavlink.plan import PlanResult, warm_up
 from lavlink.foundations.ratelog import CountingLog
@@ -439,6 +441,9 @@ class Bridge:
                 self._request_check("periodic check")
             # the fence has no change notification in MAVLink: read it again with the mission
             self._fence_due.set()
+        # PX4: the parameters that say which missions it will fly, asked for until it answers
+        self.vehicle_link.send_all(param_requests(self.world, vehicle_autopilot(self.world, self.config), self.config,
+                                                  self.vehicle_link.mav))
         for todo in self.core.housekeeping(now):
             if todo == "request home":
                 self._request_home()
@@ -455,6 +460,8 @@ class Bridge:
             before = core.world
             ingested = core.on_message(item, now)
             self.desk.message(tag, item, ingested, before, now)
+            if isinstance(ingested, ParamSeen) and core.world.params != before.params:   # what PX4 demands
+                self._send_both(requirement_notice(core.world, self.config, self.vehicle_link.mav, next(self._text_id)))
             if tag == "vehicle" and item.get_type() == "MISSION_CURRENT":
                 self._watch_mission(item, now)
             elif tag == "vehicle" and item.get_type() == "HEARTBEAT":
@@ -506,7 +513,7 @@ class Bridge:
             log.info("vehicle autopilot: %s (%s): home at seq 0: %s, uploads written in place: %s", autopilot.name,
                      how, autopilot.home_at_seq0, autopilot.writes_in_place)
             self._autopilot_seen = autopilot
-
+            self.vehicle_link.send_all(param_requests(self.world, autopilot, self.config, self.vehicle_link.mav))
     def _request_check(self, reason: str) -> None:
         self._check_reason = reason
         self._check_due.set()
@@ -629,6 +636,10 @@ class Bridge:
             return CycleOutcome(job=job, state=PlanState.ERROR, problem=problem, result=result,
                                 planning_ms=planning_ms, note=f"error: the plan has {len(mission.items)} items, "
                                 f"more than limits.mission_items = {self.config.limits.mission_items}")
+        refusal = refusal_before_upload(mission, self.world, vehicle_autopilot(job.world, self.config))
+        if refusal is not None:          # PX4 would refuse it: the vehicle keeps what it flies
+            return CycleOutcome(job=job, state=PlanState.ERROR, problem=problem, result=result, mission=mission,
+                                planning_ms=planning_ms, note=refusal)
         note = "the vehicle is inside a threat: the mission leads straight out first" if problem.escaping else ""
         outcome = self._put_on_vehicle(job, problem, mission, mission.first_seq, stopping, note)
         return replace(outcome, result=result, planning_ms=planning_ms)
@@ -665,6 +676,8 @@ class Bridge:
             what = f"vehicle set to {hold}" if done.held else "the vehicle may fly on from its old item"
             return CycleOutcome(**base, state=PlanState.HOLDING if done.held else PlanState.ERROR, on_vehicle=True,  # type: ignore[arg-type]
                                 note=f"ACCEPTED but the current item could not be set: {what}")
+        if done.result is CycleResult.REFUSED:      # stored, but PX4's navigator will not fly it
+            return CycleOutcome(**base, state=PlanState.ERROR, on_vehicle=True, note=refusal_note(done))  # type: ignore[arg-type]
         partial = " (the mission on the vehicle may be partial; it is not flown)" if autopilot.writes_in_place else ""
         if done.result is CycleResult.HELD:
             return CycleOutcome(**base, state=PlanState.HOLDING,  # type: ignore[arg-type]
@@ -688,9 +701,10 @@ class Bridge:
             elif outcome.state == PlanState.INFEASIBLE:
                 s.infeasible += 1
             if outcome.on_vehicle:
-                s.uploads_accepted += int(outcome.uploaded)
-                self._last_good = outcome        # what the vehicle holds, current or not: never older
-                self._last_accepted_s = self.clock()
+                s.uploads_accepted += int(outcome.uploaded and not refused(outcome))
+                s.uploads_failed += int(outcome.uploaded and refused(outcome))
+                self._last_good = outcome        # what the vehicle holds, current or not (refused too): never older
+                self._last_accepted_s = self.clock() if not refused(outcome) else self._last_accepted_s
             elif outcome.uploaded and outcome.state != PlanState.IDLE:
                 s.uploads_failed += 1
             if outcome.state == PlanState.ERROR:
@@ -764,7 +778,7 @@ class Bridge:
         """The seq to continue from: the waypoint nearest the vehicle, or the next one if the vehicle
         is already closer to that one than the nearest is."""
         world = self.world
-        nav = [it for it in mission.items if it.seq >= mission.first_seq]
+        nav = list(route_items(mission))       # never into a landing appended after the target
         if world.vehicle is None or world.home is None or not nav:
             return mission.first_seq
         home, v = world.home, world.vehicle
@@ -787,13 +801,14 @@ class Bridge:
             self.stats.state = state
 
     def _send_status(self, cycle: int, state: int, cost: float, planning_ms: float, items: int,
-                     feasible: bool, result: PlanResult | None = None) -> None:
+                     feasible: bool, result: PlanResult | None = None, *, refused: bool = False) -> None:
         mav = self.vehicle_link.mav
         bound = result.lower_bound if result is not None else math.nan
         gap = result.gap_to_bound_pct if result is not None else math.nan
         free = int(result.free_path_exists) if result is not None else 0
         self._send_both([mav.MAVLink_lav_plan_status_message(cycle, state, float(cost), float(planning_ms),
-                                                             items, int(feasible), float(bound), float(gap), free)])
+                                                             items, int(feasible), float(bound), float(gap), free,
+                                                             int(refused))])
 
     def _report(self, outcome: CycleOutcome) -> None:
         good = self.last_good
@@ -801,7 +816,7 @@ class Bridge:
         cost = r.cost if r is not None else (good.result.cost if good is not None and good.result else math.nan)
         items = len(good.mission.items) if good is not None and good.mission is not None else 0
         self._send_status(outcome.job.cycle, outcome.state, cost, outcome.planning_ms, items,
-                          bool(r is not None and r.feasible), r)
+                          bool(r is not None and r.feasible), r, refused=refused(outcome))
         threats = len(outcome.job.world.threats)
         head = f"replan {outcome.job.cycle}:"
         if outcome.note.startswith("restored"):
@@ -826,7 +841,7 @@ class Bridge:
             text, severity = f"{head} {outcome.note}", MAV_SEVERITY_CRITICAL
         elif outcome.state == PlanState.ERROR:
             what = outcome.note or (outcome.upload.name if outcome.upload is not None else "error")
-            text, severity = f"{head} {what}", MAV_SEVERITY_WARNING
+            text, severity = f"{head} {what}", MAV_SEVERITY_CRITICAL if refused(outcome) else MAV_SEVERITY_WARNING
         else:
             text, severity = f"{head} {outcome.note}", MAV_SEVERITY_NOTICE
         text += f" ({', '.join(outcome.job.reasons)})"

@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from lavlink.mavlink.dialects.lavlink_v20 import MAV_COMP_ID_AUTOPILOT1, MAV_COMP_ID_PATHPLANNER
+from lavlink.mission.landing import LandingConfig
 from lavlink.plan import METHODS
 from lavlink.foundations.settings import ConfigError, build, read_toml, setting
 
@@ -70,6 +71,7 @@ class MissionConfig:
     item_timeout_s: float = setting(0.25, gt=0)    # ... for an item, in a download
     retries: int = setting(5, ge=0)                # ... waits without progress before a transfer gives up
     hold_guard_s: float = setting(15.0, ge=0)      # in-place autopilots: hold before writing if the item is this close (s)
+    landing: LandingConfig | None = None           # [mission.landing]: appended for a PX4 that requires one
 
 
 @dataclass(frozen=True)

@@ -19,6 +19,7 @@ import numpy as np
 from lavlink.bridge.config import BridgeConfig, TargetConfig
 from lavlink.bridge.ingest import Ingestor, Outcome, Rejected
 from lavlink.bridge.problem import PlanningProblem, build_problem, route_clear, route_en_m, start_en_m
+from lavlink.bridge.px4_rules import mission_for_vehicle
 from lavlink.bridge.triggers import PlanBasis, replan_reasons
 from lavlink.bridge.world import (
     HeartbeatSeen,
@@ -288,7 +289,8 @@ def job_mission(job: Job, problem: PlanningProblem, result: PlanResult, config: 
     m = config.mission
     points = np.vstack([start_en_m(problem), route_en_m(problem, result)])
     route = simplify_route(points, lambda a, b: route_clear(problem, np.vstack([a, b])), m.simplify_m)[1:]
-    return mission_from_route(problem.home, route, altitude_m=m.altitude_m,
-                              loiter_radius_m=target.loiter_radius_m, target_alt_m=target.alt_m,
-                              acceptance_radius_m=m.acceptance_radius_m, autopilot=autopilot.name,
-                              coded_points=len(points) - 1)
+    mission = mission_from_route(problem.home, route, altitude_m=m.altitude_m,
+                                 loiter_radius_m=target.loiter_radius_m, target_alt_m=target.alt_m,
+                                 acceptance_radius_m=m.acceptance_radius_m, autopilot=autopilot.name,
+                                 coded_points=len(points) - 1)
+    return mission_for_vehicle(mission, job.world, config, autopilot)   # PX4: the landing it demands

@@ -47,7 +47,7 @@ from dataclasses import dataclass, replace
 from typing import Any
 
 from lavlink.mavlink.autopilot import Autopilot
-from lavlink.mavlink.dialects.lavlink_v20 import MAV_CMD_DO_SET_MODE
+from lavlink.mavlink.dialects.lavlink_v20 import MAV_CMD_DO_SET_MODE, MISSION_STATE_NO_MISSION
 from lavlink.mavlink.client import MissionClient
 from lavlink.mavlink.flight_check import FlightCheck, FlightVerdict, Verdict
 from lavlink.mavlink.items import MissionItem
@@ -202,6 +202,7 @@ class UploadCycle:
         self._from: State | None = None  # the state the last transition left
         self._note = ""
         self._check: FlightCheck | None = None   # CONFIRMING: the vehicle's verdict
+        self._reported: tuple[int, int] | None = None   # the last MISSION_CURRENT's (state, total) before it
         self.verdict: FlightVerdict | None = None
 
     # -- the machine's face --
@@ -230,6 +231,8 @@ class UploadCycle:
                 self.mode = int(msg.custom_mode)
             elif kind == "MISSION_CURRENT":
                 self.seq = int(msg.seq)
+                if self.state is not State.CONFIRMING:
+                    self._reported = (int(getattr(msg, "mission_state", 0)), int(getattr(msg, "total", 0)))
                 if (self.state is State.WRITING and self._watched_seq is not None and self.seq != self._watched_seq):
                     return self._settle(self.fire(Event.ADVANCED, now), now)
         if self.state is State.CONFIRMING and self._check is not None:
@@ -289,6 +292,8 @@ class UploadCycle:
         self.verdict = verdict
         if verdict.verdict is Verdict.REFUSED:
             return Event.VERDICT_REFUSED
+        if verdict.verdict is Verdict.UNCONFIRMED:
+            self._note = "the vehicle gave no verdict on the plan (MISSION_CURRENT.mission_state said nothing)"
         if verdict.seq is not None and verdict.seq == self.plan.current_seq:
             self.current_s = verdict.decided_s
             return self._current_ok()
@@ -329,15 +334,16 @@ class UploadCycle:
     def _confirm(self, now: float) -> Step:
         self.accepted_s = now
         c, p = self.client, self.plan
+        state, total = self._reported or (0, 0)
+        prior_refused = state == MISSION_STATE_NO_MISSION and p.autopilot.mission_total(total) not in (0, None)
         self._check = FlightCheck(c.target_system, c.target_component, len(p.items), now,
-                                  settle_s=p.confirm_settle_s, timeout_s=p.confirm_timeout_s)
+                                  settle_s=p.confirm_settle_s, timeout_s=p.confirm_timeout_s,
+                                  prior_refused=prior_refused)
         return NOTHING
 
     def _set_current(self, now: float) -> Step:
         if self.accepted_s is None:
             self.accepted_s = now
-        if self.verdict is not None and self.verdict.verdict is Verdict.UNCONFIRMED:
-            self._note = "the vehicle gave no verdict on the plan (no MISSION_CURRENT.mission_state)"
         self.current_tries += 1
         return self.client.set_current(self.plan.current_seq, now, vehicle_seq=self.seq,
                                        command=self.plan.autopilot.set_current_command)

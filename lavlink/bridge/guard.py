@@ -24,6 +24,7 @@ from lavlink.bridge.cycle import CyclePlan
 from lavlink.bridge.problem import PlanningProblem, build_problem, ground_speed, route_clear, start_en_m
 from lavlink.bridge.world import World
 from lavlink.mavlink.autopilot import Autopilot
+from lavlink.mission.landing import route_items
 from lavlink.mission.route import Mission
 
 
@@ -35,7 +36,7 @@ def time_to_finish_item_s(world: World, in_force: Mission | None, config: Bridge
     if in_force is None or world.mission_current is None or world.home is None or world.vehicle is None:
         return None
     seq = world.mission_current
-    nav = [it for it in in_force.items if it.seq >= in_force.first_seq]
+    nav = list(route_items(in_force))     # a landing after the target loiter is not flown from there
     item = next((it for it in nav if it.seq == seq), None)
     if item is None:
         return None
@@ -61,7 +62,7 @@ def cycle_plan(mission: Mission, current_seq: int, world: World, problem: Planni
         secure = True                  # a failed write may leave a partial mission
     else:
         # the old plan stays in force: is it still safe? (a mission not the bridge's: unknown, so no)
-        secure = (bool(world.mission_total) if in_force is None else
+        secure = (bool(autopilot.mission_total(world.mission_total)) if in_force is None else
                   not route_clear(problem, np.vstack([start_en_m(problem), in_force.route_en_m])))
     return CyclePlan(items=mission.items, current_seq=current_seq, autopilot=autopilot, hold_first=hold_first,
                      watch_advance=autopilot.writes_in_place and in_auto and not hold_first and not holding,

@@ -22,11 +22,13 @@ from dataclasses import dataclass, replace
 from typing import Any
 
 from lavlink.bridge.config import BridgeConfig
+from lavlink.bridge.px4_rules import WATCHED_PARAMS
 from lavlink.bridge.world import (
     FenceSet,
     HeartbeatSeen,
     HomeSet,
     MissionCurrentSet,
+    ParamSeen,
     Target,
     TargetSet,
     ThreatRemove,
@@ -39,7 +41,7 @@ from lavlink.bridge.world import (
     World,
 )
 from lavlink.foundations.geo import LocalFrame
-from lavlink.mavlink.autopilot import detect
+from lavlink.mavlink.autopilot import PX4, detect
 from lavlink.mavlink.dialects.lavlink_v20 import (
     ADSB_FLAGS_VALID_COORDS,
     ADSB_FLAGS_VALID_HEADING,
@@ -47,6 +49,7 @@ from lavlink.mavlink.dialects.lavlink_v20 import (
     MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION,
 )
 from lavlink.mavlink.lav_codes import ADD_OR_UPDATE, CLEAR_ALL, MOVE, REMOVE   # LAV_THREAT_ACTION
+from lavlink.mavlink.px4_wire import param_int
 from lavlink.foundations.ratelog import CountingLog
 
 log = logging.getLogger(__name__)
@@ -165,6 +168,21 @@ class Ingestor:
 
     def _on_mission_current(self, msg: Any, world: World, now_s: float) -> Outcome:
         return MissionCurrentSet(int(msg.seq), int(msg.total)) if self._from_vehicle(msg) else None
+
+    def _on_param_value(self, msg: Any, world: World, now_s: float) -> Outcome:
+        """A parameter of the vehicle's: PX4 sends an INT32 bytewise in the float
+        (``MavlinkParametersManager::send_param``), other autopilots its value cast."""
+        if not self._from_vehicle(msg):
+            return None
+        name = str(msg.param_id).rstrip("\0")
+        if name not in WATCHED_PARAMS:
+            return None       # PX4 also sends a PARAM_VALUE for every parameter that changes
+        px4 = world.vehicle_autopilot == PX4.mav_autopilot
+        value = param_int(msg) if px4 else None
+        value = float(msg.param_value) if value is None else float(value)
+        if not name or not _finite(value):
+            return Rejected("parameter value not finite", "PARAM_VALUE")
+        return ParamSeen(name, value)
 
     # --- threats and the target ----------------------------------------------------------------------
 

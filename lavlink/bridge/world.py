@@ -60,10 +60,15 @@ class World:
     heartbeat_s: float | None = None
     vehicle_autopilot: int | None = None         # HEARTBEAT.autopilot (MAV_AUTOPILOT)
     vehicle_mode: int | None = None              # HEARTBEAT.custom_mode
+    params: tuple[tuple[str, float], ...] = ()    # the vehicle's parameters the bridge read (sorted by name)
     version: int = 0                              # bumps on every change the planner could care about
 
     def threat(self, key: str) -> ThreatTrack | None:
         return next((t for t in self.threats if t.key == key), None)
+
+    def param(self, name: str) -> float | None:
+        """A parameter of the vehicle's, as read (PARAM_VALUE), or None before it is known."""
+        return next((v for k, v in self.params if k == name), None)
 
 
 # --- updates ---------------------------------------------------------------------------------------
@@ -89,6 +94,14 @@ class HeartbeatSeen:
 class MissionCurrentSet:
     seq: int
     total: int | None = None
+
+
+@dataclass(frozen=True)
+class ParamSeen:
+    """A PARAM_VALUE of the vehicle's (an INT32 already decoded)."""
+
+    name: str
+    value: float
 
 
 @dataclass(frozen=True)
@@ -118,7 +131,7 @@ class TargetSet:
 
 
 Update = (HomeSet | VehicleFix | HeartbeatSeen | MissionCurrentSet | ThreatUpsert | ThreatRemove
-          | ThreatsClear | FenceSet | TargetSet)
+          | ThreatsClear | FenceSet | TargetSet | ParamSeen)
 
 
 def _with_threats(world: World, threats: list[ThreatTrack]) -> World:
@@ -137,6 +150,9 @@ def apply(world: World, update: Update) -> World:
             return replace(world, heartbeat_s=stamp, vehicle_autopilot=autopilot, vehicle_mode=mode)
         case MissionCurrentSet(seq, total):
             return replace(world, mission_current=seq, mission_total=total)
+        case ParamSeen(name, value):
+            params = tuple(sorted({**dict(world.params), name: value}.items()))
+            return world if params == world.params else replace(world, params=params)
         case HomeSet(home):
             return world if home == world.home else replace(world, home=home, version=world.version + 1)
         case TargetSet(target):

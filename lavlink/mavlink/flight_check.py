@@ -16,8 +16,15 @@ verdict is heard three ways:
   previous mission: only a report sent ``settle_s`` after the ACK counts.
 - the events protocol: an EVENT naming the refusal (:data:`~lavlink.mavlink.px4_wire.MISSION_REFUSALS`),
   sent on every link;
-- STATUSTEXT ``Mission rejected: …``, sent only on links where a ground station's HEARTBEAT
-  was heard (see :mod:`lavlink.mavlink.px4_wire`).
+- STATUSTEXT ``Mission rejected: …``: PX4's feasibility checker sends none (its
+  ``_mavlink_log_pub`` is never set: ``FeasibilityChecker::setMavlinkLogPub`` has no caller, so
+  ``mavlink_log_critical`` only prints on PX4's console); other autopilots or versions may.
+
+One quirk of ``update_mission_state``: outside AUTO.MISSION, a valid mission whose current item is
+not 0 and of which no item was reached leaves the state as it was. After a refusal (NO_MISSION),
+such a mission goes on reporting NO_MISSION although PX4 took it (seen on PX4 SITL). So when the
+mission before was refused (``prior_refused``), NO_MISSION at an item other than 0 without a
+refusal EVENT proves nothing: the verdict is UNCONFIRMED.
 
 :class:`FlightCheck` is fed the vehicle's messages from the ACK on and ends with a
 :class:`FlightVerdict`: ``FLOWN`` (the navigator took it), ``REFUSED`` (with PX4's reason
@@ -56,8 +63,9 @@ class FlightCheck:
     """Waits for the vehicle's verdict on an upload of ``count`` items ACCEPTED at ``accepted_s``."""
 
     def __init__(self, system: int, component: int, count: int, accepted_s: float, *,
-                 settle_s: float = 0.5, timeout_s: float = 3.0) -> None:
+                 settle_s: float = 0.5, timeout_s: float = 3.0, prior_refused: bool = False) -> None:
         self.system, self.component, self.count = system, component, count
+        self.prior_refused = prior_refused
         self.accepted_s = accepted_s
         self.settle_s, self.timeout_s = settle_s, timeout_s
         self.reasons: list[str] = []
@@ -88,6 +96,9 @@ class FlightCheck:
             if state == MISSION_STATE_UNKNOWN or int(msg.total) != self.count:
                 return None      # no state reported, or not yet about this upload
             verdict = Verdict.REFUSED if state == MISSION_STATE_NO_MISSION else Verdict.FLOWN
+            if (verdict is Verdict.REFUSED and not self.reasons and self.prior_refused
+                    and int(msg.seq) != 0):
+                verdict = Verdict.UNCONFIRMED        # maybe the earlier refusal, still reported
             self.result = FlightVerdict(verdict, "; ".join(self.reasons) if verdict is Verdict.REFUSED else "",
                                         int(msg.seq), now)
         return self.result

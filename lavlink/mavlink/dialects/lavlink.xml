@@ -190,6 +190,7 @@
       <field type="float" name="lower_bound">The cycle's certificate: (1 - k) times the shortest threat-free path length, a lower bound on the cost of every feasible path (NaN if no threat-free path exists).</field>
       <field type="float" name="gap_to_bound_pct" units="%">How far the plan's cost lies above the lower bound (NaN without a bound).</field>
       <field type="uint8_t" name="free_path_exists">1 if a threat-free path exists; with feasible = 0 the planner missed it.</field>
+      <field type="uint8_t" name="refused">1 if the vehicle stored this cycle's plan but refuses to fly it (PX4's navigator, after its mission manager ACCEPTED the upload), or the bridge did not upload a plan the vehicle's parameters say it would refuse; the reason is in the cycle's STATUSTEXT. 0 otherwise.</field>
     </message>
     <message id="43003" name="LAV_ACK">
       <description>The bridge's immediate answer to a LAV_THREAT or LAV_TARGET that passed its signature check: accepted or rejected (with the reason). An accepted command is followed by one LAV_CYCLE with the same command, seq and threat_id.</description>
