@@ -16,6 +16,7 @@ What PX4 does, and where (``src/modules/mavlink/mavlink_mission.cpp``, ``Mavlink
   (``MissionBase::updateMavlinkMission``);
 - a vehicle without a valid mission is never in AUTO.MISSION: the SITL vehicle starts in
   AUTO.LOITER, and an upload does not start a mission (AUTO.MISSION by DO_SET_MODE does);
+- HOME_POSITION is streamed at 0.5 Hz, and SIH's float32 home wanders a few tenths of a metre;
 - MISSION_CURRENT: ``total`` is 65535 without a mission, ``mission_mode`` 1 in AUTO.MISSION and 2
   otherwise, ``mission_state`` as :class:`sim.px4_navigator.NavigatorState` says.
 """
@@ -27,7 +28,7 @@ from collections.abc import Sequence
 from typing import Any
 
 from lavlink.mavlink.dialects.lavlink_v20 import MAV_PARAM_TYPE_INT32, MAV_PARAM_TYPE_REAL32
-from lavlink.mavlink.items import MissionItem
+from lavlink.mavlink.items import MissionItem, deg_to_e7
 from lavlink.mavlink.px4_wire import EventMessage, Px4Event, bytewise_float, event_id, param_int
 
 from .flight import FlightModel
@@ -37,6 +38,8 @@ log = logging.getLogger(__name__)
 
 NO_MISSION_TOTAL = 0xFFFF          # MISSION_CURRENT.total of PX4 without a mission (UINT16_MAX)
 EVENT_LOG_LEVELS = 0x63            # as PX4 sends its mission refusals: external Error, internal Info
+HOME_INTERVAL_S = 2.0              # HOME_POSITION's stream rate on PX4's onboard link (0.5 Hz)
+HOME_WOBBLE_DEG = 3e-6             # about 0.3 m: the float32 resolution of a latitude near 47 degrees
 
 
 def _content(items: Sequence[MissionItem]) -> tuple[tuple[Any, ...], ...]:
@@ -46,8 +49,10 @@ def _content(items: Sequence[MissionItem]) -> tuple[tuple[Any, ...], ...]:
 
 
 class Px4Side:
-    def __init__(self, model: FlightModel, mav: Any, home_alt_m: float, params: dict[str, float]) -> None:
-        self.model, self.mav, self.home_alt_m = model, mav, home_alt_m
+    def __init__(self, model: FlightModel, mav: Any, home: tuple[float, float, float], params: dict[str, float]) -> None:
+        self.model, self.mav, self.home = model, mav, home
+        self.home_alt_m = home[2]
+        self._homes = 0
         self.params: dict[str, int | float] = {**DEFAULT_PARAMS, **params}
         self.nav = NavigatorState()
         self._content: tuple[tuple[Any, ...], ...] = ()
@@ -87,6 +92,15 @@ class Px4Side:
         state = self.nav.update(count, m.complete, in_mission, m.current)
         return self.mav.MAVLink_mission_current_message(m.current, count or NO_MISSION_TOTAL, state,
                                                         1 if in_mission else 2)
+
+    def home_position(self) -> Any:
+        """HOME_POSITION as PX4 streams it on its API link (0.5 Hz): SIH keeps home in float32, so
+        its degE7 wander by a few tenths of a metre from one report to the next."""
+        lat, lon, alt = self.home
+        self._homes += 1
+        wobble = HOME_WOBBLE_DEG * (1 if self._homes % 2 else -1)
+        return self.mav.MAVLink_home_position_message(deg_to_e7(lat + wobble), deg_to_e7(lon - wobble),
+                                                      round(alt * 1000), 0, 0, 0, [1, 0, 0, 0], 0, 0, 0)
 
     def _event(self, name: str) -> Any:
         self._event_seq = (self._event_seq + 1) % 65536

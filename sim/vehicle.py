@@ -73,7 +73,7 @@ from lavlink.mavlink.worker import Worker
 from lavlink.mavlink.signing import SigningConfig
 from .flight import STEP_S, FlightModel, FlightSettings
 from .profiles import PROFILES, VehicleProfile
-from .px4_side import Px4Side
+from .px4_side import HOME_INTERVAL_S, Px4Side
 
 log = logging.getLogger(__name__)
 
@@ -150,9 +150,9 @@ class SitlVehicle:
                                   home_at_seq0=p.home_at_seq0, rtl_at_mission_end=p.rtl_at_mission_end)
         self.model = FlightModel(settings, self._stored_mission)
         self.model.time_s = sim_time
-        self.px4 = Px4Side(self.model, self.mav, o.home[2], dict(o.params)) if p.navigator else None
+        self.px4 = Px4Side(self.model, self.mav, o.home, dict(o.params)) if p.navigator else None
         self._reached: list[int] = []
-        self._next = {"heartbeat": sim_time, "position": sim_time, "current": sim_time}
+        self._next = {"heartbeat": sim_time, "position": sim_time, "current": sim_time, "home": sim_time}
         self._last_current: int | None = None
         self._position_interval_s = 1.0 / o.position_rate_hz
 
@@ -322,6 +322,9 @@ class SitlVehicle:
         if self._position_interval_s > 0 and t >= nxt["position"]:
             nxt["position"] = t + self._position_interval_s
             self.link.send(self._position())
+        if self.px4 is not None and t >= nxt["home"]:
+            nxt["home"] = t + HOME_INTERVAL_S
+            self.link.send(self.px4.home_position())
         if t >= nxt["current"] or self.model.current != self._last_current:
             nxt["current"] = t + 1.0
             self._send_current()

@@ -57,6 +57,7 @@ log = logging.getLogger(__name__)
 MAX_TTL_S = 7 * 24 * 3600.0     # LAV_THREAT.ttl (an extension field) at most a week
 MAX_ALTITUDE_M = 20_000.0
 MAX_HEADING_CDEG = 35_999
+HOME_JITTER_M = 2.0             # a HOME_POSITION closer than this to the known home is the same home
 #: messages that change threats or the target: these need an allow-listed source
 SOURCED = ("LAV_THREAT", "LAV_TARGET", "ADSB_VEHICLE")
 
@@ -164,6 +165,12 @@ class Ingestor:
         alt = msg.altitude / 1000.0
         if not _finite(alt) or abs(alt) > MAX_ALTITUDE_M:
             return Rejected("altitude out of range", "HOME_POSITION")
+        home = world.home
+        if (home is not None and float(home.distance_m(*pos)) < HOME_JITTER_M
+                and abs(alt - home.alt_m) < HOME_JITTER_M):
+            # PX4 streams HOME_POSITION (0.5 Hz on its API link) and its SIH computes it in
+            # float32: it wanders by half a metre, which is noise, not a move (each would replan)
+            return None
         return HomeSet(LocalFrame(pos[0], pos[1], alt))
 
     def _on_mission_current(self, msg: Any, world: World, now_s: float) -> Outcome:
