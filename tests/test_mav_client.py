@@ -345,11 +345,13 @@ def test_command_results(code: int, result: MissionResult) -> None:
 
 # --- client and server, back to back -------------------------------------------------------------------
 
-def back_to_back(behaviour: ServerBehaviour, plan: list[MissionItem], drop: Callable[[Any, str], bool]
-                 ) -> tuple[TransferDone | None, MissionServer]:
-    """Upload ``plan`` from the client to a server of ``behaviour`` on one clock, through a link that
-    loses what ``drop(msg, "to_server" | "to_client")`` says; the upload's end and the server."""
-    c, s = client(), MissionServer(behaviour=behaviour, config=CFG, mav=mav)
+def back_to_back(behaviour: ServerBehaviour, plan: list[MissionItem], drop: Callable[[Any, str], bool],
+                 server: MissionServer | None = None) -> tuple[TransferDone | None, MissionServer]:
+    """Upload ``plan`` from the client to a server of ``behaviour`` (or ``server``) on one clock,
+    through a link that loses what ``drop(msg, "to_server" | "to_client")`` says; the upload's end
+    and the server."""
+    c = client()
+    s = server if server is not None else MissionServer(behaviour=behaviour, config=CFG, mav=mav)
     queue = [(m, "to_server") for m in c.upload(plan, 0.0).send]
     now, end = 0.0, None
     for _ in range(5000):
@@ -392,3 +394,19 @@ def test_upload_work_table_reads_as_the_docs_describe() -> None:
     assert t[(S.ITEMS, E.TIMEOUT)] == (S.ITEMS, "wait")
     assert t[(S.ITEMS, E.TIMEOUT_AFTER_LAST)] == (S.ITEMS, "repeat_last")
     assert t[(S.ITEMS, E.TIMEOUT_AFTER_REPEAT)] == (S.COUNT_SENT, "restart")
+
+
+def test_px4_still_sending_our_download_is_ended_and_takes_the_upload() -> None:
+    """A download whose final ACK was lost keeps PX4 sending for 5 s, and a count meanwhile gets
+    ERROR ("IGN MISSION_COUNT: Busy"): the client ends it with OPERATION_CANCELLED and counts
+    again. Found by ``bench mission`` against the real PX4 SITL under loss ("other failures")."""
+    s = MissionServer(behaviour=PX4, config=CFG, mav=mav)
+    s.set_plan(MissionType.MISSION, tuple(items(2)))
+    s.receive(g(mav.MAVLink_mission_request_list_message(1, 1, 0)), 0.0)
+    s.receive(g(mav.MAVLink_mission_request_int_message(1, 1, 0, 0)), 0.0)
+    s.receive(g(mav.MAVLink_mission_request_int_message(1, 1, 1, 0)), 0.0)    # the final ACK never comes
+    plan = items(3, lat0=480000000)
+    seen: list[str] = []
+    end, s = back_to_back(PX4, plan, lambda msg, where: seen.append(msg.get_type()) and False, server=s)
+    assert end is not None and end.result is MissionResult.ACCEPTED and s.plan() == tuple(PX4.store(it) for it in plan)
+    assert seen[:4] == ["MISSION_COUNT", "MISSION_ACK", "MISSION_ACK", "MISSION_COUNT"]   # ERROR; cancel, count

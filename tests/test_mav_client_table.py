@@ -92,6 +92,7 @@ TRIGGERS: dict[Any, Callable[[MissionClient], Step]] = {
     U.ACK_CANCELLED: _msg(ack(15)),
     U.ACK_IDLE: _after(request(1), request(2), then=lambda c: (_poll(c), c.receive(ack(1), 0.3))[1]),
     U.ACK_REFUSED: _msg(ack(4)),
+    U.ACK_BUSY: _msg(ack(1)),
     U.TIMEOUT: _poll,
     U.STALLED: lambda c: [_poll(c) for _ in range(3)][-1],
     U.TIMEOUT_AFTER_LAST: _after(request(1), request(2), then=_poll),

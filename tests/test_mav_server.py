@@ -298,3 +298,4 @@ def test_px4_acks_a_repeated_last_item_and_its_downloads_follow_the_sequence() -
     assert types(s.receive(request_int(0), 1.0)) == ["MISSION_ITEM_INT"]
     assert types(s.receive(request_int(0), 1.0)) == ["MISSION_ITEM_INT"]    # a repeat is fine
     assert s.receive(request_int(2), 1.0).send[0].type == MissionResult.ERROR
+

@@ -3,7 +3,7 @@
 Set ``LAVLINK_PX4_OUT`` to the folder ``../shared/tools/px4-sitl/build.sh`` built into (and
 ``LAVLINK_PX4_START`` to its ``start.sh`` if it is not beside this repository's shared tools).
 Without it every test here is skipped, and says so. PX4 runs in real time: run one test at a time
-under the shared lock (``flock /work/heavy.lock pytest tests/test_real_px4.py -k cases``).
+under the shared lock (``flock /work/heavy.lock pytest tests/test_real_px4.py -k transfer_case``).
 
 - ``test_every_transfer_case_answers_as_recorded`` plays every case of :mod:`tests.px4_cases`
   against a freshly started PX4 (instance 3, its API link) and checks it still answers what

@@ -39,6 +39,7 @@ class UploadWork(Work):
         ACK_INVALID_SEQUENCE = "INVALID_SEQUENCE (ArduPilot: the transfer stays open)"
         ACK_CANCELLED = "OPERATION_CANCELLED"
         ACK_IDLE = "ERROR to the last item sent again (ArduPilot: not receiving)"
+        ACK_BUSY = "the first ERROR to the count (PX4: our last download's final ACK was lost, it still sends)"
         ACK_REFUSED = "any other NACK"
         TIMEOUT = "silence, retries left"
         STALLED = "STALL_SILENCES silences in a row before the last item"
@@ -55,6 +56,7 @@ class UploadWork(Work):
         (S.COUNT_SENT, E.ACK_INVALID_SEQUENCE): (S.COUNT_SENT, "ignore"),   # for an older transfer
         (S.COUNT_SENT, E.ACK_CANCELLED): (S.COUNT_SENT, "ignore"),          # the vehicle ending an older one
         (S.COUNT_SENT, E.ACK_REFUSED): (S.DONE, "refused"),                 # NO_SPACE, DENIED, ...
+        (S.COUNT_SENT, E.ACK_BUSY): (S.COUNT_SENT, "end_ours_and_recount"),
         (S.COUNT_SENT, E.TIMEOUT): (S.COUNT_SENT, "resend"),
         (S.COUNT_SENT, E.GIVE_UP): (S.DONE, "give_up"),
         (S.COUNT_SENT, E.CANCEL): (S.DONE, "cancel"),
@@ -83,6 +85,7 @@ class UploadWork(Work):
         self._highest = -1       # highest seq asked for: progress, and the retry budget per item
         self._last_sent = -1     # seq of the last item we sent
         self._repeated = False   # the last item was sent again unasked (its ACK may have been lost)
+        self._recounted = False  # the count was sent again after a busy vehicle's ERROR
         self._silences = 0       # deadlines passed in a row without a request
 
     def start(self, now: float) -> Step:
@@ -114,6 +117,8 @@ class UploadWork(Work):
                 return E.ACK_INVALID_SEQUENCE
             if result is MissionResult.ERROR and self._repeated:
                 return E.ACK_IDLE
+            if result is MissionResult.ERROR and self.state is self.State.COUNT_SENT and not self._recounted:
+                return E.ACK_BUSY
             return E.ACK_CANCELLED if result is MissionResult.OPERATION_CANCELLED else E.ACK_REFUSED
         return None
 
@@ -158,6 +163,15 @@ class UploadWork(Work):
         self._asked.clear()
         self._highest, self._last_sent, self._repeated, self._silences = -1, -1, False, 0
         return self._send_count(now)
+
+    def _end_ours_and_recount(self, msg: Any, now: float) -> Step:
+        """PX4 answers a count with ERROR while it still sends a download to us ("IGN MISSION_COUNT:
+        Busy"), which it does for 5 s after the download's final ACK was lost. Any MISSION_ACK of
+        ours ends that (``MavlinkMissionManager::handle_mission_ack``): OPERATION_CANCELLED, which
+        ends nothing else, then the count again — once."""
+        log.debug("upload: ERROR to the count; ending any transfer of ours the vehicle holds open, counting again")
+        self._recounted = True
+        return Step((self._ack(MissionResult.OPERATION_CANCELLED),)) + self._send_count(now)
 
     def _accepted(self, msg: Any, now: float) -> Step:
         self.result = MissionResult.ACCEPTED
