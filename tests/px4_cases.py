@@ -453,29 +453,30 @@ def second_socket(peer: Peer) -> str:
         other.close()
 
 
-@case("a count while a download is open (its final ACK not yet sent)")
-def count_during_download(peer: Peer) -> str:
+def _open_download(peer: Peer) -> None:
+    """A 3-item mission on the vehicle, and a download of it begun (its count received)."""
     upload(peer, plan(3))
     peer.request_list()
     peer.collect(0.2, until=lambda m: m.get_type() == "MISSION_COUNT")
+
+
+@case("a count while a download is open (its final ACK not yet sent)")
+def count_during_download(peer: Peer) -> str:
+    _open_download(peer)
     peer.count(3)
     return tokens(peer.collect(0.1)) or "nothing"
 
 
 @case("a download request out of order")
 def download_out_of_order(peer: Peer) -> str:
-    upload(peer, plan(3))
-    peer.request_list()
-    peer.collect(0.2, until=lambda m: m.get_type() == "MISSION_COUNT")
+    _open_download(peer)
     peer.request(2)
     return tokens(peer.collect(0.2)) or "nothing"
 
 
 @case("a download request repeated")
 def download_repeat(peer: Peer) -> str:
-    upload(peer, plan(3))
-    peer.request_list()
-    peer.collect(0.2, until=lambda m: m.get_type() == "MISSION_COUNT")
+    _open_download(peer)
     peer.request(0)
     peer.request(0)
     got = peer.collect(0.2)

@@ -152,3 +152,14 @@ def test_a_refused_mission_keeps_reporting_no_mission_outside_auto_until_reset()
     nav.reached = 1
     assert nav.update(3, False, False, 1) == d.MISSION_STATE_PAUSED
     assert NavigatorState(valid=True).update(3, False, False, 0) == d.MISSION_STATE_NOT_STARTED
+
+
+def test_lavlink_status_and_the_commands_say_refused_never_accepted() -> None:
+    from lavlink.mavlink.result import MissionResult
+    from lavlink.operator.protocol import KIND_CYCLE, CycleInfo
+
+    msg = MAV.MAVLink_lav_cycle_message(255, 190, 43000, 1, 1, 0, 0, 1, KIND_CYCLE, 2, 5, int(MissionResult.REFUSED),
+                                        1, 7, 1, 1.8, 22.0, 90.0, 0.5, b"replan 2: error, upload REFUSED")
+    info = CycleInfo.of(msg)
+    assert info.upload == "REFUSED" and info.refused and not info.settled_ok
+    assert info.line().endswith("the vehicle REFUSED to fly the new plan") and "ACCEPTED the" not in info.line()
