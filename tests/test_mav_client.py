@@ -410,3 +410,22 @@ def test_px4_still_sending_our_download_is_ended_and_takes_the_upload() -> None:
     end, s = back_to_back(PX4, plan, lambda msg, where: seen.append(msg.get_type()) and False, server=s)
     assert end is not None and end.result is MissionResult.ACCEPTED and s.plan() == tuple(PX4.store(it) for it in plan)
     assert seen[:4] == ["MISSION_COUNT", "MISSION_ACK", "MISSION_ACK", "MISSION_COUNT"]   # ERROR; cancel, count
+
+
+def test_px4_busy_again_because_our_cancel_was_lost_is_met_again() -> None:
+    s = MissionServer(behaviour=PX4, config=CFG, mav=mav)
+    s.set_plan(MissionType.MISSION, tuple(items(2)))
+    for msg in (mav.MAVLink_mission_request_list_message(1, 1, 0), mav.MAVLink_mission_request_int_message(1, 1, 0, 0),
+                mav.MAVLink_mission_request_int_message(1, 1, 1, 0)):
+        s.receive(g(msg), 0.0)
+    lost: list[Any] = []
+
+    def lose_first_cancel(msg: Any, where: str) -> bool:
+        if where == "to_server" and msg.get_type() == "MISSION_ACK" and not lost:
+            lost.append(msg)
+            return True
+        return False
+
+    plan = items(3, lat0=480000000)
+    end, s = back_to_back(PX4, plan, lose_first_cancel, server=s)
+    assert lost and end is not None and end.result is MissionResult.ACCEPTED

@@ -32,8 +32,8 @@ autopilot, see ``../shared/MAVLINK-notes.md``):
   whose count for ours was lost: answering it would splice two plans. It is not answered, and an
   ACCEPTED that precedes every request is the late answer to an older upload.
 - **A vehicle still sending us a download**: PX4 answers a count with ERROR while a download of
-  ours is open, which it stays for 5 s after our final ACK was lost; the first such ERROR is met
-  with OPERATION_CANCELLED (ending it) and the count again.
+  ours is open, which it stays for 5 s after our final ACK was lost; such an ERROR is met with
+  OPERATION_CANCELLED (ending it) and the count again, at most ``BUSY_RECOUNTS`` times.
 - **A lost final ACK**: after a silence the last item is sent once more (PX4 and a vehicle still
   waiting for it answer with the ACK), and after a second silence MISSION_COUNT (an upload of the
   same items is idempotent). An idle ArduPilot answers the repeated item with MISSION_ACK ERROR

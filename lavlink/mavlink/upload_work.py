@@ -13,7 +13,7 @@ from typing import Any
 from lavlink.mavlink.items import MissionItem, MissionType
 from lavlink.mavlink.result import MissionResult
 from lavlink.mavlink.transfer import NOTHING, Operation, Step, TransferProgress
-from lavlink.mavlink.work import STALL_SILENCES, Work, _Target
+from lavlink.mavlink.work import BUSY_RECOUNTS, STALL_SILENCES, Work, _Target
 
 log = logging.getLogger(__name__)
 
@@ -39,7 +39,7 @@ class UploadWork(Work):
         ACK_INVALID_SEQUENCE = "INVALID_SEQUENCE (ArduPilot: the transfer stays open)"
         ACK_CANCELLED = "OPERATION_CANCELLED"
         ACK_IDLE = "ERROR to the last item sent again (ArduPilot: not receiving)"
-        ACK_BUSY = "the first ERROR to the count (PX4: our last download's final ACK was lost, it still sends)"
+        ACK_BUSY = "ERROR to the count, BUSY_RECOUNTS times at most (PX4: a transfer of ours still open there)"
         ACK_REFUSED = "any other NACK"
         TIMEOUT = "silence, retries left"
         STALLED = "STALL_SILENCES silences in a row before the last item"
@@ -85,7 +85,7 @@ class UploadWork(Work):
         self._highest = -1       # highest seq asked for: progress, and the retry budget per item
         self._last_sent = -1     # seq of the last item we sent
         self._repeated = False   # the last item was sent again unasked (its ACK may have been lost)
-        self._recounted = False  # the count was sent again after a busy vehicle's ERROR
+        self._recounts = 0       # counts sent again after a busy vehicle's ERROR
         self._silences = 0       # deadlines passed in a row without a request
 
     def start(self, now: float) -> Step:
@@ -117,7 +117,7 @@ class UploadWork(Work):
                 return E.ACK_INVALID_SEQUENCE
             if result is MissionResult.ERROR and self._repeated:
                 return E.ACK_IDLE
-            if result is MissionResult.ERROR and self.state is self.State.COUNT_SENT and not self._recounted:
+            if result is MissionResult.ERROR and self.state is self.State.COUNT_SENT and self._recounts < BUSY_RECOUNTS:
                 return E.ACK_BUSY
             return E.ACK_CANCELLED if result is MissionResult.OPERATION_CANCELLED else E.ACK_REFUSED
         return None
@@ -167,10 +167,11 @@ class UploadWork(Work):
     def _end_ours_and_recount(self, msg: Any, now: float) -> Step:
         """PX4 answers a count with ERROR while it still sends a download to us ("IGN MISSION_COUNT:
         Busy"), which it does for 5 s after the download's final ACK was lost. Any MISSION_ACK of
-        ours ends that (``MavlinkMissionManager::handle_mission_ack``): OPERATION_CANCELLED, which
-        ends nothing else, then the count again — once."""
+        ours ends that (``MavlinkMissionManager::handle_mission_ack``), and OPERATION_CANCELLED also
+        ends an upload of ours it still receives ("busy, already receiving"); then the count again.
+        On a lossy link the cancel may be lost too: up to :data:`BUSY_RECOUNTS` times."""
         log.debug("upload: ERROR to the count; ending any transfer of ours the vehicle holds open, counting again")
-        self._recounted = True
+        self._recounts += 1
         return Step((self._ack(MissionResult.OPERATION_CANCELLED),)) + self._send_count(now)
 
     def _accepted(self, msg: Any, now: float) -> Step:

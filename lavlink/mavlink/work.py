@@ -41,6 +41,9 @@ SET_CURRENT_LEGACY_ATTEMPTS = 3
 #: waits in a row without a request after which an upload starts over: one lost re-request is
 #: common on a lossy link (ArduPilot re-requests every second), three in a row are not
 STALL_SILENCES = 3
+#: ERRORs to a count met with OPERATION_CANCELLED and the count again (PX4 answers a count with
+#: ERROR while a transfer of ours is still open there: a download whose final ACK was lost)
+BUSY_RECOUNTS = 3
 
 
 class _Target:
