@@ -5,7 +5,8 @@ default) at real-time pacing (speedup 1: ArduPilot handles one item per 20 ms ma
 the protocol's default timeouts: the median upload time of a 22-item mission and of a reduced one (the
 size the bridge's simplified missions have), on plain loopback, then success rate and median time
 through the seeded lossy proxy at 10 %, 20 % and 30 % loss each way. Every upload changes the plan;
-"success" means ACCEPTED *and* the vehicle holds that plan (by meaning). ``partial`` counts uploads
+"success" means ACCEPTED *and* the vehicle holds that plan (by meaning, read in the simulator). Each
+upload is followed by a download, not timed, as on an external vehicle (below): the same traffic. ``partial`` counts uploads
 after which the vehicle's storage was a partial write (ArduPilot writes in place: a failed upload
 leaves one; the bridge holds the vehicle when that happens, see ``bench bridge``).
 
@@ -65,6 +66,9 @@ def _trials(gcs: MissionLink, vehicle: SitlVehicle, n: int, first: int, items: i
         result = gcs.upload(plan).result
         seconds = time.perf_counter() - t0
         held = vehicle.mission()
+        # the download the external rows check with (not timed): the same traffic on the link, which
+        # matters where a download left open changes the answer to the next count (PX4: ERROR, busy)
+        _held(gcs)
         in_force = same_mission(held, plan, home_at_seq0=seq0)
         out.append((result, seconds, result is MissionResult.ACCEPTED and in_force, vehicle.mission_complete()))
         progress.step(note)
