@@ -2,7 +2,12 @@
 dialect, mission items and WPL files, and tlogs.
 
 - :mod:`~lavlink.mavlink.transfer`: what the machines share (config, events, :class:`Step`)
-- :mod:`~lavlink.mavlink.client`: :class:`MissionClient`, the sans-IO transfer client (a table per operation)
+- :mod:`~lavlink.mavlink.client`: :class:`MissionClient`, the sans-IO transfer client (a table per operation;
+  the operations in :mod:`~lavlink.mavlink.upload_work`, :mod:`~lavlink.mavlink.download_work`,
+  :mod:`~lavlink.mavlink.command_work`, their base in :mod:`~lavlink.mavlink.work`)
+- :mod:`~lavlink.mavlink.flight_check`: after ACCEPTED, will the vehicle fly it? (PX4's navigator)
+- :mod:`~lavlink.mavlink.px4_wire`: PX4's EVENT, MISSION_CURRENT ids and bytewise parameters, decoded
+- :mod:`~lavlink.mavlink.px4_items`: the items PX4's mission manager takes, and what it hands back
 - :mod:`~lavlink.mavlink.server`: :class:`MissionServer`, the vehicle's side, with ArduPilot/PX4 behaviours
 - :mod:`~lavlink.mavlink.autopilot`: what differs between ArduPilot and PX4 (modes, home at seq 0)
 - :mod:`~lavlink.mavlink.link`: :class:`MavLink` (a transport + its reader thread), :class:`MissionLink`
