@@ -8,6 +8,9 @@ under the shared lock (``flock /work/heavy.lock pytest tests/test_real_px4.py -k
 - ``test_every_transfer_case_answers_as_recorded`` plays every case of :mod:`tests.px4_cases`
   against a freshly started PX4 (instance 3, its API link) and checks it still answers what
   :data:`tests.px4_cases.REAL` recorded — the answers the ``px4`` profile is tested against.
+- ``test_the_real_px4s_refusals_are_reported_never_accepted``: without ``[mission.landing]`` nothing
+  is uploaded (and the bridge says why); with a landing the navigator refuses, the cycle is
+  reported REFUSED with PX4's reason.
 - ``test_the_bridge_flies_a_real_px4_round_a_popup_threat`` takes the fixed-wing off with a
   mission of its own on PX4's GCS link (with a landing: its airframe defaults, ``MIS_TKO_LAND_REQ
   2``, are kept), hands it to a running bridge on the API link (``[mission.landing]`` set), pops
@@ -200,6 +203,47 @@ def test_the_bridge_flies_a_real_px4_round_a_popup_threat() -> None:
         assert to_target < 250.0, f"the vehicle ended {to_target:.0f} m from the target"
     finally:
         px4.stop()
+
+
+def test_the_real_px4s_refusals_are_reported_never_accepted() -> None:
+    """On the ground, PX4's defaults kept: without ``[mission.landing]`` the bridge uploads nothing
+    and says what to change; with a landing PX4 refuses (its ``FW_LND_ANG`` set to 2 degrees, the
+    landing's slope 3.2 degrees) the plan is ACCEPTED by the mission manager, refused by the navigator,
+    and reported REFUSED with PX4's reason, never ACCEPTED."""
+    px4 = Px4Sitl(PX4_HOME_ALT="0")
+    try:
+        with _link(GCS_URL) as gcs, gcs.subscribe() as sub:
+            home = wait_until(lambda: _home(gcs, sub), 60.0, 0.0)
+            assert home is not None, "no HOME_POSITION within 60 s"
+            frame = LocalFrame(*home)
+            base = unsigned_config(BridgeConfig())
+            config = replace(base, ids=replace(base.ids, vehicle_system=SYSID))
+            target = TargetConfig(*_geo(frame, *TARGET_EN), 100.0, 150.0)
+            with Bridge(config, API_URL, "udpin:127.0.0.1:0", target=target) as bridge:
+                said = wait_until(lambda: next((o for o in bridge.snapshot().outcomes if o.note.startswith("not uploaded")),
+                                               None), 60.0)
+                assert said is not None, bridge.snapshot().outcomes
+                assert bridge.snapshot().uploads_accepted == 0 and missions_of(gcs).items == ()
+            gcs.send(gcs.mav.MAVLink_param_set_message(SYSID, 1, b"FW_LND_ANG", 2.0, 9))   # REAL32
+            assert sub.wait(lambda m: m.get_type() == "PARAM_VALUE" and m.param_id == "FW_LND_ANG"
+                            and abs(m.param_value - 2.0) < 1e-6, 5.0) is not None
+            landing = LandingConfig(*_geo(frame, 0.0, 0.0), heading_deg=0.0)
+            config = replace(config, mission=replace(config.mission, landing=landing))
+            with Bridge(config, API_URL, "udpin:127.0.0.1:0", target=target) as bridge:
+                refused = wait_until(lambda: next((o for o in bridge.snapshot().outcomes
+                                                   if o.upload is MissionResult.REFUSED), None), 60.0)
+                assert refused is not None, bridge.snapshot().outcomes
+                snap = bridge.snapshot()
+        assert "glide slope" in refused.note and refused.state == PlanState.ERROR
+        assert snap.uploads_accepted == 0 and snap.uploads_failed >= 1
+        print(f"\nPX4 SITL refused: {refused.note}")
+    finally:
+        px4.stop()
+
+
+def missions_of(link: MavLink) -> Any:
+    """The vehicle's mission, downloaded on ``link``."""
+    return MissionLink(link, SYSID, 1).download()
 
 
 def _home(link: MavLink, sub: Any) -> tuple[float, float, float] | None:

@@ -2,7 +2,7 @@
 
 Theory of operation
 -------------------
-A plan becomes the vehicle's in up to four steps, each an operation of one
+A plan becomes the vehicle's in up to five steps, each but the confirmation an operation of one
 :class:`~lavlink.mavlink.client.MissionClient`:
 
 1. **hold** — only on an autopilot that writes uploads in place (ArduPilot), only while it flies
