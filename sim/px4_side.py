@@ -73,10 +73,10 @@ class Px4Side:
         if flagged is None or not self.model.set_current(flagged):
             self.model.mission_replaced()
         if refused and self.model.mode == "auto":
-            log.info("px4: no valid mission available, loitering")
+            log.debug("px4: no valid mission available, loitering")
             self.model.set_mode("hold")
         for name in refused:
-            log.info("px4: mission rejected: %s", name)
+            log.debug("px4: mission rejected: %s", name)
         return [self._event(name) for name in refused]
 
     def mission_cleared(self) -> None:
