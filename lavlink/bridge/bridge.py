@@ -514,6 +514,7 @@ class Bridge:
                      how, autopilot.home_at_seq0, autopilot.writes_in_place)
             self._autopilot_seen = autopilot
             self.vehicle_link.send_all(param_requests(self.world, autopilot, self.config, self.vehicle_link.mav))
+
     def _request_check(self, reason: str) -> None:
         self._check_reason = reason
         self._check_due.set()
