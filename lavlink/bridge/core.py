@@ -22,6 +22,7 @@ import numpy as np
 from lavlink.bridge.config import BridgeConfig, TargetConfig
 from lavlink.bridge.ingest import Ingestor, Outcome, Rejected
 from lavlink.bridge.problem import PlanningProblem, build_problem, route_clear, route_en_m, start_en_m
+from lavlink.bridge.px4_rules import mission_for_vehicle
 from lavlink.bridge.triggers import PlanBasis, replan_reasons
 from lavlink.bridge.world import (
     HeartbeatSeen,
@@ -318,10 +319,11 @@ def job_mission(job: Job, problem: PlanningProblem, result: PlanResult, config: 
         if d is None or len(route) == len(points) - 1 or _separated(np.vstack([points[0], route]), problem, d) \
                 or not _separated(points, problem, d):
             break
-    return mission_from_route(problem.home, route, altitude_m=m.altitude_m,
-                              loiter_radius_m=target.loiter_radius_m, target_alt_m=target.alt_m,
-                              acceptance_radius_m=m.acceptance_radius_m, autopilot=autopilot.name,
-                              coded_points=len(points) - 1)
+    mission = mission_from_route(problem.home, route, altitude_m=m.altitude_m,
+                                 loiter_radius_m=target.loiter_radius_m, target_alt_m=target.alt_m,
+                                 acceptance_radius_m=m.acceptance_radius_m, autopilot=autopilot.name,
+                                 coded_points=len(points) - 1)
+    return mission_for_vehicle(mission, job.world, config, autopilot)   # PX4: the landing it demands
 
 
 def _separated(points_en_m: np.ndarray, problem: PlanningProblem, d: Deconfliction) -> bool:

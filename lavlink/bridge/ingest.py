@@ -23,11 +23,13 @@ from collections.abc import Sequence
 from typing import Any
 
 from lavlink.bridge.config import BridgeConfig
+from lavlink.bridge.px4_rules import WATCHED_PARAMS
 from lavlink.bridge.world import (
     FenceSet,
     HeartbeatSeen,
     HomeSet,
     MissionCurrentSet,
+    ParamSeen,
     Target,
     TargetSet,
     ThreatRemove,
@@ -40,7 +42,7 @@ from lavlink.bridge.world import (
     World,
 )
 from lavlink.foundations.geo import LocalFrame
-from lavlink.mavlink.autopilot import detect
+from lavlink.mavlink.autopilot import PX4, detect
 from lavlink.mavlink.dialects.lavlink_v20 import (
     ADSB_FLAGS_VALID_COORDS,
     ADSB_FLAGS_VALID_HEADING,
@@ -48,6 +50,7 @@ from lavlink.mavlink.dialects.lavlink_v20 import (
     MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION,
 )
 from lavlink.mavlink.lav_codes import ADD_OR_UPDATE, CLEAR_ALL, MOVE, REMOVE   # LAV_THREAT_ACTION
+from lavlink.mavlink.px4_wire import param_int
 from lavlink.foundations.ratelog import CountingLog
 
 log = logging.getLogger(__name__)
@@ -55,6 +58,7 @@ log = logging.getLogger(__name__)
 MAX_TTL_S = 7 * 24 * 3600.0     # LAV_THREAT.ttl (an extension field) at most a week
 MAX_ALTITUDE_M = 20_000.0
 MAX_HEADING_CDEG = 35_999
+HOME_JITTER_M = 2.0             # a HOME_POSITION closer than this to the known home is the same home
 #: messages that change threats or the target: these need an allow-listed source
 SOURCED = ("LAV_THREAT", "LAV_TARGET", "ADSB_VEHICLE")
 
@@ -167,10 +171,31 @@ class Ingestor:
         alt = msg.altitude / 1000.0
         if not _finite(alt) or abs(alt) > MAX_ALTITUDE_M:
             return Rejected("altitude out of range", "HOME_POSITION")
+        home = world.home
+        if (home is not None and float(home.distance_m(*pos)) < HOME_JITTER_M
+                and abs(alt - home.alt_m) < HOME_JITTER_M):
+            # PX4 streams HOME_POSITION (0.5 Hz on its API link) and its SIH computes it in
+            # float32: it wanders by half a metre, which is noise, not a move (each would replan)
+            return None
         return HomeSet(LocalFrame(pos[0], pos[1], alt))
 
     def _on_mission_current(self, msg: Any, world: World, now_s: float) -> Outcome:
         return MissionCurrentSet(int(msg.seq), int(msg.total)) if self._from_vehicle(msg) else None
+
+    def _on_param_value(self, msg: Any, world: World, now_s: float) -> Outcome:
+        """A parameter of the vehicle's: PX4 sends an INT32 bytewise in the float
+        (``MavlinkParametersManager::send_param``), other autopilots its value cast."""
+        if not self._from_vehicle(msg):
+            return None
+        name = str(msg.param_id).rstrip("\0")
+        if name not in WATCHED_PARAMS:
+            return None       # PX4 also sends a PARAM_VALUE for every parameter that changes
+        px4 = world.vehicle_autopilot == PX4.mav_autopilot
+        value = param_int(msg) if px4 else None
+        value = float(msg.param_value) if value is None else float(value)
+        if not name or not _finite(value):
+            return Rejected("parameter value not finite", "PARAM_VALUE")
+        return ParamSeen(name, value)
 
     # --- threats and the target ----------------------------------------------------------------------
 

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from lavlink.bridge.core import CycleOutcome, PlanState
+from lavlink.bridge.px4_rules import refused
 from lavlink.mavlink.dialects.lavlink_v20 import (
     MAV_SEVERITY_CRITICAL,
     MAV_SEVERITY_INFO,
@@ -39,13 +40,14 @@ class PlanStatus:
     separation_system: int = 0
     separation_s: float = math.nan
     separation_required_m: float = math.nan
+    refused: bool = False
 
     def message(self, mav: Any) -> Any:
         return mav.MAVLink_lav_plan_status_message(
             self.cycle, self.state, float(self.cost), float(self.planning_ms), self.items, int(self.feasible),
             float(self.lower_bound), float(self.gap_pct), int(self.free_path), self.vehicle,
             float(self.separation_m), self.separation_system, float(self.separation_s),
-            float(self.separation_required_m))
+            float(self.separation_required_m), int(self.refused))
 
 
 def nearest(separation: tuple[Any, ...]) -> Any | None:
@@ -63,7 +65,7 @@ def plan_status(outcome: CycleOutcome, in_force: CycleOutcome | None, vehicle: i
     return PlanStatus(outcome.job.cycle, outcome.state, cost, outcome.planning_ms, items,
                       bool(r is not None and r.feasible), r.lower_bound if r is not None else math.nan,
                       r.gap_to_bound_pct if r is not None else math.nan, bool(r is not None and r.free_path_exists),
-                      vehicle, *(separation_fields(sep)))
+                      vehicle, *(separation_fields(sep)), refused=refused(outcome))
 
 
 def separation_fields(sep: Any | None) -> tuple[float, int, float, float]:
@@ -107,7 +109,7 @@ def cycle_line(outcome: CycleOutcome, vehicle: str = "") -> tuple[str, int] | No
         text, severity = f"{head}{outcome.note}", MAV_SEVERITY_CRITICAL
     elif outcome.state == PlanState.ERROR:
         what = outcome.note or (outcome.upload.name if outcome.upload is not None else "error")
-        text, severity = f"{head}{what}", MAV_SEVERITY_WARNING
+        text, severity = f"{head}{what}", MAV_SEVERITY_CRITICAL if refused(outcome) else MAV_SEVERITY_WARNING
     else:
         text, severity = f"{head}{outcome.note}", MAV_SEVERITY_NOTICE
     return f"{text} ({', '.join(outcome.job.reasons)})", severity

@@ -40,6 +40,7 @@ from lavlink.bridge.guard import clears_newer_world, cycle_plan
 from lavlink.bridge.ingest import fence_threats
 from lavlink.bridge.planning import Planned
 from lavlink.bridge.problem import PlanningProblem, build_problem, route_clear, start_en_m
+from lavlink.bridge.px4_rules import param_requests, refusal_before_upload, refusal_note, refused, requirement_notice
 from lavlink.bridge.reports import cycle_line, plan_status
 from lavlink.bridge.world import World
 from lavlink.mavlink.autopilot import Autopilot
@@ -50,6 +51,7 @@ from lavlink.mavlink.result import MissionResult
 from lavlink.mavlink.statustext import statustext_chunks
 from lavlink.mavlink.transfer import TransferConfig
 from lavlink.mavlink.worker import Worker
+from lavlink.mission.landing import route_items
 from lavlink.mission.route import Mission
 
 log = logging.getLogger(__name__)
@@ -153,6 +155,7 @@ class VehicleRuntime:
         interval = m.check_interval_s
         self._next_check = hooks.clock() + interval if interval > 0 else math.inf
         self._autopilot_seen: Autopilot | None = None
+        self._params_said: dict[str, float] | None = None   # the parameters last told to the operator
         self._text_id = itertools.count(1)
         self._worker = Worker(self._loop, f"bridge-vehicle-{system}")
 
@@ -201,6 +204,12 @@ class VehicleRuntime:
                 self._request_check("periodic check")
             # the fence has no change notification in MAVLink: read it again with the mission
             self._fence_due.set()
+        self._ask_params()
+
+    def _ask_params(self) -> None:
+        """PX4: ask for the parameters that say which missions it will fly, until it answers."""
+        world = self.hooks.world()
+        self.link.send_all(param_requests(world, vehicle_autopilot(world, self.config), self.config, self.link.mav))
 
     def on_vehicle_message(self, msg: Any, now: float, in_flight: bool) -> None:
         kind = msg.get_type()
@@ -208,6 +217,12 @@ class VehicleRuntime:
             self._watch_mission(msg, now, in_flight)
         elif kind == "HEARTBEAT":
             self._note_autopilot()
+        elif kind == "PARAM_VALUE":
+            world = self.hooks.world()
+            params = dict(world.params)
+            if params != self._params_said:       # what PX4 demands of a mission it will fly
+                self._params_said = params
+                self.hooks.report(requirement_notice(world, self.config, self.link.mav, next(self._text_id)))
 
     def _watch_mission(self, msg: Any, now: float, in_flight: bool) -> None:
         """Does the vehicle still report the plan in force? Two mismatching item counts in a row
@@ -236,6 +251,7 @@ class VehicleRuntime:
                      self.hooks.label() or "vehicle ", autopilot.name, how, autopilot.home_at_seq0,
                      autopilot.writes_in_place)
             self._autopilot_seen = autopilot
+            self._ask_params()
 
     def _request_check(self, reason: str) -> None:
         self._check_reason = reason
@@ -294,6 +310,10 @@ class VehicleRuntime:
             return CycleOutcome(job=job, state=PlanState.ERROR, problem=problem, result=result,
                                 planning_ms=ms, note=f"error: the plan has {len(mission.items)} items, "
                                 f"more than limits.mission_items = {self.config.limits.mission_items}")
+        refusal = refusal_before_upload(mission, self.hooks.world(), vehicle_autopilot(job.world, self.config))
+        if refusal is not None:          # PX4 would refuse it: the vehicle keeps what it flies
+            return CycleOutcome(job=job, state=PlanState.ERROR, problem=problem, result=result, mission=mission,
+                                planning_ms=ms, note=refusal)
         notes = ["the vehicle is inside a threat: the mission leads straight out first"] if problem.escaping else []
         short = planned.short_of
         if short:
@@ -334,6 +354,8 @@ class VehicleRuntime:
             what = f"vehicle set to {hold}" if done.held else "the vehicle may fly on from its old item"
             return CycleOutcome(**base, state=PlanState.HOLDING if done.held else PlanState.ERROR, on_vehicle=True,  # type: ignore[arg-type]
                                 note=f"ACCEPTED but the current item could not be set: {what}")
+        if done.result is CycleResult.REFUSED:      # stored, but PX4's navigator will not fly it
+            return CycleOutcome(**base, state=PlanState.ERROR, on_vehicle=True, note=refusal_note(done))  # type: ignore[arg-type]
         partial = " (the mission on the vehicle may be partial; it is not flown)" if autopilot.writes_in_place else ""
         if done.result is CycleResult.HELD:
             return CycleOutcome(**base, state=PlanState.HOLDING,  # type: ignore[arg-type]
@@ -367,9 +389,11 @@ class VehicleRuntime:
             elif outcome.state == PlanState.INFEASIBLE:
                 s.infeasible += 1
             if outcome.on_vehicle:
-                s.uploads_accepted += int(outcome.uploaded)
-                self._last_good = outcome        # what the vehicle holds, current or not: never older
-                self._last_accepted_s = self.hooks.clock()
+                s.uploads_accepted += int(outcome.uploaded and not refused(outcome))
+                s.uploads_failed += int(outcome.uploaded and refused(outcome))
+                self._last_good = outcome        # what the vehicle holds, current or not (refused too): never older
+                if not refused(outcome):
+                    self._last_accepted_s = self.hooks.clock()
             elif outcome.uploaded and outcome.state != PlanState.IDLE:
                 s.uploads_failed += 1
             if outcome.state == PlanState.ERROR:
@@ -450,7 +474,7 @@ class VehicleRuntime:
         """The seq to continue from: the waypoint nearest the vehicle, or the next one if the vehicle
         is already closer to that one than the nearest is."""
         world = self.hooks.world()
-        nav = [it for it in mission.items if it.seq >= mission.first_seq]
+        nav = list(route_items(mission))       # never into a landing appended after the target
         if world.vehicle is None or world.home is None or not nav:
             return mission.first_seq
         home, v = world.home, world.vehicle
