@@ -15,7 +15,7 @@ import logging
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 from lavlink.mavlink.dialect import load
 from lavlink.mavlink.dialects.lavlink_v20 import (
@@ -27,6 +27,7 @@ from lavlink.mavlink.dialects.lavlink_v20 import (
     PROTOCOL_MARKER_V2,
 )
 from lavlink.mavlink.tlog import STAMP
+from lavlink.replay.fast_decode import FastDecoder
 
 log = logging.getLogger(__name__)
 
@@ -37,6 +38,9 @@ MAX_SKEW_US = 86_400 * 10**6      # a timestamp more than a day from its neighbo
 MAX_RECORD = 8 + HEADER_LEN_V2 + 255 + 2 + SIGNATURE_LEN
 _WINDOW = MAX_RECORD + 16         # bytes kept ahead of the read position while the file goes on
 CHUNK_BYTES = 1 << 20
+_V2_PLAIN = HEADER_LEN_V2 + 2                      # a frame's length beyond its payload
+_V2_SIGNED = HEADER_LEN_V2 + 2 + SIGNATURE_LEN
+_V1_PLAIN = HEADER_LEN_V1 + 2
 
 
 @dataclass
@@ -75,9 +79,8 @@ def _msgid(data: bytes, at: int) -> int:
     return data[at + 5]
 
 
-@dataclass(frozen=True)
-class Frame:
-    """One well-formed frame of a log, not decoded yet."""
+class Frame(NamedTuple):
+    """One well-formed frame of a log, not decoded yet (a named tuple: a replay makes millions)."""
 
     timestamp_s: float
     msg_id: int
@@ -87,6 +90,11 @@ class Frame:
     def source(self) -> tuple[int, int]:
         """(system, component) from the header, without decoding."""
         return (self.data[5], self.data[6]) if self.data[0] == STX_V2 else (self.data[3], self.data[4])
+
+
+def frame_source(data: bytes) -> tuple[int, int]:
+    """(system, component) of a raw frame (what :attr:`Frame.source` says)."""
+    return (data[5], data[6]) if data[0] == STX_V2 else (data[3], data[4])
 
 
 class TlogReader:
@@ -100,19 +108,27 @@ class TlogReader:
         self._parser = self.mav.MAVLink(None)
         self._parser.robust_parsing = True
         self._names = {msg_id: cls.msgname for msg_id, cls in self.mav.mavlink_map.items()}
+        self._fast = FastDecoder(self.mav)
 
     def ids(self, names: Iterable[str]) -> set[int]:
         wanted = {n.upper() for n in names}
         return {msg_id for msg_id, name in self._names.items() if name in wanted}
 
-    def frames(self) -> Iterator[Frame]:
-        """Every well-formed frame of a known message id (the rest is counted and skipped).
+    def frames(self, only: Iterable[int] | None = None) -> Iterator[Frame]:
+        """Every well-formed frame of a known message id (the rest is counted and skipped), or
+        only those of the ids ``only`` (the others are counted as read, and skipped unseen).
 
         The file is read ``chunk_bytes`` at a time and only a window of at most one chunk and one
         record is held, so memory does not grow with the log; frames, resynchronisation and counts
-        are those of reading the file whole.
+        are those of reading the file whole. :attr:`stats` is brought up to date at every chunk
+        and when the iteration ends (or is abandoned).
         """
         stats = self.stats
+        known = self._names
+        wanted = known if only is None else set(only) & set(known)
+        unpack_stamp = STAMP.unpack_from
+        new_frame = tuple.__new__
+        frames = unknown = 0
         with self.path.open("rb") as fh:
             buf, at, eof = b"", 0, False
             last_us: int | None = None
@@ -126,46 +142,80 @@ class TlogReader:
                 buf = buf[keep_from:] + chunk
                 return True
 
-            # bounded: every pass consumes a record or at least one byte, or reads a chunk
-            while True:
-                if not eof and len(buf) - at < _WINDOW:
-                    if refill(at):
-                        at = 0
-                    else:
-                        eof = True
-                    continue
-                end = len(buf)
-                if at + 8 >= end:
-                    break
-                stamp_us = STAMP.unpack_from(buf, at)[0]
-                length = _frame_length(buf, at + 8)
-                if length is None or (last_us is not None and abs(stamp_us - last_us) >= MAX_SKEW_US):
-                    scan = at + 1
-                    while True:
-                        found, nxt = _resync(buf, scan, last_us, final=eof)
-                        if found:
-                            break
-                        stats.garbage_bytes += nxt - at       # ruled out; the scan goes on from nxt
-                        if refill(nxt):
-                            at = scan = 0
+            try:
+                # bounded: every pass consumes a record or at least one byte, or reads a chunk
+                while True:
+                    if not eof and len(buf) - at < _WINDOW:
+                        stats.frames += frames
+                        stats.unknown += unknown
+                        frames = unknown = 0
+                        if refill(at):
+                            at = 0
                         else:
-                            eof, at, scan = True, nxt, nxt
-                    stats.garbage_bytes += nxt - at
-                    at = nxt
-                    continue
-                if at + 8 + length > end:      # only at the end of the file: the window holds a record
-                    stats.truncated_bytes += end - at
-                    return
-                frame = buf[at + 8: at + 8 + length]
-                at += 8 + length
-                last_us = stamp_us
-                stats.frames += 1
-                msg_id = _msgid(frame, 0)
-                if msg_id not in self._names:
-                    stats.unknown += 1
-                    continue
-                yield Frame(stamp_us / 1e6, msg_id, frame)
-            stats.truncated_bytes += max(0, len(buf) - at)
+                            eof = True
+                        continue
+                    end = len(buf)
+                    # the common case, while a whole record of the longest kind fits before the
+                    # window's edge: well-formed records back to back, in as few steps as Python
+                    # allows (a replay reads millions); anything else goes the careful way below
+                    fast_end = end - _WINDOW if not eof else end - MAX_RECORD
+                    while at <= fast_end:
+                        stx = buf[at + 8]
+                        if stx == STX_V2:
+                            length = buf[at + 9] + (_V2_SIGNED if buf[at + 10] & MAVLINK_IFLAG_SIGNED else _V2_PLAIN)
+                            msg_id = buf[at + 15] | buf[at + 16] << 8 | buf[at + 17] << 16
+                        elif stx == STX_V1:
+                            length = buf[at + 9] + _V1_PLAIN
+                            msg_id = buf[at + 13]
+                        else:
+                            break
+                        stamp_us = unpack_stamp(buf, at)[0]
+                        if last_us is not None and abs(stamp_us - last_us) >= MAX_SKEW_US:
+                            break
+                        last_us = stamp_us
+                        start = at + 8
+                        at = start + length
+                        frames += 1
+                        if msg_id in wanted:
+                            yield new_frame(Frame, (stamp_us / 1e6, msg_id, buf[start:at]))
+                        elif msg_id not in known:
+                            unknown += 1
+                    if not eof and len(buf) - at < _WINDOW:
+                        continue
+                    if at + 8 >= end:
+                        break
+                    stamp_us = unpack_stamp(buf, at)[0]
+                    length = _frame_length(buf, at + 8)
+                    if length is None or (last_us is not None and abs(stamp_us - last_us) >= MAX_SKEW_US):
+                        scan = at + 1
+                        while True:
+                            found, nxt = _resync(buf, scan, last_us, final=eof)
+                            if found:
+                                break
+                            stats.garbage_bytes += nxt - at       # ruled out; the scan goes on from nxt
+                            if refill(nxt):
+                                at = scan = 0
+                            else:
+                                eof, at, scan = True, nxt, nxt
+                        stats.garbage_bytes += nxt - at
+                        at = nxt
+                        continue
+                    if at + 8 + length > end:      # only at the end of the file: the window holds a record
+                        stats.truncated_bytes += end - at
+                        return
+                    frame = buf[at + 8: at + 8 + length]
+                    at += 8 + length
+                    last_us = stamp_us
+                    frames += 1
+                    msg_id = _msgid(frame, 0)
+                    if msg_id in wanted:
+                        yield Frame(stamp_us / 1e6, msg_id, frame)
+                    elif msg_id not in known:
+                        unknown += 1
+                stats.truncated_bytes += max(0, len(buf) - at)
+            finally:
+                stats.frames += frames
+                stats.unknown += unknown
 
     def messages(self, names: Iterable[str] | None = None) -> Iterator[Any]:
         """The decoded messages of the log in file order (only ``names``' types if given); frames
@@ -179,16 +229,21 @@ class TlogReader:
 
     def decode(self, frame: Frame) -> Any | None:
         """The message of a frame (with ``_timestamp``), or None if its CRC or payload is bad."""
-        try:
-            msg = self._parser.decode(bytearray(frame.data))
-        except Exception:       # pymavlink raises MAVError and assorted struct errors on damage
+        msg = self._fast.decode(frame.data, frame.msg_id)
+        if msg is None:
+            try:
+                msg = self._parser.decode(bytearray(frame.data))
+            except Exception:       # pymavlink raises MAVError and assorted struct errors on damage
+                msg = None
+        elif msg is False:
             msg = None
+        stats = self.stats
         if msg is None or msg.get_type() == "BAD_DATA":
-            self.stats.corrupt += 1
+            stats.corrupt += 1
             return None
-        self.stats.decoded += 1
-        kind = msg.get_type()
-        self.stats.by_type[kind] = self.stats.by_type.get(kind, 0) + 1
+        stats.decoded += 1
+        kind = msg._type
+        stats.by_type[kind] = stats.by_type.get(kind, 0) + 1
         msg._timestamp = frame.timestamp_s
         return msg
 
