@@ -12,7 +12,7 @@ import itertools
 import logging
 import math
 from dataclasses import dataclass, replace
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -43,8 +43,9 @@ from lavlink.mavlink.dialects.lavlink_v20 import (
     LAV_PLAN_STATE_UPLOADING,
 )
 from lavlink.mavlink.result import MissionResult
-from lavlink.plan import PlanResult, plan
-from lavlink.plan.planner import PATH_EFWA, WARM_REPLAN
+
+if TYPE_CHECKING:
+    from lavlink.plan import PlanResult
 
 log = logging.getLogger(__name__)
 
@@ -266,6 +267,11 @@ def vehicle_autopilot(world: World, config: BridgeConfig) -> Autopilot | None:
 
 def plan_job(job: Job, config: BridgeConfig, now: float) -> tuple[PlanningProblem | str, PlanResult | None]:
     """Plan the job's world (the configured method, seed and budget); a str says why it cannot."""
+    # the planner (numba, scipy: 2 s and 100 MB) loads with the first plan, so that a replay of a
+    # log with nothing to plan never pays for it
+    from lavlink.plan import plan
+    from lavlink.plan.planner import PATH_EFWA, WARM_REPLAN
+
     if vehicle_autopilot(job.world, config) is None:
         return "no HEARTBEAT of a known autopilot yet (mission.autopilot = auto)", None
     problem = build_problem(job.world, config, now)

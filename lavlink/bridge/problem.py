@@ -17,14 +17,17 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from lavlink.bridge.config import BridgeConfig
 from lavlink.bridge.world import ThreatTrack, World
 from lavlink.foundations.geo import LocalFrame
-from lavlink.plan import PlanResult
 from lavlink.plan.scenario import PlannerSettings, Scenario, Threat
+
+if TYPE_CHECKING:
+    from lavlink.plan import PlanResult
 
 MIN_SPEED_MPS = 1.0
 ESCAPE_STEPS = 8                 # threats a way out may have to leave one after the other
