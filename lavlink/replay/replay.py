@@ -12,181 +12,87 @@ MISSION_ITEM_INTs the bridge sent. Any other log (MAVProxy's, a GCS's) is replay
 alone, the debounce measured in log time; without a HOME_POSITION in it, the vehicle's first position
 fix is the origin of the planning frame.
 
-Position fixes, heartbeats and MISSION_CURRENT make up most of a log. In an aligned replay only the
-latest of each before a mark matters: they are decoded at most every ``COALESCE_S`` of log time, and
-always before any other message is (the world then holds what it held live). An unaligned replay
-decodes every frame, since any of them may start the debounce.
+A replay has two halves. This module is the reading half: the frames in file order (the
+streaming :class:`~lavlink.replay.tlog_reader.TlogReader`), which of them to decode and when.
+:class:`~lavlink.replay.core_driver.CoreDriver` is the half that drives the core (ingestion, polls,
+the job marks and the live-cycle bookkeeping) and plans; its time is reported apart
+(:class:`ReplayTiming`): reading and filtering, and the planning cycles themselves.
+
+Position fixes, heartbeats and MISSION_CURRENT make up most of a log. Where only the latest of
+each matters (between the job marks of an aligned replay; while an unaligned one has no target:
+:meth:`~lavlink.replay.core_driver.CoreDriver.telemetry_matters`), the latest frame of each kind
+from each source is held back and decoded only when something needs the world: a message the core
+ingests, a job mark, the core's once-a-second housekeeping, or ``COALESCE_S`` of log time gone by.
+The world then holds what it held live at that point: every decision sees the same world as a
+replay that decodes every frame (a corrupt latest frame gives way to the one before it). Anywhere
+else every frame is decoded, since any of them may start the debounce.
 
 Memory does not grow with the log: the reader streams it, the track is thinned, and a replan is
 "settled" as soon as the log can tell nothing more about it (the next job mark; at once in an
-unaligned replay): its comparison with the live plan is fixed and its problem and missions dropped.
-What remains grows with the number of replans, a few kB each, and not with the bytes between them.
-A bridge that restarted within one log (its cycle count begins again) is a new session: its job
-marks are compared with its own cycles.
+unaligned replay): its comparison with the live plan is fixed and its problem and missions dropped,
+and beyond a few thousand the settled replans wait in a temporary file
+(:class:`~lavlink.replay.replans.ReplanStore`). A bridge that restarted within one log (its cycle
+count begins again) is a new session: its job marks are compared with its own cycles.
 """
 
 from __future__ import annotations
 
-import logging
 import math
-import re
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from lavlink.bridge.config import BridgeConfig, TargetConfig
-from lavlink.bridge.core import HOUSEKEEPING_S, BridgeCore, CycleOutcome, Job, PlanState, job_mission, plan_job
-from lavlink.bridge.problem import PlanningProblem
-from lavlink.bridge.world import HomeSet
-from lavlink.foundations.geo import LocalFrame
-from lavlink.mavlink.dialects.lavlink_v20 import MAV_MISSION_TYPE_MISSION
-from lavlink.mavlink.items import MissionItem
-from lavlink.mavlink.statustext import StatusTextAssembler
-from lavlink.mission.route import Mission
-from lavlink.plan import PlanResult
-from lavlink.replay.tlog_reader import Frame, ReadStats, TlogReader
-
-log = logging.getLogger(__name__)
+from lavlink.bridge.core import PlanState
+from lavlink.replay.core_driver import CoreDriver
+from lavlink.replay.core_driver import Track as _Track  # noqa: F401  (the replay's track, as tests know it)
+from lavlink.replay.replans import (  # noqa: F401  (where they were defined before)
+    MISSION_COLUMNS,
+    CompactMission,
+    LiveCycle,
+    Replan,
+    compact_mission,
+)
+from lavlink.replay.tlog_reader import STX_V2, Frame, ReadStats, TlogReader
 
 COALESCE_S = 0.5
-SAME_MARK_S = 1.0       # a mark repeated within this is the same one, sent on the bridge's other link
-_EMPTY = np.zeros(0)
-_EMPTY.setflags(write=False)
 COALESCED = ("GLOBAL_POSITION_INT", "HEARTBEAT", "MISSION_CURRENT")
 INGESTED = ("HEARTBEAT", "GLOBAL_POSITION_INT", "HOME_POSITION", "MISSION_CURRENT", "LAV_THREAT",
             "LAV_TARGET", "ADSB_VEHICLE")
 FROM_BRIDGE = ("LAV_PLAN_STATUS", "STATUSTEXT", "MISSION_ITEM_INT", "MISSION_COUNT")
-_REASONS = re.compile(r"^replan (\d+): .*\(([^()]*)\)$")
 
 
-#: a mission as the replay keeps it: one row per item, the MISSION_ITEM_INT fields as numbers
-MISSION_COLUMNS = ("seq", "command", "lat_e7", "lon_e7", "alt_m", "param1", "param2", "param3", "param4",
-                   "frame", "current", "autocontinue", "mission_type")
-_LAT, _LON = MISSION_COLUMNS.index("lat_e7"), MISSION_COLUMNS.index("lon_e7")
-CompactMission = np.ndarray     # what compact_mission() returns
+@dataclass(frozen=True)
+class ReplayTiming:
+    """Where a replay's time went: reading and filtering the log, and the planning cycles.
 
+    ``decode_s`` and ``ingest_s`` (pymavlink decoding; the core's ingestion, housekeeping and polls)
+    are measured with ``profile`` only: timing each call costs a little.
+    """
 
-def compact_mission(items: Sequence[MissionItem]) -> CompactMission:
-    """``items`` as a read-only float64 array (exact: the ints fit, alt and params are float32): a
-    tenth of the memory of the MissionItem objects, which a long log's thousands of replans keep."""
-    rows = np.array([[float(getattr(it, c)) for c in MISSION_COLUMNS] for it in items], dtype=np.float64)
-    rows = rows.reshape(len(items), len(MISSION_COLUMNS))
-    rows.setflags(write=False)
-    return rows
-
-
-@dataclass
-class LiveCycle:
-    """What the log says the live bridge did in one cycle."""
-
-    cycle: int
-    marked_s: float
-    state: int | None = None
-    cost: float = math.nan
-    reasons: tuple[str, ...] | None = None
-    items: dict[int, MissionItem] = field(default_factory=dict)
-    count: int | None = None
-    _complete: CompactMission | None = None
-
-    def add_item(self, item: MissionItem) -> None:
-        self.items[item.seq] = item
-        if self.count is not None and len(self.items) >= self.count and \
-                all(s in self.items for s in range(self.count)):
-            self._complete = compact_mission([self.items[s] for s in range(self.count)])
-            self.items = {}         # kept compact from here on
-
-    def take_upload(self, upload: LiveCycle) -> None:
-        """The mission of ``upload`` (collected as it went out) is this cycle's."""
-        self.count, self.items, self._complete = upload.count, dict(upload.items), upload._complete
-
-    def start_mission(self, count: int) -> None:
-        self.count, self.items, self._complete = count, {}, None
-        if count == 0:
-            self._complete = compact_mission([])
+    scan_s: float                  # the first pass: is it a bridge's log, does it hold a target
+    loop_s: float                  # the replay pass, planning cycles included
+    planning_s: float              # the planning cycles themselves (plan_job, job_mission)
+    cycles: int
+    cpu_s: float = math.nan        # the CPU time of both passes (the machine may be shared: wall time is not all ours)
+    planning_cpu_s: float = math.nan
+    decode_s: float = math.nan
+    ingest_s: float = math.nan
 
     @property
-    def mission(self) -> CompactMission | None:
-        """The mission the bridge uploaded in this cycle (compact), once every item is in the log."""
-        return self._complete
-
-
-@dataclass(frozen=True, eq=False)
-class Replan:
-    """One replayed planning cycle."""
-
-    method: str
-    index: int
-    log_time_s: float
-    reasons: tuple[str, ...]
-    threats: tuple[str, ...]
-    problem: PlanningProblem | None
-    result: PlanResult | None
-    mission: CompactMission | None            # compact_mission() of the replayed plan's mission
-    planning_ms: float
-    note: str
-    live: LiveCycle | None = None
-    unit_m: float | None = None           # metres per map unit of the problem (waypoints are in map units)
-    match: str | None = None              # live_match, fixed once the live cycle is over (settled)
+    def reading_s(self) -> float:
+        """Reading and filtering frames: both passes but for the planning cycles."""
+        return self.scan_s + self.loop_s - self.planning_s
 
     @property
-    def live_match(self) -> str:
-        """identical / nearly identical / different / no live plan / no live mission / no replayed
-        mission (the replayed plan is infeasible: nothing to upload).
+    def total_s(self) -> float:
+        return self.scan_s + self.loop_s
 
-        "nearly identical": every item equal but for coordinates one 1e-7° unit (about 1 cm) apart.
-        A moving threat is predicted to the job's time, which the log does not hold: the replay
-        takes the time of the bridge's job mark, a millisecond or so from the live one.
-        """
-        if self.match is not None:
-            return self.match
-        if self.live is None:
-            return "no live plan"
-        live = self.live.mission
-        if self.mission is None:
-            return "no replayed mission"
-        if live is None:
-            return "no live mission"
-        if live.shape != self.mission.shape:
-            return "different"
-        if np.array_equal(live, self.mission):
-            return "identical"
-        diff = np.abs(live - self.mission)
-        others = [c for c in range(len(MISSION_COLUMNS)) if c not in (_LAT, _LON)]
-        near = not diff[:, others].any() and diff[:, [_LAT, _LON]].max() <= 1
-        return "nearly identical" if near else "different"
-
-    def settled(self) -> Replan:
-        """This replan once its live cycle is over (the log holds nothing more about it): the
-        comparison with live fixed, and what only it needed dropped (the planning problem, both
-        missions, the result's bounds and ordinates), so that a long log's thousands of replans
-        keep a few kB each."""
-        r = self.result
-        return replace(self, match=self.live_match, problem=None, mission=None,
-                       result=replace(r, ordinates=_EMPTY, bounds=_EMPTY) if r is not None else None,
-                       live=replace(self.live, items={}, _complete=None) if self.live is not None else None)
-
-    def to_json(self) -> dict[str, Any]:
-        r = self.result
-        live_cost = self.live.cost if self.live is not None else math.nan
-        return {
-            "method": self.method, "index": self.index, "log_time_s": self.log_time_s,
-            "trigger": list(self.reasons), "threats": list(self.threats),
-            "cost": r.cost if r else None, "threat_cost": r.threat_cost if r else None,
-            "fuel_cost": r.fuel_cost if r else None, "feasible": r.feasible if r else None,
-            "lower_bound": r.lower_bound if r and math.isfinite(r.lower_bound) else None,
-            "gap_to_bound_pct": r.gap_to_bound_pct if r and math.isfinite(r.gap_to_bound_pct) else None,
-            "free_path_exists": r.free_path_exists if r else None,
-            "planning_ms": self.planning_ms, "note": self.note,
-            "live_cycle": self.live.cycle if self.live else None,
-            "live_trigger": list(self.live.reasons) if self.live and self.live.reasons is not None else None,
-            "live_match": self.live_match,
-            "cost_diff": (r.cost - live_cost) if r is not None and math.isfinite(live_cost) else None,
-            "waypoints_m": (r.waypoints * self.unit_m).tolist() if r and self.unit_m else None,
-        }
+    @property
+    def reading_cpu_s(self) -> float:
+        return self.cpu_s - self.planning_cpu_s
 
 
 @dataclass(frozen=True, eq=False)
@@ -196,18 +102,25 @@ class ReplayRun:
     method: str
     seed: int
     aligned: bool
-    replans: tuple[Replan, ...]
+    replans: Sequence[Replan]       # a ReplanStore: in memory, or beyond a few thousand in a temporary file
     seconds: float
     log_span_s: float
     stats: ReadStats
     rejected: dict[str, int]
     track_en_m: tuple[tuple[float, float, float], ...]   # (t, east, north) of the vehicle
     threats_seen: tuple[tuple[str, float, float, float], ...]  # (key, east, north, radius) as last seen
+    timing: ReplayTiming | None = None
 
     @property
     def speed(self) -> float:
         """Log time per second of replay (a multiple of real time)."""
         return self.log_span_s / self.seconds if self.seconds > 0 else math.inf
+
+    @property
+    def frames_per_s(self) -> float:
+        """Frames read and filtered per second of that (the planning cycles' time left out)."""
+        t = self.timing
+        return self.stats.frames / t.reading_s if t is not None and t.reading_s > 0 else math.nan
 
 
 class LogUnreadable(ValueError):
@@ -228,25 +141,25 @@ class LogScan:
 
 
 def scan_log(path: Path | str, config: BridgeConfig) -> LogScan:
-    """One streaming pass, ending at the first job mark of a bridge log (other logs are read to the end)."""
+    """A streaming pass, ending at the first job mark of a bridge log (other logs are read to the
+    end): the first frame that decodes, then only the frames of the two kinds that tell."""
     reader = TlogReader(path)
+    valid = any(reader.decode(frame) is not None for frame in reader.frames())   # stops at the first
+    if not valid:
+        return LogScan(aligned=False, has_target=False, has_frames=False)
     status_id = reader.ids(["LAV_PLAN_STATUS"])
     target_id = reader.ids(["LAV_TARGET"])
     own = (config.ids.system, config.ids.component)
-    valid = has_target = False
-    for frame in reader.frames():
+    has_target = False
+    for frame in reader.frames(only=status_id | target_id):
         mine = frame.source == own
         if frame.msg_id in status_id and mine:
             msg = reader.decode(frame)
             if msg is not None and msg.state == PlanState.PLANNING:
                 return LogScan(aligned=True, has_target=has_target, has_frames=True)
-            valid = valid or msg is not None
-        elif frame.msg_id in target_id and not mine:
-            if reader.decode(frame) is not None:
-                valid = has_target = True
-        elif not valid:
-            valid = reader.decode(frame) is not None
-    return LogScan(aligned=False, has_target=has_target, has_frames=valid)
+        elif frame.msg_id in target_id and not mine and not has_target:
+            has_target = reader.decode(frame) is not None
+    return LogScan(aligned=False, has_target=has_target, has_frames=True)
 
 
 def has_markers(path: Path | str, config: BridgeConfig) -> bool:
@@ -254,240 +167,139 @@ def has_markers(path: Path | str, config: BridgeConfig) -> bool:
     return scan_log(path, config).aligned
 
 
-class _Track:
-    """The vehicle's (t, east, north), thinned as it grows: at most ``limit`` points, evenly spread
-    in log time, so a long log costs no more memory than a short one."""
-
-    def __init__(self, limit: int = 4000) -> None:
-        self.limit = limit
-        self.points: list[tuple[float, float, float]] = []
-        self.spacing_s = 0.0
-
-    def add(self, t: float, e: float, n: float) -> None:
-        if self.points and t - self.points[-1][0] < self.spacing_s:
-            return
-        self.points.append((t, e, n))
-        if len(self.points) >= self.limit:
-            del self.points[1::2]
-            span = self.points[-1][0] - self.points[0][0]
-            self.spacing_s = max(2 * self.spacing_s, span / len(self.points))
-
-
 def replay_log(path: Path | str, config: BridgeConfig, *, method: str | None = None, seed: int | None = None,
                target: TargetConfig | None = None, realtime: bool = False,
-               on_replan: Callable[[Replan], None] | None = None) -> ReplayRun:
+               on_replan: Callable[[Replan], None] | None = None, profile: bool = False) -> ReplayRun:
     """Replay one log with one planning method (default: the config's).
 
     ``target`` stands in for a LAV_TARGET the log does not hold (a bridge started with
     ``--target``): a log whose own LAV_TARGET comes before its first job mark is replayed with that.
+    ``profile`` also times decoding and ingestion (:class:`ReplayTiming`).
     Raises :class:`LogUnreadable` for a file without a single MAVLink frame.
+
+    This function is the reading half of a replay: frames in file order, which of them to decode
+    and when; :class:`~lavlink.replay.core_driver.CoreDriver` is the half that drives the core.
     """
     cfg = replace(config, planner=replace(config.planner, method=method or config.planner.method,
                                           seed=config.planner.seed if seed is None else seed))
+    started, cpu_started = time.perf_counter(), time.process_time()
     scan = scan_log(path, cfg)
+    scan_s = time.perf_counter() - started
     if not scan.has_frames:
         raise LogUnreadable(path)
     aligned = scan.aligned
     if aligned and scan.has_target:
         target = None       # the live bridge planned with the log's own target, and so does the replay
     reader = TlogReader(path)
-    ingest_ids = reader.ids(INGESTED)
-    bridge_ids = reader.ids(FROM_BRIDGE)
-    fix_id = next(iter(reader.ids(["GLOBAL_POSITION_INT"])))
-    coalesced = reader.ids(COALESCED)
-    own = (cfg.ids.system, cfg.ids.component)
-    core = BridgeCore(cfg, target)
-    texts = StatusTextAssembler()
-    live: dict[int, LiveCycle] = {}
-    replans: list[Replan] = []
-    open_jobs: dict[int, tuple[Job, PlanningProblem | None, PlanResult | None, Mission | None]] = {}
-    track = _Track()
-    settled_upto = 0
-    sessions = 1
-    last_mark: LiveCycle | None = None
-    upload = LiveCycle(-1, 0.0)             # the mission the bridge is uploading, until its outcome
-    pending: dict[int, Frame] = {}
+    ingest_ids = frozenset(reader.ids(INGESTED))
+    bridge_ids = frozenset(reader.ids(FROM_BRIDGE))
+    coalesced = frozenset(reader.ids(COALESCED))
+    status_ids = frozenset(reader.ids(["LAV_PLAN_STATUS"]))
+    driver = CoreDriver(cfg, target, aligned=aligned, on_replan=on_replan, profile=profile)
+    own = driver.own
+    decode = reader.decode
+    decode_s = 0.0
+    # the latest frame of each coalesced kind from each source, until something needs the world
+    pending: dict[tuple[int, int, int], Frame] = {}
+    earlier: dict[tuple[int, int, int], Frame] = {}     # ... and the one before it
     flushed_t = -math.inf
     first_t: float | None = None
     last_t = 0.0
-    next_housekeeping = -math.inf
-    started = time.perf_counter()
-
-    def run(job: Job, now: float, live_cycle: int | None) -> None:
-        t0 = time.perf_counter()
-        planned, result = plan_job(job, cfg, now)
-        ms = 1000 * (time.perf_counter() - t0)
-        problem = None if isinstance(planned, str) else planned
-        built = None
-        if problem is not None and result is not None and result.feasible:
-            built = job_mission(job, problem, result, cfg)
-        mission = compact_mission(built.items) if built is not None else None
-        if result is not None:
-            # what the replay reports needs neither the convergence history nor the search space,
-            # and they are most of a result's memory: a long log keeps thousands of results
-            result = replace(result, history=_EMPTY, history_nfev=_EMPTY, history_seconds=_EMPTY, space=None)
-        record = Replan(method=cfg.planner.method, index=len(replans) + 1, log_time_s=now - (first_t or now),
-                        reasons=job.reasons, threats=tuple(t.key for t in job.world.threats),
-                        problem=problem, result=result, mission=mission, planning_ms=ms,
-                        note=planned if isinstance(planned, str) else "",
-                        live=live.get(live_cycle) if live_cycle is not None else None,
-                        unit_m=problem.unit_m if problem is not None else None)
-        replans.append(record)
-        if on_replan is not None:
-            on_replan(record)
-        if not aligned:
-            settle()                # nothing in the log will be compared with it
-        if aligned and live_cycle is not None:
-            open_jobs[live_cycle] = (job, problem, result, built)   # its outcome comes with the live one
-        else:
-            state = (PlanState.IDLE if problem is None or result is None else
-                     PlanState.ACTIVE if result.feasible else PlanState.INFEASIBLE)
-            core.on_outcome(CycleOutcome(job=job, state=state, problem=problem, result=result, mission=built,
-                                         on_vehicle=state == PlanState.ACTIVE))
-
-    def ingest(frame: Frame) -> None:
-        msg = reader.decode(frame)
-        if msg is None:
-            return
-        core.on_message(msg, frame.timestamp_s)
-        if frame.msg_id == fix_id and core.world.home is None and core.world.vehicle is not None \
-                and not aligned:
-            # a GCS's log may hold no HOME_POSITION (the bridge asks for one; MAVProxy does not):
-            # the first fix of the vehicle becomes the origin of the planning frame
-            v = core.world.vehicle
-            core.on_update(HomeSet(LocalFrame(v.lat_deg, v.lon_deg, msg.alt / 1000.0)))
-        if frame.msg_id == fix_id and core.world.home is not None and core.world.vehicle is not None:
-            v = core.world.vehicle
-            e, n = core.world.home.to_enu(v.lat_deg, v.lon_deg)
-            track.add(frame.timestamp_s, float(e), float(n))
-        if not aligned:
-            job = core.poll(frame.timestamp_s)
-            if job is not None:
-                run(job, frame.timestamp_s, None)
+    loop_started = time.perf_counter()
 
     def flush() -> None:
-        for frame in sorted(pending.values(), key=lambda f: f.timestamp_s):
-            ingest(frame)
+        """Ingest what is pending, in log order: of each kind and source the latest frame, or the
+        one before it if the latest is corrupt (the live bridge had that one)."""
+        nonlocal decode_s
+        if profile:
+            t0 = time.perf_counter()
+        chosen = []
+        for key, frame in pending.items():
+            msg = decode(frame)
+            if msg is None and key in earlier:
+                frame = earlier[key]
+                msg = decode(frame)
+            if msg is not None:
+                chosen.append((frame.timestamp_s, msg))
+        if profile:
+            decode_s += time.perf_counter() - t0
+        if len(chosen) > 1:
+            chosen.sort(key=lambda c: c[0])
+        for t_, msg in chosen:
+            driver.ingest(msg, t_)
         pending.clear()
+        earlier.clear()
 
-    def settle(before: int | None = None) -> None:
-        """The replans whose live cycle is over are final: those of the cycles before ``before``
-        (all of them when None). Replans come in cycle order, so these are a prefix."""
-        nonlocal settled_upto
-        i = settled_upto
-        while i < len(replans):
-            live_ = replans[i].live
-            if before is not None and live_ is not None and live_.cycle >= before:
-                break
-            replans[i] = replans[i].settled()
-            i += 1
-        settled_upto = i
-
-    def new_session(t: float) -> None:
-        """The bridge restarted (its cycle count began again): the cycles of the last session are
-        over. The replay's world carries on: a log shows a restart only at the new session's first
-        job mark, after that session's first messages were ingested."""
-        nonlocal live, open_jobs, sessions, upload
-        settle()
-        live, open_jobs, upload = {}, {}, LiveCycle(-1, t)
-        sessions += 1
-        log.info("bridge session %d begins at %.1f s of the log", sessions, t - (first_t or t))
-
+    coalescing = not driver.telemetry_matters()
     for frame in reader.frames():
-        t = frame.timestamp_s
+        t, msg_id, data = frame
         if first_t is None:
-            first_t, next_housekeeping = t, t
+            first_t = t
+            driver.start(t)
         if realtime:
-            lag = (t - first_t) - (time.perf_counter() - started)
+            lag = (t - first_t) - (time.perf_counter() - loop_started)
             if lag > 0:
                 time.sleep(min(lag, 1.0))   # the recorded pace, one bounded nap at a time
         last_t = t
-        from_bridge = frame.source == own
-        if aligned and frame.msg_id in coalesced and not from_bridge:
-            # decisions come from the marks, so what lies between them only needs its latest state
-            pending[frame.msg_id] = frame
-            if t - flushed_t < COALESCE_S:
+        system, component = (data[5], data[6]) if data[0] == STX_V2 else (data[3], data[4])
+        from_bridge = system == own[0] and component == own[1]
+        if t >= driver.next_housekeeping_s:
+            # the core's housekeeping sees the world as it was live at its tick: everything before
+            if pending:
+                flushed_t = t
+                flush()
+            driver.housekeeping(t)
+            coalescing = not driver.telemetry_matters()
+        if coalescing and msg_id in coalesced and not from_bridge:
+            # what lies between the decisions only needs its latest state: decoded when something
+            # needs the world, or every COALESCE_S of log time
+            key = (msg_id, system, component)
+            before = pending.get(key)
+            if before is not None:
+                earlier[key] = before
+            pending[key] = frame
+            if t - flushed_t >= COALESCE_S:
+                flushed_t = t
+                flush()
+                coalescing = not driver.telemetry_matters()
+            continue
+        if not aligned:
+            driver.wake(t)
+        if from_bridge:
+            if msg_id not in bridge_ids:
                 continue
-        if pending:
-            flushed_t = t
-            flush()
-        while t >= next_housekeeping:
-            core.housekeeping(next_housekeeping)
-            next_housekeeping += HOUSEKEEPING_S
-        if not aligned and math.isfinite(core.wake_in(t)):
-            # the debounce expiring between two messages, as the live loop's timed wake-up sees it
-            job = core.poll(t)
-            if job is not None:
-                run(job, t, None)
-        if frame.msg_id in ingest_ids and not from_bridge:
-            ingest(frame)
-        elif frame.msg_id in bridge_ids and from_bridge:
-            msg = reader.decode(frame)
-            if msg is None:
+            if pending and msg_id in status_ids:      # a job mark plans with the world of now
+                flushed_t = t
+                flush()
+        else:
+            if msg_id not in ingest_ids:
                 continue
-            kind = msg.get_type()
-            if kind == "LAV_PLAN_STATUS":
-                count = msg.replan_count
-                if msg.state == PlanState.PLANNING and aligned:
-                    if last_mark is not None and (count < last_mark.cycle or (
-                            count == last_mark.cycle and t - last_mark.marked_s > SAME_MARK_S)):
-                        new_session(t)
-                    elif count in live:
-                        continue            # the same mark, sent on the other link too
-                    last_mark = live[count] = LiveCycle(count, t)
-                    job = core.poll(t, force=True)
-                    if job is not None:
-                        run(job, t, count)
-                    else:
-                        log.warning("live replan %d at %.3f s: the replay saw no trigger", count, t - first_t)
-                elif msg.state != PlanState.PLANNING:
-                    # the bridge's mission thread runs one cycle at a time, uploads before it reports,
-                    # and reports cycles in order; a new job's mark may come before that (the world
-                    # thread sends it), so an upload belongs to the outcome that follows it
-                    uploaded = msg.state in (PlanState.ACTIVE, PlanState.ERROR, PlanState.HOLDING)
-                    cycle = live.get(count)
-                    if cycle is not None:
-                        cycle.state, cycle.cost = msg.state, float(msg.cost)
-                        if uploaded and upload.count is not None:
-                            cycle.take_upload(upload)
-                    if uploaded:
-                        upload = LiveCycle(-1, t)
-                    pending_job = open_jobs.pop(count, None)
-                    if pending_job is not None:
-                        job, problem, result, built = pending_job
-                        core.on_outcome(CycleOutcome(job=job, state=msg.state, problem=problem, result=result,
-                                                     mission=built, on_vehicle=msg.state == PlanState.ACTIVE))
-                    if cycle is not None:
-                        # everything about the cycles before this one is in the log now
-                        settle(before=count)
-                        for old in [c for c in live if c < count]:
-                            del live[old]
-                        for old in [c for c in open_jobs if c < count]:
-                            del open_jobs[old]      # superseded live: no outcome, as live
-            elif kind == "STATUSTEXT":
-                text = texts.add(msg)
-                if text and (m := _REASONS.match(text)) and int(m.group(1)) in live:
-                    live[int(m.group(1))].reasons = tuple(r.strip() for r in m.group(2).split(",") if r.strip())
-            elif kind in ("MISSION_COUNT", "MISSION_ITEM_INT") and live and msg.mission_type == MAV_MISSION_TYPE_MISSION:
-                if kind == "MISSION_COUNT":
-                    upload.start_mission(msg.count)
-                else:
-                    upload.add_item(MissionItem.from_message(msg))
+            if pending:
+                flushed_t = t
+                flush()
+        if profile:
+            t0 = time.perf_counter()
+        msg = decode(frame)
+        if profile:
+            decode_s += time.perf_counter() - t0
+        if msg is None:
+            continue
+        if from_bridge:
+            driver.from_bridge(msg, t)
+        else:
+            driver.ingest(msg, t)
+        coalescing = not driver.telemetry_matters()
     flush()
-    if last_mark is not None and last_mark.mission is None and upload.mission is not None:
-        last_mark.take_upload(upload)       # the log ends between an upload and its outcome
-    settle()
-    seconds = time.perf_counter() - started
-    world = core.world
-    seen = []
-    if world.home is not None:
-        for t_ in world.threats:
-            e, n = world.home.to_enu(t_.lat_deg, t_.lon_deg)
-            seen.append((t_.key, float(e), float(n), t_.radius_m))
-    return ReplayRun(method=cfg.planner.method, seed=cfg.planner.seed, aligned=aligned, replans=tuple(replans),
-                     seconds=seconds, log_span_s=(last_t - first_t) if first_t is not None else 0.0,
-                     stats=reader.stats, rejected=dict(core.ingestor.rejected), track_en_m=tuple(track.points),
-                     threats_seen=tuple(seen))
+    replans = driver.finish()
+    loop_s = time.perf_counter() - loop_started
+    timing = ReplayTiming(scan_s=scan_s, loop_s=loop_s, planning_s=driver.planning_s, cycles=driver.count,
+                          cpu_s=time.process_time() - cpu_started, planning_cpu_s=driver.planning_cpu_s,
+                          decode_s=decode_s if profile else math.nan,
+                          ingest_s=driver.ingest_s if profile else math.nan)
+    return ReplayRun(method=cfg.planner.method, seed=cfg.planner.seed, aligned=aligned, replans=replans,
+                     seconds=timing.total_s, log_span_s=(last_t - first_t) if first_t is not None else 0.0,
+                     stats=reader.stats, rejected=dict(driver.core.ingestor.rejected),
+                     track_en_m=driver.track.en_points(), threats_seen=driver.threats_seen(), timing=timing)
 
 
 def replay_methods(path: Path | str, config: BridgeConfig, methods: Sequence[str], **kwargs: Any
