@@ -35,6 +35,9 @@ def add_replay_parser(sub: Any) -> None:
                    help="Dask worker processes of an embedded cluster (several logs: default the machine's "
                         "cores; 0 = in this process)")
     p.add_argument("--scheduler", default=None, metavar="tcp://HOST:8786", help="run on this Dask cluster")
+    p.add_argument("--profile", action="store_true",
+                   help="one log: time start-up, reading and filtering, decoding, ingestion, planning and the "
+                        "report apart, with the peak memory; printed and written to OUT/profile.json")
     p.set_defaults(func=run_replay)
 
 
@@ -44,6 +47,9 @@ def _error(text: str) -> int:
 
 
 def run_replay(args: argparse.Namespace) -> int:
+    from lavlink.replay.profile import Stopwatch
+
+    args.stopwatch = Stopwatch()
     from lavlink.bridge.config import TargetConfig, load_bridge_config
     from lavlink.foundations.parallel import EngineMissing, ParallelError, check_engine
     from lavlink.plan import METHODS
@@ -73,6 +79,8 @@ def run_replay(args: argparse.Namespace) -> int:
             return _replay_one(args, config, methods, target, workers, scheduler)
         if args.realtime:
             return _error("--realtime: replays one log at its recorded pace, not a fleet")
+        if args.profile:
+            return _error("--profile: profiles the replay of one log, not a fleet")
         return _replay_fleet(args, config, methods, target, workers, scheduler)
     except ParallelError as exc:
         return _error(str(exc))
@@ -82,14 +90,16 @@ def _replay_one(args: argparse.Namespace, config: Any, methods: list[str], targe
                 scheduler: str | None) -> int:
     from lavlink.foundations.parallel import is_sequential, map_tasks
     from lavlink.replay.replay import LogUnreadable, replay_method_task, replay_methods
-    from lavlink.replay.report import summary_rows, write_report
 
     path: Path = args.logs[0]
     if not path.is_file():
         return _error(f"{path}: no such log file")
+    watch = args.stopwatch
+    watch.lap("start-up")
     try:
         if is_sequential(workers, scheduler):
-            runs = replay_methods(path, config, methods, seed=args.seed, target=target, realtime=args.realtime)
+            runs = replay_methods(path, config, methods, seed=args.seed, target=target, realtime=args.realtime,
+                                  profile=args.profile)
         else:       # one task per method
             runs = map_tasks(replay_method_task, [(str(path), config, m, args.seed, target, args.realtime)
                                                   for m in methods], workers=workers, scheduler=scheduler)
@@ -97,14 +107,25 @@ def _replay_one(args: argparse.Namespace, config: Any, methods: list[str], targe
         return _error(str(exc))
     except OSError as exc:
         return _error(f"{path}: cannot read: {exc.strerror or exc}")
+    watch.lap("replay")
+    from lavlink.replay.report import summary_rows, write_report
+
     paths = write_report(args.out, path, runs)
+    watch.lap("report")
     for row in summary_rows(runs):
         print(f"{row['method']:>8}: {row['replans']} replans, {row['identical_to_live']} identical to the live "
               f"plan, median cost {row['cost_median']:.3f}, replay {row['replay_s']:.2f} s "
               f"({row['speed_x']:.0f}x real time)")
+        print(f"{'':>8}  reading and filtering {row['reading_s']:.2f} s ({row['frames_per_s']:,.0f} frames/s), "
+              f"planning cycles {row['planning_s']:.2f} s")
     st = runs[0].stats
     print(f"log: {st.frames} frames, {st.corrupt} corrupt, {st.unknown} unknown, {st.garbage_bytes} garbage "
           f"bytes, {st.truncated_bytes} truncated bytes")
+    if args.profile:
+        from lavlink.replay.profile import profile_table, write_profile
+
+        paths["profile"] = write_profile(args.out / "profile.json", path, runs, watch)
+        print(profile_table(path, runs, watch))
     print("wrote " + ", ".join(str(p) for p in paths.values()))
     return 0
 
