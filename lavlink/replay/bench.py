@@ -225,33 +225,42 @@ def scaling_figure(s: dict[str, Any], out: Path) -> None:
 
 
 def long_log(out: Path, sources: Sequence[Path], size_bytes: int, *, gcs: bool = False,
-             bridge: tuple[int, int] = (1, 195)) -> dict[str, Any]:
+             bridge: tuple[int, int] = (1, 195), vehicle: tuple[int, int] | None = None,
+             bridge_once: bool = False) -> dict[str, Any]:
     """Write ``out``: the sources' frames end to end until ``size_bytes``, each copy shifted in time
-    to begin 1 s after the previous one ended (so the log is one long, monotonic recording)."""
+    to begin 1 s after the previous one ended (so the log is one long, monotonic recording).
+
+    ``gcs`` drops the bridge's own frames (a ground station's log); ``vehicle`` keeps only the
+    frames of that (system, component) (its telemetry alone: nothing to plan); ``bridge_once``
+    keeps the bridge's frames in the first copy only (a flight that replanned at the start and then
+    flew on for hours: nothing to plan between cycles)."""
     from lavlink.replay.tlog_reader import TlogReader
 
     flights = []
     for src in sources:
         reader = TlogReader(src)
-        frames = [(int(round(f.timestamp_s * 1e6)), f.data) for f in reader.frames()
-                  if not (gcs and f.source == bridge)]
+        frames = [(int(round(f.timestamp_s * 1e6)), f.data, f.source == bridge) for f in reader.frames()
+                  if not (gcs and f.source == bridge) and (vehicle is None or f.source == vehicle)]
         if frames:
             flights.append(frames)
     if not flights:
         raise ValueError("no frames in the sources")
-    written, copies, offset_us = 0, 0, 0
+    written, copies, offset_us, frames_written = 0, 0, 0, 0
     first_us = flights[0][0][0]
     with out.open("wb") as fh:
         while written < size_bytes:
             frames = flights[copies % len(flights)]
             shift = first_us + offset_us - frames[0][0]
-            chunk = b"".join(record(data, t + shift) for t, data in frames)
+            kept = [record(data, t + shift) for t, data, own in frames if not (own and bridge_once and copies)]
+            chunk = b"".join(kept)
             fh.write(chunk)
             written += len(chunk)
+            frames_written += len(kept)
             offset_us += frames[-1][0] - frames[0][0] + 1_000_000
             copies += 1
-    return {"path": str(out), "bytes": written, "copies": copies, "sources": [str(s) for s in sources],
-            "gcs": gcs, "span_h": offset_us / 3.6e9}
+    return {"path": str(out), "bytes": written, "frames": frames_written, "copies": copies,
+            "sources": [str(s) for s in sources], "gcs": gcs, "vehicle": vehicle, "bridge_once": bridge_once,
+            "span_h": offset_us / 3.6e9}
 
 
 def peak_rss(log: Path, *, code: Path | None = None, extra: Sequence[str] = ()) -> dict[str, Any]:
@@ -290,7 +299,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     g.add_argument("out", type=Path)
     g.add_argument("sources", type=Path, nargs="+")
     g.add_argument("--size-mb", type=float, default=200.0)
-    g.add_argument("--gcs", action="store_true")
+    g.add_argument("--gcs", action="store_true", help="drop the bridge's frames")
+    g.add_argument("--vehicle-only", action="store_true", help="keep only the vehicle's (1/1) telemetry")
+    g.add_argument("--bridge-once", action="store_true", help="the bridge's frames in the first copy only")
     r = sub.add_parser("rss")
     r.add_argument("log", type=Path)
     r.add_argument("--code", type=Path, default=None, help="a checkout whose lavlink to run instead")
@@ -302,7 +313,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                 target=target, report=print)  # type: ignore[arg-type]
         print((args.out / "scaling.md").read_text())
     elif args.what == "long-log":
-        print(json.dumps(long_log(args.out, args.sources, int(args.size_mb * 1e6), gcs=args.gcs)))
+        print(json.dumps(long_log(args.out, args.sources, int(args.size_mb * 1e6), gcs=args.gcs,
+                                  vehicle=(1, 1) if args.vehicle_only else None, bridge_once=args.bridge_once)))
     else:
         result = peak_rss(args.log, code=args.code, extra=extra)
         print(json.dumps(result, indent=1))
