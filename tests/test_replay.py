@@ -147,3 +147,102 @@ def test_a_real_mavproxy_log_replays() -> None:
     assert not run.aligned and run.stats.frames == 693 and run.stats.damage()["corrupt_frames"] == 0
     assert [r.reasons for r in run.replans][:1] == [("initial",)]
     assert run.replans[0].result is not None and run.replans[0].result.feasible
+
+
+def _rows(run) -> list[dict]:  # type: ignore[no-untyped-def,type-arg]
+    return [{k: v for k, v in r.to_json().items() if k != "planning_ms"} for r in run.replans]
+
+
+def test_held_back_telemetry_gives_the_plans_of_decoding_every_frame(flight, tmp_path: Path,  # type: ignore[no-untyped-def]
+                                                                     monkeypatch) -> None:
+    """Between marks only the latest fix, heartbeat and MISSION_CURRENT of each source are decoded;
+    every plan (and live comparison) is that of a replay decoding every frame, damage and all."""
+    from lavlink.replay.bench import long_log
+    from lavlink.replay.record import damaged_copy
+
+    path, config, live = flight
+    copies = tmp_path / "copies.tlog"
+    long_log(copies, [path], 3 * path.stat().st_size)
+    damaged = tmp_path / "damaged.tlog"
+    damaged_copy(copies, damaged, seed=11)
+    for log in (copies, damaged):
+        held = replay_log(log, config)
+        monkeypatch.setattr("lavlink.replay.replay.COALESCED", ())
+        every = replay_log(log, config)
+        monkeypatch.undo()
+        assert held.aligned and len(held.replans) >= len(live)
+        assert _rows(held) == _rows(every)
+        assert held.stats.decoded < 0.6 * every.stats.decoded
+
+
+def test_a_long_log_replays_in_memory_that_does_not_grow_with_it(flight, tmp_path: Path, monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    """The flight, then a long stretch of the vehicle's telemetry with nothing to plan: the
+    replay's peak of Python memory (tracemalloc: numpy's arrays included) stays put when that
+    stretch is four times longer. Its speed is measured in ``lavlink bench replay``, not here."""
+    import tracemalloc
+
+    from lavlink.replay.synth import telemetry_log
+    from tests.bridge_helpers import HOME
+
+    path, config, live = flight
+    replay_log(path, config)          # the planner's imports and kernels, outside the measurement
+    # both logs several chunks long, both tracks full: what is bounded is seen at its bound
+    monkeypatch.setattr("lavlink.replay.core_driver.TRACK_POINTS", 64)
+    monkeypatch.setattr("lavlink.replay.tlog_reader.CHUNK_BYTES", 64 * 1024)
+    end_us = round(max(f.timestamp_s for f in TlogReader(path).frames()) * 1e6)
+    peaks, runs = [], []
+    for seconds in (60.0, 240.0):
+        tail = tmp_path / f"tail-{seconds:.0f}.tlog"
+        telemetry_log(tail, seed=5, duration_s=seconds, position_hz=50.0, home=HOME, start_us=end_us + 10**6)
+        log = tmp_path / f"long-{seconds:.0f}.tlog"
+        log.write_bytes(path.read_bytes() + tail.read_bytes())
+        tracemalloc.start()
+        try:
+            runs.append(replay_log(log, config))
+            peaks.append(tracemalloc.get_traced_memory()[1])
+        finally:
+            tracemalloc.stop()
+    short, long_ = runs
+    assert long_.stats.frames > 3.5 * short.stats.frames > 3.5 * 3000
+    assert [r.live_match for r in long_.replans] == ["identical"] * len(live) == [r.live_match for r in short.replans]
+    assert long_.stats.decoded < 0.1 * long_.stats.frames
+    assert peaks[1] < peaks[0] + 100_000, peaks       # a reader's chunk, a bounded track: not the log
+    assert peaks[1] < 4e6, peaks
+
+
+def test_replans_beyond_the_first_thousands_wait_in_a_file(flight, tmp_path: Path, monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    import pickle
+
+    from lavlink.replay.bench import long_log
+    from lavlink.replay.report import write_report
+
+    path, config, live = flight
+    copies = tmp_path / "copies.tlog"
+    long_log(copies, [path], 3 * path.stat().st_size)
+    kept = replay_log(copies, config)
+    monkeypatch.setattr("lavlink.replay.replans.IN_MEMORY", 2)
+    spilled = replay_log(copies, config)
+    assert len(kept.replans) > len(live) and spilled.replans.spilled == len(kept.replans) - 2   # type: ignore[attr-defined]
+    assert _rows(spilled) == _rows(kept)
+    assert [r.index for r in spilled.replans[1:4]] == [2, 3, 4] and spilled.replans[-1].index == len(kept.replans)
+    assert _rows(type(spilled)(**{**vars(spilled), "replans": pickle.loads(pickle.dumps(spilled.replans))})) == _rows(kept)
+    a, b = write_report(tmp_path / "a", copies, [kept]), write_report(tmp_path / "b", copies, [spilled])
+    strip = [{k: v for k, v in json.loads(x).items() if k != "planning_ms"} for x in a["replans"].read_text().splitlines()]
+    assert strip == [{k: v for k, v in json.loads(x).items() if k != "planning_ms"}
+                     for x in b["replans"].read_text().splitlines()]
+
+
+def test_replay_profile_shows_reading_and_planning_apart(flight, tmp_path: Path, capsys) -> None:  # type: ignore[no-untyped-def]
+    path, config, live = flight
+    out = tmp_path / "replay"
+    assert main(["replay", str(path), "--profile", "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "reading and filtering" in printed and "frames/s" in printed and "peak_rss_mb" in printed
+    profile = json.loads((out / "profile.json").read_text())
+    phases = {p["phase"]: p for p in profile["phases"]}
+    reading = phases["efwa-pk: reading and filtering frames"]
+    assert reading["seconds"] > 0 and reading["frames_per_s"] > 0
+    assert phases[f"efwa-pk: planning cycles ({len(live)})"]["seconds"] > 0
+    assert profile["peak_rss_mb"] > 0 and profile["frames"] == TlogReader(path).stats.frames or profile["frames"] > 100
+    summary = (out / "summary.md").read_text()
+    assert "## Time" in summary and "reading and filtering frames" in summary and "planning cycles" in summary

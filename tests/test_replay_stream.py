@@ -142,3 +142,44 @@ def test_replay_of_a_missing_file_or_a_folder_without_logs_is_one_line_and_exit_
     assert capsys.readouterr().err.strip() == f"lavlink: error: {tmp_path / 'nope.tlog'}: no such log file"
     assert main(["replay", str(tmp_path), "--workers", "0"]) == 2
     assert capsys.readouterr().err.strip() == f"lavlink: error: {tmp_path}: no *.tlog found"
+
+
+def _outcome(run) -> list[tuple]:  # type: ignore[no-untyped-def,type-arg]
+    return [(r.reasons, r.note, round(r.log_time_s, 6)) for r in run.replans]
+
+
+def test_telemetry_without_a_target_is_decoded_sparsely_and_decides_as_every_frame(tmp_path: Path,  # type: ignore[no-untyped-def]
+                                                                                   monkeypatch) -> None:
+    """A ground station's log of the vehicle alone: nothing can be planned, so only the latest
+    fix, heartbeat and MISSION_CURRENT are decoded, yet the lost link (a 7 s silence) and its
+    resync come at the very log times of decoding every frame. With a target, every frame is."""
+    from lavlink.bridge.config import TargetConfig
+    from lavlink.replay.synth import telemetry_log
+
+    log = tmp_path / "telemetry.tlog"
+    info = telemetry_log(log, seed=7, duration_s=240.0, position_hz=20.0, gaps=[(100.0, 7.0)])
+    sparse = replay_log(log, BridgeConfig())
+    monkeypatch.setattr("lavlink.replay.replay.COALESCED", ())
+    every = replay_log(log, BridgeConfig())
+    monkeypatch.undo()
+    assert not sparse.aligned and sparse.stats.frames == info["frames"]
+    assert _outcome(sparse) == _outcome(every) == [(("link restored",), "no target", pytest.approx(107.0, abs=0.06))]
+    assert sparse.rejected == every.rejected
+    assert sparse.stats.decoded < 0.2 * every.stats.decoded
+    targeted = replay_log(log, BridgeConfig(), target=TargetConfig(47.5, 8.7, 120.0, 300.0))
+    assert targeted.stats.decoded == targeted.stats.frames and targeted.replans[0].reasons == ("initial",)
+
+
+def test_the_track_projects_each_point_from_the_home_it_was_seen_from() -> None:
+    from lavlink.foundations.geo import LocalFrame
+
+    first, second = LocalFrame(47.0, 8.0, 400.0), LocalFrame(47.2, 8.3, 500.0)
+    track = _Track(limit=100)
+    fixes = [(float(i), 47.0 + 0.001 * i, 8.0 + 0.002 * i) for i in range(60)]
+    for t, lat, lon in fixes:
+        track.add_geodetic(t, lat, lon, first if t < 30 else second)
+    got = track.en_points()
+    assert [p[0] for p in got] == [t for t, _, _ in fixes]
+    for (t, lat, lon), (_, e, n) in zip(fixes, got):
+        want = (first if t < 30 else second).point_en(lat, lon)
+        assert abs(e - want[0]) < 1e-6 and abs(n - want[1]) < 1e-6

@@ -44,6 +44,7 @@ from lavlink.replay.replans import LiveCycle, Replan, ReplanStore, compact_missi
 log = logging.getLogger(__name__)
 
 SAME_MARK_S = 1.0       # a mark repeated within this is the same one, sent on the bridge's other link
+TRACK_POINTS = 4000     # the most points of the vehicle's track a replay keeps
 _REASONS = re.compile(r"^replan (\d+): .*\(([^()]*)\)$")
 
 
@@ -55,8 +56,8 @@ class Track:
     projects only the points kept, all at once, in :meth:`en_points` (a point projected alone costs
     a pymap3d call of tens of µs, and most are thinned away)."""
 
-    def __init__(self, limit: int = 4000) -> None:
-        self.limit = limit
+    def __init__(self, limit: int | None = None) -> None:
+        self.limit = TRACK_POINTS if limit is None else limit
         self.points: list[tuple[Any, ...]] = []
         self.spacing_s = 0.0
 

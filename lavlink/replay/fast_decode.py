@@ -55,6 +55,20 @@ class FastDecoder:
         if self._crc is not None:
             self._kinds = {msg_id: _Kind(cls) for msg_id, cls in mav.mavlink_map.items() if _simple(cls)}
 
+    def intact(self, data: bytes, msg_id: int) -> bool | None:
+        """Whether the frame ``data`` passes the checks :meth:`decode` makes (length, CRC) without
+        decoding it, or None when it is not of the kind decoded here."""
+        kind = self._kinds.get(msg_id)
+        if kind is None:
+            return None
+        stx = data[0]
+        if stx == PROTOCOL_MARKER_V2:
+            if data[2] or len(data) != HEADER_LEN_V2 + 2 + data[1]:
+                return None
+        elif stx != PROTOCOL_MARKER_V1 or len(data) != HEADER_LEN_V1 + 2 + data[1]:
+            return None
+        return self._crc(kind.extra, self._crc(data[1:-2], 0xFFFF)) == (data[-2] | data[-1] << 8)
+
     def decode(self, data: bytes, msg_id: int) -> Any | bool | None:
         """The message of the frame ``data`` (a complete frame, from its start byte), False when it
         is corrupt (bad CRC), None when this frame is not of the kind decoded here (then pymavlink

@@ -168,8 +168,8 @@ class ReplanStore(Sequence[Replan]):
     unnamed temporary file beyond (see the module docstring). A sequence like a tuple: ``len``,
     indexing, slicing (a list), iteration; pickled (to another process) it becomes a tuple."""
 
-    def __init__(self, replans: Sequence[Replan] = (), *, in_memory: int = IN_MEMORY) -> None:
-        self.in_memory = max(0, in_memory)
+    def __init__(self, replans: Sequence[Replan] = (), *, in_memory: int | None = None) -> None:
+        self.in_memory = max(0, IN_MEMORY if in_memory is None else in_memory)
         self._head: list[Replan] = []
         self._file: IO[bytes] | None = None
         self._offsets = array("q")            # where each replan beyond the head begins in the file

@@ -197,7 +197,7 @@ def replay_log(path: Path | str, config: BridgeConfig, *, method: str | None = N
     status_ids = frozenset(reader.ids(["LAV_PLAN_STATUS"]))
     driver = CoreDriver(cfg, target, aligned=aligned, on_replan=on_replan, profile=profile)
     own = driver.own
-    decode = reader.decode
+    decode, skip = reader.decode, reader.skip
     decode_s = 0.0
     # the latest frame of each coalesced kind from each source, until something needs the world
     pending: dict[tuple[int, int, int], Frame] = {}
@@ -209,7 +209,7 @@ def replay_log(path: Path | str, config: BridgeConfig, *, method: str | None = N
 
     def flush() -> None:
         """Ingest what is pending, in log order: of each kind and source the latest frame, or the
-        one before it if the latest is corrupt (the live bridge had that one)."""
+        latest intact one before it if that is corrupt (the live bridge had that one)."""
         nonlocal decode_s
         if profile:
             t0 = time.perf_counter()
@@ -255,8 +255,8 @@ def replay_log(path: Path | str, config: BridgeConfig, *, method: str | None = N
             # needs the world, or every COALESCE_S of log time
             key = (msg_id, system, component)
             before = pending.get(key)
-            if before is not None:
-                earlier[key] = before
+            if before is not None and skip(before):
+                earlier[key] = before       # the latest intact one, should the latest be corrupt
             pending[key] = frame
             if t - flushed_t >= COALESCE_S:
                 flushed_t = t

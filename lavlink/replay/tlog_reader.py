@@ -50,7 +50,7 @@ class ReadStats:
     frames: int = 0
     decoded: int = 0
     unknown: int = 0              # frames of message ids the dialect does not define
-    corrupt: int = 0              # bad CRC or a broken header
+    corrupt: int = 0              # bad CRC or a broken header (of the frames decoded or skipped: see TlogReader.skip)
     garbage_bytes: int = 0        # bytes skipped while resynchronising
     truncated_bytes: int = 0      # an incomplete frame at the end of the file
     by_type: dict[str, int] = field(default_factory=dict)
@@ -100,9 +100,9 @@ def frame_source(data: bytes) -> tuple[int, int]:
 class TlogReader:
     """Frames of a tlog in file order, and decoding on demand (it is most of the cost)."""
 
-    def __init__(self, path: Path | str, *, chunk_bytes: int = CHUNK_BYTES) -> None:
+    def __init__(self, path: Path | str, *, chunk_bytes: int | None = None) -> None:
         self.path = Path(path)
-        self.chunk_bytes = max(1, chunk_bytes)
+        self.chunk_bytes = max(1, CHUNK_BYTES if chunk_bytes is None else chunk_bytes)
         self.mav = load()
         self.stats = ReadStats()
         self._parser = self.mav.MAVLink(None)
@@ -226,6 +226,15 @@ class TlogReader:
                 msg = self.decode(frame)
                 if msg is not None:
                     yield msg
+
+    def skip(self, frame: Frame) -> bool:
+        """A frame the reader's user will not decode: its CRC checked all the same, so that the
+        damage counted (:attr:`ReadStats.corrupt`) is the log's, not what was decoded of it.
+        True when it is intact (or cannot be checked without decoding: a signed frame)."""
+        ok = self._fast.intact(frame.data, frame.msg_id)
+        if ok is False:
+            self.stats.corrupt += 1
+        return ok is not False
 
     def decode(self, frame: Frame) -> Any | None:
         """The message of a frame (with ``_timestamp``), or None if its CRC or payload is bad."""
