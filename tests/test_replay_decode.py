@@ -41,16 +41,18 @@ def random_fields(cls: Any, rng: np.random.Generator) -> list[Any]:
     """Values for every field of a simple message class; the last ones zero half the time, so that
     MAVLink 2 truncates the payload's trailing zeros."""
     values: list[Any] = []
-    for name, kind in zip(cls.fieldnames, cls.fieldtypes):
+    for kind in cls.fieldtypes:
         base = kind.split("_mavlink_version")[0]
-        if base in ("float", "double"):
+        if base == "char":
+            values.append(bytes(rng.integers(32, 127, size=int(rng.integers(0, 6)), dtype=np.uint8)))
+        elif base in ("float", "double"):
             values.append(float(np.float32(rng.normal(0, 1e4))) if base == "float" else float(rng.normal(0, 1e9)))
         else:
             lo, hi = _INT_RANGES[base]
             values.append(int(rng.integers(lo, hi, endpoint=True, dtype=np.int64 if hi < 2**63 else np.uint64)))
     if rng.uniform() < 0.5:
         for i in range(len(values) - int(rng.integers(1, len(values) + 1)), len(values)):
-            values[i] = type(values[i])(0)
+            values[i] = type(values[i])()
     return values
 
 
@@ -94,17 +96,27 @@ def test_a_real_log_and_its_damaged_copies_decode_as_pymavlink_decodes_them(tmp_
                 assert_same(got, slow)
 
 
-def test_signed_and_unusual_frames_are_left_to_pymavlink() -> None:
+def test_signed_frames_decode_as_pymavlink_decodes_them_and_unusual_ones_are_left_to_it() -> None:
     fast = FastDecoder(MAV)
-    sender = MAV.MAVLink(None, srcSystem=1, srcComponent=1)
+    sender = MAV.MAVLink(None, srcSystem=250, srcComponent=190)
     sender.signing.secret_key = b"k" * 32
     sender.signing.link_id = 1
     sender.signing.sign_outgoing = True
-    signed = bytes(MAV.MAVLink_heartbeat_message(1, 3, 0, 0, 4, 3).pack(sender))
-    assert signed[2] & 1 and fast.decode(signed, 0) is None
+    for msg in (MAV.MAVLink_heartbeat_message(1, 3, 0, 0, 4, 3),
+                MAV.MAVLink_statustext_message(6, b"replan 3: 12 items (threat added)", 0, 0),
+                MAV.MAVLink_lav_target_message(473977420, 85455940, 120.0, 300.0)):
+        signed = bytes(msg.pack(sender))
+        assert signed[2] & 1
+        kind = type(msg).id         # (STATUSTEXT has a field named id)
+        assert_same(fast.decode(signed, kind), pymavlink_decode(signed))
+        assert fast.intact(signed, kind) is True
     plain = bytes(MAV.MAVLink_heartbeat_message(1, 3, 0, 0, 4, 3).pack(MAV.MAVLink(None)))
     assert fast.decode(plain[:-3] + plain[-2:], 0) is None       # shorter than its header says
-    assert fast.decode(plain, MAV.MAVLINK_MSG_ID_STATUSTEXT) is None    # a kind with a string
+    odd = bytearray(plain)
+    odd[2] = 0x02                                                 # an incompatibility flag nobody knows
+    assert fast.decode(bytes(odd), 0) is None and fast.intact(bytes(odd), 0) is None
+    home = MAV.MAVLink_home_position_message(1, 2, 3, 0.0, 0.0, 0.0, [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0)
+    assert fast.decode(bytes(home.pack(MAV.MAVLink(None))), type(home).id) is None    # an array of numbers
 
 
 @pytest.mark.parametrize("chunk", [97, 1 << 20])

@@ -263,8 +263,11 @@ def long_log(out: Path, sources: Sequence[Path], size_bytes: int, *, gcs: bool =
             "span_h": offset_us / 3.6e9}
 
 
-def peak_rss(log: Path, *, code: Path | None = None, extra: Sequence[str] = ()) -> dict[str, Any]:
-    """``lavlink replay LOG`` in a child process: its peak RSS (MB), wall time and output."""
+def peak_rss(log: Path, *, code: Path | None = None, extra: Sequence[str] = (),
+             read_out: Callable[[Path], dict[str, Any]] | None = None) -> dict[str, Any]:
+    """``lavlink replay LOG`` in a child process: its peak RSS (MB), CPU and wall time and output;
+    ``read_out`` is given the replay's output folder (a temporary one) before it goes, and what it
+    returns joins the result."""
     script = "import sys; from lavlink.cli import main; sys.exit(main())"
     if code is not None:
         # an editable install's import hook would find this checkout's lavlink first: drop it, and
@@ -281,9 +284,11 @@ def peak_rss(log: Path, *, code: Path | None = None, extra: Sequence[str] = ()) 
         _, status, usage = os.wait4(proc.pid, 0)
         proc.returncode = os.waitstatus_to_exitcode(status)
         wall = time.perf_counter() - t0
+        more = read_out(Path(tmp)) if read_out is not None and proc.returncode == 0 else {}
     return {"log": str(log), "log_mb": log.stat().st_size / 1e6, "peak_rss_mb": usage.ru_maxrss / 1024,
-            "wall_s": wall, "exit": proc.returncode, "code": str(code) if code else "this checkout",
-            "load": load_before, "stdout": stdout.strip().splitlines()}
+            "wall_s": wall, "cpu_s": usage.ru_utime + usage.ru_stime, "exit": proc.returncode,
+            "code": str(code) if code else "this checkout", "load": load_before,
+            "stdout": stdout.strip().splitlines(), **more}
 
 
 def main(argv: Sequence[str] | None = None) -> int:

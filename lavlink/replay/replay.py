@@ -196,12 +196,14 @@ def replay_log(path: Path | str, config: BridgeConfig, *, method: str | None = N
     coalesced = frozenset(reader.ids(COALESCED))
     status_ids = frozenset(reader.ids(["LAV_PLAN_STATUS"]))
     driver = CoreDriver(cfg, target, aligned=aligned, on_replan=on_replan, profile=profile)
-    own = driver.own
-    decode, skip = reader.decode, reader.skip
+    own = driver.own[0] << 8 | driver.own[1]
+    decode, skip, stats = reader.decode, reader.skip, reader.stats
+    crc, extras = reader.crc_check()
     decode_s = 0.0
-    # the latest frame of each coalesced kind from each source, until something needs the world
-    pending: dict[tuple[int, int, int], Frame] = {}
-    earlier: dict[tuple[int, int, int], Frame] = {}     # ... and the one before it
+    # the latest frame of each coalesced kind from each source (msg_id << 16 | system << 8 |
+    # component), until something needs the world ...
+    pending: dict[int, Frame] = {}
+    earlier: dict[int, Frame] = {}      # ... and the latest intact one before it
     flushed_t = -math.inf
     first_t: float | None = None
     last_t = 0.0
@@ -231,32 +233,46 @@ def replay_log(path: Path | str, config: BridgeConfig, *, method: str | None = N
         earlier.clear()
 
     coalescing = not driver.telemetry_matters()
+    next_tick = math.inf
     for frame in reader.frames():
         t, msg_id, data = frame
         if first_t is None:
             first_t = t
             driver.start(t)
+            next_tick = driver.next_housekeeping_s
         if realtime:
             lag = (t - first_t) - (time.perf_counter() - loop_started)
             if lag > 0:
                 time.sleep(min(lag, 1.0))   # the recorded pace, one bounded nap at a time
         last_t = t
-        system, component = (data[5], data[6]) if data[0] == STX_V2 else (data[3], data[4])
-        from_bridge = system == own[0] and component == own[1]
-        if t >= driver.next_housekeeping_s:
+        source = data[5] << 8 | data[6] if data[0] == STX_V2 else data[3] << 8 | data[4]
+        from_bridge = source == own
+        if t >= next_tick:
             # the core's housekeeping sees the world as it was live at its tick: everything before
             if pending:
                 flushed_t = t
                 flush()
             driver.housekeeping(t)
+            next_tick = driver.next_housekeeping_s
             coalescing = not driver.telemetry_matters()
         if coalescing and msg_id in coalesced and not from_bridge:
             # what lies between the decisions only needs its latest state: decoded when something
             # needs the world, or every COALESCE_S of log time
-            key = (msg_id, system, component)
+            key = msg_id << 16 | source
             before = pending.get(key)
-            if before is not None and skip(before):
-                earlier[key] = before       # the latest intact one, should the latest be corrupt
+            if before is not None:
+                # not decoded, but its CRC checked: the damage counted is the log's, and the
+                # fallback for a corrupt latest frame an intact one
+                b = before[2]
+                extra = extras.get(msg_id)
+                if extra is not None and b[0] == STX_V2 and not b[2] and len(b) == b[1] + 12:
+                    intact = crc(extra, crc(b[1:-2], 0xFFFF)) == (b[-2] | b[-1] << 8)
+                    if not intact:
+                        stats.corrupt += 1
+                else:
+                    intact = skip(before)
+                if intact:
+                    earlier[key] = before
             pending[key] = frame
             if t - flushed_t >= COALESCE_S:
                 flushed_t = t

@@ -227,6 +227,12 @@ class TlogReader:
                 if msg is not None:
                     yield msg
 
+    def crc_check(self) -> tuple[Any, dict[int, bytes]]:
+        """``(crc, extras)`` for checking plain MAVLink 2 frames inline, as :meth:`skip` does:
+        ``crc(extras[msg_id], crc(data[1:-2], 0xFFFF))`` is the frame's CRC (``extras`` is empty
+        when ``fastcrc`` is missing: then every check goes through :meth:`skip`)."""
+        return self._fast.crc_check()
+
     def skip(self, frame: Frame) -> bool:
         """A frame the reader's user will not decode: its CRC checked all the same, so that the
         damage counted (:attr:`ReadStats.corrupt`) is the log's, not what was decoded of it.
