@@ -89,7 +89,7 @@ def run_replay(args: argparse.Namespace) -> int:
 def _replay_one(args: argparse.Namespace, config: Any, methods: list[str], target: Any, workers: int | None,
                 scheduler: str | None) -> int:
     from lavlink.foundations.parallel import is_sequential, map_tasks
-    from lavlink.replay.replay import LogUnreadable, replay_method_task, replay_methods
+    from lavlink.replay.replay import LogUnreadable, replay_log, replay_method_task
 
     path: Path = args.logs[0]
     if not path.is_file():
@@ -98,8 +98,14 @@ def _replay_one(args: argparse.Namespace, config: Any, methods: list[str], targe
     watch.lap("start-up")
     try:
         if is_sequential(workers, scheduler):
-            runs = replay_methods(path, config, methods, seed=args.seed, target=target, realtime=args.realtime,
-                                  profile=args.profile)
+            from lavlink.foundations.progress import StatusLine
+
+            line = StatusLine()
+            runs = []
+            for m in methods:
+                runs.append(replay_log(path, config, method=m, seed=args.seed, target=target, realtime=args.realtime,
+                                       profile=args.profile, progress=lambda text: line.show(f"[replay {m}] {text}")))
+            line.close()
         else:       # one task per method
             runs = map_tasks(replay_method_task, [(str(path), config, m, args.seed, target, args.realtime)
                                                   for m in methods], workers=workers, scheduler=scheduler)

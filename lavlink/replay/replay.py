@@ -169,12 +169,14 @@ def has_markers(path: Path | str, config: BridgeConfig) -> bool:
 
 def replay_log(path: Path | str, config: BridgeConfig, *, method: str | None = None, seed: int | None = None,
                target: TargetConfig | None = None, realtime: bool = False,
-               on_replan: Callable[[Replan], None] | None = None, profile: bool = False) -> ReplayRun:
+               on_replan: Callable[[Replan], None] | None = None, profile: bool = False,
+               progress: Callable[[str], None] | None = None) -> ReplayRun:
     """Replay one log with one planning method (default: the config's).
 
     ``target`` stands in for a LAV_TARGET the log does not hold (a bridge started with
     ``--target``): a log whose own LAV_TARGET comes before its first job mark is replayed with that.
-    ``profile`` also times decoding and ingestion (:class:`ReplayTiming`).
+    ``profile`` also times decoding and ingestion (:class:`ReplayTiming`); ``progress`` is told
+    how far the replay has got after every MiB of the log.
     Raises :class:`LogUnreadable` for a file without a single MAVLink frame.
 
     This function is the reading half of a replay: frames in file order, which of them to decode
@@ -190,7 +192,14 @@ def replay_log(path: Path | str, config: BridgeConfig, *, method: str | None = N
     aligned = scan.aligned
     if aligned and scan.has_target:
         target = None       # the live bridge planned with the log's own target, and so does the replay
-    reader = TlogReader(path)
+    size = max(1, Path(path).stat().st_size)
+
+    def advanced(done: int) -> None:
+        if progress is not None:
+            progress(f"{100 * done / size:3.0f} % of {size / 1e6:.0f} MB, {driver.count} replans, "
+                     f"{time.perf_counter() - started:.0f} s")
+
+    reader = TlogReader(path, on_chunk=advanced if progress is not None else None)
     ingest_ids = frozenset(reader.ids(INGESTED))
     bridge_ids = frozenset(reader.ids(FROM_BRIDGE))
     coalesced = frozenset(reader.ids(COALESCED))

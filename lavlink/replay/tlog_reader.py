@@ -12,7 +12,7 @@ chunk at a time, never whole, so a replay's memory does not grow with the size o
 from __future__ import annotations
 
 import logging
-from collections.abc import Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, NamedTuple
@@ -100,9 +100,12 @@ def frame_source(data: bytes) -> tuple[int, int]:
 class TlogReader:
     """Frames of a tlog in file order, and decoding on demand (it is most of the cost)."""
 
-    def __init__(self, path: Path | str, *, chunk_bytes: int | None = None) -> None:
+    def __init__(self, path: Path | str, *, chunk_bytes: int | None = None,
+                 on_chunk: Callable[[int], None] | None = None) -> None:
+        """``on_chunk`` is told the bytes read so far after each chunk (a progress line)."""
         self.path = Path(path)
         self.chunk_bytes = max(1, CHUNK_BYTES if chunk_bytes is None else chunk_bytes)
+        self.on_chunk = on_chunk
         self.mav = load()
         self.stats = ReadStats()
         self._parser = self.mav.MAVLink(None)
@@ -140,6 +143,8 @@ class TlogReader:
                 if not chunk:
                     return False
                 buf = buf[keep_from:] + chunk
+                if self.on_chunk is not None:
+                    self.on_chunk(fh.tell())
                 return True
 
             try:
