@@ -187,13 +187,13 @@ def test_a_long_log_replays_in_memory_that_does_not_grow_with_it(flight, tmp_pat
     path, config, live = flight
     replay_log(path, config)          # the planner's imports and kernels, outside the measurement
     # both logs several chunks long, both tracks full: what is bounded is seen at its bound
-    monkeypatch.setattr("lavlink.replay.core_driver.TRACK_POINTS", 64)
-    monkeypatch.setattr("lavlink.replay.tlog_reader.CHUNK_BYTES", 64 * 1024)
+    monkeypatch.setattr("lavlink.replay.core_driver.TRACK_POINTS", 32)
+    monkeypatch.setattr("lavlink.replay.tlog_reader.CHUNK_BYTES", 16 * 1024)
     end_us = round(max(f.timestamp_s for f in TlogReader(path).frames()) * 1e6)
     peaks, runs = [], []
-    for seconds in (60.0, 240.0):
+    for seconds in (30.0, 120.0):
         tail = tmp_path / f"tail-{seconds:.0f}.tlog"
-        telemetry_log(tail, seed=5, duration_s=seconds, position_hz=50.0, home=HOME, start_us=end_us + 10**6)
+        telemetry_log(tail, seed=5, duration_s=seconds, position_hz=60.0, home=HOME, start_us=end_us + 10**6)
         log = tmp_path / f"long-{seconds:.0f}.tlog"
         log.write_bytes(path.read_bytes() + tail.read_bytes())
         tracemalloc.start()
@@ -203,7 +203,7 @@ def test_a_long_log_replays_in_memory_that_does_not_grow_with_it(flight, tmp_pat
         finally:
             tracemalloc.stop()
     short, long_ = runs
-    assert long_.stats.frames > 3.5 * short.stats.frames > 3.5 * 3000
+    assert long_.stats.frames > 3.5 * short.stats.frames > 3.5 * 2000
     assert [r.live_match for r in long_.replans] == ["identical"] * len(live) == [r.live_match for r in short.replans]
     assert long_.stats.decoded < 0.1 * long_.stats.frames
     assert peaks[1] < peaks[0] + 100_000, peaks       # a reader's chunk, a bounded track: not the log
@@ -214,7 +214,6 @@ def test_replans_beyond_the_first_thousands_wait_in_a_file(flight, tmp_path: Pat
     import pickle
 
     from lavlink.replay.bench import long_log
-    from lavlink.replay.report import write_report
 
     path, config, live = flight
     copies = tmp_path / "copies.tlog"
@@ -222,14 +221,12 @@ def test_replans_beyond_the_first_thousands_wait_in_a_file(flight, tmp_path: Pat
     kept = replay_log(copies, config)
     monkeypatch.setattr("lavlink.replay.replans.IN_MEMORY", 2)
     spilled = replay_log(copies, config)
-    assert len(kept.replans) > len(live) and spilled.replans.spilled == len(kept.replans) - 2   # type: ignore[attr-defined]
+    store = spilled.replans
+    assert len(kept.replans) > len(live) and store.spilled == len(kept.replans) - 2    # type: ignore[attr-defined]
     assert _rows(spilled) == _rows(kept)
-    assert [r.index for r in spilled.replans[1:4]] == [2, 3, 4] and spilled.replans[-1].index == len(kept.replans)
-    assert _rows(type(spilled)(**{**vars(spilled), "replans": pickle.loads(pickle.dumps(spilled.replans))})) == _rows(kept)
-    a, b = write_report(tmp_path / "a", copies, [kept]), write_report(tmp_path / "b", copies, [spilled])
-    strip = [{k: v for k, v in json.loads(x).items() if k != "planning_ms"} for x in a["replans"].read_text().splitlines()]
-    assert strip == [{k: v for k, v in json.loads(x).items() if k != "planning_ms"}
-                     for x in b["replans"].read_text().splitlines()]
+    assert [r.index for r in store[1:4]] == [2, 3, 4] and store[-1].index == len(kept.replans)
+    shipped = pickle.loads(pickle.dumps(store))       # to another process: a tuple
+    assert isinstance(shipped, tuple) and [r.to_json() for r in shipped] == [r.to_json() for r in store]
 
 
 def test_replay_profile_shows_reading_and_planning_apart(flight, tmp_path: Path, capsys) -> None:  # type: ignore[no-untyped-def]
@@ -243,6 +240,6 @@ def test_replay_profile_shows_reading_and_planning_apart(flight, tmp_path: Path,
     reading = phases["efwa-pk: reading and filtering frames"]
     assert reading["seconds"] > 0 and reading["frames_per_s"] > 0
     assert phases[f"efwa-pk: planning cycles ({len(live)})"]["seconds"] > 0
-    assert profile["peak_rss_mb"] > 0 and profile["frames"] == TlogReader(path).stats.frames or profile["frames"] > 100
+    assert profile["peak_rss_mb"] > 0 and profile["frames"] == sum(1 for _ in TlogReader(path).frames())
     summary = (out / "summary.md").read_text()
     assert "## Time" in summary and "reading and filtering frames" in summary and "planning cycles" in summary

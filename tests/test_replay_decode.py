@@ -136,8 +136,8 @@ def test_frames_of_some_kinds_are_those_of_all_frames_filtered(chunk: int, tmp_p
 def test_the_stats_are_current_when_a_reading_is_abandoned(tmp_path: Path) -> None:
     path = tmp_path / "log.tlog"
     mav = MAV.MAVLink(None, srcSystem=1, srcComponent=1)
-    path.write_bytes(b"".join(record(MAV.MAVLink_heartbeat_message(1, 3, 0, 0, 4, 3).pack(mav), 1_700_000_000_000_000 + i)
-                              for i in range(1000)))
+    beat = MAV.MAVLink_heartbeat_message(1, 3, 0, 0, 4, 3)
+    path.write_bytes(b"".join(record(beat.pack(mav), 1_700_000_000_000_000 + i) for i in range(1000)))
     reader = TlogReader(path, chunk_bytes=4096)
     frames = reader.frames()
     for _ in range(10):

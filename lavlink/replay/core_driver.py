@@ -25,7 +25,6 @@ import math
 import re
 import time
 from collections.abc import Callable
-from dataclasses import replace
 from typing import Any
 
 import numpy as np

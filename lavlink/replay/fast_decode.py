@@ -33,6 +33,23 @@ from lavlink.mavlink.dialects.lavlink_v20 import (
     PROTOCOL_MARKER_V2,
 )
 
+#: a frame's length beyond its payload: MAVLink 2 (plain or signed), MAVLink 1
+V2_PLAIN = HEADER_LEN_V2 + 2
+V2_SIGNED = V2_PLAIN + MAVLINK_SIGNATURE_BLOCK_LEN
+V1_PLAIN = HEADER_LEN_V1 + 2
+
+
+def frame_length(data: bytes, at: int) -> int | None:
+    """Length of the frame starting at ``at`` from its header, or None if no frame starts there."""
+    if at + 3 > len(data):
+        return None
+    stx, payload = data[at], data[at + 1]
+    if stx == PROTOCOL_MARKER_V2:
+        return payload + (V2_SIGNED if data[at + 2] & MAVLINK_IFLAG_SIGNED else V2_PLAIN)
+    if stx == PROTOCOL_MARKER_V1:
+        return payload + V1_PLAIN
+    return None
+
 
 class _Kind:
     """What decoding one message type takes, looked up once."""
@@ -73,18 +90,14 @@ class FastDecoder:
     @staticmethod
     def _layout(data: bytes) -> tuple[int, int] | None:
         """(header length, signature length) of a frame whose length its header confirms, else None."""
-        stx = data[0]
-        if stx == PROTOCOL_MARKER_V2:
-            flags = data[2]
-            if flags & ~MAVLINK_IFLAG_SIGNED:
-                return None         # an incompatibility flag pymavlink does not know either
-            signature = MAVLINK_SIGNATURE_BLOCK_LEN if flags else 0
-            if len(data) != HEADER_LEN_V2 + 2 + signature + data[1]:
-                return None         # a length pymavlink refuses
-            return HEADER_LEN_V2, signature
-        if stx == PROTOCOL_MARKER_V1 and len(data) == HEADER_LEN_V1 + 2 + data[1]:
+        if len(data) != frame_length(data, 0):
+            return None             # a length pymavlink refuses
+        if data[0] == PROTOCOL_MARKER_V1:
             return HEADER_LEN_V1, 0
-        return None
+        flags = data[2]
+        if flags & ~MAVLINK_IFLAG_SIGNED:
+            return None             # an incompatibility flag pymavlink does not know either
+        return HEADER_LEN_V2, MAVLINK_SIGNATURE_BLOCK_LEN if flags else 0
 
     def intact(self, data: bytes, msg_id: int) -> bool | None:
         """Whether the frame ``data`` passes the checks :meth:`decode` makes (length, CRC) without

@@ -55,6 +55,7 @@ from lavlink.replay.replans import (  # noqa: F401  (where they were defined bef
     Replan,
     compact_mission,
 )
+from lavlink.replay.fast_decode import V2_PLAIN
 from lavlink.replay.tlog_reader import STX_V2, Frame, ReadStats, TlogReader
 
 COALESCE_S = 0.5
@@ -274,7 +275,7 @@ def replay_log(path: Path | str, config: BridgeConfig, *, method: str | None = N
                 # fallback for a corrupt latest frame an intact one
                 b = before[2]
                 extra = extras.get(msg_id)
-                if extra is not None and b[0] == STX_V2 and not b[2] and len(b) == b[1] + 12:
+                if extra is not None and b[0] == STX_V2 and not b[2] and len(b) == b[1] + V2_PLAIN:
                     intact = crc(extra, crc(b[1:-2], 0xFFFF)) == (b[-2] | b[-1] << 8)
                     if not intact:
                         stats.corrupt += 1

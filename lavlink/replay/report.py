@@ -12,7 +12,6 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
@@ -62,7 +61,8 @@ def summary_rows(runs: Sequence[ReplayRun], digests: Sequence[_Digest] | None = 
         rows.append({
             "method": run.method, "seed": run.seed, "replans": len(run.replans),
             "identical_to_live": d.matches.count("identical"),
-            "nearly_identical": d.matches.count("nearly identical"), "different_from_live": d.matches.count("different"),
+            "nearly_identical": d.matches.count("nearly identical"),
+            "different_from_live": d.matches.count("different"),
             "feasible_rate": float(np.mean(d.feasible)) if d.feasible else math.nan,
             "cost_median": float(np.median(costs)) if costs else math.nan,
             "planning_ms_median": float(np.median(d.planning_ms)) if d.planning_ms else math.nan,

@@ -50,7 +50,8 @@ def make_logs(folder: Path, base: Path, *, bridge_mb: float = 200.0, telemetry_m
               small_mb: float = 2.0) -> dict[str, dict[str, Any]]:
     """The benchmark's logs in ``folder`` (see the module docstring): name -> what long_log wrote."""
     folder.mkdir(parents=True, exist_ok=True)
-    specs = (("bridge", bridge_mb, {}), ("bridge-small", small_mb, {}), ("telemetry", telemetry_mb, {"vehicle": (1, 1)}))
+    specs = (("bridge", bridge_mb, {}), ("bridge-small", small_mb, {}),
+             ("telemetry", telemetry_mb, {"vehicle": (1, 1)}))
     return {name: long_log(folder / f"{name}.tlog", [base], int(mb * 1e6), **kw) for name, mb, kw in specs}
 
 

@@ -18,29 +18,21 @@ from pathlib import Path
 from typing import Any, NamedTuple
 
 from lavlink.mavlink.dialect import load
-from lavlink.mavlink.dialects.lavlink_v20 import (
-    HEADER_LEN_V1,
-    HEADER_LEN_V2,
-    MAVLINK_IFLAG_SIGNED,
-    MAVLINK_SIGNATURE_BLOCK_LEN,
-    PROTOCOL_MARKER_V1,
-    PROTOCOL_MARKER_V2,
-)
+from lavlink.mavlink.dialects.lavlink_v20 import HEADER_LEN_V2, MAVLINK_IFLAG_SIGNED, MAVLINK_SIGNATURE_BLOCK_LEN
+from lavlink.mavlink.dialects.lavlink_v20 import PROTOCOL_MARKER_V1 as STX_V1
+from lavlink.mavlink.dialects.lavlink_v20 import PROTOCOL_MARKER_V2 as STX_V2
 from lavlink.mavlink.tlog import STAMP
-from lavlink.replay.fast_decode import FastDecoder
+from lavlink.replay.fast_decode import V1_PLAIN, V2_PLAIN, V2_SIGNED, FastDecoder
+from lavlink.replay.fast_decode import frame_length as _frame_length
 
 log = logging.getLogger(__name__)
 
-STX_V1, STX_V2 = PROTOCOL_MARKER_V1, PROTOCOL_MARKER_V2
 SIGNATURE_LEN = MAVLINK_SIGNATURE_BLOCK_LEN
 MAX_SKEW_US = 86_400 * 10**6      # a timestamp more than a day from its neighbours is not one
 #: the longest record: timestamp, MAVLink 2 header, 255-byte payload, CRC, signature
 MAX_RECORD = 8 + HEADER_LEN_V2 + 255 + 2 + SIGNATURE_LEN
 _WINDOW = MAX_RECORD + 16         # bytes kept ahead of the read position while the file goes on
 CHUNK_BYTES = 1 << 20
-_V2_PLAIN = HEADER_LEN_V2 + 2                      # a frame's length beyond its payload
-_V2_SIGNED = HEADER_LEN_V2 + 2 + SIGNATURE_LEN
-_V1_PLAIN = HEADER_LEN_V1 + 2
 
 
 @dataclass
@@ -60,19 +52,6 @@ class ReadStats:
                 "garbage_bytes": self.garbage_bytes, "truncated_bytes": self.truncated_bytes}
 
 
-def _frame_length(data: bytes, at: int) -> int | None:
-    """Length of the frame starting at ``at`` from its header, or None if no frame starts there."""
-    if at + 3 > len(data):
-        return None
-    stx, payload = data[at], data[at + 1]
-    if stx == STX_V2:
-        signed = data[at + 2] & MAVLINK_IFLAG_SIGNED
-        return HEADER_LEN_V2 + payload + 2 + (SIGNATURE_LEN if signed else 0)
-    if stx == STX_V1:
-        return HEADER_LEN_V1 + payload + 2
-    return None
-
-
 def _msgid(data: bytes, at: int) -> int:
     if data[at] == STX_V2:
         return data[at + 7] | data[at + 8] << 8 | data[at + 9] << 16
@@ -90,11 +69,6 @@ class Frame(NamedTuple):
     def source(self) -> tuple[int, int]:
         """(system, component) from the header, without decoding."""
         return (self.data[5], self.data[6]) if self.data[0] == STX_V2 else (self.data[3], self.data[4])
-
-
-def frame_source(data: bytes) -> tuple[int, int]:
-    """(system, component) of a raw frame (what :attr:`Frame.source` says)."""
-    return (data[5], data[6]) if data[0] == STX_V2 else (data[3], data[4])
 
 
 class TlogReader:
@@ -167,10 +141,10 @@ class TlogReader:
                     while at <= fast_end:
                         stx = buf[at + 8]
                         if stx == STX_V2:
-                            length = buf[at + 9] + (_V2_SIGNED if buf[at + 10] & MAVLINK_IFLAG_SIGNED else _V2_PLAIN)
+                            length = buf[at + 9] + (V2_SIGNED if buf[at + 10] & MAVLINK_IFLAG_SIGNED else V2_PLAIN)
                             msg_id = buf[at + 15] | buf[at + 16] << 8 | buf[at + 17] << 16
                         elif stx == STX_V1:
-                            length = buf[at + 9] + _V1_PLAIN
+                            length = buf[at + 9] + V1_PLAIN
                             msg_id = buf[at + 13]
                         else:
                             break
