@@ -156,7 +156,7 @@ def _rows(run) -> list[dict]:  # type: ignore[no-untyped-def,type-arg]
 def test_held_back_telemetry_gives_the_plans_of_decoding_every_frame(flight, tmp_path: Path,  # type: ignore[no-untyped-def]
                                                                      monkeypatch) -> None:
     """Between marks only the latest fix, heartbeat and MISSION_CURRENT of each source are decoded;
-    every plan (and live comparison) is that of a replay decoding every frame, damage and all."""
+    every plan, live comparison and damage count is that of a replay decoding every frame."""
     from lavlink.replay.bench import long_log
     from lavlink.replay.record import damaged_copy
 
@@ -172,6 +172,7 @@ def test_held_back_telemetry_gives_the_plans_of_decoding_every_frame(flight, tmp
         monkeypatch.undo()
         assert held.aligned and len(held.replans) >= len(live)
         assert _rows(held) == _rows(every)
+        assert held.stats.damage() == every.stats.damage() and held.rejected == every.rejected
         assert held.stats.decoded < 0.6 * every.stats.decoded
 
 

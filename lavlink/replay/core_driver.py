@@ -167,6 +167,12 @@ class CoreDriver:
         world = core.world
         return world.target is not None or world.home is None or core.vehicle_lost or not core.quiet()
 
+    def needs_world(self, msg: Any) -> bool:
+        """Whether the bridge's message ``msg`` must find the world as it was live (everything held
+        back before it ingested): a job mark, which plans with it. An outcome does not: it
+        carries its job's own snapshot of the world."""
+        return self.aligned and msg._type == "LAV_PLAN_STATUS" and msg.state == PlanState.PLANNING
+
     # --- messages --------------------------------------------------------------------------------
 
     def ingest(self, msg: Any, t: float) -> None:

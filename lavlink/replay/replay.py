@@ -204,7 +204,6 @@ def replay_log(path: Path | str, config: BridgeConfig, *, method: str | None = N
     ingest_ids = frozenset(reader.ids(INGESTED))
     bridge_ids = frozenset(reader.ids(FROM_BRIDGE))
     coalesced = frozenset(reader.ids(COALESCED))
-    status_ids = frozenset(reader.ids(["LAV_PLAN_STATUS"]))
     driver = CoreDriver(cfg, target, aligned=aligned, on_replan=on_replan, profile=profile)
     own = driver.own[0] << 8 | driver.own[1]
     decode, skip, stats = reader.decode, reader.skip, reader.stats
@@ -294,15 +293,11 @@ def replay_log(path: Path | str, config: BridgeConfig, *, method: str | None = N
         if from_bridge:
             if msg_id not in bridge_ids:
                 continue
-            if pending and msg_id in status_ids:      # a job mark plans with the world of now
-                flushed_t = t
-                flush()
-        else:
-            if msg_id not in ingest_ids:
-                continue
-            if pending:
-                flushed_t = t
-                flush()
+        elif msg_id not in ingest_ids:
+            continue
+        elif pending:
+            flushed_t = t
+            flush()
         if profile:
             t0 = time.perf_counter()
         msg = decode(frame)
@@ -311,6 +306,9 @@ def replay_log(path: Path | str, config: BridgeConfig, *, method: str | None = N
         if msg is None:
             continue
         if from_bridge:
+            if pending and driver.needs_world(msg):     # a job mark plans with the world of now
+                flushed_t = t
+                flush()
             driver.from_bridge(msg, t)
         else:
             driver.ingest(msg, t)

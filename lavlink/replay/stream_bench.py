@@ -184,6 +184,24 @@ def figure(rows: Sequence[dict[str, Any]], out: Path) -> None:
     plt.close(fig)
 
 
+def merge(outputs: Sequence[Path], out: Path) -> list[dict[str, Any]]:
+    """The rows of several runs (their ``stream.json``) in one table and one figure; a log is
+    named after its base when the runs made it of different ones."""
+    rows: list[dict[str, Any]] = []
+    runs: list[dict[str, Any]] = []
+    for folder in outputs:
+        doc = json.loads((folder / "stream.json").read_text())
+        for r in doc["rows"]:
+            base = Path(doc["logs"][r["log"]]["sources"][0]).stem
+            rows.append({**r, "log": f"{r['log']} ({base})"})
+        runs += doc["runs"]
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "stream.json").write_text(json.dumps({"rows": rows, "runs": runs}, indent=1) + "\n")
+    (out / "stream.md").write_text(markdown(rows) + "\n")
+    figure(rows, out / "stream.png")
+    return rows
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m lavlink.replay.stream_bench", description=__doc__.split("\n\n")[0])
     p.add_argument("--base", type=Path, default=None, help="the bridge log the long logs are made of "
@@ -196,8 +214,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--only", default=None, help="comma-separated log names (bridge, bridge-small, telemetry)")
     p.add_argument("--repeats", type=int, default=1)
     p.add_argument("--out", type=Path, default=Path("bench-out/replay"))
+    p.add_argument("--merge", type=Path, nargs="+", default=None, metavar="DIR",
+                   help="only merge the stream.json of earlier runs into one table and figure in --out")
     args = p.parse_args(argv)
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
+    if args.merge:
+        merge(args.merge, args.out)
+        print((args.out / "stream.md").read_text())
+        return 0
     with tempfile.TemporaryDirectory(prefix="lavlink-stream-", dir=args.logs) as tmp:
         folder = args.logs if args.keep_logs and args.logs is not None else Path(tmp)
         base = args.base or record_base(folder)

@@ -215,11 +215,14 @@ class TlogReader:
     def skip(self, frame: Frame) -> bool:
         """A frame the reader's user will not decode: its CRC checked all the same, so that the
         damage counted (:attr:`ReadStats.corrupt`) is the log's, not what was decoded of it.
-        True when it is intact (or cannot be checked without decoding: a signed frame)."""
+        True when it is intact. A frame the fast path cannot judge (an array, an unknown flag) is
+        decoded to tell."""
         ok = self._fast.intact(frame.data, frame.msg_id)
-        if ok is False:
+        if ok is None:
+            return self.decode(frame) is not None
+        if not ok:
             self.stats.corrupt += 1
-        return ok is not False
+        return ok
 
     def decode(self, frame: Frame) -> Any | None:
         """The message of a frame (with ``_timestamp``), or None if its CRC or payload is bad."""
