@@ -13,9 +13,13 @@ each replan is compared with, the bridge's restarts (sessions), and when a repla
 
 It never sees a frame or a file: reading the log, choosing which frames to decode and when
 (:mod:`lavlink.replay.replay`) is the other half of a replay, and its time is reported apart from
-the planning cycles' (:attr:`CoreDriver.planning_s`). :meth:`CoreDriver.telemetry_matters` is the
-one thing the reading half asks it: whether the vehicle's telemetry must reach the core frame by
-frame right now, or only its latest state.
+the planning cycles' (:attr:`CoreDriver.planning_s`). The reading half asks it two things:
+whether the vehicle's telemetry must reach the core frame by frame right now, or only its latest
+state (:meth:`~CoreDriver.telemetry_matters`), and whether one of the bridge's messages must find
+the world as it was live (:meth:`~CoreDriver.needs_world`: a job mark).
+
+A fleet replay would hold one driver per vehicle (each its own core, job marks and live cycles) and
+route each vehicle's messages to its own; the held-back telemetry is already kept per source.
 """
 
 from __future__ import annotations
