@@ -20,6 +20,9 @@ from lavlink.replay.replay import ReplayRun
 
 TABLE_ROWS = 500        # replans listed one by one in summary.md (all of them are in replans.jsonl)
 FIGURE_ROUTES = 300     # routes drawn per method
+# above this many replans a timeline is drawn as points: a line zig-zagging through thousands of
+# them costs Agg's rasteriser tens of MB (70 MB for 12 000), more than the whole replay holds
+TIMELINE_LINES = 500
 
 
 @dataclass
@@ -171,7 +174,8 @@ def _figure(runs: Sequence[ReplayRun], digests: Sequence[_Digest], out: Path) ->
     for run, d, color in zip(runs, digests, ["tab:blue", "tab:orange", "tab:green", "tab:purple"]):
         for i, wp in enumerate(d.routes):
             ax.plot(wp[:, 0], wp[:, 1], color=color, alpha=0.5, lw=0.9, label=run.method if i == 0 else None)
-        tl.plot(d.times, d.costs, "o-", color=color, label=f"{run.method} cost")
+        dense = len(d.times) > TIMELINE_LINES
+        tl.plot(d.times, d.costs, "." if dense else "o-", ms=3 if dense else 6, color=color, label=f"{run.method} cost")
     if first.track_en_m:
         track = np.array(first.track_en_m)
         ax.plot(track[:, 1] / 1000, track[:, 2] / 1000, "k-", lw=2, label="flown track")
@@ -186,7 +190,9 @@ def _figure(runs: Sequence[ReplayRun], digests: Sequence[_Digest], out: Path) ->
     tl.grid(alpha=0.3)
     ms = tl.twinx()
     for run, d, color in zip(runs, digests, ["tab:blue", "tab:orange", "tab:green", "tab:purple"]):
-        ms.plot(d.times, d.planning_ms, "x:", color=color, label=f"{run.method} ms")
+        dense = len(d.times) > TIMELINE_LINES
+        ms.plot(d.times, d.planning_ms, "x" if dense else "x:", ms=3 if dense else 6, color=color,
+                label=f"{run.method} ms")
     ms.set_ylabel("planning time (ms)")
     tl.legend(loc="upper left", fontsize=8)
     ms.legend(loc="upper right", fontsize=8)
