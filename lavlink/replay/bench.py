@@ -264,16 +264,17 @@ def long_log(out: Path, sources: Sequence[Path], size_bytes: int, *, gcs: bool =
 
 
 def peak_rss(log: Path, *, code: Path | None = None, extra: Sequence[str] = (),
-             read_out: Callable[[Path], dict[str, Any]] | None = None) -> dict[str, Any]:
+             read_out: Callable[[Path], dict[str, Any]] | None = None, prelude: str = "") -> dict[str, Any]:
     """``lavlink replay LOG`` in a child process: its peak RSS (MB), CPU and wall time and output;
     ``read_out`` is given the replay's output folder (a temporary one) before it goes, and what it
-    returns joins the result."""
-    script = "import sys; from lavlink.cli import main; sys.exit(main())"
+    returns joins the result; ``prelude`` is Python run in the child before the command (its
+    working directory is that folder)."""
+    script = prelude + "\nimport sys; from lavlink.cli import main; sys.exit(main())"
     if code is not None:
         # an editable install's import hook would find this checkout's lavlink first: drop it, and
         # put the other checkout at the front of the path
         script = ("import sys; sys.meta_path[:] = [f for f in sys.meta_path if 'editable' not in "
-                  f"getattr(f, '__module__', '') and 'editable' not in repr(f)]; sys.path.insert(0, {str(code)!r}); "
+                  f"getattr(f, '__module__', '') and 'editable' not in repr(f)]; sys.path.insert(0, {str(code)!r})\n"
                   + script)
     with tempfile.TemporaryDirectory(prefix="lavlink-rss-") as tmp:
         cmd = [sys.executable, "-c", script, "replay", str(log), "--out", tmp, *extra]

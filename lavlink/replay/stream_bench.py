@@ -17,10 +17,13 @@ Each log is replayed by ``lavlink replay LOG --profile`` in a child process, and
 another checkout (``--before DIR``, e.g. ``git archive`` of the branch point) side by side,
 interleaved, ``--repeats`` times: the peak resident memory of the child (``wait4``), its wall and
 CPU time, and from the profile the two kinds of a replay's time, reading and filtering frames and
-the planning cycles. Code without ``--profile`` is timed from what it prints ("replay X s") and
-its planning from ``replans.jsonl`` (the sum of ``planning_ms``, which leaves out turning a plan
-into a mission: its reading time is overstated by that). The machine's load average is recorded
-with every run: the machine may be shared. Writes ``stream.json``, ``stream.md`` and ``stream.png``.
+the planning cycles. Code without ``--profile`` is timed from what it prints ("replay X s"); its
+planning cycles are timed as this code times them (a job mark's poll, ``plan_job``,
+``job_mission``) by wrapping those three where the replay module of that code finds them
+(:data:`TIMED_PLANNING`); failing that, from ``replans.jsonl`` (the sum of ``planning_ms``, which
+leaves out the marks and the missions: reading is then overstated). The machine's load average is
+recorded with every run: the machine may be shared. Writes ``stream.json``, ``stream.md`` and
+``stream.png``.
 """
 
 from __future__ import annotations
@@ -44,6 +47,32 @@ log = logging.getLogger(__name__)
 RSS_GOAL_MB = 250.0
 FRAMES_GOAL_PER_S = 100_000.0
 _REPLAY_S = re.compile(r"replay ([0-9.]+) s")
+#: run before the replay command of a checkout without --profile: its planning cycles, timed
+TIMED_PLANNING = r"""
+import atexit, json, time
+_timed = {"planning_s": 0.0, "cycles": 0}
+def _wrap(f, count):
+    def timed(*a, **k):
+        t0 = time.perf_counter()
+        try:
+            return f(*a, **k)
+        finally:
+            _timed["planning_s"] += time.perf_counter() - t0
+            _timed["cycles"] += count
+    return timed
+try:
+    import lavlink.bridge.core as _core
+    import lavlink.replay.replay as _replay
+    _replay.plan_job = _wrap(_replay.plan_job, 1)
+    _replay.job_mission = _wrap(_replay.job_mission, 0)
+    _poll = _core.BridgeCore.poll
+    def _marked_poll(self, now, force=False):
+        return _wrap(_poll, 0)(self, now, force=True) if force else _poll(self, now)
+    _core.BridgeCore.poll = _marked_poll
+    atexit.register(lambda: open("planning.json", "w").write(json.dumps(_timed)))
+except (ImportError, AttributeError):
+    pass
+"""
 
 
 def make_logs(folder: Path, base: Path, *, bridge_mb: float = 200.0, telemetry_mb: float = 19.0,
@@ -73,18 +102,22 @@ def _read_out(profiled: bool) -> Callable[[Path], dict[str, Any]]:
             doc = json.loads(profile.read_text())
             run = doc["runs"][0]
             got.update(frames=doc["frames"], reading_s=run["reading_s"], planning_s=run["planning_s"],
-                       cycles=run["cycles"], replay_s=run["total_s"], replans=run["replans"], exact_split=True)
+                       cycles=run["cycles"], replay_s=run["total_s"], replans=run["replans"], split="profile")
         replans = out / "replans.jsonl"
+        timed = out / "planning.json"
         if "reading_s" not in got and replans.exists():
             rows = [json.loads(line) for line in replans.read_text().splitlines() if line.strip()]
-            got.update(planning_s=sum(r["planning_ms"] for r in rows) / 1000, replans=len(rows), exact_split=False)
+            got.update(planning_s=sum(r["planning_ms"] for r in rows) / 1000, replans=len(rows), split="estimated")
+            if timed.exists():
+                got.update(planning_s=json.loads(timed.read_text())["planning_s"], split="timed")
         return got
     return read
 
 
 def measure(log_path: Path, code: Path | None, profiled: bool) -> dict[str, Any]:
     """One child replay of ``log_path`` by this checkout (``code`` None) or another's."""
-    r = peak_rss(log_path, code=code, extra=("--profile",) if profiled else (), read_out=_read_out(profiled))
+    r = peak_rss(log_path, code=code, extra=("--profile",) if profiled else (), read_out=_read_out(profiled),
+                 prelude="" if profiled else TIMED_PLANNING)
     if "replay_s" not in r:
         m = next((_REPLAY_S.search(line) for line in r["stdout"] if _REPLAY_S.search(line)), None)
         r["replay_s"] = float(m.group(1)) if m else math.nan
@@ -137,8 +170,9 @@ def summarise(runs: Sequence[dict[str, Any]], logs: dict[str, dict[str, Any]], l
                 "planning_s": med([r["planning_s"] for r in rs]), "replans": rs[0].get("replans"),
                 "frames_per_s": frames / reading if reading > 0 else math.nan,
                 "frames_per_s_overall": frames / med([r["replay_s"] for r in rs]),
-                "peak_rss_mb": max(r["peak_rss_mb"] for r in rs), "split": "exact" if rs[0].get("exact_split")
-                else "estimated", "loads": ", ".join(r["load"] for r in rs),
+                "peak_rss_mb": max(r["peak_rss_mb"] for r in rs),
+                "split": rs[0].get("split", "estimated"),
+                "loads": ", ".join(r["load"] for r in rs),
             })
     return rows
 
