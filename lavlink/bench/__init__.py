@@ -21,6 +21,7 @@ EXPERIMENTS: dict[str, str] = {
     "soak": "soak",
     "tune": "tune",
     "fleet": "fleet",
+    "replay": "replay",
 }
 ALL: tuple[str, ...] = ("table2", "static", "dynamic")
 

@@ -15,7 +15,7 @@ import logging
 import math
 from dataclasses import dataclass, replace
 from collections.abc import Callable, Iterator
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -47,9 +47,10 @@ from lavlink.mavlink.dialects.lavlink_v20 import (
     LAV_PLAN_STATE_UPLOADING,
 )
 from lavlink.mavlink.result import MissionResult
-from lavlink.plan import PlanResult, plan
-from lavlink.plan.planner import PATH_EFWA, WARM_REPLAN
-from lavlink.plan.traffic import Deconfliction
+
+if TYPE_CHECKING:
+    from lavlink.plan import PlanResult
+    from lavlink.plan.traffic import Deconfliction
 
 log = logging.getLogger(__name__)
 
@@ -287,6 +288,11 @@ def plan_job(job: Job, config: BridgeConfig, now: float,
              ) -> tuple[PlanningProblem | str, PlanResult | None]:
     """Plan the job's world (the configured method, seed and budget); a str says why it cannot.
     ``traffic`` says what the problem's path must keep clear of in time (a fleet's other vehicles)."""
+    # the planner (numba, scipy: 2 s and 100 MB) loads with the first plan, so that a replay of a
+    # log with nothing to plan never pays for it
+    from lavlink.plan import plan
+    from lavlink.plan.planner import PATH_EFWA, WARM_REPLAN
+
     if vehicle_autopilot(job.world, config) is None:
         return "no HEARTBEAT of a known autopilot yet (mission.autopilot = auto)", None
     problem = build_problem(job.world, config, now)
