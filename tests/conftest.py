@@ -17,3 +17,11 @@ J_STAR = {10: 73.610, 15: 73.544, 20: 73.540, 30: 73.484}
 @pytest.fixture(scope="session")
 def paper() -> Scenario:
     return load_scenario(CONFIGS / "paper-table1.toml")
+
+
+@pytest.fixture(autouse=True)
+def _state_dir_of_the_test(tmp_path_factory: pytest.TempPathFactory, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A bridge whose settings name no state_dir keeps its state in the user's state folder: in a
+    test that is a folder of the test's own (child processes inherit it), never the user's."""
+    monkeypatch.setenv("XDG_STATE_HOME", str(tmp_path_factory.mktemp("xdg-state")))
+    monkeypatch.delenv("STATE_DIRECTORY", raising=False)

@@ -209,15 +209,20 @@ def test_missions_end_in_a_loiter_and_carry_the_ardupilot_home_placeholder() -> 
     assert (float(e), float(n)) == pytest.approx((2000.0, 500.0), abs=0.02)   # degE7 rounding
 
 
+def _stateless(config: BridgeConfig) -> BridgeConfig:
+    """``config`` without the state folder that load_bridge_config fills in (the user's)."""
+    return replace(config, security=replace(config.security, state_dir=""))
+
+
 def test_bridge_config_file_and_errors(tmp_path) -> None:  # type: ignore[no-untyped-def]
-    assert load_bridge_config(CONFIGS / "bridge.toml") == BridgeConfig()
+    assert _stateless(load_bridge_config(CONFIGS / "bridge.toml")) == BridgeConfig()
     bad = tmp_path / "b.toml"
     bad.write_text("[planner]\nmethod = 'astar'\n")
     with pytest.raises(ConfigError, match=r"b.toml: planner.method: expected one of"):
         load_bridge_config(bad)
     with pytest.raises(ConfigError, match=r"target.lat: expected a value"):
         parse_bridge_config({"target": {"lon": 0.0}}, "x.toml")
-    assert load_bridge_config(None) == BridgeConfig()          # no file: the documented defaults
+    assert _stateless(load_bridge_config(None)) == BridgeConfig()          # no file: the documented defaults
 
 
 def vehicle_heartbeat(config: BridgeConfig, autopilot: int, custom_mode: int = 0) -> object:

@@ -63,7 +63,8 @@ from lavlink.bridge.cycle import CycleDone, CycleResult, UploadCycle
 from lavlink.bridge.desk_runtime import DeskRuntime
 from lavlink.bridge.guard import clears_newer_world, cycle_plan
 from lavlink.bridge.ingest import SourceRateLimiter, fence_threats
-from lavlink.bridge.persist import COALESCE_S, WorldFile, kept
+from lavlink.bridge.persist import COALESCE_S, WorldFile, kept, open_world_file
+from lavlink.bridge.reports import infeasible_reason, ms_text, shutdown_summary
 from lavlink.bridge.problem import PlanningProblem, build_problem, route_clear, start_en_m
 from lavlink.bridge.world import World
 from lavlink.mavlink.autopilot import Autopilot
@@ -196,7 +197,7 @@ class Bridge:
         self.missions = MissionLink(self.vehicle_link, ids.vehicle_system, ids.vehicle_component,
                                     TransferConfig(m.timeout_s, m.item_timeout_s, m.retries))
         self.core = BridgeCore(config, target)
-        self._world_file = self._open_world_file()
+        self._world_file = self._open_world_file(target)
         self._kept = kept(self.core.world)
         self._saved_at = -math.inf
         self._inbox: queue.Queue[tuple[str, Any]] = queue.Queue(maxsize=lim.inbox)
@@ -224,6 +225,7 @@ class Bridge:
         self._mission_worker = Worker(self._mission_loop, "bridge-mission")
         self._subs: list[Any] = []
         self.desk = DeskRuntime(self)       # answers to operator tools, the local listen link
+        self.desk.desk.note_target(self._target_choice)
 
     # --- lifetime ------------------------------------------------------------------------------------
 
@@ -257,22 +259,11 @@ class Bridge:
                              state_file=state_file_for(path, which, sec.state_dir),
                              link_id=LISTEN_LINK_ID if which == "listen" else VEHICLE_LINK_ID)
 
-    def _open_world_file(self) -> WorldFile | None:
-        """The threat picture file in ``security.state_dir`` (or beside the key), restored now."""
-        sec = self.config.security
-        folder = sec.state_dir or (str(Path(sec.key_file).expanduser().parent) if sec.key_file else "")
-        if not folder:
-            log.warning("the threat picture is not persisted: set security.state_dir (a crash would forget "
-                        "every threat)")
-            return None
-        world_file = WorldFile(Path(folder).expanduser() / "world.json")
-        restored = world_file.load(self.clock(), time.time(), self.config.adsb.stale_s,
-                                   self.config.threats.max_count)
-        if restored is not None:
-            self.core.restore(restored.threats, restored.target)
-            log.warning("restored the threat picture of the last run from %s: %d threats%s%s", world_file.path,
-                        len(restored.threats), ", the target" if restored.target else "",
-                        f" ({restored.forgotten} stale ADS-B tracks forgotten)" if restored.forgotten else "")
+    def _open_world_file(self, explicit: TargetConfig | None) -> WorldFile | None:
+        """The threat picture file, restored now; ``--target`` wins over the saved target (persist.py).
+        What was restored is logged by start(), once the links are up: not before a busy port fails."""
+        world_file, self._target_choice, self._restart_lines = open_world_file(
+            self.config, self.core, explicit, self.clock(), time.time())
         return world_file
 
     def _save_world(self, now: float, *, force: bool = False) -> None:
@@ -299,6 +290,8 @@ class Bridge:
             self.listen_link.close()
             self.vehicle_link.close()
             raise
+        for level, line in self._restart_lines:
+            log.log(level, "%s", line)
         self._subs = [self.vehicle_link.subscribe(into=self._inbox, tag="vehicle"),
                       self.listen_link.subscribe(into=self._inbox, tag="listen", accept=self._listen_filter)]
         interval = self.config.mission.check_interval_s
@@ -312,12 +305,7 @@ class Bridge:
         self._world_worker.stop()
         self.desk.stop()
         self._save_world(self.clock(), force=True)
-        s = self.snapshot()
-        log.info("bridge stopped: %d cycles, %d uploads accepted, %d failed, %d errors, %d mission restores; "
-                 "rejected %s; dropped %s; signing %s", s.cycles, s.uploads_accepted, s.uploads_failed, s.errors,
-                 s.mission_restores, dict(s.rejected), s.dropped,
-                 {k: (f"good {v.good}, unsigned {v.unsigned_rejected}, wrong key {v.wrong_key}, "
-                      f"replayed {v.replayed}, future {v.future}") for k, v in s.signing.items()})
+        log.info("bridge stopped: %s", shutdown_summary(self.snapshot()))
         for sub in self._subs:
             sub.close()
         self.listen_link.close()
@@ -618,8 +606,8 @@ class Bridge:
         if isinstance(problem, str) or result is None:
             return CycleOutcome(job=job, state=PlanState.IDLE, note=str(problem))
         if not result.feasible:
-            return CycleOutcome(job=job, state=PlanState.INFEASIBLE, problem=problem, result=result,
-                                planning_ms=planning_ms, note="no feasible path; last plan kept")
+            return CycleOutcome(job=job, state=PlanState.INFEASIBLE, problem=problem, result=result, planning_ms=planning_ms,
+                                note=f"{infeasible_reason(problem, self.config.planner.margin_m)}; last plan kept")
         mission = job_mission(job, problem, result, self.config)
         newer = self._mailbox.peek()
         if newer is not None and not self._upload_overdue(mission, problem, newer):
@@ -810,7 +798,7 @@ class Bridge:
                 and outcome.on_vehicle:
             m = outcome.mission
             bound = f" (bound +{r.gap_to_bound_pct:.1f} %)" if math.isfinite(r.gap_to_bound_pct) else ""
-            text = (f"{head} {threats} threats, cost {r.cost:.1f}{bound}, {outcome.planning_ms:.0f} ms, {len(m.items)} items "
+            text = (f"{head} {threats} threats, cost {r.cost:.1f}{bound}, {ms_text(outcome.planning_ms)}{len(m.items)} items "
                     f"({m.coded_points + m.first_seq} coded) ACCEPTED")
             if outcome.note:
                 text += f"; {outcome.note}"
@@ -819,7 +807,7 @@ class Bridge:
             if self.clock() - self._infeasible_said_s < INFEASIBLE_REPEAT_S:
                 return           # said a moment ago (LAV_PLAN_STATUS above still goes out every cycle)
             self._infeasible_said_s = self.clock()
-            text, severity = f"{head} {threats} threats, INFEASIBLE, last plan kept", MAV_SEVERITY_WARNING
+            text, severity = f"{head} {threats} threats, INFEASIBLE: {outcome.note}", MAV_SEVERITY_WARNING
             if r is not None and r.infeasible_but_free_path_exists:
                 text += f"; a threat-free path exists (bound {r.lower_bound:.1f}): the planner missed it"
         elif outcome.state == PlanState.HOLDING:

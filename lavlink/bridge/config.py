@@ -9,10 +9,17 @@ Security is on by default: the listen link (threat sources, target updates, grou
 and requires MAVLink 2 signatures, so a bridge needs ``security.key_file`` (``lavlink keygen FILE``)
 or an explicit ``security.sign_listen = false`` (which it announces loudly at start). A relative
 ``key_file``/``state_dir`` in a config file is relative to that file's folder.
+
+State files (the signing timestamps, the threat picture ``world.json``) go to ``security.state_dir``;
+a settings file that names none puts them in the user's state directory
+(:func:`default_state_dir`: ``$XDG_STATE_HOME/lavlink/KEY-HASH``, by default under
+``~/.local/state``), never the working directory. The bridge says where at start.
 """
 
 from __future__ import annotations
 
+import hashlib
+import os
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -124,7 +131,7 @@ class SecurityConfig:
     unsigned_ids: tuple[int, ...] = setting((), ge=0, le=16_777_215)
     # system ids allowed to send LAV_THREAT/LAV_TARGET/ADSB_VEHICLE; () = any
     sources: tuple[int, ...] = setting((), ge=1, le=255)
-    state_dir: str = ""                 # where signing timestamps persist ("": beside the key file)
+    state_dir: str = ""                 # where state files persist ("": load_bridge_config's default_state_dir)
     local_listen: str = ""              # an UNSIGNED second listen link, udpin on 127.0.0.1 only
     max_future_s: float = setting(60.0, gt=0)       # a signed frame dated further ahead of our clock is refused
     # "HOST:PORT" the listen link answers from the start (udpin)
@@ -182,13 +189,28 @@ def parse_bridge_config(data: dict[str, Any], source: str = "<bridge config>") -
     return config
 
 
+def default_state_dir(key_file: str) -> Path:
+    """The user's state folder for a bridge signing with ``key_file``: under systemd's
+    ``$STATE_DIRECTORY`` (a unit's ``StateDirectory=``), else the XDG base directory rules'
+    ``$XDG_STATE_HOME/lavlink``, else ``~/.local/state/lavlink``; one folder per key file, so that
+    two bridges with keys of the same name keep apart."""
+    systemd = os.environ.get("STATE_DIRECTORY", "").split(":")[0]
+    root = Path(systemd) if systemd else \
+        Path(os.environ.get("XDG_STATE_HOME") or Path.home() / ".local" / "state") / "lavlink"
+    if not key_file:
+        return root / "unsigned"
+    key = Path(key_file).expanduser().resolve()
+    return root / f"{key.stem}-{hashlib.sha256(str(key).encode()).hexdigest()[:8]}"
+
+
 def load_bridge_config(path: str | Path | None) -> BridgeConfig:
-    """The settings in ``path``, or the defaults when ``path`` is None."""
-    if path is None:
-        return BridgeConfig()
-    config = parse_bridge_config(read_toml(path), str(path))
+    """The settings in ``path``, or the defaults when ``path`` is None; state files in the user's
+    state folder unless the file names ``security.state_dir``."""
+    config = BridgeConfig() if path is None else parse_bridge_config(read_toml(path), str(path))
     sec = config.security
-    base = Path(path).resolve().parent
+    base = Path(path).resolve().parent if path is not None else Path.cwd()
     resolved = {k: str(base / v) for k, v in (("key_file", sec.key_file), ("state_dir", sec.state_dir))
                 if v and not Path(v).expanduser().is_absolute()}
-    return replace(config, security=replace(sec, **resolved)) if resolved else config
+    if not sec.state_dir:
+        resolved["state_dir"] = str(default_state_dir(resolved.get("key_file", sec.key_file)))
+    return replace(config, security=replace(sec, **resolved))

@@ -51,6 +51,8 @@ from lavlink.mavlink.lav_codes import (
     KIND_NOT_READY,
     MOVE,
     MSG_LAV_TARGET,
+    ORIGIN_OPERATOR,
+    ORIGIN_UNKNOWN,
     MSG_LAV_THREAT,
     NO_UPLOAD,
     REASON_CODES,
@@ -86,6 +88,7 @@ class Ack:
     reason: int                     # LAV_REASON (0 if accepted)
     changed: bool
     text: str
+    detail: str = ""                # the rejection in full (LAV_ACK.detail): the value and the limit
 
 
 @dataclass(frozen=True)
@@ -174,6 +177,10 @@ class StatusAnswer:
     fence_mirror: bool
     cycles_sent: int
     counters_sent: int
+    target_origin: int = ORIGIN_UNKNOWN
+    saved_target_lat_deg: float = 0.0       # the last run's target, when --target replaced it
+    saved_target_lon_deg: float = 0.0
+    saved_target_unused: bool = False
 
 
 @dataclass(frozen=True)
@@ -238,6 +245,12 @@ class Desk:
         self._answered: OrderedDict[tuple[int, int, str], float] = OrderedDict()
         self._ended: OrderedDict[int, float] = OrderedDict()   # cycle -> when its outcome arrived
         self.throttled = 0
+        self.target_origin = ORIGIN_UNKNOWN
+        self.saved_target: Any = None       # the last run's target that --target replaced (status says so)
+
+    def note_target(self, choice: Any) -> None:
+        """Where the starting bridge's target came from (:class:`lavlink.bridge.persist.TargetChoice`)."""
+        self.target_origin, self.saved_target = choice.origin, choice.saved_unused
 
     # --- commands ----------------------------------------------------------------------------------
 
@@ -253,13 +266,15 @@ class Desk:
         seq = msg.get_seq()
         if isinstance(outcome, Rejected):
             return [Ack(src, command, seq, threat_id, action, REJECTED,
-                        REASON_CODES.get(outcome.reason, REASON_OTHER), False, outcome.reason)]
+                        REASON_CODES.get(outcome.reason, REASON_OTHER), False, outcome.reason, outcome.detail)]
         if outcome is None:         # e.g. dropped as another system's; nothing to say
             return []
         changed = after.version != before.version
         text = _command_text(kind, msg, src, before, after)
         if kind == "LAV_THREAT":
             self._note_expiry(msg, src, now_s)
+        elif changed:               # the operator's word replaces wherever the target came from
+            self.target_origin, self.saved_target = ORIGIN_OPERATOR, None
         ack = Ack(src, command, seq, threat_id, action, ACCEPTED, REASON_NONE, changed, text)
         if not changed:
             return [ack, CycleReport(src, KIND_NO_REPLAN, "nothing changed: the plan in force stays",
@@ -415,7 +430,11 @@ class Desk:
             rejected=sum(s.rejected.values()), dropped=sum(s.dropped.values()),
             signing_rejected=sum(st.rejected for st in s.signing.values()),
             listen_signed=view.listen_signed, vehicle_signed=view.vehicle_signed, fence_mirror=view.fence_mirror,
-            cycles_sent=len(cycles), counters_sent=len(items))
+            cycles_sent=len(cycles), counters_sent=len(items),
+            target_origin=self.target_origin if w.target is not None else ORIGIN_UNKNOWN,
+            saved_target_lat_deg=self.saved_target.lat_deg if self.saved_target else 0.0,
+            saved_target_lon_deg=self.saved_target.lon_deg if self.saved_target else 0.0,
+            saved_target_unused=self.saved_target is not None)
         return [answer, *cycles, *items]
 
 
@@ -457,23 +476,30 @@ def _command_text(kind: str, msg: Any, src: tuple[int, int], before: World, afte
     return f"threat {key} updated" if after.version != before.version else f"threat {key} unchanged"
 
 
-def cycle_text(outcome: Any) -> str:
-    """One line for people about a cycle outcome, with its triggers (like the bridge's STATUSTEXT)."""
+CYCLE_TEXT_CHARS = 80           # LAV_CYCLE.text
+
+
+def cycle_text(outcome: Any, limit: int = CYCLE_TEXT_CHARS) -> str:
+    """One line for people about a cycle outcome, with its triggers (like the bridge's STATUSTEXT),
+    in at most ``limit`` characters: the triggers go first, then the figures, never the note (why
+    the cycle ended so, and what the vehicle keeps)."""
     from lavlink.bridge.core import PlanState
 
     r, m = outcome.result, outcome.mission
     head = f"replan {outcome.job.cycle}: {PlanState.name(outcome.state)}"
     parts = [f"{len(outcome.job.world.threats)} threats"]
-    if r is not None:
-        parts.append(f"cost {r.cost:.1f}" if r.feasible else "INFEASIBLE")
+    if r is not None and r.feasible:
+        parts.append(f"cost {r.cost:.1f}")
     if math.isfinite(outcome.planning_ms):
         parts.append(f"{outcome.planning_ms:.0f} ms")
     if m is not None and outcome.upload is not None:
         parts.append(f"{len(m.items)} items {outcome.upload.name}")
-    text = f"{head}, {', '.join(parts)}"
-    if outcome.note:
-        text += f"; {outcome.note}"
-    return f"{text} ({', '.join(outcome.job.reasons)})"
+    note = f"; {outcome.note}" if outcome.note else ""
+    triggers = f" ({', '.join(outcome.job.reasons)})"
+    for text in (f"{head}, {', '.join(parts)}{note}{triggers}", f"{head}, {', '.join(parts)}{note}", f"{head}{note}"):
+        if len(text) <= limit:
+            return text
+    return text[:limit - 3] + "..."
 
 
 def cycle_report(outcome: Any, target: tuple[int, int], age_s: float) -> CycleReport:
@@ -524,7 +550,7 @@ def to_mavlink(answer: Answer, mav: Any) -> Any:
     ts, tc = a.target
     if isinstance(a, Ack):
         return mav.MAVLink_lav_ack_message(ts, tc, a.command, a.seq & 0xFF, a.threat_id, a.action, a.result, a.reason,
-                                           int(a.changed), _text(a.text, 50))
+                                           int(a.changed), _text(a.text, 50), _text(a.detail, 100))
     if isinstance(a, CycleReport):
         return mav.MAVLink_lav_cycle_message(ts, tc, a.command, a.seq & 0xFF, a.threat_id, a.request_id & 0xFFFF,
                                              a.index, a.count, a.kind, a.cycle, max(a.state, 0), a.upload,
@@ -546,7 +572,8 @@ def to_mavlink(answer: Answer, mav: Any) -> Any:
             max(-1, min(a.mission_current, 0x7FFF)), deg_to_e7(a.target_lat_deg), deg_to_e7(a.target_lon_deg),
             int(a.target_valid), a.plan_cycle, min(a.plan_items, 0xFFFF), _f(a.plan_cost),
             a.rejected & 0xFFFFFFFF, a.dropped & 0xFFFFFFFF, a.signing_rejected & 0xFFFFFFFF, int(a.listen_signed),
-            int(a.vehicle_signed), int(a.fence_mirror), a.cycles_sent, a.counters_sent)
+            int(a.vehicle_signed), int(a.fence_mirror), a.cycles_sent, a.counters_sent, a.target_origin,
+            deg_to_e7(a.saved_target_lat_deg), deg_to_e7(a.saved_target_lon_deg), int(a.saved_target_unused))
     if isinstance(a, CounterItem):
         return mav.MAVLink_lav_counter_message(ts, tc, a.request_id & 0xFFFF, a.index, a.count, a.group,
                                                a.value & 0xFFFFFFFF, _text(a.name, 48))

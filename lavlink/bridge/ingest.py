@@ -60,10 +60,12 @@ SOURCED = ("LAV_THREAT", "LAV_TARGET", "ADSB_VEHICLE")
 
 @dataclass(frozen=True)
 class Rejected:
-    """Why a message was dropped."""
+    """Why a message was dropped: ``reason`` is what it is counted under (a few fixed texts),
+    ``detail`` what the sender needs to mend it (the value and the limit)."""
 
     reason: str
     msg_type: str
+    detail: str = ""
 
 
 Outcome = Update | Rejected | None      # None: a message the bridge has no use for
@@ -114,11 +116,19 @@ class Ingestor:
         """Messages rejected so far, by reason."""
         return self._rejections.counts()
 
-    def _beyond_area(self, world: World, pos: tuple[float, float]) -> bool:
+    def _beyond_area(self, world: World, pos: tuple[float, float], kind: str) -> Rejected | None:
         """Farther from home than ``limits.area_km`` (unknown until home is known: then the problem
-        builder leaves such threats out)."""
+        builder leaves such threats out): the rejection says how far, and whether latitude and
+        longitude were swapped (the position then lies within the area)."""
         home = world.home
-        return home is not None and float(home.distance_m(*pos)) > self.config.limits.area_km * 1000.0
+        limit_km = self.config.limits.area_km
+        if home is None or float(home.distance_m(*pos)) <= limit_km * 1000.0:
+            return None
+        detail = f"{float(home.distance_m(*pos)) / 1000.0:.0f} km from home, beyond limits.area_km = {limit_km:g} km"
+        lat, lon = pos
+        if -90.0 <= lon <= 90.0 and float(home.distance_m(lon, lat)) <= limit_km * 1000.0:
+            detail += "; latitude and longitude swapped?"     # swapped, it lies within the area
+        return Rejected("beyond the planning area", kind, detail)
 
     def _from_vehicle(self, msg: Any) -> bool:
         ids = self.config.ids
@@ -183,21 +193,26 @@ class Ingestor:
         pos = _latlon(msg.lat, msg.lon)
         if isinstance(pos, str):
             return Rejected(pos, "LAV_THREAT")
-        if self._beyond_area(world, pos):
-            return Rejected("beyond the planning area", "LAV_THREAT")
+        if (far := self._beyond_area(world, pos, "LAV_THREAT")) is not None:
+            return far
         ttl = getattr(msg, "ttl", 0.0)      # the extension field: 0 from senders without it
         if not _finite(ttl) or not 0.0 <= ttl <= MAX_TTL_S:
-            return Rejected("ttl out of range", "LAV_THREAT")
+            return Rejected("ttl out of range", "LAV_THREAT", f"{ttl:g} s; the bridge takes 0 (never) to {MAX_TTL_S:g} s")
         if not _finite(msg.radius, msg.degree, msg.vel_north, msg.vel_east):
             return Rejected("non-finite field", "LAV_THREAT")
         if not 0.0 < msg.radius <= limits.max_radius_m:
-            return Rejected("radius out of range", "LAV_THREAT")
+            return Rejected("radius out of range", "LAV_THREAT",
+                            f"{msg.radius:g} m; the bridge takes > 0 up to threats.max_radius_m = "
+                            f"{limits.max_radius_m:g} m")
         if not 0.0 < msg.degree <= limits.max_degree:
-            return Rejected("degree out of range", "LAV_THREAT")
-        if math.hypot(msg.vel_north, msg.vel_east) > limits.max_speed_mps:
-            return Rejected("speed out of range", "LAV_THREAT")
+            return Rejected("degree out of range", "LAV_THREAT",
+                            f"{msg.degree:g}; the bridge takes > 0 up to threats.max_degree = {limits.max_degree:g}")
+        if (speed := math.hypot(msg.vel_north, msg.vel_east)) > limits.max_speed_mps:
+            return Rejected("speed out of range", "LAV_THREAT",
+                            f"{speed:g} m/s; the bridge takes up to threats.max_speed_mps = {limits.max_speed_mps:g} m/s")
         if world.threat(key) is None and len(world.threats) >= limits.max_count:
-            return Rejected("too many threats", "LAV_THREAT")
+            return Rejected("too many threats", "LAV_THREAT",
+                            f"the bridge holds threats.max_count = {limits.max_count} threats")
         return ThreatUpsert(ThreatTrack(key=key, source="lav", lat_deg=pos[0], lon_deg=pos[1],
                                         radius_m=float(msg.radius), degree=float(msg.degree),
                                         vel_north_mps=float(msg.vel_north), vel_east_mps=float(msg.vel_east),
@@ -215,14 +230,17 @@ class Ingestor:
         pos = _latlon(msg.lat, msg.lon)
         if isinstance(pos, str):
             return Rejected(pos, "LAV_TARGET")
-        if self._beyond_area(world, pos):
-            return Rejected("beyond the planning area", "LAV_TARGET")
+        if (far := self._beyond_area(world, pos, "LAV_TARGET")) is not None:
+            return far
         if not _finite(msg.alt, msg.loiter_radius):
             return Rejected("non-finite field", "LAV_TARGET")
         if not 0.0 < msg.alt <= MAX_ALTITUDE_M:
-            return Rejected("altitude out of range", "LAV_TARGET")
+            return Rejected("altitude out of range", "LAV_TARGET",
+                            f"{msg.alt:g} m; the bridge takes > 0 up to {MAX_ALTITUDE_M:g} m above home")
         if not 0.0 <= msg.loiter_radius <= self.config.threats.max_radius_m:
-            return Rejected("loiter radius out of range", "LAV_TARGET")
+            return Rejected("loiter radius out of range", "LAV_TARGET",
+                            f"{msg.loiter_radius:g} m; the bridge takes 0 (its own) up to threats.max_radius_m = "
+                            f"{self.config.threats.max_radius_m:g} m")
         radius = float(msg.loiter_radius) or self.config.mission.loiter_radius_m
         return TargetSet(Target(pos[0], pos[1], float(msg.alt), radius))
 
@@ -235,8 +253,8 @@ class Ingestor:
         pos = _latlon(msg.lat, msg.lon)
         if isinstance(pos, str):
             return Rejected(pos, "ADSB_VEHICLE")
-        if self._beyond_area(world, pos):
-            return Rejected("beyond the planning area", "ADSB_VEHICLE")
+        if (far := self._beyond_area(world, pos, "ADSB_VEHICLE")) is not None:
+            return far
         if msg.tslc > cfg.stale_s:
             return Rejected("adsb track stale", "ADSB_VEHICLE")
         if not isinstance(msg.ICAO_address, int) or not 0 <= msg.ICAO_address <= 0xFFFFFF:

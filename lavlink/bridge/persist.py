@@ -13,6 +13,11 @@ disk and renamed over the old one (atomic: a crash mid-write leaves the previous
 thread writes it whenever the kept picture changes, at most every :data:`COALESCE_S`, and always
 before it hands a planning job to the mission thread: no plan is ever uploaded that the file does
 not cover.
+
+**A restart and the target** (:func:`choose_target`): a ``--target`` typed for this run wins over
+the target the last run saved, which wins over the config's ``[target]`` (a default, older than
+anything an operator said since). The loser is not silently dropped: the bridge says at start which
+target it flies to and why, and ``lavlink status`` shows a saved target that was not restored.
 """
 
 from __future__ import annotations
@@ -26,6 +31,7 @@ from pathlib import Path
 from typing import Any
 
 from lavlink.bridge.world import Target, ThreatTrack, World
+from lavlink.mavlink.lav_codes import ORIGIN_COMMAND_LINE, ORIGIN_CONFIG, ORIGIN_RESTORED, ORIGIN_UNKNOWN
 
 log = logging.getLogger(__name__)
 
@@ -111,3 +117,48 @@ class WorldFile:
             g = data["target"]
             target = Target(float(g["lat_deg"]), float(g["lon_deg"]), float(g["alt_m"]), float(g["loiter_radius_m"]))
         return Restored(tuple(threats), target, forgotten)
+
+
+@dataclass(frozen=True)
+class TargetChoice:
+    """The target a (re)started bridge flies to, where it came from (LAV_TARGET_ORIGIN), and the
+    last run's saved target when ``--target`` replaced it."""
+
+    target: Target | None
+    origin: int
+    saved_unused: Target | None = None
+
+
+def choose_target(explicit: Target | None, configured: Target | None, saved: Target | None) -> TargetChoice:
+    """``--target`` > the last run's saved target > the config's ``[target]``."""
+    if explicit is not None:
+        unused = saved if saved is not None and (saved.lat_deg, saved.lon_deg) != (explicit.lat_deg, explicit.lon_deg) \
+            else None
+        return TargetChoice(explicit, ORIGIN_COMMAND_LINE, unused)
+    if saved is not None:
+        return TargetChoice(saved, ORIGIN_RESTORED)
+    if configured is not None:
+        return TargetChoice(configured, ORIGIN_CONFIG)
+    return TargetChoice(None, ORIGIN_UNKNOWN)
+
+
+def _target(config: Any) -> Target | None:
+    return None if config is None else Target(config.lat, config.lon, config.alt_m, config.loiter_radius_m)
+
+
+def open_world_file(config: Any, core: Any, explicit: Any, now_s: float,
+                    wall_s: float) -> tuple[WorldFile | None, TargetChoice, list[tuple[int, str]]]:
+    """The bridge's threat picture file (in ``security.state_dir``, or beside the key file), its
+    picture restored into ``core`` with the target :func:`choose_target` picks (``explicit``: the
+    ``--target`` TargetConfig or None); and what to log about it once the bridge's links are up, as
+    (level, text) pairs."""
+    from lavlink.bridge.reports import restart_lines
+
+    sec = config.security
+    folder = sec.state_dir or (str(Path(sec.key_file).expanduser().parent) if sec.key_file else "")
+    world_file = WorldFile(Path(folder).expanduser() / "world.json") if folder else None
+    restored = world_file.load(now_s, wall_s, config.adsb.stale_s, config.threats.max_count) if world_file else None
+    choice = choose_target(_target(explicit), _target(config.target), restored.target if restored else None)
+    if restored is not None:
+        core.restore(restored.threats, choice.target if choice.origin == ORIGIN_RESTORED else None)
+    return world_file, choice, restart_lines(folder, world_file.path if world_file else None, restored, choice)

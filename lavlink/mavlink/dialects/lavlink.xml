@@ -112,6 +112,9 @@
       <entry value="11" name="LAV_REASON_UNKNOWN_THREAT">
         <description>LAV_THREAT_ACTION_MOVE of a threat_id this sender never reported (or that expired).</description>
       </entry>
+      <entry value="12" name="LAV_REASON_AREA">
+        <description>The position lies farther from home than the bridge plans (limits.area_km); LAV_ACK.detail gives the distance.</description>
+      </entry>
       <entry value="255" name="LAV_REASON_OTHER">
         <description>Another reason; LAV_ACK.text names it.</description>
       </entry>
@@ -141,6 +144,24 @@
       </entry>
       <entry value="2" name="LAV_THREAT_SOURCE_FENCE">
         <description>An exclusion circle of the vehicle's geofence (threat_id is its fence item seq).</description>
+      </entry>
+    </enum>
+    <enum name="LAV_TARGET_ORIGIN">
+      <description>Where the bridge's target came from (LAV_STATUS.target_origin).</description>
+      <entry value="0" name="LAV_TARGET_ORIGIN_UNKNOWN">
+        <description>Not said (no target, or a bridge that does not report it).</description>
+      </entry>
+      <entry value="1" name="LAV_TARGET_ORIGIN_COMMAND_LINE">
+        <description>The bridge's --target: it wins over the target saved by the last run.</description>
+      </entry>
+      <entry value="2" name="LAV_TARGET_ORIGIN_CONFIG">
+        <description>The [target] table of the bridge's config file.</description>
+      </entry>
+      <entry value="3" name="LAV_TARGET_ORIGIN_RESTORED">
+        <description>The target the last run had, restored from the bridge's state file (world.json).</description>
+      </entry>
+      <entry value="4" name="LAV_TARGET_ORIGIN_OPERATOR">
+        <description>A LAV_TARGET received since the bridge started.</description>
       </entry>
     </enum>
     <enum name="LAV_COUNTER_GROUP">
@@ -203,6 +224,8 @@
       <field type="uint8_t" name="reason" enum="LAV_REASON">Why it was rejected (LAV_REASON_NONE if accepted).</field>
       <field type="uint8_t" name="changed">1 if the command changed the bridge's threat picture or target, else 0.</field>
       <field type="char[50]" name="text">What happened, for people: "threat lav:255:7 added", "radius out of range".</field>
+      <extensions/>
+      <field type="char[100]" name="detail">A rejection in full, for people: what was wrong and what the bridge allows ("812 km from home, beyond limits.area_km = 500 km; latitude and longitude swapped?"). Empty when text says it all, and from senders without this extension.</field>
     </message>
     <message id="43004" name="LAV_CYCLE">
       <description>One planning cycle, or why none followed a command. Sent after an accepted command (command, seq, threat_id as in its LAV_ACK; request_id 0), and after LAV_STATUS for the recent cycles (request_id of the LAV_STATUS_REQUEST; index/count).</description>
@@ -297,6 +320,11 @@
       <field type="uint8_t" name="fence_mirror">1 if the bridge mirrors its threat picture into the vehicle's geofence.</field>
       <field type="uint8_t" name="cycles_sent">Number of LAV_CYCLEs that follow (the recent cycles).</field>
       <field type="uint8_t" name="counters_sent">Number of LAV_COUNTERs that follow.</field>
+      <extensions/>
+      <field type="uint8_t" name="target_origin" enum="LAV_TARGET_ORIGIN">Where the target came from (0 from senders without this extension).</field>
+      <field type="int32_t" name="saved_target_lat" units="degE7">Latitude of the target the last run saved, when the bridge did not take it (saved_target_unused = 1).</field>
+      <field type="int32_t" name="saved_target_lon" units="degE7">Longitude of that saved target.</field>
+      <field type="uint8_t" name="saved_target_unused">1 if the last run saved another target than the one in use (--target won), else 0.</field>
     </message>
     <message id="43009" name="LAV_COUNTER">
       <description>One counter of the bridge's, in a status answer.</description>
