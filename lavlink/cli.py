@@ -1,4 +1,10 @@
-"""The ``lavlink`` command line: parses arguments and calls the library functions the tests call."""
+"""The ``lavlink`` command line: parses arguments and calls the library functions the tests call.
+
+Building the parser imports no command's machinery (no planner, no MAVLink dialect, no numpy):
+each command imports what it needs when it runs, so ``lavlink --version`` and ``lavlink threat
+--help`` answer in a fraction of a second. Every command ends with one line, not a traceback, on
+bad input (exit 2), on Ctrl-C (exit 130) and when its output pipe closes (``lavlink status | head``).
+"""
 
 from __future__ import annotations
 
@@ -6,24 +12,40 @@ import argparse
 import importlib
 import json
 import logging
+import os
 import sys
 from collections.abc import Sequence
 from pathlib import Path
 
+from lavlink import __version__
 from lavlink.foundations.argv import join_option_values
-from lavlink.mavlink.transport import LinkError
-from lavlink.plan.scenario import ScenarioError, load_scenario
-from lavlink.foundations.settings import ConfigError
 
 log = logging.getLogger("lavlink")
 
 EXIT_USAGE = 2
+EXIT_INTERRUPTED = 130           # 128 + SIGINT, as shells report a command ended by Ctrl-C
+EXIT_PIPE = 141                  # 128 + SIGPIPE, as a tool ends whose reader went away
+
+DESCRIPTION = """lavlink plans threat-avoiding paths for loitering air vehicles and flies them over MAVLink. The
+bridge runs beside your ground station (QGroundControl, MAVProxy): it listens for threats and the
+target, plans a path round the threats, uploads it to the autopilot as a mission and replans when
+the world changes. The operator's commands (threat, target, status) talk to a running bridge."""
+
+EPILOG = """examples:
+  lavlink keygen --passphrase bridge.key            # a signing key (MAVProxy's `signing key WORD` too)
+  lavlink bridge --vehicle udpout:127.0.0.1:14570 --listen udpin:0.0.0.0:14560 --config bridge.toml
+  lavlink threat add 1 47.3977 8.6780 2000 --key bridge.key   # id lat lon radius_m
+  lavlink status --watch --key bridge.key
+  lavlink plan configs/paper-table1.toml --plot plan.png      # offline, no vehicle
+  lavlink replay flight.tlog --out replay-out                 # re-run the planning of a log
+Each command has --help. The operator's guide: docs/operator.md."""
 
 
 def _cmd_plan(args: argparse.Namespace) -> int:
+    from lavlink.foundations.settings import ConfigError
     from lavlink.plan import plan
     from lavlink.plan.report import plan_to_json, plan_table
-    from lavlink.plan.scenario import check_overrides
+    from lavlink.plan.scenario import ScenarioError, check_overrides, load_scenario
 
     check_overrides(args.n, args.evals, args.seed)      # ScenarioError: one line, exit 2 (main)
     scenario = load_scenario(args.scenario)
@@ -98,11 +120,13 @@ def build_parser() -> argparse.ArgumentParser:
     from lavlink.replay.cli import add_replay_parser
     from lavlink.operator.keygen_cli import add_keygen_parser
     from lavlink.operator.mission_cli import add_mission_parser
-    from lavlink.plan import METHODS
+    from lavlink.plan.methods import METHODS
 
-    parser = argparse.ArgumentParser(prog="lavlink", description=__doc__)
+    parser = argparse.ArgumentParser(prog="lavlink", description=DESCRIPTION, epilog=EPILOG,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--version", action="version", version=f"lavlink {__version__}")
     parser.add_argument("-v", "--verbose", action="store_true", help="debug logging")
-    sub = parser.add_subparsers(dest="command", required=True)
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     p = sub.add_parser("plan", help="plan a threat-avoiding path for a scenario file")
     p.add_argument("scenario", type=Path, help="scenario TOML (see configs/)")
@@ -146,20 +170,61 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _one_line_errors() -> tuple[type[BaseException], ...]:
+    """Bad input of any command (a file, a setting, a link URL, a cluster address)."""
+    from lavlink.foundations.parallel import ParallelError
+    from lavlink.foundations.settings import ConfigError
+    from lavlink.mavlink.transport import LinkError
+
+    return ConfigError, LinkError, ParallelError
+
+
+def _say(text: str) -> None:
+    """One line on stderr, even when stderr's reader is gone too."""
+    try:
+        print(text, file=sys.stderr, flush=True)
+    except (BrokenPipeError, OSError):
+        pass
+
+
+def _quiet_stdout() -> None:
+    """After a closed pipe: send what is left of stdout nowhere, so that the interpreter's flush at
+    exit does not print a second error (the recipe of Python's ``signal`` documentation)."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError):
+        pass
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    args = build_parser().parse_args(join_option_values(sys.argv[1:] if argv is None else argv))
+    words = list(sys.argv[1:] if argv is None else argv)
+    if words == ["--version"]:          # before the parser: nothing else to import
+        print(f"lavlink {__version__}")
+        return 0
+    try:
+        return _main(words)
+    except KeyboardInterrupt:
+        _say("lavlink: interrupted")
+        return EXIT_INTERRUPTED
+    except BrokenPipeError:
+        _quiet_stdout()
+        return EXIT_PIPE
+
+
+def _main(words: list[str]) -> int:
+    args = build_parser().parse_args(join_option_values(words))
     logging.basicConfig(
         level=logging.DEBUG if args.verbose else logging.INFO,
         format="%(asctime)s %(levelname)s %(name)s: %(message)s",
         stream=sys.stderr,
     )
     logging.getLogger("matplotlib").setLevel(logging.WARNING)
-    from lavlink.foundations.parallel import ParallelError
-
     try:
         return int(args.func(args))
-    except (ConfigError, LinkError, ParallelError) as exc:
-        # bad input of any command (a file, a setting, a link URL, a cluster address): one line, no traceback
+    except Exception as exc:
+        if not isinstance(exc, _one_line_errors()):
+            raise
         print(f"lavlink: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
 

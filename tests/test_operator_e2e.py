@@ -9,6 +9,7 @@ import json
 import os
 import subprocess
 import sys
+import time
 from collections.abc import Iterator
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -107,10 +108,11 @@ def test_threat_add_list_wrong_key_and_remove_as_an_operator_runs_them(signed: S
     wrong = tmp_path / "wrong.key"
     generate_key(wrong)
     cycles, threats = bridge.snapshot().cycles, bridge.world.threats
-    assert main(signed.args("threat", "add", "2", f"{lat:.5f}", f"{lon + 0.05:.5f}", "900", key=wrong,
-                            timeout=2.0)) == 1
-    out = capsys.readouterr().out
-    assert "no answer from the bridge" in out and "signature check" in out
+    started = time.monotonic()
+    assert main(signed.args("threat", "add", "2", f"{lat:.5f}", f"{lon + 0.05:.5f}", "900", key=wrong)) == 1
+    assert time.monotonic() - started < 3.0                        # not the 30 s of --timeout
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "something listens there but ignores us" in err[0] and "is --key the bridge's key?" in err[0]
     assert bridge.world.threats == threats and bridge.snapshot().cycles == cycles
     assert bridge.snapshot().signing["listen"].wrong_key >= 1
     # remove: back to the direct route
@@ -127,7 +129,8 @@ def test_rejections_moves_loads_targets_and_expiry(signed: Signed, tmp_path: Pat
                                                      capsys: pytest.CaptureFixture[str]) -> None:
     lat, lon = geo(*THREAT_EN)
     assert main(signed.args("threat", "add", "3", f"{lat}", f"{lon}", "60000")) == 1      # beyond max_radius_m
-    assert "REJECTED: radius out of range (RADIUS)" in capsys.readouterr().out
+    assert "REJECTED: radius out of range: 60000 m; the bridge takes > 0 up to threats.max_radius_m = 50000 m " \
+           "(RADIUS)" in capsys.readouterr().out
     assert main(signed.args("threat", "move", "9", f"{lat}", f"{lon}")) == 1
     assert "REJECTED: unknown threat id" in capsys.readouterr().out
     csv = tmp_path / "threats.csv"

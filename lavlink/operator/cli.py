@@ -1,9 +1,12 @@
-"""``lavlink threat``, ``lavlink target``, ``lavlink status`` and ``keygen --passphrase``: thin.
+"""``lavlink threat``, ``lavlink target``, ``lavlink status``: thin.
 
 Each parses its arguments, calls :class:`lavlink.operator.client.OperatorClient` and prints what
 happened. Exit status: 0 done (accepted, and the vehicle ACCEPTED the plan the change led to, or no
-replan was needed); 1 rejected, timed out, or the cycle did not put a plan on the vehicle; 2 bad
-arguments (one line naming the problem).
+replan was needed); 1 rejected, no bridge answering (said within seconds, with the reason), or the
+cycle did not put a plan on the vehicle; 2 bad arguments (one line naming the problem).
+
+Building these parsers imports no MAVLink code (``lavlink threat --help`` starts fast): the client,
+the dialect and the threat files are imported when a command runs.
 """
 
 from __future__ import annotations
@@ -16,19 +19,28 @@ import types
 from pathlib import Path
 from typing import Any, NoReturn
 
-from lavlink.operator.client import (
-    DEFAULT_CONNECT,
-    DEFAULT_SYSID,
-    BridgeTimeout,
-    CommandResult,
-    OperatorClient,
-    read_key,
-)
-from lavlink.operator.protocol import ADD, CLEAR, MOVE, REMOVE, TargetCommand, ThreatCommand
-from lavlink.foundations.settings import ConfigError
+from lavlink.operator.defaults import DEFAULT_CONNECT, DEFAULT_SYSID, DEFAULT_TIMEOUT_S
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
-DEFAULT_TIMEOUT_S = 30.0
+
+THREAT_EPILOG = """\
+examples:
+  lavlink threat add 1 47.3977 8.6780 2000 --key bridge.key         # id lat lon radius_m
+  lavlink threat add 2 47.41 8.60 1500 --vel 0,12 --ttl 600 --key bridge.key
+  lavlink threat move 1 47.40 8.69 --key bridge.key                 # keeps radius and speed
+  lavlink threat list --key bridge.key
+  lavlink threat load threats.geojson --key bridge.key              # TOML, CSV or GeoJSON
+  lavlink threat remove 1 --key bridge.key
+The bridge keys threats by sender: lav:SYSID:ID (--sysid, default 255). An ID already in force is
+replaced, so new threats need new ids."""
+TARGET_EPILOG = """\
+example:
+  lavlink target 47.45 8.70 --alt 150 --key bridge.key"""
+STATUS_EPILOG = """\
+examples:
+  lavlink status --key bridge.key
+  lavlink status --json --key bridge.key | jq .plan
+  lavlink status --watch --key bridge.key          # refreshed every second; Ctrl-C ends it"""
 
 
 class UsageError(Exception):
@@ -76,6 +88,12 @@ def _threat_id(text: str) -> int:
     return int(text)
 
 
+def _count(text: str) -> int:
+    if not text.isdigit() or int(text) < 1:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}")
+    return int(text)
+
+
 LAT = _finite("a latitude in degrees", -90.0, 90.0)
 LON = _finite("a longitude in degrees", -180.0, 180.0)
 
@@ -93,52 +111,77 @@ def _common() -> argparse.ArgumentParser:
     c.add_argument("--sysid", type=int, default=DEFAULT_SYSID, metavar="N",
                    help=f"our system id (default {DEFAULT_SYSID}); threats are the sender's: lav:SYSID:ID")
     c.add_argument("--timeout", type=_finite("seconds", positive=True), default=DEFAULT_TIMEOUT_S, metavar="S",
-                   help=f"wait at most this long for the bridge's answers (default {DEFAULT_TIMEOUT_S:g})")
+                   help=f"wait at most S seconds for a settled answer, such as a replan's upload (default "
+                        f"{DEFAULT_TIMEOUT_S:g}); a bridge that cannot be answering is reported within seconds")
     return c
+
+
+def _add(sub: Any, name: str, common: argparse.ArgumentParser, help: str, epilog: str | None = None,
+         description: str | None = None) -> argparse.ArgumentParser:
+    return _one_line(sub.add_parser(name, parents=[common], help=help, description=description or help,
+                                    epilog=epilog, formatter_class=argparse.RawDescriptionHelpFormatter))
+
+
+def _position(p: argparse.ArgumentParser, what: str) -> None:
+    p.add_argument("lat", type=LAT, metavar="LAT", help=f"latitude of {what}, degrees (-90..90)")
+    p.add_argument("lon", type=LON, metavar="LON", help=f"longitude of {what}, degrees (-180..180)")
 
 
 def add_operator_parsers(sub: Any, common: argparse.ArgumentParser | None = None) -> None:
     """Register ``threat``, ``target`` and ``status`` on the ``lavlink`` sub-parsers (the MAVProxy
     module passes an empty ``common``: its link options are module settings)."""
     common = _common() if common is None else common
-    t = _one_line(sub.add_parser("threat", help="add, move, remove, clear, list or load the bridge's threats"))
-    tsub = t.add_subparsers(dest="threat_command", required=True)
-    add = _one_line(tsub.add_parser("add", parents=[common], help="add a threat (or replace one with this ID)"))
-    add.add_argument("id", type=_threat_id)
-    add.add_argument("lat", type=LAT)
-    add.add_argument("lon", type=LON)
-    add.add_argument("radius_m", type=_finite("a radius in metres", positive=True), metavar="RADIUS_M")
-    add.add_argument("--degree", type=_finite("a threat degree", positive=True), default=1.0, metavar="D")
-    add.add_argument("--vel", type=_pair, default=(0.0, 0.0), metavar="NORTH,EAST", help="velocity, m/s")
+    bare = argparse.ArgumentParser(add_help=False)
+    t = _one_line(sub.add_parser("threat", help="add, move, remove, clear, list or load the bridge's threats",
+                                 description="The bridge's threat picture: add, move, remove, clear, list or "
+                                             "load threats (circles the planned path keeps out of).",
+                                 epilog=THREAT_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter,
+                                 parents=[bare]))
+    tsub = t.add_subparsers(dest="threat_command", required=True, metavar="{add,move,remove,clear,list,load}")
+    add = _add(tsub, "add", common, "add a threat, or replace the one with this ID", THREAT_EPILOG)
+    add.add_argument("id", type=_threat_id, metavar="ID",
+                     help="the threat's id, 0..4294967295 (the bridge keys it lav:SYSID:ID)")
+    _position(add, "its centre")
+    add.add_argument("radius_m", type=_finite("a radius in metres", positive=True), metavar="RADIUS_M",
+                     help="its radius, metres")
+    add.add_argument("--degree", type=_finite("a threat degree", positive=True), default=1.0, metavar="D",
+                     help="how strongly the planner avoids it (the paper's threat degree, > 0; default 1)")
+    add.add_argument("--vel", type=_pair, default=(0.0, 0.0), metavar="NORTH,EAST",
+                     help="velocity of its centre, m/s north and east (default 0,0: still)")
     add.add_argument("--ttl", type=_finite("seconds", 0.0, 7 * 24 * 3600.0), default=0.0, metavar="S",
-                     help="the bridge drops the threat S seconds after it took it (default never)")
-    move = _one_line(tsub.add_parser("move", parents=[common], help="move a threat, keeping its radius and speed"))
-    move.add_argument("id", type=_threat_id)
-    move.add_argument("lat", type=LAT)
-    move.add_argument("lon", type=LON)
-    rm = _one_line(tsub.add_parser("remove", parents=[common], help="remove a threat"))
-    rm.add_argument("id", type=_threat_id)
-    _one_line(tsub.add_parser("clear", parents=[common], help="remove every threat this system id sent"))
-    ls = _one_line(tsub.add_parser("list", parents=[common], help="the bridge's threat picture"))
-    ls.add_argument("--json", action="store_true", help="one JSON array")
-    load = _one_line(tsub.add_parser("load", parents=[common], help="add the threats of a TOML, CSV or GeoJSON file"))
-    load.add_argument("file", type=Path, metavar="FILE")
+                     help="the bridge drops the threat S seconds after it took it (default 0: never)")
+    move = _add(tsub, "move", common, "move a threat, keeping its radius, degree, velocity and expiry")
+    move.add_argument("id", type=_threat_id, metavar="ID", help="the threat's id")
+    _position(move, "its new centre")
+    rm = _add(tsub, "remove", common, "remove a threat")
+    rm.add_argument("id", type=_threat_id, metavar="ID", help="the threat's id")
+    _add(tsub, "clear", common, "remove every threat this system id (--sysid) sent")
+    ls = _add(tsub, "list", common, "the bridge's threat picture (every source: lav, adsb, fence)")
+    ls.add_argument("--json", action="store_true", help="one JSON array (fields: docs/operator.md)")
+    load = _add(tsub, "load", common, "add the threats of a TOML, CSV or GeoJSON file",
+                description="Add the threats of a TOML, CSV or GeoJSON file; the whole file is checked before "
+                            "anything is sent. Threats without an id (GeoJSON) get new ids, never in use.")
+    load.add_argument("file", type=Path, metavar="FILE", help="a .toml, .csv, .geojson or .json file")
     t.set_defaults(func=run_threat)
 
-    g = _one_line(sub.add_parser("target", parents=[common], help="set the target the vehicle flies to and loiters at"))
-    g.add_argument("lat", type=LAT)
-    g.add_argument("lon", type=LON)
+    g = _add(sub, "target", common, "set the target the vehicle flies to and loiters at", TARGET_EPILOG)
+    _position(g, "the target")
     g.add_argument("--alt", type=_finite("an altitude in metres", positive=True), default=120.0, metavar="M",
-                   help="above home (default 120)")
+                   help="altitude above home, metres (default 120)")
     g.add_argument("--loiter-radius", type=_finite("a radius in metres", 0.0, 50_000.0), default=0.0, metavar="M",
-                   help="(default 0: the bridge's mission.loiter_radius_m)")
+                   help="loiter radius at the target, metres (default 0: the bridge's mission.loiter_radius_m)")
     g.set_defaults(func=run_target)
 
-    s = _one_line(sub.add_parser("status", parents=[common], help="the bridge at a glance"))
-    s.add_argument("--json", action="store_true", help="one JSON object (fields: README)")
-    s.add_argument("--watch", action="store_true", help="a live view, refreshed every --interval (Ctrl-C ends it)")
-    s.add_argument("--interval", type=_finite("seconds", positive=True), default=1.0, metavar="S")
-    s.add_argument("--count", type=int, default=None, metavar="N", help="with --watch: stop after N refreshes")
+    s = _add(sub, "status", common, "the bridge at a glance: links, vehicle, target, plan, cycles, counters",
+             STATUS_EPILOG)
+    s.add_argument("--json", action="store_true", help="one JSON object (fields: docs/operator.md)")
+    s.add_argument("--watch", action="store_true",
+                   help="a live view, refreshed every --interval; figures the bridge stopped sending are "
+                        "marked stale (Ctrl-C ends it)")
+    s.add_argument("--interval", type=_finite("seconds", positive=True), default=1.0, metavar="S",
+                   help="with --watch: seconds between refreshes (default 1)")
+    s.add_argument("--count", type=_count, default=None, metavar="N",
+                   help="with --watch: stop after N refreshes (default: until Ctrl-C)")
     s.set_defaults(func=run_status)
 
 
@@ -146,6 +189,7 @@ def add_operator_parsers(sub: Any, common: argparse.ArgumentParser | None = None
 
 def _key(args: argparse.Namespace) -> bytes | None:
     from lavlink.mavlink.signing import SigningKeyError
+    from lavlink.operator.client import read_key
 
     if args.unsigned:
         return None
@@ -165,7 +209,9 @@ def _key(args: argparse.Namespace) -> bytes | None:
         raise UsageError(str(exc)) from None
 
 
-def _client(args: argparse.Namespace) -> OperatorClient:
+def _client(args: argparse.Namespace) -> Any:
+    from lavlink.operator.client import OperatorClient
+
     if not 1 <= args.sysid <= 255:
         raise UsageError(f"--sysid: expected 1..255, got {args.sysid}")
     key = _key(args)
@@ -176,48 +222,78 @@ def _client(args: argparse.Namespace) -> OperatorClient:
 
 
 def _guard(run: Any, args: argparse.Namespace) -> int:
+    from lavlink.foundations.settings import ConfigError
+    from lavlink.operator.client import BridgeTimeout, NoAnswer
+
     try:
         return int(run(args))
-    except UsageError as exc:
+    except (UsageError, ConfigError) as exc:
         print(f"lavlink: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
-    except ConfigError as exc:
-        print(f"lavlink: error: {exc}", file=sys.stderr)
-        return EXIT_USAGE
-    except BridgeTimeout as exc:
+    except (BridgeTimeout, NoAnswer) as exc:
         print(f"lavlink: {exc}", file=sys.stderr)
         return EXIT_FAILED
 
 
-def print_result(result: CommandResult, client: OperatorClient, timeout_s: float) -> None:
+class _Waiting:
+    """The progress line of one wait: nothing for a quick answer; on a terminal, what is awaited."""
+
+    def __init__(self, url: str) -> None:
+        from lavlink.foundations.progress import StatusLine
+
+        self.url = url
+        self.what = f"waiting for the bridge at {url}"
+        self.started: float | None = None
+        self._line = StatusLine(every_s=10.0, after_s=0.3 if sys.stderr.isatty() else 3.0)
+
+    def tick(self, now: float) -> None:
+        if self.started is None:
+            self.started = now
+        self._line.show(f"[lavlink] {self.what}: {now - self.started:.0f} s (Ctrl-C stops waiting)")
+
+    def accepted(self, *_: object) -> None:
+        self.what = "accepted; waiting for the cycle it leads to (planning, upload to the vehicle)"
+
+    def done(self) -> None:
+        self._line.clear()
+
+
+def print_result(result: Any) -> None:
     """What happened to one command, one or two lines."""
     what = result.command.describe()
     if result.ack is None:
-        print(f"{what}: {client.no_answer(timeout_s)}")
+        print(f"{what}: {result.note or 'not acknowledged'}")
         return
     if not result.ack.accepted:
-        print(f"{what}: REJECTED: {result.ack.text} ({result.ack.reason})")
+        print(f"{what}: REJECTED: {result.ack.explanation} ({result.ack.reason})")
         return
     print(f"{what}: accepted: {result.ack.text}")
     if result.report is None:
-        print(f"  no report of the cycle within {timeout_s:g} s (the change is in force)")
+        print(f"  {result.note or 'no report of its cycle'} (the change is in force)")
     else:
         print(f"  {result.report.line()}")
 
 
-def _run_commands(args: argparse.Namespace, commands: list[Any]) -> int:
-    with _client(args) as client:
-        results = client.commands(commands, args.timeout)
-        cycles_shown: set[int] = set()
-        for r in results:
-            if r.report is not None and r.report.cycle and r.report.cycle in cycles_shown and r.ack is not None:
-                # several commands of one load carried by one cycle: the cycle is printed once
-                print(f"{r.command.describe()}: accepted: {r.ack.text} (cycle {r.report.cycle}, above)")
-                continue
-            print_result(r, client, args.timeout)
-            if r.report is not None and r.report.cycle:
-                cycles_shown.add(r.report.cycle)
-        return EXIT_OK if results and all(r.ok for r in results) else EXIT_FAILED
+def _run_commands(args: argparse.Namespace, commands: list[Any], client: Any = None) -> int:
+    """Send ``commands`` and print what became of each (on ``client`` if given, already open)."""
+    if client is None:
+        with _client(args) as opened:
+            return _run_commands(args, commands, opened)
+    waiting = _Waiting(client.url)
+    try:
+        results = client.commands(commands, args.timeout, on_ack=waiting.accepted, on_tick=waiting.tick)
+    finally:
+        waiting.done()
+    cycles_shown: set[int] = set()
+    for r in results:
+        if r.report is not None and r.report.cycle and r.report.cycle in cycles_shown and r.ack is not None:
+            # several commands of one load carried by one cycle: the cycle is printed once
+            print(f"{r.command.describe()}: accepted: {r.ack.text} (cycle {r.report.cycle}, above)")
+            continue
+        print_result(r)
+        if r.report is not None and r.report.cycle:
+            cycles_shown.add(r.report.cycle)
+    return EXIT_OK if results and all(r.ok for r in results) else EXIT_FAILED
 
 
 # --- threat, target ------------------------------------------------------------------------------
@@ -227,6 +303,8 @@ def run_threat(args: argparse.Namespace) -> int:
 
 
 def _threat(args: argparse.Namespace) -> int:
+    from lavlink.operator.protocol import ADD, CLEAR, MOVE, REMOVE, ThreatCommand
+
     c = args.threat_command
     if c == "add":
         return _run_commands(args, [ThreatCommand(ADD, args.id, args.lat, args.lon, args.radius_m, args.degree,
@@ -238,12 +316,13 @@ def _threat(args: argparse.Namespace) -> int:
     if c == "clear":
         return _run_commands(args, [ThreatCommand(CLEAR)])
     if c == "load":
-        from lavlink.operator.files import load_threats
-
-        threats = load_threats(args.file)     # ConfigError: exit 2 before anything is sent
-        return _run_commands(args, list(threats))
+        return _load(args)
     with _client(args) as client:
-        threats = client.threats(args.timeout)
+        waiting = _Waiting(client.url)
+        try:
+            threats = client.threats(args.timeout, on_tick=waiting.tick)
+        finally:
+            waiting.done()
     if args.json:
         print(json.dumps([t.to_json() for t in threats]))
     else:
@@ -253,8 +332,32 @@ def _threat(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _load(args: argparse.Namespace) -> int:
+    from lavlink.operator.files import load_threats, number_threats, unnumbered
+
+    threats = load_threats(args.file)     # ConfigError: exit 2 before anything is sent
+    with _client(args) as client:
+        if unnumbered(threats):
+            # ids the file does not give are chosen among those this sender does not use at the
+            # bridge: an id in force would replace that threat
+            waiting = _Waiting(client.url)
+            try:
+                picture = client.threats(args.timeout, on_tick=waiting.tick)
+            finally:
+                waiting.done()
+            threats, assigned = number_threats(threats, picture, args.sysid)
+            print(f"{args.file}: {len(assigned)} threats without an id get new ids "
+                  f"{', '.join(str(i) for i in assigned)} (loading the file again adds them again)")
+        return _run_commands(args, threats, client)
+
+
 def run_target(args: argparse.Namespace) -> int:
-    return _guard(lambda a: _run_commands(a, [TargetCommand(a.lat, a.lon, a.alt, a.loiter_radius)]), args)
+    def target(a: argparse.Namespace) -> int:
+        from lavlink.operator.protocol import TargetCommand
+
+        return _run_commands(a, [TargetCommand(a.lat, a.lon, a.alt, a.loiter_radius)])
+
+    return _guard(target, args)
 
 
 # --- status --------------------------------------------------------------------------------------
@@ -267,12 +370,16 @@ def _status(args: argparse.Namespace) -> int:
     from lavlink.operator.protocol import status_json
     from lavlink.operator.view import status_text, watch
 
-    if args.count is not None and args.count < 1:
-        raise UsageError(f"--count: expected an integer >= 1, got {args.count}")
+    if args.count is not None and not args.watch:
+        raise UsageError("--count: only with --watch")
     with _client(args) as client:
         if args.watch:
             return watch(client, args.interval, args.timeout, count=args.count, as_json=args.json)
-        info = client.status(args.timeout)
+        waiting = _Waiting(client.url)
+        try:
+            info = client.status(args.timeout, on_tick=waiting.tick)
+        finally:
+            waiting.done()
     if args.json:
         print(json.dumps(status_json(info, args.connect)))
     else:

@@ -2,8 +2,11 @@
 the exchanges of :mod:`lavlink.operator.protocol` over it.
 
 ``OperatorClient(url, key)`` signs every frame with the bridge's key and accepts only frames signed
-with it: an answer that does not verify is not believed. When nothing answers, :meth:`diagnose`
-says what the link saw (the bridge's frames failing our key, unsigned frames, nothing at all).
+with it: an answer that does not verify is not believed. It gives up within seconds when the bridge
+cannot be answering (nothing listens on the port, its frames carry another key, it never answered,
+it stopped answering): :class:`~lavlink.operator.reachability.NoAnswer`, with the reason in one line
+(:mod:`lavlink.operator.reachability`). Otherwise it waits up to the caller's time-out for a settled
+answer, calling ``on_tick`` on the way (the CLI shows progress with it).
 """
 
 from __future__ import annotations
@@ -17,6 +20,8 @@ from typing import Any
 
 from lavlink.mavlink.dialects.lavlink_v20 import MAV_COMP_ID_MISSIONPLANNER
 from lavlink.mavlink.link import Heartbeat, MavLink
+from lavlink.mavlink.signing import SigningConfig
+from lavlink.operator.defaults import DEFAULT_CONNECT, DEFAULT_SYSID, OPERATOR_LINK_ID
 from lavlink.operator.protocol import (
     AckInfo,
     Command,
@@ -27,29 +32,31 @@ from lavlink.operator.protocol import (
     StatusInfo,
     ThreatInfo,
 )
-from lavlink.mavlink.signing import SigningConfig
+from lavlink.operator.reachability import NoAnswer, Reachability, RefusalProbe, Seen, host_of, probe_for
 
 log = logging.getLogger(__name__)
 
-DEFAULT_CONNECT = "udpout:127.0.0.1:14560"     # the bridge's documented listen port (README)
-DEFAULT_SYSID = 255
+__all__ = ["DEFAULT_CONNECT", "DEFAULT_SYSID", "OPERATOR_LINK_ID", "BridgeTimeout", "CommandResult", "NoAnswer",
+           "OperatorClient", "read_key"]
+
 DEFAULT_COMPID = MAV_COMP_ID_MISSIONPLANNER
-OPERATOR_LINK_ID = 7                           # our signing link id (streams are per link id, system, component)
+ACK_WAIT_S = 5.0        # a bridge that answers us acknowledges a command in milliseconds
 _POLL_S = 0.05
 
 
 class BridgeTimeout(RuntimeError):
-    """The bridge did not answer in time."""
+    """The bridge answers, but what was asked did not settle in time (the message says what)."""
 
 
 @dataclass(frozen=True)
 class CommandResult:
-    """What became of one command."""
+    """What became of one command (``note``: why it has no acknowledgement or no report)."""
 
     command: Command
     ack: AckInfo | None
     report: Any                 # CycleInfo | None
     ok: bool
+    note: str = ""
 
     @property
     def timed_out(self) -> bool:
@@ -67,93 +74,122 @@ class OperatorClient:
         self.link = MavLink(url, source_system=sysid, source_component=compid, heartbeat=Heartbeat(),
                             name="operator", signing=signing)
         self.mav = self.link.mav
+        self.reach = Reachability(url, host_of(url), signed=key is not None)
+        self._probe: RefusalProbe | None = None
         self._sub: Any = None
 
     def __enter__(self) -> OperatorClient:
         self.link.start()
         self._sub = self.link.subscribe()
+        self._probe = probe_for(self.url)
         return self
 
     def __exit__(self, *exc: object) -> None:
+        if self._probe is not None:
+            self._probe.close()
         if self._sub is not None:
             self._sub.close()
         self.link.close()
 
+    def retry(self) -> None:
+        """Judge the link afresh, for a caller that goes on asking after a failure (``status
+        --watch``): a refusal and the old silence are forgotten, the bridge may be back."""
+        if self._probe is not None:
+            self._probe.refused = False
+        self.reach.first_sent_s = self.reach.heard_s = None
+
+    def seen(self) -> Seen:
+        """What the link counted: the bridge's frames failing our key, unsigned ones, a refusal."""
+        st = self.link.signing_stats()
+        return Seen(wrong_key=st.wrong_key if st is not None else 0,
+                    unsigned=st.unsigned_rejected if st is not None else 0,
+                    refused=self._probe.refused if self._probe is not None else False)
+
     # --- driving exchanges ---------------------------------------------------------------------------
 
     def run(self, exchanges: Sequence[Exchange], timeout_s: float,
-            on_message: Callable[[Any], None] | None = None) -> bool:
-        """Drive ``exchanges`` until all are done or ``timeout_s`` passed; True if all are done."""
+            on_message: Callable[[Any], None] | None = None,
+            on_tick: Callable[[float], None] | None = None) -> bool:
+        """Drive ``exchanges`` until all are done (True) or ``timeout_s`` passed (False);
+        :class:`NoAnswer` as soon as the bridge cannot be answering (``on_tick(now)`` every turn)."""
         deadline = time.monotonic() + timeout_s
         while True:
             now = time.monotonic()
             for ex in exchanges:
-                self.link.send_all(ex.poll(now).send)
+                sent = ex.poll(now).send
+                if sent:
+                    self.reach.sent(now)
+                    self.link.send_all(sent)
             if all(ex.done for ex in exchanges):
                 return True
+            if self._probe is not None and self.reach.heard_s is None:
+                self._probe.poll(now)
+            why = self.reach.verdict(now, self.seen())
+            if why is not None:
+                raise NoAnswer(why)
             if now >= deadline:
                 return False
+            if on_tick is not None:
+                on_tick(now)
             wake = min([deadline, *(ex.deadline for ex in exchanges)])
-            msg = self._sub.get(max(0.0, min(wake - now, _POLL_S * 10)))
+            msg = self._sub.get(max(0.0, min(wake - now, _POLL_S)))
             if msg is None:
                 continue
+            self.reach.heard(time.monotonic())
             if on_message is not None:
                 on_message(msg)
             for ex in exchanges:
                 ex.receive(msg, time.monotonic())
 
     def commands(self, commands: Sequence[Command], timeout_s: float,
-                 on_ack: Callable[[Command, AckInfo], None] | None = None) -> list[CommandResult]:
-        """Send ``commands`` one after the other (each once acknowledged or given up within its share of
-        the time), then wait for every cycle report; results in order."""
+                 on_ack: Callable[[Command, AckInfo], None] | None = None,
+                 on_tick: Callable[[float], None] | None = None) -> list[CommandResult]:
+        """Send ``commands`` one after the other (each once acknowledged), then wait for every cycle
+        report; results in order. :class:`NoAnswer` when the bridge answered none of them; when it
+        stops answering later, the results say so in their ``note``."""
         exchanges = [CommandExchange(c, self.mav, resend_s=self.resend_s,
                                      on_ack=(lambda a, c=c: on_ack(c, a)) if on_ack else None) for c in commands]
-        deadline = time.monotonic() + timeout_s
-        for ex in exchanges:
-            # acknowledged one by one: paced by the bridge, never a burst past its rate limit
-            self.run([ex], max(0.0, min(deadline - time.monotonic(), 5 * self.resend_s)))
-            if ex.ack is None:
-                break
-        self.run([ex for ex in exchanges if ex.ack is not None], max(0.0, deadline - time.monotonic()))
-        return [CommandResult(ex.command, ex.ack, ex.report, ex.ok) for ex in exchanges]
+        started = time.monotonic()
+        deadline = started + timeout_s
+        note = ""
+        try:
+            for ex in exchanges:
+                # acknowledged one by one: paced by the bridge, never a burst past its rate limit
+                wait_s = max(0.0, min(deadline - time.monotonic(), ACK_WAIT_S))
+                self.run([ex], wait_s, on_tick=on_tick)
+                if ex.ack is None:
+                    note = (f"not acknowledged within {wait_s:.1f} s, although the bridge answers (its heartbeat "
+                            "arrives): does its security.sources, rate limit or desk.answer = false drop our "
+                            "commands? (lavlink status: counters)")
+                    break
+            acked = [ex for ex in exchanges if ex.ack is not None]
+            if not self.run(acked, max(0.0, deadline - time.monotonic()), on_tick=on_tick):
+                note = note or f"no report of its cycle within {time.monotonic() - started:.0f} s (--timeout)"
+        except NoAnswer as exc:
+            if not any(ex.ack is not None for ex in exchanges):
+                raise
+            note = str(exc)
+        return [CommandResult(ex.command, ex.ack, ex.report, ex.ok, "" if ex.done else note) for ex in exchanges]
 
     def command(self, command: Command, timeout_s: float) -> CommandResult:
         return self.commands([command], timeout_s)[0]
 
-    def threats(self, timeout_s: float) -> list[ThreatInfo]:
+    def threats(self, timeout_s: float, on_tick: Callable[[float], None] | None = None) -> list[ThreatInfo]:
         ex = ListExchange(self.mav, resend_s=self.resend_s)
-        if not self.run([ex], timeout_s):
-            raise BridgeTimeout(self.no_answer(timeout_s))
+        if not self.run([ex], timeout_s, on_tick=on_tick):
+            raise BridgeTimeout(f"the bridge at {self.url} answers, but its threat picture did not arrive complete "
+                                f"within {timeout_s:g} s (frames lost on the way?)")
         return ex.threats
 
-    def status(self, timeout_s: float, with_threats: bool = True) -> StatusInfo:
+    def status(self, timeout_s: float, with_threats: bool = True,
+               on_tick: Callable[[float], None] | None = None) -> StatusInfo:
         ex = StatusExchange(self.mav, resend_s=self.resend_s, with_threats=with_threats)
-        if not self.run([ex], timeout_s):
-            raise BridgeTimeout(self.no_answer(timeout_s))
+        if not self.run([ex], timeout_s, on_tick=on_tick):
+            raise BridgeTimeout(f"the bridge at {self.url} answers, but its status did not arrive complete within "
+                                f"{timeout_s:g} s (frames lost on the way?)")
         info = ex.info
         assert info is not None
         return info
-
-    # --- when nothing answers ----------------------------------------------------------------------
-
-    def diagnose(self) -> str:
-        """What the link saw, for a message after a time-out."""
-        st = self.link.signing_stats()
-        if st is not None and st.wrong_key:
-            return (f"{st.wrong_key} frames from the bridge failed the signature check: the key is not the "
-                    "bridge's, and the bridge drops our frames the same way")
-        if st is not None and st.unsigned_rejected:
-            return (f"{st.unsigned_rejected} unsigned frames arrived: is this the bridge's unsigned local link? "
-                    "(connect there with --unsigned)")
-        if self.link.received == 0 and self.link.bad == 0:
-            # a signed bridge answers only senders whose frames pass its signature check (and its
-            # security.gcs_addresses): a wrong key looks exactly like no bridge at all
-            return ("nothing at all came back: either no bridge listens there, or our frames fail its "
-                    "signature check (a wrong key: a bridge answers only senders that sign with its key)")
-        return "the bridge's frames arrived but none answered us"
-
-    def no_answer(self, timeout_s: float) -> str:
-        return f"no answer from the bridge at {self.url} within {timeout_s:g} s: {self.diagnose()}"
 
 
 def read_key(path: Path | str) -> bytes:

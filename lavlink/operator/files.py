@@ -6,8 +6,13 @@
   ``vel_north``, ``vel_east``, ``ttl_s``; one threat per row (blank lines and ``#`` lines skipped).
 - **GeoJSON** (``.geojson``, or ``.json`` holding a FeatureCollection): Point features whose
   properties hold ``radius_m`` (the circle's radius, as many tools write circles) and optionally
-  ``id``, ``degree``, ``vel_north``, ``vel_east``, ``ttl_s``; ids default to the feature's position.
-  Coordinates are GeoJSON's ``[lon, lat]``. Other geometries are refused: a polygon is not a circle.
+  ``id``, ``degree``, ``vel_north``, ``vel_east``, ``ttl_s``. Coordinates are GeoJSON's
+  ``[lon, lat]``. Other geometries are refused: a polygon is not a circle.
+
+**Ids.** The bridge keys a threat by its sender and id, and a threat whose id is already in force
+*replaces* that one. A GeoJSON feature without an ``id`` is therefore read with :data:`NEW_ID`, and
+:func:`number_threats` gives it an id that the sender does not use at the bridge (after the highest
+one in force), never 1..N by position: those would overwrite the operator's own threats.
 
 Every value is checked (finite, in range, integer ids) and a bad one is refused with one message
 naming the file, the entry and the field, as :class:`lavlink.foundations.settings.ConfigError`.
@@ -20,6 +25,7 @@ import io
 import json
 import math
 from collections.abc import Mapping
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -27,6 +33,8 @@ from lavlink.operator.protocol import ADD, ThreatCommand
 from lavlink.foundations.settings import ConfigError, read_toml
 
 MAX_THREAT_ID = 2**32 - 1
+NEW_ID = -1          # a threat the file gives no id: number_threats() chooses one
+_NO_ID = object()    # a feature's missing id (an explicit -1 in a file stays an error)
 
 
 def _number(source: str, where: str, value: Any, *, positive: bool = False, lo: float | None = None,
@@ -46,6 +54,8 @@ def _number(source: str, where: str, value: Any, *, positive: bool = False, lo: 
 
 
 def _threat_id(source: str, where: str, value: Any) -> int:
+    if value is _NO_ID:
+        return NEW_ID
     if isinstance(value, str) and value.strip().isdigit():
         value = int(value)
     if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value <= MAX_THREAT_ID:
@@ -134,7 +144,7 @@ def _from_geojson(path: Path, text: str) -> list[ThreatCommand]:
         props = feat.get("properties") or {}
         if "radius_m" not in props and "radius" in props:
             props = {**props, "radius_m": props["radius"]}
-        fields = {**props, "lon": coords[0], "lat": coords[1], "id": props.get("id", i + 1)}
+        fields = {**props, "lon": coords[0], "lat": coords[1], "id": props.get("id", _NO_ID)}
         out.append(threat_from_fields(str(path), where, fields))
     return out
 
@@ -156,8 +166,33 @@ def load_threats(path: Path | str) -> list[ThreatCommand]:
             threats = _from_geojson(path, text)
         else:
             raise ConfigError(str(path), "file", "a .toml, .csv or .geojson file", suffix or "no suffix")
-    ids = [t.threat_id for t in threats]
+    ids = [t.threat_id for t in threats if t.threat_id != NEW_ID]
     dup = next((i for i in ids if ids.count(i) > 1), None)
     if dup is not None:
         raise ConfigError(str(path), "id", "ids that are unique in the file", dup)
     return threats
+
+
+def unnumbered(threats: list[ThreatCommand]) -> bool:
+    """Whether some threat of a file still needs an id (:func:`number_threats`)."""
+    return any(t.threat_id == NEW_ID for t in threats)
+
+
+def number_threats(threats: list[ThreatCommand], picture: Any, sysid: int) -> tuple[list[ThreatCommand], list[int]]:
+    """``threats`` with every :data:`NEW_ID` replaced by an id that sender ``sysid`` neither holds at
+    the bridge (``picture``: its ThreatInfos) nor uses elsewhere in the file; and the ids given."""
+    taken = {int(t.threat_id) for t in picture if t.source == "lav" and t.source_system == sysid}
+    taken |= {t.threat_id for t in threats if t.threat_id != NEW_ID}
+    next_id = max(taken, default=0) + 1
+    out, given = [], []
+    for t in threats:
+        if t.threat_id == NEW_ID:
+            while next_id in taken:
+                next_id += 1
+            if next_id > MAX_THREAT_ID:
+                raise ConfigError("threat load", "id", f"a free threat id <= {MAX_THREAT_ID}", next_id)
+            t = replace(t, threat_id=next_id)
+            taken.add(next_id)
+            given.append(next_id)
+        out.append(t)
+    return out, given

@@ -3,6 +3,11 @@
 It writes 32 random bytes, mode 0600, and refuses to overwrite an existing file unless ``--force``:
 replacing a key locks out every peer that still holds the old one. ``--passphrase`` derives the key
 from a passphrase as MAVProxy's ``signing key PASSPHRASE`` does (:mod:`lavlink.operator.keys`).
+
+``lavlink keygen --passphrase bridge.key`` reads the passphrase (from the terminal, or one line of
+stdin) and writes ``bridge.key``: with a single word after ``--passphrase`` and no other, that word
+is the file, never the passphrase (a passphrase on the command line stays in the shell history;
+``--passphrase WORD FILE`` still takes one).
 """
 
 from __future__ import annotations
@@ -20,15 +25,32 @@ EXIT_USAGE = 2
 
 def add_keygen_parser(subparsers: Any) -> argparse.ArgumentParser:
     """Register ``keygen`` on the ``lavlink`` sub-parsers."""
-    k = subparsers.add_parser("keygen", help="create a MAVLink 2 signing key file (32 random bytes, mode 0600)")
-    k.add_argument("file", type=Path, metavar="FILE")
+    k = subparsers.add_parser(
+        "keygen", help="create a MAVLink 2 signing key file (32 random bytes, mode 0600)",
+        description="Create a MAVLink 2 signing key file (mode 0600) for the bridge's listen link: 32 random "
+                    "bytes, or (--passphrase) the key MAVProxy's `signing key WORD` derives from a passphrase.",
+        epilog="examples:\n  lavlink keygen bridge.key\n"
+               "  lavlink keygen --passphrase bridge.key     # asks for the word (or reads one line of stdin)",
+        formatter_class=argparse.RawDescriptionHelpFormatter)
+    k.add_argument("file", type=Path, nargs="?", default=None, metavar="FILE", help="the key file to write")
     k.add_argument("--force", action="store_true", help="replace an existing key file")
     # the key MAVProxy's `signing key PASSPHRASE` uses (lavlink.operator.keys)
     k.add_argument("--passphrase", nargs="?", const="", default=None, metavar="WORD",
                    help="derive the key from a passphrase as MAVProxy does (SHA-256 of the ASCII word); "
-                        "without WORD it is read from the terminal or from one line of stdin")
+                        "the word is read from the terminal or from one line of stdin")
     k.set_defaults(func=run_keygen)
     return k
+
+
+def _file_and_word(args: argparse.Namespace) -> int | None:
+    """``keygen --passphrase FILE``: the word argparse gave --passphrase is the file (None when the
+    arguments are good, else the exit code, said in one line)."""
+    if args.file is None and args.passphrase:
+        args.file, args.passphrase = Path(args.passphrase), ""
+    if args.file is None:
+        print("lavlink keygen: error: the following arguments are required: FILE", file=sys.stderr)
+        return EXIT_USAGE
+    return None
 
 
 def save_key(path: Path, key: bytes, *, force: bool) -> int | None:
@@ -52,6 +74,8 @@ def run_keygen(args: argparse.Namespace) -> int:
 
     from lavlink.mavlink.signing import KEY_BYTES
 
+    if (bad := _file_and_word(args)) is not None:
+        return bad
     if args.passphrase is not None:
         return run_keygen_passphrase(args)
     if (failed := save_key(args.file, secrets.token_bytes(KEY_BYTES), force=args.force)) is not None:
@@ -71,7 +95,7 @@ def run_keygen_passphrase(args: argparse.Namespace) -> int:
                 print("lavlink: error: the passphrases differ", file=sys.stderr)
                 return EXIT_USAGE
         else:
-            passphrase = sys.stdin.readline().rstrip("\r\n")
+            passphrase = sys.stdin.readline().strip()
     try:
         key = passphrase_key(passphrase)
     except PassphraseError as exc:

@@ -18,21 +18,24 @@ EXIT_USAGE = 2
 
 
 def add_mission_parser(subparsers: Any) -> argparse.ArgumentParser:
-    """Register ``mission`` and its sub-commands (and ``keygen``) on the ``lavlink`` sub-parsers."""
-    from lavlink.mavlink.dialects.lavlink_v20 import MAV_COMP_ID_AUTOPILOT1, MAV_COMP_ID_MISSIONPLANNER
-    from lavlink.mavlink.transfer import TransferConfig
-
-    defaults = TransferConfig()
+    """Register ``mission`` and its sub-commands on the ``lavlink`` sub-parsers. The defaults that
+    live in the MAVLink layer (component ids, transfer timings) are looked up when the command
+    runs: building the parser imports no MAVLink code."""
     common = argparse.ArgumentParser(add_help=False)
     common.add_argument("--connect", required=True, metavar="URL", help="e.g. udpout:127.0.0.1:14560, udpin:0.0.0.0:14550, tcp:HOST:PORT")
-    common.add_argument("--target-system", type=int, default=1)
-    common.add_argument("--target-component", type=int, default=MAV_COMP_ID_AUTOPILOT1)
-    common.add_argument("--timeout", type=float, default=defaults.timeout_s, metavar="S", help="wait for each answer (default %(default)s)")
-    common.add_argument("--item-timeout", type=float, default=defaults.item_timeout_s, metavar="S", help="wait for each item/request inside a transfer")
-    common.add_argument("--retries", type=int, default=defaults.retries)
+    common.add_argument("--target-system", type=int, default=1, metavar="N", help="the vehicle's system id (default 1)")
+    common.add_argument("--target-component", type=int, default=None, metavar="N",
+                        help="the vehicle's component id (default MAV_COMP_ID_AUTOPILOT1, 1)")
+    common.add_argument("--timeout", type=float, default=None, metavar="S",
+                        help="wait for each answer, seconds (default: TransferConfig's, 1.5)")
+    common.add_argument("--item-timeout", type=float, default=None, metavar="S",
+                        help="wait for each item/request inside a transfer, seconds (default: TransferConfig's)")
+    common.add_argument("--retries", type=int, default=None, metavar="N",
+                        help="silences survived before a transfer gives up (default: TransferConfig's)")
     common.add_argument("--type", choices=("mission", "fence"), default="mission", help="mission type (default mission)")
-    common.add_argument("--source-system", type=int, default=255)
-    common.add_argument("--source-component", type=int, default=MAV_COMP_ID_MISSIONPLANNER)
+    common.add_argument("--source-system", type=int, default=255, metavar="N", help="our system id (default 255)")
+    common.add_argument("--source-component", type=int, default=None, metavar="N",
+                        help="our component id (default MAV_COMP_ID_MISSIONPLANNER, 190)")
 
     m = subparsers.add_parser("mission", help="upload, download or clear a vehicle's mission (MAVLink)")
     msub = m.add_subparsers(dest="mission_command", required=True)
@@ -46,11 +49,25 @@ def add_mission_parser(subparsers: Any) -> argparse.ArgumentParser:
     return m
 
 
+def _defaults(args: argparse.Namespace) -> None:
+    """The MAVLink layer's defaults for the options left unset."""
+    from lavlink.mavlink.dialects.lavlink_v20 import MAV_COMP_ID_AUTOPILOT1, MAV_COMP_ID_MISSIONPLANNER
+    from lavlink.mavlink.transfer import TransferConfig
+
+    base = TransferConfig()
+    for name, value in (("target_component", MAV_COMP_ID_AUTOPILOT1), ("source_component", MAV_COMP_ID_MISSIONPLANNER),
+                        ("timeout", base.timeout_s), ("item_timeout", base.item_timeout_s), ("retries", base.retries)):
+        if getattr(args, name) is None:
+            setattr(args, name, value)
+
+
 def run_mission_command(args: argparse.Namespace) -> int:
     from lavlink.mavlink.items import MissionType, WplError, format_wpl, read_wpl
     from lavlink.mavlink.link import MavLink, MissionLink
     from lavlink.mavlink.result import MissionResult
     from lavlink.mavlink.transfer import TransferConfig
+
+    _defaults(args)
 
     mtype = MissionType.FENCE if args.type == "fence" else MissionType.MISSION
     items: tuple[Any, ...] = ()

@@ -46,6 +46,7 @@ from lavlink.mavlink.lav_codes import (
     KIND_NOT_READY,
     MOVE,
     MSG_LAV_TARGET,
+    ORIGIN_NAMES,
     MSG_LAV_THREAT,
     NO_UPLOAD,
     PLAN_STATES,
@@ -139,11 +140,17 @@ class AckInfo:
     reason: str                 # LAV_REASON name
     changed: bool
     text: str
+    detail: str = ""            # LAV_ACK.detail (an extension: empty from older bridges)
 
     @classmethod
     def of(cls, msg: Any) -> AckInfo:
         return cls(msg.result == ACCEPTED, REASON_NAMES.get(msg.reason, str(msg.reason)), bool(msg.changed),
-                   _str(msg.text))
+                   _str(msg.text), _str(getattr(msg, "detail", b"")))
+
+    @property
+    def explanation(self) -> str:
+        """The rejection for people: the reason, and the detail when the bridge sent one."""
+        return f"{self.text}: {self.detail}" if self.detail else self.text
 
 
 @dataclass(frozen=True)
@@ -249,26 +256,43 @@ class StatusInfo:
         return cls(f, tuple(cycles), tuple(counters), None if threats is None else tuple(threats))
 
 
-def status_json(info: StatusInfo, connect: str) -> dict[str, Any]:
-    """The ``lavlink status --json`` object (its fields are documented in the README)."""
-    f = info.fields
-    state = int(f["state"])
+def vehicle_json(f: dict[str, Any]) -> dict[str, Any]:
+    """One vehicle's part of ``lavlink status --json`` (its link, position, target and plan), from the
+    fields of its LAV_STATUS."""
     pos_ok, target_ok = bool(f["position_valid"]), bool(f["target_valid"])
+    saved = bool(f.get("saved_target_unused", 0))
     return {
-        "bridge": {"connect": connect, "uptime_s": round(float(f["uptime"]), 3),
-                   "state": PLAN_STATES[state] if state < len(PLAN_STATES) else str(state),
-                   "fence_mirror": bool(f["fence_mirror"])},
-        "links": {"listen_signed": bool(f["listen_signed"]), "vehicle_signed": bool(f["vehicle_signed"]),
-                  "vehicle_lost": bool(f["vehicle_lost"]), "heartbeat_age_s": _nan(float(f["heartbeat_age"]))},
+        "links": {"vehicle_signed": bool(f["vehicle_signed"]), "vehicle_lost": bool(f["vehicle_lost"]),
+                  "heartbeat_age_s": _nan(float(f["heartbeat_age"]))},
         "vehicle": {"autopilot": AUTOPILOTS.get(int(f["autopilot"]), str(f["autopilot"])),
                     "custom_mode": int(f["custom_mode"]),
                     "lat_deg": f["lat"] / 1e7 if pos_ok else None, "lon_deg": f["lon"] / 1e7 if pos_ok else None,
                     "rel_alt_m": float(f["rel_alt"]) if pos_ok else None,
                     "position_age_s": _nan(float(f["position_age"])),
                     "mission_current": int(f["mission_current"]) if int(f["mission_current"]) >= 0 else None},
-        "target": ({"lat_deg": f["target_lat"] / 1e7, "lon_deg": f["target_lon"] / 1e7} if target_ok else None),
+        "target": ({"lat_deg": f["target_lat"] / 1e7, "lon_deg": f["target_lon"] / 1e7,
+                    "origin": ORIGIN_NAMES.get(int(f.get("target_origin", 0)), "") or None,
+                    "saved_not_used": ({"lat_deg": f["saved_target_lat"] / 1e7, "lon_deg": f["saved_target_lon"] / 1e7}
+                                       if saved else None)}
+                   if target_ok else None),
         "plan": ({"cycle": int(f["plan_cycle"]), "items": int(f["plan_items"]), "cost": _nan(float(f["plan_cost"]))}
                  if int(f["plan_cycle"]) else None),
+    }
+
+
+def status_json(info: StatusInfo, connect: str) -> dict[str, Any]:
+    """The ``lavlink status --json`` object (its fields are documented in docs/operator.md)."""
+    f = info.fields
+    state = int(f["state"])
+    one = vehicle_json(f)
+    return {
+        "bridge": {"connect": connect, "uptime_s": round(float(f["uptime"]), 3),
+                   "state": PLAN_STATES[state] if state < len(PLAN_STATES) else str(state),
+                   "fence_mirror": bool(f["fence_mirror"])},
+        "links": {"listen_signed": bool(f["listen_signed"]), **one["links"]},
+        "vehicle": one["vehicle"],
+        "target": one["target"],
+        "plan": one["plan"],
         "counts": {k: int(f[k]) for k in ("cycles", "uploads_accepted", "uploads_failed", "infeasible", "errors",
                                           "holds", "mission_restores", "rejected", "dropped", "signing_rejected")},
         "threats": [t.to_json() for t in info.threats] if info.threats is not None else None,

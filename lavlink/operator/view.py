@@ -3,6 +3,11 @@
 The live view uses ``rich`` (the ``operator`` extra) when it is installed and stdout is a terminal,
 and otherwise reprints the plain text after each refresh (clearing the screen on a terminal), so
 ``--watch`` works in a pipe, a log and under ``tmux`` alike.
+
+A bridge that stops answering never leaves its last figures on the screen as if they were current:
+a refresh waits at most :data:`REFRESH_WAIT_S` for its answer, and once one went unanswered every
+line of the last answer is marked stale under a header that says how long the bridge has been
+silent (about 3 s after its last answer at the default interval of 1 s).
 """
 
 from __future__ import annotations
@@ -19,6 +24,9 @@ from lavlink.operator.protocol import AUTOPILOTS, StatusInfo, ThreatInfo, status
 
 #: HEARTBEAT.custom_mode names by autopilot (ArduPlane's mode numbers: not in the common dialect)
 MODES = {MAV_AUTOPILOT_ARDUPILOTMEGA: {0: "MANUAL", 5: "FBWA", 10: "AUTO", 11: "RTL", 12: "LOITER", 15: "GUIDED"}}
+REFRESH_WAIT_S = 2.0            # a refresh unanswered this long marks the figures shown stale
+ORIGINS = {"--target": "from --target", "config": "from the config's [target]",
+           "restored": "restored from the last run", "operator": "set by lavlink target"}
 
 
 def _num(value: float | None, fmt: str, unit: str = "", none: str = "-") -> str:
@@ -39,30 +47,49 @@ def threat_table(threats: Sequence[ThreatInfo]) -> str:
     return "\n".join("  ".join(c.ljust(w) for c, w in zip(r, widths)).rstrip() for r in rows)
 
 
-def status_text(info: StatusInfo, connect: str) -> str:
-    """``lavlink status`` in plain text: links, vehicle, threats, the plan, the recent cycles, counters."""
-    j = status_json(info, connect)
-    b, links, v, counts = j["bridge"], j["links"], j["vehicle"], j["counts"]
-    f = info.fields
-    ap = int(f["autopilot"])
-    mode = MODES.get(ap, {}).get(int(f["custom_mode"]), f"mode {int(f['custom_mode'])}")
-    lines = [f"bridge    {connect}: up {b['uptime_s']:.0f} s, {b['state']}"
-             f"{', mirroring threats into the fence' if b['fence_mirror'] else ''}",
-             f"links     listen {'signed' if links['listen_signed'] else 'UNSIGNED'}, vehicle "
-             f"{'signed' if links['vehicle_signed'] else 'unsigned'}; vehicle heartbeat "
-             + ("none yet" if links["heartbeat_age_s"] is None else f"{links['heartbeat_age_s']:.1f} s ago")
-             + ("  VEHICLE LOST" if links["vehicle_lost"] else "")]
+def target_line(t: dict[str, Any] | None) -> str:
+    """The target, where it came from, and the last run's target when --target replaced it."""
+    if t is None:
+        return "target    none"
+    line = f"target    {t['lat_deg']:.6f}, {t['lon_deg']:.6f}"
+    origin = ORIGINS.get(t.get("origin") or "")
+    saved = t.get("saved_not_used")
+    if saved is not None:
+        line += (f" ({origin or 'from --target'}; the last run's target {saved['lat_deg']:.6f}, "
+                 f"{saved['lon_deg']:.6f} was NOT restored)")
+    elif origin:
+        line += f" ({origin})"
+    return line
+
+
+def vehicle_lines(v: dict[str, Any], links: dict[str, Any], target: dict[str, Any] | None,
+                  plan: dict[str, Any] | None, autopilot: int, custom_mode: int) -> list[str]:
+    """One vehicle's lines: its link, position, target and the plan it holds."""
+    mode = MODES.get(autopilot, {}).get(custom_mode, f"mode {custom_mode}")
+    age = links["heartbeat_age_s"]
+    lines = [f"vehicle   link {'signed' if links['vehicle_signed'] else 'unsigned'}; heartbeat "
+             + ("none yet" if age is None else f"{age:.1f} s ago") + ("  VEHICLE LOST" if links["vehicle_lost"] else "")]
+    name = AUTOPILOTS.get(autopilot, str(autopilot))
     if v["lat_deg"] is not None:
         item = "" if v["mission_current"] is None else f", item {v['mission_current']}"
-        lines.append(f"vehicle   {AUTOPILOTS.get(ap, str(ap))} {mode}, {v['lat_deg']:.6f}, {v['lon_deg']:.6f}, "
-                     f"{v['rel_alt_m']:.0f} m{item}")
+        lines.append(f"          {name} {mode}, {v['lat_deg']:.6f}, {v['lon_deg']:.6f}, {v['rel_alt_m']:.0f} m{item}")
     else:
-        lines.append(f"vehicle   {AUTOPILOTS.get(ap, str(ap))}, no position yet")
-    t = j["target"]
-    lines.append(f"target    {t['lat_deg']:.6f}, {t['lon_deg']:.6f}" if t else "target    none")
-    p = j["plan"]
-    lines.append(f"plan      cycle {p['cycle']}: {p['items']} items, cost {_num(p['cost'], '.1f')}" if p
+        lines.append(f"          {name}, no position yet")
+    lines.append(target_line(target))
+    lines.append(f"plan      cycle {plan['cycle']}: {plan['items']} items, cost {_num(plan['cost'], '.1f')}" if plan
                  else "plan      none on the vehicle")
+    return lines
+
+
+def status_text(info: StatusInfo, connect: str) -> str:
+    """``lavlink status`` in plain text: the bridge, the vehicle, threats, recent cycles, counters."""
+    j = status_json(info, connect)
+    b, counts = j["bridge"], j["counts"]
+    f = info.fields
+    lines = [f"bridge    {connect}: up {b['uptime_s']:.0f} s, {b['state']}, listen link "
+             f"{'signed' if j['links']['listen_signed'] else 'UNSIGNED'}"
+             f"{', mirroring threats into the fence' if b['fence_mirror'] else ''}"]
+    lines += vehicle_lines(j["vehicle"], j["links"], j["target"], j["plan"], int(f["autopilot"]), int(f["custom_mode"]))
     threats = info.threats or ()
     lines.append(f"threats   {len(threats)}")
     if threats:
@@ -81,6 +108,13 @@ def status_text(info: StatusInfo, connect: str) -> str:
     return "\n".join(lines)
 
 
+def stale_text(text: str, silent_s: float, since_wall: float) -> str:
+    """The last answer's ``text`` marked as what it is: figures from ``silent_s`` ago."""
+    head = (f"STALE: the bridge has been silent for {silent_s:.0f} s (last answer at "
+            f"{time.strftime('%H:%M:%S', time.localtime(since_wall))}); the figures below are from then, NOT current")
+    return "\n".join([head, *(f"stale | {line}" for line in text.splitlines())])
+
+
 def _rich_live() -> Any:
     try:
         from rich.console import Console
@@ -96,28 +130,44 @@ def _rich_live() -> Any:
 
 def watch(client: Any, interval_s: float, timeout_s: float, *, count: int | None = None,
           as_json: bool = False) -> int:
-    """Refresh the status every ``interval_s`` until Ctrl-C (or ``count`` refreshes); 0, or 1 when the
-    bridge stopped answering."""
-    from lavlink.operator.client import BridgeTimeout
+    """Refresh the status every ``interval_s`` until Ctrl-C (or ``count`` refreshes). 0; 1 when the
+    bridge never answered, or (with ``count``) stopped answering."""
+    from lavlink.operator.client import BridgeTimeout, NoAnswer
 
     live = None if as_json else _rich_live()
     refreshed = 0
+    last: tuple[str, float, float] | None = None      # the last answer's text, and when (monotonic, wall)
+    failure = ""
+    # one refresh waits at most this long (the bridge answers in milliseconds; a lost request is
+    # sent again after a second), so that a silence shows as one within about 3 s
+    wait_s = min(timeout_s, REFRESH_WAIT_S)
     try:
         if live is not None:
             live[0].start()
         while count is None or refreshed < count:
             started = time.monotonic()
+            clock = time.strftime("%H:%M:%S")
+            if failure:
+                client.retry()
             try:
-                info = client.status(timeout_s)
-            except BridgeTimeout as exc:
-                text = f"{time.strftime('%H:%M:%S')}  {exc}"
+                info = client.status(wait_s)
+            except (BridgeTimeout, NoAnswer) as exc:
+                failure = str(exc)
                 if count is not None:
-                    print(text, file=sys.stderr)
+                    print(f"{clock}  {failure}", file=sys.stderr)
                     return 1
+                silent = time.monotonic() - last[1] if last is not None else 0.0
+                if last is None:
+                    text = json.dumps({"error": failure}) if as_json else f"{clock}  {failure}"
+                elif as_json:
+                    text = json.dumps({"stale": True, "silent_s": round(silent, 1), "error": failure})
+                else:
+                    text = f"{clock}  {stale_text(last[0], silent, last[2])}"
             else:
+                failure = ""
                 text = json.dumps(status_json(info, client.url)) if as_json else \
-                    f"{time.strftime('%H:%M:%S')}  lavlink status (every {interval_s:g} s, Ctrl-C ends)\n" + \
-                    status_text(info, client.url)
+                    f"{clock}  lavlink status (every {interval_s:g} s, Ctrl-C ends)\n" + status_text(info, client.url)
+                last = (text, time.monotonic(), time.time())
             if live is not None:
                 live[0].update(live[1](text), refresh=True)
             else:
@@ -129,7 +179,12 @@ def watch(client: Any, interval_s: float, timeout_s: float, *, count: int | None
                 break
             time.sleep(max(0.0, interval_s - (time.monotonic() - started)))
     except KeyboardInterrupt:
-        pass
+        if last is None:
+            if live is not None:
+                live[0].stop()
+                live = None
+            print(f"lavlink: {failure or 'stopped before the bridge answered'}", file=sys.stderr)
+            return 1
     finally:
         if live is not None:
             live[0].stop()
