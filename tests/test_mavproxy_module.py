@@ -118,16 +118,21 @@ def layout(tmp_path: Path) -> Iterator[tuple[Bridge, Console, MavLink]]:
         vehicle.stop()
 
 
-def test_headless_mavproxy_sends_a_threat_and_prints_the_bridges_replan(layout: tuple[Bridge, Console, MavLink]) -> None:
+def test_headless_mavproxy_sends_a_threat_and_prints_the_bridges_replan(layout: tuple[Bridge, Console, MavLink],
+                                                                       tmp_path: Path) -> None:
     bridge, console, gcs = layout
     relayed = gcs.subscribe()
     # MAVProxy's own signing key from the passphrase: the key lavlink keygen --passphrase wrote
     console.send("set allow_unsigned 1")     # the SITL vehicle does not sign
     # MAVProxy 1.8.75 re-packs what its outputs send when its master signs (mavfwd_signing), and its
-    # main loop dies on a message it cannot pack: the bridge's LAV_PLAN_STATUS (README, layouts)
-    console.send("set mavfwd_signing 0")
+    # main loop dies on a message it cannot pack: the bridge's LAV_PLAN_STATUS. The module sees the
+    # master signing and turns mavfwd_signing off, saying why (the operator types nothing else)
     console.send(f"signing key {PASSPHRASE}")
     assert console.wait_for("Setup signing key", 10.0), "\n".join(console.lines)
+    assert console.wait_for("lav: MAVProxy now signs its master link", 5.0), "\n".join(console.lines)
+    mark = len(console.lines)
+    console.send("set mavfwd_signing")
+    assert console.wait_for("mavfwd_signing", 5.0, mark) and "False" in console.wait_for("mavfwd_signing", 1.0, mark)
     console.send("lav connect")
     assert console.wait_for("lav: bridge link", 10.0)
     lat, lon = geo(10_000.0, 0.0)
@@ -151,6 +156,23 @@ def test_headless_mavproxy_sends_a_threat_and_prints_the_bridges_replan(layout: 
     assert console.wait_for("lav:255:1", 10.0, mark)
     console.send("lav status")
     assert console.wait_for("plan      cycle", 10.0, mark)
+    # MAVProxy forwarded every LAV_PLAN_STATUS since the signing key without dying: the bridge still
+    # hears the vehicle through it
+    assert bridge.snapshot().vehicle_lost is False and console.proc.poll() is None
+    # `lav` alone lists every command, set and connect included
+    mark = len(console.lines)
+    console.send("lav")
+    assert console.wait_for("lav set connect URL | keyfile FILE", 5.0, mark) and console.wait_for("lav connect", 1.0, mark)
+    # a new keyfile takes effect at once (no `lav connect`): the bridge ignores that key, said within 3 s
+    wrong = tmp_path / "wrong.key"
+    write_key(wrong, passphrase_key("another-passphrase-entirely-of-length"))
+    mark = len(console.lines)
+    console.send(f"lav set keyfile {wrong}")
+    assert console.wait_for("lav: keyfile is now", 5.0, mark), "\n".join(console.lines[mark:])
+    asked = time.monotonic()
+    console.send("lav threat list")
+    line = console.wait_for("is the keyfile (or MAVProxy's signing key) the bridge's key?", 10.0, mark)
+    assert line is not None and time.monotonic() - asked < 4.0, "\n".join(console.lines[mark:])
 
 
 class FakeMap:

@@ -197,8 +197,7 @@ class Bridge:
         self.missions = MissionLink(self.vehicle_link, ids.vehicle_system, ids.vehicle_component,
                                     TransferConfig(m.timeout_s, m.item_timeout_s, m.retries))
         self.core = BridgeCore(config, target)
-        self._world_file = self._open_world_file(target)
-        self._kept = kept(self.core.world)
+        self._world_file = self._open_world_file(target)     # and self._kept: the picture on disk
         self._saved_at = -math.inf
         self._inbox: queue.Queue[tuple[str, Any]] = queue.Queue(maxsize=lim.inbox)
         self._limiter = SourceRateLimiter(lim.source_rate_hz, lim.source_burst)
@@ -262,7 +261,7 @@ class Bridge:
     def _open_world_file(self, explicit: TargetConfig | None) -> WorldFile | None:
         """The threat picture file, restored now; ``--target`` wins over the saved target (persist.py).
         What was restored is logged by start(), once the links are up: not before a busy port fails."""
-        world_file, self._target_choice, self._restart_lines = open_world_file(
+        world_file, self._target_choice, self._restart_lines, self._kept = open_world_file(
             self.config, self.core, explicit, self.clock(), time.time())
         return world_file
 

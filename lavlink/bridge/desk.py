@@ -496,7 +496,8 @@ def cycle_text(outcome: Any, limit: int = CYCLE_TEXT_CHARS) -> str:
         parts.append(f"{len(m.items)} items {outcome.upload.name}")
     note = f"; {outcome.note}" if outcome.note else ""
     triggers = f" ({', '.join(outcome.job.reasons)})"
-    for text in (f"{head}, {', '.join(parts)}{note}{triggers}", f"{head}, {', '.join(parts)}{note}", f"{head}{note}"):
+    figures = f", {', '.join(parts)}"
+    for text in (f"{head}{figures}{note}{triggers}", f"{head}{figures}{note}", f"{head}{note}{triggers}", f"{head}{note}"):
         if len(text) <= limit:
             return text
     return text[:limit - 3] + "..."

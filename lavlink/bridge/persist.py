@@ -146,12 +146,13 @@ def _target(config: Any) -> Target | None:
     return None if config is None else Target(config.lat, config.lon, config.alt_m, config.loiter_radius_m)
 
 
-def open_world_file(config: Any, core: Any, explicit: Any, now_s: float,
-                    wall_s: float) -> tuple[WorldFile | None, TargetChoice, list[tuple[int, str]]]:
+def open_world_file(config: Any, core: Any, explicit: Any, now_s: float, wall_s: float
+                    ) -> tuple[WorldFile | None, TargetChoice, list[tuple[int, str]], tuple[Any, Any]]:
     """The bridge's threat picture file (in ``security.state_dir``, or beside the key file), its
     picture restored into ``core`` with the target :func:`choose_target` picks (``explicit``: the
-    ``--target`` TargetConfig or None); and what to log about it once the bridge's links are up, as
-    (level, text) pairs."""
+    ``--target`` TargetConfig or None); what to log about it once the bridge's links are up, as
+    (level, text) pairs; and the picture the file holds (:func:`kept`'s form), so that a picture
+    that differs from it already (--target won) is written at the first chance."""
     from lavlink.bridge.reports import restart_lines
 
     sec = config.security
@@ -161,4 +162,5 @@ def open_world_file(config: Any, core: Any, explicit: Any, now_s: float,
     choice = choose_target(_target(explicit), _target(config.target), restored.target if restored else None)
     if restored is not None:
         core.restore(restored.threats, choice.target if choice.origin == ORIGIN_RESTORED else None)
-    return world_file, choice, restart_lines(folder, world_file.path if world_file else None, restored, choice)
+    on_disk = (restored.threats, restored.target) if restored is not None else ((), None)
+    return world_file, choice, restart_lines(folder, world_file.path if world_file else None, restored, choice), on_disk

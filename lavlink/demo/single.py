@@ -151,7 +151,11 @@ def run_demo(out: Path, options: DemoOptions | None = None) -> int:
         bridge.stop()
         vehicle.stop()
     (out / "summary.json").write_text(json.dumps(summary, indent=1))
-    _figure(bridge, timeline, scenario.target, km, out / "track.png")
+    routes = [np.vstack([start_en_m(o.problem), o.mission.route_en_m]) for o in bridge.snapshot().outcomes
+              if o.on_vehicle and o.problem is not None and o.mission is not None]
+    fig = track_figure(timeline, routes, scenario.target, km)
+    fig.savefig(out / "track.png", dpi=100, bbox_inches="tight")
+    plt.close(fig)
     print(json.dumps({k: summary[k] for k in ("vehicle_profile", "arrived", "replans", "uploads_accepted", "planning_ms",
                                                "upload_ms", "items", "mission_checks", "mission_restores",
                                                "min_clearance_m")}, indent=1))
@@ -232,35 +236,42 @@ def _summary(bridge: Bridge, timeline: _Timeline, opts: DemoOptions, wall_s: flo
     }
 
 
-def _figure(bridge: Bridge, timeline: _Timeline, target: tuple[float, float], km: float, out: Path) -> None:
+def track_figure(timeline: _Timeline, routes: list[np.ndarray], target: tuple[float, float], km: float) -> Any:
+    """The flown track over the threats, with every mission the vehicle ACCEPTED (``routes``: the
+    vehicle's position at upload, then the mission's waypoints, in metres east/north of home); every
+    mark is in the legend. A threat that moved is drawn where it was (dashed) and where it went."""
     fig, ax = plt.subplots(figsize=(8, 8))
+    labels = {"now": "threat", "before": "threat before it moved (dashed)"}
     for tid, states in timeline.threats.items():
         for i, (_, e, n, r) in enumerate(states):
             last = i == len(states) - 1
             ax.add_patch(Circle((e / km, n / km), r / km, facecolor="tab:red" if last else "none",
-                                alpha=0.25 if last else 0.6, edgecolor="darkred", ls="-" if last else "--"))
+                                alpha=0.25 if last else 0.6, edgecolor="darkred", ls="-" if last else "--",
+                                label=labels.pop("now" if last else "before", None)))
             if last:
                 ax.annotate(str(tid), (e / km, n / km), ha="center", va="center", fontsize=8, color="darkred")
-    for o in bridge.snapshot().outcomes:
-        if o.on_vehicle and o.problem is not None and o.mission is not None:
-            wp = np.vstack([start_en_m(o.problem), o.mission.route_en_m]) / km
-            ax.plot(wp[:, 0], wp[:, 1], color="tab:blue", alpha=0.35, lw=0.8, marker=".", ms=3)
+    for i, route in enumerate(routes):
+        wp = route / km
+        ax.plot(wp[:, 0], wp[:, 1], color="tab:blue", alpha=0.7, lw=1.3, marker=".", ms=4,
+                label="uploaded mission (one per replan)" if i == 0 else None)
     track = np.array(timeline.track)
     if len(track):
         ax.plot(track[:, 1] / km, track[:, 2] / km, color="k", lw=2, label="flown track")
+    marked = False
     for t, text in timeline.events:
         i = int(np.searchsorted(track[:, 0], t)) if len(track) else 0
         if len(track) and i < len(track):
-            ax.plot(track[i, 1] / km, track[i, 2] / km, "o", color="tab:orange", ms=6)
+            ax.plot(track[i, 1] / km, track[i, 2] / km, "o", color="tab:orange", ms=6, ls="none",
+                    label=None if marked else "event (threat added, moved, ...)")
+            marked = True
             ax.annotate(text, (track[i, 1] / km, track[i, 2] / km), fontsize=7, xytext=(5, -10),
                         textcoords="offset points")
-    ax.plot(0, 0, "k^", ms=8)
-    ax.plot(*target, "k*", ms=12)
+    ax.plot(0, 0, "k^", ms=8, ls="none", label="home")
+    ax.plot(*target, "k*", ms=12, ls="none", label="target")
     ax.set_aspect("equal")
     ax.set_xlabel("east of home (km)")
     ax.set_ylabel("north of home (km)")
-    ax.set_title("lavlink demo: flown track (black), uploaded missions (blue), threats (red)")
+    ax.set_title("lavlink demo: the flown track, the uploaded missions and the threats")
     ax.grid(alpha=0.3)
-    ax.legend(loc="upper left")
-    fig.savefig(out, dpi=100, bbox_inches="tight")
-    plt.close(fig)
+    ax.legend(loc="upper left", fontsize=8)
+    return fig

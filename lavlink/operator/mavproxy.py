@@ -11,7 +11,12 @@ Commands (the arguments of ``lavlink threat|target|status``, without the link op
     lav threat move ID LAT LON | remove ID | clear | list | load FILE
     lav target LAT LON [--alt M] [--loiter-radius M]
     lav status
-    lav set connect URL | keyfile FILE | sysid N | relay 0/1 | wp_refresh 0/1    (then: lav connect)
+    lav set connect URL | keyfile FILE | sysid N | relay 0/1 | wp_refresh 0/1 | timeout S | fwd_guard 0/1
+    lav connect [URL]
+    lav                       (this list, and the settings in use)
+
+A change of ``connect``, ``keyfile`` or ``sysid`` takes effect at once: an open link to the bridge
+is opened again with it, and the module says so.
 
 The module keeps **its own link to the bridge's listen link** (``connect``, default
 ``udpout:127.0.0.1:14560``), signed with the bridge's key: ``keyfile``, or else the key of
@@ -20,7 +25,18 @@ writes), or else unsigned (for a bridge's ``security.local_listen``). MAVProxy's
 used for it: MAVProxy signs its master links only, and forwards nothing from one output to another.
 
 On the console it prints the answers to its commands, the bridge's STATUSTEXT lines and its
-LAV_PLAN_STATUS changes. With ``relay`` on (the default) it copies the bridge's STATUSTEXT and
+LAV_PLAN_STATUS changes. A bridge that cannot be answering (nothing listens on the port, another
+key, silence) is said within seconds, with the reason (:mod:`lavlink.operator.reachability`).
+
+**MAVProxy's signing and the bridge.** With a signed master (``signing key WORD``, ``signing
+setup``), MAVProxy 1.8 re-packs every unsigned frame an output sends before it forwards it to the
+master (``mavfwd_signing``, in ``MAVProxy/mavproxy.py``'s slave forwarding). It cannot pack a
+message its dialect does not know, such as the bridge's LAV_PLAN_STATUS on the vehicle link: its
+main loop dies (``NotImplementedError: MAVLink_message cannot be serialized directly``), the bridge
+reports VEHICLE LOST and MAVProxy hangs. With ``fwd_guard`` on (the default) the module sees the
+master signing while ``mavfwd_signing`` is on, sets ``mavfwd_signing 0`` and says why: frames from
+the outputs then reach the vehicle unsigned, so a vehicle that *requires* signing needs the bridge's
+vehicle link to sign itself (``security.sign_vehicle = true`` with the vehicle's key). With ``relay`` on (the default) it copies the bridge's STATUSTEXT and
 LAV_PLAN_STATUS to MAVProxy's outputs (``--out``), unsigned and with the bridge's ids, so that a GCS
 behind MAVProxy sees the bridge's reports. With ``wp_refresh`` on (the default) a replan the vehicle
 ACCEPTED makes MAVProxy download the mission again (``wp list``), so its map and ``wp`` show the
@@ -50,7 +66,8 @@ from lavlink.mavlink.dialects.lavlink_v20 import (
     MAV_CMD_NAV_WAYPOINT,
 )
 from lavlink.mavlink.statustext import StatusTextAssembler
-from lavlink.operator.client import DEFAULT_CONNECT, DEFAULT_SYSID, OPERATOR_LINK_ID
+from lavlink.operator.defaults import DEFAULT_CONNECT, DEFAULT_SYSID, OPERATOR_LINK_ID
+from lavlink.operator.reachability import Reachability, Seen, host_of, probe_for
 from lavlink.operator.protocol import (
     CommandExchange,
     ListExchange,
@@ -65,6 +82,14 @@ THREAT_LAYER, PLAN_LAYER = "LavlinkThreats", "LavlinkPlan"
 THREAT_COLOUR, PLAN_COLOUR = (255, 64, 0), (255, 0, 255)
 MAP_REFRESH_S = 2.0            # the threat picture is asked for this often while a map is loaded
 EXCHANGE_TIMEOUT_S = 30.0
+GUARD_EVERY_S = 0.5            # how often the forwarding guard looks at MAVProxy's signing
+USAGE = """lav: the lavlink bridge (module lavlink.operator.mavproxy)
+  lav threat add ID LAT LON RADIUS_M [--degree D] [--vel NORTH,EAST] [--ttl S]   (degrees, metres, m/s, s)
+  lav threat move ID LAT LON | remove ID | clear | list | load FILE
+  lav target LAT LON [--alt M] [--loiter-radius M]
+  lav status
+  lav set connect URL | keyfile FILE | sysid N | relay 0|1 | wp_refresh 0|1 | timeout S | fwd_guard 0|1
+  lav connect [URL]          (re)open the link to the bridge; set connect/keyfile/sysid do it too"""
 MAX_PER_IDLE = 200             # messages handled per idle task call: MAVProxy's loop must keep turning
 NAV_COMMANDS = (MAV_CMD_NAV_WAYPOINT, MAV_CMD_NAV_LOITER_UNLIM, MAV_CMD_NAV_LOITER_TURNS, MAV_CMD_NAV_LOITER_TIME,
                 MAV_CMD_NAV_LAND, MAV_CMD_NAV_LOITER_TO_ALT)    # the points of the route
@@ -128,11 +153,19 @@ def _module_class() -> type:
             super().__init__(mpstate, "lavlink", "lavlink bridge: threats, target, status", public=True)
             self.lav_settings = mp_settings.MPSettings([
                 ("connect", str, DEFAULT_CONNECT), ("keyfile", str, ""), ("sysid", int, DEFAULT_SYSID),
-                ("relay", bool, True), ("wp_refresh", bool, True), ("timeout", float, EXCHANGE_TIMEOUT_S)])
+                ("relay", bool, True), ("wp_refresh", bool, True), ("timeout", float, EXCHANGE_TIMEOUT_S),
+                ("fwd_guard", bool, True)])
+            self.lav_settings.set_callback(self._setting_changed)
             self.add_command("lav", self.cmd_lav, "lavlink bridge: lav threat|target|status|set|connect",
                              ["<threat|target|status|set|connect>"])
             self.link: Any = None
             self._sub: Any = None
+            self._reach: Any = None
+            self._probe: Any = None
+            self._guard_due = 0.0
+            self._last_why: str | None = None
+            self._quiet_settings = False
+            self._map_list: Any = None       # the map's own threat list request, if one waits
             self._exchanges: list[tuple[Any, float, Callable[[Any], None]]] = []
             self._texts = StatusTextAssembler()
             self._last_plan: tuple[int, int] | None = None
@@ -172,11 +205,28 @@ def _module_class() -> type:
                 self.link = None
                 return False
             self._sub = self.link.subscribe()
-            self._say(f"lav: bridge link {self.lav_settings.connect} "
-                      f"({'signed' if key is not None else 'UNSIGNED: only a bridge local_listen link will answer'})")
+            self._reach = Reachability(self.lav_settings.connect, host_of(self.lav_settings.connect),
+                                       signed=key is not None, key_option="the keyfile (or MAVProxy's signing key)",
+                                       unsigned_option="with no keyfile and no signing key")
+            self._probe = probe_for(self.lav_settings.connect)
+            how = "signed with " + (self.lav_settings.keyfile or "MAVProxy's signing key") if key is not None \
+                else "UNSIGNED: only a bridge local_listen link will answer"
+            self._say(f"lav: bridge link {self.lav_settings.connect} ({how})")
             return True
 
+        def _setting_changed(self, setting: Any) -> None:
+            if setting.name not in ("connect", "keyfile", "sysid") or self._quiet_settings:
+                return
+            if self.link is not None:
+                self._say(f"lav: {setting.name} is now {setting.value!r}: opening the link to the bridge again")
+                self.connect()
+            else:
+                self._say(f"lav: {setting.name} is now {setting.value!r} (the next lav command connects with it)")
+
         def disconnect(self) -> None:
+            if self._probe is not None:
+                self._probe.close()
+                self._probe = None
             if self._sub is not None:
                 self._sub.close()
                 self._sub = None
@@ -191,12 +241,22 @@ def _module_class() -> type:
         # --- commands -------------------------------------------------------------------------------
 
         def cmd_lav(self, args: list[str]) -> None:
-            if args and args[0] == "set":
+            if not args or args[0] in ("help", "-h", "--help"):
+                self._say(USAGE)
+                self._say(f"  now: connect {self.lav_settings.connect}, keyfile {self.lav_settings.keyfile or '-'}"
+                          f" (else MAVProxy's signing key), sysid {self.lav_settings.sysid}, "
+                          f"{'connected' if self.link is not None else 'not connected'}")
+                return
+            if args[0] == "set":
                 self.lav_settings.command(args[1:])
                 return
-            if args and args[0] == "connect":
-                if len(args) > 1:
-                    self.lav_settings.set("connect", args[1])
+            if args[0] == "connect":
+                self._quiet_settings = True         # this very command says what it connects to
+                try:
+                    if len(args) > 1:
+                        self.lav_settings.set("connect", args[1])
+                finally:
+                    self._quiet_settings = False
                 self.connect()
                 return
             try:
@@ -228,19 +288,31 @@ def _module_class() -> type:
             elif ns.threat_command == "clear":
                 cmds = [ThreatCommand(CLEAR)]
             else:
-                from lavlink.operator.files import load_threats
                 from lavlink.foundations.settings import ConfigError
+                from lavlink.operator.files import load_threats, unnumbered
 
                 try:
                     cmds = list(load_threats(ns.file))
                 except ConfigError as exc:
                     self._say(f"lav: {exc}")
                     return
+                if unnumbered(cmds):     # new ids, among those this sender does not use at the bridge
+                    self._add(ListExchange(mav), lambda ex: self._send_numbered(ns.file, cmds, ex.threats))
+                    return
+            self._send_commands(cmds)
+
+        def _send_numbered(self, file: Any, cmds: list[Any], picture: Any) -> None:
+            from lavlink.operator.files import number_threats
+
+            cmds, given = number_threats(cmds, picture, self.lav_settings.sysid)
+            self._say(f"lav: {file}: {len(given)} threats without an id get new ids {', '.join(map(str, given))}")
+            self._send_commands(cmds)
+
+        def _send_commands(self, cmds: list[Any]) -> None:
             for c in cmds:
                 what = c.describe()
-                ex = CommandExchange(c, mav, on_ack=lambda a, what=what: self._say(
-                    f"lav: {what}: {'accepted: ' if a.accepted else 'REJECTED: '}{a.text}"
-                    + ("" if a.accepted else f" ({a.reason})")))
+                ex = CommandExchange(c, self.link.mav, on_ack=lambda a, what=what: self._say(
+                    f"lav: {what}: " + (f"accepted: {a.text}" if a.accepted else f"REJECTED: {a.explanation} ({a.reason})")))
                 self._add(ex, lambda ex: ex.report is not None and self._say(f"lav:   {ex.report.line()}"))
 
         def _add(self, ex: Any, done: Callable[[Any], None]) -> None:
@@ -249,28 +321,77 @@ def _module_class() -> type:
         # --- the idle task (MAVProxy's main loop) ---------------------------------------------------
 
         def idle_task(self) -> None:
+            now = time.monotonic()
+            if now >= self._guard_due:
+                self._guard_due = now + GUARD_EVERY_S
+                self._guard_forwarding()
             if self.link is None:
                 return
-            now = time.monotonic()
             for _ in range(MAX_PER_IDLE):
                 msg = self._sub.get(0)
                 if msg is None:
                     break
+                self._reach.heard(now)
+                self._last_why = None
                 self._on_bridge(msg)
                 for ex, _, _ in self._exchanges:
                     ex.receive(msg, now)
+            if self._exchanges and self._unreachable(now):
+                return
             keep = []
             for ex, deadline, done in self._exchanges:
-                self.link.send_all(ex.poll(now).send)
+                sent = ex.poll(now).send
+                if sent:
+                    self._reach.sent(now)
+                    self.link.send_all(sent)
                 if ex.done:
                     done(ex)
                 elif now > deadline:
-                    self._say(f"lav: no answer from the bridge at {self.lav_settings.connect} within "
-                              f"{self.lav_settings.timeout:g} s")
+                    what = ex.command.describe() if isinstance(ex, CommandExchange) else \
+                        "the threat list" if isinstance(ex, ListExchange) else "the status"
+                    self._say(f"lav: the bridge at {self.lav_settings.connect} answers, but {what} did not settle "
+                              f"within {self.lav_settings.timeout:g} s (lav set timeout S)")
                 else:
                     keep.append((ex, deadline, done))
             self._exchanges = keep
             self._refresh_map(now)
+
+        def _unreachable(self, now: float) -> bool:
+            """The bridge cannot be answering: say why (once), drop what waits for it."""
+            if self._probe is not None and self._reach.heard_s is None:
+                self._probe.poll(now)
+            st = self.link.signing_stats()
+            seen = Seen(wrong_key=st.wrong_key if st is not None else 0,
+                        unsigned=st.unsigned_rejected if st is not None else 0,
+                        refused=self._probe.refused if self._probe is not None else False)
+            why = self._reach.verdict(now, seen)
+            if why is None:
+                return False
+            asked = any(ex is not self._map_list for ex, _, _ in self._exchanges)
+            if asked or why != self._last_why:       # the map's own refreshes say it once
+                self._say(f"lav: {why}")
+            self._last_why = why
+            self._exchanges = []
+            # the next command is judged afresh: the bridge may be up by then
+            self._reach.first_sent_s = self._reach.heard_s = None
+            if self._probe is not None:
+                self._probe.refused = False
+            return True
+
+        def _guard_forwarding(self) -> None:
+            """``set mavfwd_signing 0`` while MAVProxy signs its master (see the module's docstring)."""
+            settings = self.mpstate.settings
+            if not self.lav_settings.fwd_guard or not getattr(settings, "mavfwd_signing", False):
+                return
+            masters = getattr(self.mpstate, "mav_master", None) or []
+            if not any(getattr(getattr(m.mav, "signing", None), "sign_outgoing", False) for m in masters):
+                return
+            settings.set("mavfwd_signing", False)
+            self._say("lav: MAVProxy now signs its master link, and with mavfwd_signing on it would re-sign the "
+                      "bridge's frames from its --out and die on LAV_PLAN_STATUS (a message it cannot pack): "
+                      "set mavfwd_signing 0. Frames from the outputs now reach the vehicle unsigned; a vehicle "
+                      "that requires signing needs the bridge's security.sign_vehicle = true (lav set fwd_guard 0 "
+                      "turns this guard off)")
 
         def _on_bridge(self, msg: Any) -> None:
             kind = msg.get_type()
@@ -317,7 +438,8 @@ def _module_class() -> type:
                 return
             if now >= self._list_due and not any(isinstance(ex, ListExchange) for ex, _, _ in self._exchanges):
                 self._list_due = now + MAP_REFRESH_S
-                self._exchanges.append((ListExchange(self.link.mav), now + MAP_REFRESH_S,
+                self._map_list = ListExchange(self.link.mav)
+                self._exchanges.append((self._map_list, now + MAP_REFRESH_S,
                                         lambda ex: self.drawer.draw_threats(ex.threats)))
             wp = self.module("wp")
             if wp is not None and getattr(wp.wploader, "last_change", None) != self._wp_change:
@@ -352,11 +474,16 @@ def _repack(msg: Any, mav: Any) -> bytes:
 
 
 def _parser() -> argparse.ArgumentParser:
+    """``lav``'s arguments: the operator commands' parsers, and ``set``/``connect``/``help`` so that
+    an unknown command is answered with the whole list (those three are handled before parsing)."""
     from lavlink.operator.cli import _one_line, add_operator_parsers
 
     root = _one_line(argparse.ArgumentParser(prog="lav", add_help=False))
     sub = root.add_subparsers(dest="command", required=True)
     add_operator_parsers(sub, common=argparse.ArgumentParser(add_help=False))
+    sub.add_parser("set", help="a module setting: connect, keyfile, sysid, relay, wp_refresh, timeout, fwd_guard")
+    sub.add_parser("connect", help="(re)open the link to the bridge")
+    sub.add_parser("help", help="the commands and the settings in use")
     return root
 
 

@@ -57,8 +57,9 @@ class Reachability:
     """The verdict on one link to a bridge at ``url`` (``host``: where it should listen)."""
 
     def __init__(self, url: str, host: str | None, *, signed: bool, first_answer_s: float = FIRST_ANSWER_S,
-                 lost_s: float = LOST_S) -> None:
+                 lost_s: float = LOST_S, key_option: str = "--key", unsigned_option: str = "--unsigned") -> None:
         self.url = url
+        self.key, self.unsigned = key_option, unsigned_option
         self.host = host
         self.signed = signed
         self.first_answer_s = first_answer_s
@@ -82,10 +83,10 @@ class Reachability:
         """Why to give up now (one line), or None to keep waiting."""
         if seen.wrong_key:
             return (f"the bridge at {self.url} answers, but its frames are signed with another key "
-                    f"({seen.wrong_key} failed our signature check): --key is not the bridge's key")
+                    f"({seen.wrong_key} failed our signature check): {self.key} is not the bridge's key")
         if seen.unsigned and self.signed and self.heard_s is None:
             return (f"the bridge at {self.url} answers UNSIGNED ({seen.unsigned} frames): is this its "
-                    "security.local_listen link? connect there with --unsigned")
+                    f"security.local_listen link? connect there {self.unsigned}")
         if seen.refused:
             return (f"no bridge at {self.url}: nothing listens on that port (connection refused); "
                     "is the bridge running, and is this its --listen port?")
@@ -102,11 +103,11 @@ class Reachability:
         if self.host is not None and _loopback(self.host):
             if self.signed:
                 return (f"no answer from {self.url} {waited}: something listens there but ignores us; a signed "
-                        "bridge answers only frames signed with its key: is --key the bridge's key?")
+                        f"bridge answers only frames signed with its key: is {self.key} the bridge's key?")
             return (f"no answer from {self.url} {waited}: something listens there but ignores our unsigned "
-                    "frames; a signed bridge answers only frames signed with its key: pass --key")
+                    f"frames; a signed bridge answers only frames signed with its key: give {self.key}")
         return (f"no answer from {self.url} {waited}: no bridge there, a firewall dropping UDP, or our frames "
-                "fail its signature check (is --key the bridge's key?)")
+                f"fail its signature check (is {self.key} the bridge's key?)")
 
 
 class RefusalProbe:

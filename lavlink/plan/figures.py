@@ -1,6 +1,8 @@
 """Figures of plans: threat circles, the straight line, the prior-knowledge band and the path.
 
-What the paper's Figs. 4, 8 and 10 show, in map units. matplotlib runs headless (Agg).
+What the paper's Figs. 4, 8 and 10 show, in the scenario's units (km when a map unit is 1000 m).
+Every mark has its legend entry: start, target, the straight line between them, the threats, the
+search space and each path. matplotlib runs headless (Agg).
 """
 
 from __future__ import annotations
@@ -22,9 +24,9 @@ from lavlink.plan.scenario import Scenario, Threat  # noqa: E402
 
 
 def draw_threats(ax: Axes, threats: Sequence[Threat], *, alpha: float = 0.25, label: bool = True) -> None:
-    for t in threats:
+    for i, t in enumerate(threats):
         ax.add_patch(Circle(t.position, t.radius, facecolor="tab:red", edgecolor="darkred",
-                            alpha=alpha, lw=1))
+                            alpha=alpha, lw=1, label="threat (detection radius)" if i == 0 else None))
         if label:
             ax.annotate(str(t.id), t.position, ha="center", va="center", fontsize=8, color="darkred")
 
@@ -34,7 +36,7 @@ def draw_plan(ax: Axes, scenario: Scenario, result: PlanResult, *, band: bool = 
     """The straight line, the search band (when the result has bounds) and the path."""
     frame = LineFrame.between(scenario.start, scenario.target)
     ps, pf = np.array(scenario.start), np.array(scenario.target)
-    ax.plot(*np.c_[ps, pf], ls="--", color="grey", lw=1)
+    ax.plot(*np.c_[ps, pf], ls="--", color="grey", lw=1, label="straight line, start to target")
     if band:
         lo = frame.decode(result.bounds[:, 0])
         hi = frame.decode(result.bounds[:, 1])
@@ -46,19 +48,31 @@ def draw_plan(ax: Axes, scenario: Scenario, result: PlanResult, *, band: bool = 
                            f"{'' if result.feasible else ' (infeasible)'}")
 
 
+def unit_name(units_m: float) -> str:
+    """What one map unit is, for an axis label."""
+    if units_m == 1000.0:
+        return "km"
+    if units_m == 1.0:
+        return "m"
+    return f"map units of {units_m:g} m"
+
+
 def finish_axes(ax: Axes, scenario: Scenario, title: str) -> None:
-    ax.plot(*scenario.start, "k^", ms=8)
-    ax.plot(*scenario.target, "k*", ms=11)
+    ax.plot(*scenario.start, "k^", ms=8, ls="none", label="start")
+    ax.plot(*scenario.target, "k*", ms=11, ls="none", label="target")
     ax.set_aspect("equal")
-    ax.set_xlabel("x (map units)")
-    ax.set_ylabel("y (map units)")
+    unit = unit_name(scenario.units_m)
+    ax.set_xlabel(f"x ({unit})")
+    ax.set_ylabel(f"y ({unit})")
     ax.set_title(title, fontsize=10)
     ax.grid(alpha=0.3)
-    ax.legend(loc="upper left", fontsize=8)
+    handles, labels = ax.get_legend_handles_labels()
+    once = dict(zip(labels, handles))          # several plans on one axes share the line and the marks
+    ax.legend(once.values(), once.keys(), loc="upper left", fontsize=8)
 
 
-def plot_plan(scenario: Scenario, result: PlanResult | Sequence[PlanResult], out: str | Path) -> Path:
-    """Write a PNG of one or several plans on the scenario; returns the path."""
+def plan_figure(scenario: Scenario, result: PlanResult | Sequence[PlanResult]) -> plt.Figure:
+    """One or several plans on the scenario (the caller closes the figure)."""
     results = [result] if isinstance(result, PlanResult) else list(result)
     fig, ax = plt.subplots(figsize=(7, 7))
     draw_threats(ax, scenario.threats)
@@ -66,6 +80,12 @@ def plot_plan(scenario: Scenario, result: PlanResult | Sequence[PlanResult], out
     for i, r in enumerate(results):
         draw_plan(ax, scenario, r, band=(i == 0), color=colors[i % len(colors)])
     finish_axes(ax, scenario, f"{scenario.name}: planned path{'s' if len(results) > 1 else ''}")
+    return fig
+
+
+def plot_plan(scenario: Scenario, result: PlanResult | Sequence[PlanResult], out: str | Path) -> Path:
+    """Write a PNG of one or several plans on the scenario; returns the path."""
+    fig = plan_figure(scenario, result)
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(out, dpi=110, bbox_inches="tight")
