@@ -42,10 +42,12 @@ def add_bridge_parser(sub: Any) -> None:
     p.add_argument("--vehicle", required=True, help="link to the autopilot, e.g. udpout:127.0.0.1:14550")
     p.add_argument("--listen", required=True, help="where threat sources and GCSs connect, e.g. udpin:0.0.0.0:14560")
     p.add_argument("--config", type=Path, default=None, help="bridge settings (configs/bridge.toml)")
-    p.add_argument("--target", type=parse_latlon, default=None, metavar="LAT,LON")
+    p.add_argument("--target", type=parse_latlon, default=None, metavar="LAT,LON",
+                   help="the target, degrees (e.g. 47.40,8.94); wins over the target the last run saved, "
+                        "which the bridge then names at start")
     p.add_argument("--log", type=Path, default=None, metavar="FILE.tlog",
                    help="telemetry log of both links (what the bridge sent and received)")
-    p.add_argument("--duration", type=float, default=None, help="stop after this many seconds")
+    p.add_argument("--duration", type=float, default=None, metavar="S", help="stop after S seconds (default: at Ctrl-C)")
     p.set_defaults(func=run_bridge)
     add_signing_parser(sub)     # the state the bridge's signed links keep: one registration point
 

@@ -19,7 +19,7 @@ import types
 from pathlib import Path
 from typing import Any, NoReturn
 
-from lavlink.operator.defaults import DEFAULT_CONNECT, DEFAULT_SYSID, DEFAULT_TIMEOUT_S
+from lavlink.operator.defaults import CONNECT_VARIABLE, DEFAULT_CONNECT, DEFAULT_SYSID, DEFAULT_TIMEOUT_S
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
 
@@ -101,7 +101,8 @@ LON = _finite("a longitude in degrees", -180.0, 180.0)
 def _common() -> argparse.ArgumentParser:
     c = argparse.ArgumentParser(add_help=False)
     c.add_argument("--connect", default=DEFAULT_CONNECT, metavar="URL",
-                   help=f"the bridge's listen link (default {DEFAULT_CONNECT})")
+                   help=f"the bridge's listen link (default ${CONNECT_VARIABLE} if set, else udpout:127.0.0.1:14560; "
+                        f"now {DEFAULT_CONNECT})")
     keys = c.add_mutually_exclusive_group()
     keys.add_argument("--key", type=Path, default=None, metavar="FILE", help="the bridge's signing key file")
     keys.add_argument("--config", type=Path, default=None, metavar="BRIDGE.toml",
