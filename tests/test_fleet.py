@@ -323,15 +323,41 @@ def test_a_fleet_of_unreadable_logs_is_reported_and_exits_2(tmp_path: Path, caps
 
 
 def _records(path: Path) -> list[tuple[int, bytes, str, tuple[int, ...]]]:
-    """(µs, frame, type, key) of every frame: key = (replan_count, state) of a LAV_PLAN_STATUS."""
+    """(µs, frame, type, key) of every frame: key = (replan_count, state) of a LAV_PLAN_STATUS, and
+    (system, component, mission_type) of the sender of a MISSION_COUNT."""
     reader = TlogReader(path)
     out = []
     for f in reader.frames():
         msg = reader.decode(f)
         kind = msg.get_type() if msg is not None else ""
-        key = (msg.replan_count, msg.state) if kind == "LAV_PLAN_STATUS" else ()
+        key: tuple[int, ...] = ()
+        if kind == "LAV_PLAN_STATUS":
+            key = (msg.replan_count, msg.state)
+        elif kind == "MISSION_COUNT":
+            key = (msg.get_srcSystem(), msg.get_srcComponent(), msg.mission_type)
         out.append((int(round(f.timestamp_s * 1e6)), f.data, kind, key))
     return out
+
+
+def _overlap(recs: list[tuple[int, bytes, str, tuple[int, ...]]], replayed: dict[int, object],
+             bridge: tuple[int, int]) -> tuple[int, int, int, list[int]]:
+    """A cycle n of a recorded flight whose upload began after its job mark, followed by a
+    LAV_THREAT and then cycle n+1's job mark, both cycles replayed identical to live: (n, the
+    upload's MISSION_COUNT, that LAV_THREAT, n+1's marks). The recorded flight's cycles depend on
+    the machine's load (when each change reached the bridge), so the pair is found, not assumed."""
+    upload = (*bridge, 0)                                    # MAV_MISSION_TYPE_MISSION, sent by the bridge
+    for n in sorted(replayed):
+        if n + 1 not in replayed:
+            continue
+        marks = [i for i, r in enumerate(recs) if r[3] == (n, 1)]
+        marks_next = [i for i, r in enumerate(recs) if r[3] == (n + 1, 1)]
+        if not marks or not marks_next:
+            continue
+        counts = [i for i in range(marks[-1], marks_next[0]) if recs[i][2] == "MISSION_COUNT" and recs[i][3] == upload]
+        threats = [i for i in range(counts[0], marks_next[0]) if recs[i][2] == "LAV_THREAT"] if counts else []
+        if threats:
+            return n, counts[0], threats[-1], marks_next
+    raise AssertionError(f"no cycle of the recorded flight overlaps the next job's mark: replayed cycles {sorted(replayed)}")
 
 
 def test_an_upload_after_the_next_jobs_mark_belongs_to_its_own_cycle(fleet_dir: Path, config: BridgeConfig,
@@ -342,12 +368,11 @@ def test_an_upload_after_the_next_jobs_mark_belongs_to_its_own_cycle(fleet_dir: 
 
     src = fleet_dir / "bridge" / "flight-4.tlog"
     recs = _records(src)
-    n = 2
-    count_at = next(i for i, r in enumerate(recs) if r[2] == "MISSION_COUNT" and
-                    any(q[3] == (n, 1) for q in recs[:i]))                  # cycle n's upload begins
-    mark_next = [i for i, r in enumerate(recs) if r[3] == (n + 1, 1)]       # n+1's marks (both links)
-    trigger = max(i for i, r in enumerate(recs[:mark_next[0]]) if r[2] == "LAV_THREAT")
-    assert count_at < trigger < mark_next[0]
+    before = replay_log(src, config)
+    good = ("identical", "nearly identical")
+    replayed = {r.live.cycle: r for r in before.replans if r.live is not None and r.live_match in good}
+    n, count_at, trigger, mark_next = _overlap(recs, replayed, (config.ids.system, config.ids.component))
+    # cycle n+1's trigger and job marks, moved to just before cycle n's upload begins
     moved = [recs[i] for i in (trigger, *mark_next)]
     rest = [r for i, r in enumerate(recs) if i not in (trigger, *mark_next)]
     at = rest.index(recs[count_at])
@@ -355,10 +380,8 @@ def test_an_upload_after_the_next_jobs_mark_belongs_to_its_own_cycle(fleet_dir: 
     out = tmp_path / "overlapping.tlog"
     out.write_bytes(b"".join(_STAMP.pack(us) + data for us, data, _, _ in reordered))
 
-    before = replay_log(src, config)
     after = replay_log(out, config)
     assert len(after.replans) == len(before.replans)
-    assert after.replans[n - 1].live.cycle == n                             # type: ignore[union-attr]
-    assert after.replans[n - 1].live_match == before.replans[n - 1].live_match
-    assert after.replans[n - 1].live_match in ("identical", "nearly identical")
-    assert after.replans[n].live_match in ("identical", "nearly identical", "different")   # compared, not lost
+    by_cycle = {r.live.cycle: r for r in after.replans if r.live is not None}
+    assert by_cycle[n].live_match == replayed[n].live_match                 # n's upload is still n's
+    assert by_cycle[n + 1].live_match in (*good, "different")               # compared, not lost
