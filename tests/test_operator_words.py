@@ -173,6 +173,16 @@ def test_state_files_go_to_the_users_state_folder_unless_the_config_names_one(tm
     assert load_bridge_config(config).security.state_dir == str(tmp_path / "here")
     monkeypatch.setenv("STATE_DIRECTORY", "/var/lib/lavlink")               # systemd's StateDirectory=
     assert default_state_dir("/etc/lavlink/bridge.key").parent == Path("/var/lib/lavlink")
+    # state the earlier default left beside the key is named at start, not silently left behind
+    from types import SimpleNamespace
+
+    from lavlink.bridge.persist import legacy_state
+
+    (tmp_path / "world.json").write_text("{}")
+    sec = SimpleNamespace(key_file=str(tmp_path / "bridge.key"))
+    assert legacy_state(sec, str(state)) == tmp_path and legacy_state(sec, str(tmp_path)) is None
+    lines = restart_lines(str(state), state / "world.json", None, choose_target(None, None, None), tmp_path)
+    assert any(level == logging.WARNING and f'set security.state_dir = "{tmp_path}"' in text for level, text in lines)
 
 
 # --- 3. the quick start's keygen -------------------------------------------------------------------

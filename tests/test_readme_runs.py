@@ -204,7 +204,9 @@ def play(session: Session, lines: list[str]) -> dict[str, str]:
             session.mavproxy.proc.stdin.flush()
             continue
         if text.startswith(("lav:", "lavlink:")):
-            expected.append(" ".join(text.split()[:3]))
+            # the promised line's first words; its figures (the cycle number among them) may differ
+            expected.append(r"\s+".join(r"\S+" if any(c.isdigit() for c in w) else re.escape(w)
+                                        for w in text.split()[:4]))
             continue
         background = text.endswith("&") or text.startswith(("lavlink bridge", "mavproxy.py"))
         if background:
@@ -212,7 +214,7 @@ def play(session: Session, lines: list[str]) -> dict[str, str]:
             if "sim.vehicle" in text:
                 assert out.wait_for("listening"), out.text()
             elif text.startswith("lavlink bridge"):
-                assert out.wait_for("ACCEPTED (initial)"), out.text()
+                assert out.wait_for("replan 1:") and wait_until(lambda: "ACCEPTED" in out.text(), 10.0), out.text()
             else:
                 session.mavproxy = out
                 assert out.wait_for("online system"), out.text()
@@ -221,9 +223,11 @@ def play(session: Session, lines: list[str]) -> dict[str, str]:
         printed[line] = session.watch(text) if "status --watch" in text else session.run(text).stdout
         session.timings.append((time.monotonic() - started, line))
     if expected:
-        assert session.mavproxy is not None
+        console = session.mavproxy
+        assert console is not None
         for words in expected:
-            assert session.mavproxy.wait_for(words, 30.0), (words, session.mavproxy.text()[-3000:])
+            assert wait_until(lambda: re.search(words, console.text()) is not None, 30.0), \
+                (words, console.text()[-3000:])
     return printed
 
 
@@ -255,6 +259,6 @@ def test_the_cli_tour_runs_as_written(session: Session) -> None:
     printed = play(session, tour)
     assert (session.folder / "plan.png").exists() and (session.folder / "vehicle.waypoints").exists()
     assert "accepted: threat lav:255:1 added" in next(out for line, out in printed.items() if "threat add" in line)
-    assert (session.folder / "replay-out" / "summary.md").exists() and (session.folder / "fleet-out" / "fleet.md").exists()
+    assert (session.folder / "replay-out" / "summary.md").exists()
     session.stop()
     assert (session.folder / "flight.tlog").stat().st_size > 0

@@ -24,6 +24,7 @@ from pathlib import Path
 
 import pytest
 
+from lavlink.bridge.config import load_bridge_config
 from lavlink.cli import main
 from lavlink.mavlink.dialect import load
 from lavlink.mavlink.link import Heartbeat, LinkError, MavLink
@@ -303,7 +304,9 @@ def test_signing_reset_command(tmp_path: Path, capsys: pytest.CaptureFixture[str
     assert main(["keygen", str(key)]) == 0
     config = tmp_path / "bridge.toml"
     config.write_text('[security]\nkey_file = "bridge.key"\n')
-    listen = tmp_path / "bridge.key.listen.signing.json"
+    # no state_dir in the file: the state is in the user's state folder for this key
+    listen = Path(load_bridge_config(config).security.state_dir) / "bridge.key.listen.signing.json"
+    listen.parent.mkdir(parents=True)
     now = wall_ticks()
     SigningState(now, {(1, 250, 190): now + DAY // 2, (1, 251, 190): now}).write(listen)
     capsys.readouterr()

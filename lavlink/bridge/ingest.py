@@ -122,9 +122,10 @@ class Ingestor:
         longitude were swapped (the position then lies within the area)."""
         home = world.home
         limit_km = self.config.limits.area_km
-        if home is None or float(home.distance_m(*pos)) <= limit_km * 1000.0:
+        distance_m = float(home.distance_m(*pos)) if home is not None else 0.0
+        if home is None or distance_m <= limit_km * 1000.0:
             return None
-        detail = f"{float(home.distance_m(*pos)) / 1000.0:.0f} km from home, beyond limits.area_km = {limit_km:g} km"
+        detail = f"{distance_m / 1000.0:.0f} km from home, beyond limits.area_km = {limit_km:g} km"
         lat, lon = pos
         if -90.0 <= lon <= 90.0 and float(home.distance_m(lon, lat)) <= limit_km * 1000.0:
             detail += "; latitude and longitude swapped?"     # swapped, it lies within the area

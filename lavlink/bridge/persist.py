@@ -163,4 +163,21 @@ def open_world_file(config: Any, core: Any, explicit: Any, now_s: float, wall_s:
     if restored is not None:
         core.restore(restored.threats, choice.target if choice.origin == ORIGIN_RESTORED else None)
     on_disk = (restored.threats, restored.target) if restored is not None else ((), None)
-    return world_file, choice, restart_lines(folder, world_file.path if world_file else None, restored, choice), on_disk
+    lines = restart_lines(folder, world_file.path if world_file else None, restored, choice, legacy_state(sec, folder))
+    return world_file, choice, lines, on_disk
+
+
+def legacy_state(security: Any, folder: str) -> Path | None:
+    """The folder of the key file when it holds state files of the earlier default (beside the key)
+    and the configured ``folder`` holds none: the bridge says so at start rather than start afresh
+    in silence (a fresh signing state accepts a minute of replays)."""
+    if not security.key_file or not folder:
+        return None
+    key = Path(security.key_file).expanduser()
+    old, new = key.parent, Path(folder).expanduser()
+    if old.resolve() == new.resolve():
+        return None
+    names = ("world.json", f"{key.name}.listen.signing.json", f"{key.name}.vehicle.signing.json")
+    if any((old / n).exists() for n in names) and not any((new / n).exists() for n in names):
+        return old
+    return None

@@ -60,9 +60,10 @@ def _at(target: Any) -> str:
     return f"{target.lat_deg:.6f},{target.lon_deg:.6f}"
 
 
-def restart_lines(folder: str, path: Any, restored: Any, choice: Any) -> list[tuple[int, str]]:
+def restart_lines(folder: str, path: Any, restored: Any, choice: Any, legacy: Any = None) -> list[tuple[int, str]]:
     """What a starting bridge says about its state and its target, as (logging level, text):
-    where its state files are, what it restored, which target it flies to and why (``choice``: a
+    where its state files are (and ``legacy``: where an earlier default left some), what it
+    restored, which target it flies to and why (``choice``: a
     :class:`lavlink.bridge.persist.TargetChoice`), and a saved target it did not restore."""
     import logging
 
@@ -74,6 +75,10 @@ def restart_lines(folder: str, path: Any, restored: Any, choice: Any) -> list[tu
                                        "would forget every threat)"))
     else:
         lines.append((logging.INFO, f"state files (signing timestamps, the threat picture) in {folder}"))
+    if legacy is not None:
+        lines.append((logging.WARNING, f"state files of an earlier run lie beside the key in {legacy} (the old default) "
+                                       f"and are not used: set security.state_dir = \"{legacy}\" to keep them, "
+                                       f"or move them to {folder}"))
     if restored is not None:
         lines.append((logging.WARNING, f"restored the threat picture of the last run from {path}: "
                                        f"{len(restored.threats)} threats"
