@@ -43,9 +43,11 @@ from lavlink.bridge.fleet import FleetCore, FleetVehicle
 from lavlink.bridge.ingest import SourceRateLimiter
 from lavlink.bridge.intent import Intent
 from lavlink.bridge.links import bridge_links
-from lavlink.bridge.persist import COALESCE_S, WorldFile, kept
+from lavlink.bridge.persist import COALESCE_S, TargetChoice, WorldFile, choose_target, kept, legacy_state
 from lavlink.bridge.planning import PlannerBusy, PlannerTimeout, Stopping, Watchdog, plan_vehicle
 from lavlink.bridge.reports import PlanStatus
+from lavlink.bridge.texts import restart_lines, shutdown_summary
+from lavlink.mavlink.lav_codes import ORIGIN_RESTORED
 from lavlink.bridge.vehicle import BridgeStats, VehicleHooks, VehicleRuntime
 from lavlink.bridge.world import World
 from lavlink.foundations.ratelog import CountingLog
@@ -129,7 +131,9 @@ class Bridge:
         self.tlog = TlogWriter(tlog, clock=lambda: wall0 + (clock() - clock0)) if tlog else None
         self.vehicle_links, self.listen_link = bridge_links(config, urls, listen_url, self.tlog)
         self.fleet = FleetCore(config, target, links=[link.url for link in self.vehicle_links])
-        self._explicit_targets = {v.system for v in self.fleet.vehicles.values() if v.core.world.target is not None}
+        # --target names the target of every vehicle without one of its own in the config
+        self._from_command_line = frozenset(v.system for v in self.fleet.vehicles.values()
+                                            if target is not None and not v.declared.target)
         lim = config.limits
         self._inbox: queue.Queue[tuple[str, Any]] = queue.Queue(maxsize=lim.inbox)
         self._limiter = SourceRateLimiter(lim.source_rate_hz, lim.source_burst)
@@ -140,50 +144,45 @@ class Bridge:
         self._rounds = _Rounds()
         self._watchdog = Watchdog(config.planner.watchdog_s)
         self._quiet_waiters: list[threading.Event] = []   # sync(cycles=True) callers (world thread)
-        self._world_file = self._open_world_file()
-        self._kept = self._picture()
+        self._world_file = self._open_world_file()      # and self._kept: the picture on disk
         self._saved_at = -math.inf
         self._world_worker = Worker(self._world_loop, "bridge-world")
         self._planner_worker = Worker(self._planner_loop, "bridge-planner")
         self._subs: list[Any] = []
         self._started = False
         self.desk = DeskRuntime(self)       # answers to operator tools, the local listen link
+        self.desk.desk.note_target(self._target_choices[self.fleet.primary.system])
 
     # --- lifetime ------------------------------------------------------------------------------------
 
     def _open_world_file(self) -> WorldFile | None:
-        """The threat picture file in ``security.state_dir`` (or beside the key), restored now. A
-        target given at start (``--target``, ``[target]``, ``[[vehicle]] target``) wins over the
-        restored one, and the bridge says which it flies to."""
+        """The threat picture file in ``security.state_dir`` (or beside the key), restored now. Each
+        vehicle's target: ``--target`` > the last run's saved target > the config's (``[target]``,
+        ``[[vehicle]] target``). What was restored is logged by start(), once the links are up: not
+        before a busy port fails."""
         sec = self.config.security
         folder = sec.state_dir or (str(Path(sec.key_file).expanduser().parent) if sec.key_file else "")
-        if not folder:
-            log.warning("the threat picture is not persisted: set security.state_dir (a crash would forget "
-                        "every threat)")
-            return None
-        world_file = WorldFile(Path(folder).expanduser() / "world.json")
+        world_file = WorldFile(Path(folder).expanduser() / "world.json") if folder else None
         restored = world_file.load(self.clock(), time.time(), self.config.adsb.stale_s,
-                                   self.config.threats.max_count)
-        if restored is None:
-            return world_file
+                                   self.config.threats.max_count) if world_file is not None else None
+        saved = restored.targets if restored is not None else {}
+        self._target_choices: dict[int, TargetChoice] = {}
         targets = {}
-        for system, target in restored.targets.items():
-            for v in self.fleet.vehicles.values():
-                if system not in (0, v.system):
-                    continue
-                if v.system in self._explicit_targets:
-                    given = v.core.world.target
-                    log.warning("vehicle %d: the target of the last run (%.6f, %.6f) is NOT restored: the target "
-                                "given at start (%.6f, %.6f) is flown", v.system, target.lat_deg, target.lon_deg,
-                                given.lat_deg, given.lon_deg)  # type: ignore[union-attr]
-                else:
-                    targets[v.system] = target
-                    log.warning("vehicle %d: restored the target of the last run: %.6f, %.6f", v.system,
-                                target.lat_deg, target.lon_deg)
-        self.fleet.restore(restored.threats, targets)
-        log.warning("restored the threat picture of the last run from %s: %d threats%s", world_file.path,
-                    len(restored.threats),
-                    f" ({restored.forgotten} stale ADS-B tracks forgotten)" if restored.forgotten else "")
+        for v in self.fleet.ordered():
+            given = v.core.world.target
+            explicit = v.system in self._from_command_line
+            choice = choose_target(given if explicit else None, None if explicit else given,
+                                   saved.get(v.system, saved.get(0)))
+            self._target_choices[v.system] = choice
+            if choice.origin == ORIGIN_RESTORED:
+                targets[v.system] = choice.target
+        if restored is not None:
+            self.fleet.restore(restored.threats, targets)
+        # what the file holds: a picture that differs already (--target won) is written at the first chance
+        self._kept = kept(World(threats=restored.threats), restored.targets) if restored is not None else self._picture()
+        primary = self._target_choices[self.fleet.primary.system]
+        self._restart_lines = restart_lines(folder, world_file.path if world_file is not None else None, restored,
+                                            primary, legacy_state(sec, folder), self._target_choices)
         return world_file
 
     def _picture(self) -> Any:
@@ -216,6 +215,8 @@ class Bridge:
             for link in opened:
                 link.close()
             raise
+        for level, line in self._restart_lines:
+            log.log(level, "%s", line)
         self._subs = [link.subscribe(into=self._inbox, tag=f"vehicle:{i}") for i, link in enumerate(self.vehicle_links)]
         self._subs.append(self.inbox_subscription(self.listen_link, "listen"))
         self._started = True
@@ -232,14 +233,7 @@ class Bridge:
         self._world_worker.stop()
         self.desk.stop()
         self._save_world(self.clock(), force=True)
-        s = self.snapshot()
-        signing = "; ".join(f"{k}: good {v.good}, unsigned {v.unsigned_rejected}, wrong key {v.wrong_key}, "
-                            f"replayed {v.replayed}, future {v.future}" for k, v in s.signing.items())
-        log.info("bridge stopped: %d vehicles, %d cycles, %d uploads accepted, %d failed, %d errors, "
-                 "%d mission restores; rejected %s; dropped %s; signing %s", len(self.fleet.vehicles), s.cycles,
-                 s.uploads_accepted, s.uploads_failed, s.errors, s.mission_restores,
-                 ", ".join(f"{k} {n}" for k, n in s.rejected.items()) or "none",
-                 ", ".join(f"{k} {n}" for k, n in s.dropped.items()) or "none", signing or "off")
+        log.info("bridge stopped: %s", shutdown_summary(self.snapshot(), len(self.fleet.vehicles)))
         for sub in self._subs:
             sub.close()
         for link in (self.listen_link, *self.vehicle_links):

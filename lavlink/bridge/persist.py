@@ -15,6 +15,11 @@ disk and renamed over the old one (atomic: a crash mid-write leaves the previous
 thread writes it whenever the kept picture changes, at most every :data:`COALESCE_S`, and always
 before it hands a planning job to the mission thread: no plan is ever uploaded that the file does
 not cover.
+
+**A restart and the target** (:func:`choose_target`): a ``--target`` typed for this run wins over
+the target the last run saved, which wins over the config's ``[target]`` (a default, older than
+anything an operator said since). The loser is not silently dropped: the bridge says at start which
+target it flies to and why, and ``lavlink status`` shows a saved target that was not restored.
 """
 
 from __future__ import annotations
@@ -29,6 +34,7 @@ from collections.abc import Mapping
 from typing import Any
 
 from lavlink.bridge.world import Target, ThreatTrack, World
+from lavlink.mavlink.lav_codes import ORIGIN_COMMAND_LINE, ORIGIN_CONFIG, ORIGIN_RESTORED, ORIGIN_UNKNOWN
 
 log = logging.getLogger(__name__)
 
@@ -122,3 +128,42 @@ class WorldFile:
                 raise ValueError(f"target of vehicle {system!r} has invalid numbers")
             targets[int(system)] = Target(*values)
         return Restored(tuple(threats), targets, forgotten)
+
+
+@dataclass(frozen=True)
+class TargetChoice:
+    """The target a (re)started bridge flies to, where it came from (LAV_TARGET_ORIGIN), and the
+    last run's saved target when ``--target`` replaced it."""
+
+    target: Target | None
+    origin: int
+    saved_unused: Target | None = None
+
+
+def choose_target(explicit: Target | None, configured: Target | None, saved: Target | None) -> TargetChoice:
+    """``--target`` > the last run's saved target > the config's ``[target]``."""
+    if explicit is not None:
+        unused = saved if saved is not None and (saved.lat_deg, saved.lon_deg) != (explicit.lat_deg, explicit.lon_deg) \
+            else None
+        return TargetChoice(explicit, ORIGIN_COMMAND_LINE, unused)
+    if saved is not None:
+        return TargetChoice(saved, ORIGIN_RESTORED)
+    if configured is not None:
+        return TargetChoice(configured, ORIGIN_CONFIG)
+    return TargetChoice(None, ORIGIN_UNKNOWN)
+
+
+def legacy_state(security: Any, folder: str) -> Path | None:
+    """The folder of the key file when it holds state files of the earlier default (beside the key)
+    and the configured ``folder`` holds none: the bridge says so at start rather than start afresh
+    in silence (a fresh signing state accepts a minute of replays)."""
+    if not security.key_file or not folder:
+        return None
+    key = Path(security.key_file).expanduser()
+    old, new = key.parent, Path(folder).expanduser()
+    if old.resolve() == new.resolve():
+        return None
+    names = ("world.json", f"{key.name}.listen.signing.json", f"{key.name}.vehicle.signing.json")
+    if any((old / n).exists() for n in names) and not any((new / n).exists() for n in names):
+        return old
+    return None

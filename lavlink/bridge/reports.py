@@ -14,6 +14,7 @@ from typing import Any
 
 from lavlink.bridge.core import CycleOutcome, PlanState
 from lavlink.bridge.px4_rules import refused
+from lavlink.bridge.texts import ms_text
 from lavlink.mavlink.dialects.lavlink_v20 import (
     MAV_SEVERITY_CRITICAL,
     MAV_SEVERITY_INFO,
@@ -96,13 +97,13 @@ def cycle_line(outcome: CycleOutcome, vehicle: str = "") -> tuple[str, int] | No
         m = outcome.mission
         bound = f" (bound +{r.gap_to_bound_pct:.1f} %)" if math.isfinite(r.gap_to_bound_pct) else ""
         sep = separation_text(outcome.separation)
-        text = (f"{head}{threats} threats, cost {r.cost:.1f}{bound}, {outcome.planning_ms:.0f} ms, {len(m.items)} items "
+        text = (f"{head}{threats} threats, cost {r.cost:.1f}{bound}, {ms_text(outcome.planning_ms)}{len(m.items)} items "
                 f"({m.coded_points + m.first_seq} coded) ACCEPTED{', ' + sep if sep else ''}")
         if outcome.note:
             text += f"; {outcome.note}"
         severity = MAV_SEVERITY_INFO if outcome.state == PlanState.ACTIVE else MAV_SEVERITY_WARNING
     elif outcome.state == PlanState.INFEASIBLE:
-        text, severity = f"{head}{threats} threats, INFEASIBLE, last plan kept", MAV_SEVERITY_WARNING
+        text, severity = f"{head}{threats} threats, INFEASIBLE: {outcome.note or 'last plan kept'}", MAV_SEVERITY_WARNING
         if r is not None and r.infeasible_but_free_path_exists:
             text += f"; a threat-free path exists (bound {r.lower_bound:.1f}): the planner missed it"
     elif outcome.state == PlanState.HOLDING:

@@ -42,6 +42,7 @@ from lavlink.bridge.planning import Planned
 from lavlink.bridge.problem import PlanningProblem, build_problem, route_clear, start_en_m
 from lavlink.bridge.px4_rules import param_requests, refusal_before_upload, refusal_note, refused, requirement_notice
 from lavlink.bridge.reports import cycle_line, plan_status
+from lavlink.bridge.texts import infeasible_reason
 from lavlink.bridge.world import World
 from lavlink.mavlink.autopilot import Autopilot
 from lavlink.mavlink.dialects.lavlink_v20 import MAV_CMD_REQUEST_MESSAGE, MAVLINK_MSG_ID_HOME_POSITION
@@ -301,7 +302,7 @@ class VehicleRuntime:
         mission = planned.mission
         if mission is None:
             return CycleOutcome(job=job, state=PlanState.INFEASIBLE, problem=problem, result=result,
-                                planning_ms=ms, note="no feasible path; last plan kept")
+                                planning_ms=ms, note=f"{infeasible_reason(problem, self.config.planner.margin_m)}; last plan kept")
         newer = self.hooks.newer_job()
         if newer is not None and not self._upload_overdue(mission, problem, newer):
             return CycleOutcome(job=job, state=PlanState.SUPERSEDED, problem=problem, result=result,
