@@ -91,7 +91,7 @@ SMALL = '[scenario]\nname = "s"\nstart = [0, 0]\ntarget = [100, 0]\nunits_m = 10
     ([], ("radius = 10", "radius = 1e20"), "threats[0].radius: expected magnitudes"),
     ([], ("radius = 10", "radius = 10\nvelocty = [1, 0]"), "threats[0].velocty: expected one of the keys id, "
                                                            "position, radius, degree, velocity (did you mean 'velocity'?)"),
-    ([], ("[planner]", "[plannr]"), "plannr: expected one of the tables scenario, planner, threats (did you mean 'planner'?)"),
+    ([], ("[planner]", "[plannr]"), "plannr: expected one of the tables scenario, planner, threats, zones (did you mean 'planner'?)"),
     ([], ("n = 6", "n = 6\nevals = 5"), "planner.evals: expected one of the keys"),
     ([], ("evaluations = 300", "evaluations = 0"), "planner.evaluations: expected an integer >= 1, got 0"),
     ([], ("n = 6", "n = 100000"), "planner.n: expected an integer 1..1000"),

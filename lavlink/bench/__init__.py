@@ -20,6 +20,7 @@ EXPERIMENTS: dict[str, str] = {
     "fuzz": "fuzz",
     "soak": "soak",
     "tune": "tune",
+    "zones": "zones",
 }
 ALL: tuple[str, ...] = ("table2", "static", "dynamic")
 

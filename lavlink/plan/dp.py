@@ -31,10 +31,15 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from lavlink.plan import kernels
+from lavlink.plan import kernels, zone_kernels
 from lavlink.plan.geometry import Array
 from lavlink.plan.objective import PathObjective
 from lavlink.plan.optimize import SearchResult, StopReason, as_bounds
+
+
+NO_EXTRA = np.zeros((0, 0, 0))
+#: zone-edge ordinates a band's grid holds per dimension, the nearest to the band's middle
+ZONE_EDGES_IN_BAND = 10     # grid_dp's zone layers in a world without zones (never read)
 
 
 @dataclass(frozen=True)
@@ -71,8 +76,13 @@ def grid_dp(objective: PathObjective, grids: Array, feasible_only: bool = False,
     grids = np.ascontiguousarray(grids, dtype=float)
     if backend == "numba":
         t = objective.table
+        extra, use_extra = NO_EXTRA, False
+        if objective.zones is not None:
+            extra = zone_kernels.zone_layers(grids, t.xs, *objective.zone_segments, *objective.zones.packed, t.k,
+                                             feasible_only)
+            use_extra = True
         idx, cost, fwd, bwd = kernels.grid_dp(grids, t.xs, t.ptr, t.thr, t.ca, t.cc, t.r2, t.deg, t.k,
-                                              feasible_only)
+                                              feasible_only, extra, use_extra)
         return idx, float(cost), fwd, bwd
     return _grid_dp_numpy(objective, grids, feasible_only)
 
@@ -148,8 +158,9 @@ def edge_ordinates(objective: PathObjective, offsets: Array) -> list[Array]:
 
 def free_path_centres(objective: PathObjective, growth: tuple[float | None, ...]) -> list[Array]:
     """The ordinates, at the coded abscissae, of the shortest threat-free paths round the circles
-    (``None``) and round circles grown by ``g`` sagittas ``ΔL² / (8 R)``; paths that turn back or
-    do not exist are left out."""
+    (``None``) and round circles grown by ``g`` sagittas ``ΔL² / (8 R)`` (zones, if any, grown by
+    ``g`` :data:`lavlink.plan.zone_graph.ZONE_GROWTH_STEPS` of ΔL); paths that turn back or do not
+    exist are left out."""
     from lavlink.plan.visibility import shortest_free_paths   # noqa: PLC0415 (visibility imports kernels)
 
     length, n = objective.frame.length, objective.n
@@ -159,11 +170,46 @@ def free_path_centres(objective: PathObjective, growth: tuple[float | None, ...]
     radii = objective.radii
     sets = np.array([radii if g is None else radii + g * delta**2 / (8 * radii) for g in growth]
                     ).reshape(len(growth), -1)
+    if objective.zones is None:
+        paths = shortest_free_paths((0.0, 0.0), (length, 0.0), centres, sets)
+    else:
+        from lavlink.plan.zone_graph import ZONE_GROWTH_STEPS, shortest_free_path_zones   # noqa: PLC0415
+
+        zones = objective.zones
+        paths = [shortest_free_path_zones((0.0, 0.0), (length, 0.0), centres, radii_g,
+                                          zones if g is None else zones.grown(g * ZONE_GROWTH_STEPS * delta))
+                 for g, radii_g in zip(growth, sets)]
     out = []
-    for path in shortest_free_paths((0.0, 0.0), (length, 0.0), centres, sets):
+    for path in paths:
         if path.exists and np.all(np.diff(path.points[:, 0]) >= -1e-9 * length):
             out.append(np.interp(xs, path.points[:, 0], path.points[:, 1]))
     return out
+
+
+def zone_edge_ordinates(objective: PathObjective, hair: float) -> Array:
+    """(n, E) ordinates where each coded abscissa's vertical line meets the zones' grown
+    boundaries (offset edges and corner arcs), each ``hair`` to either side; NaN where a line
+    misses. The optimum runs along straight offset edges with waypoints on them."""
+    zones = objective.zones
+    assert zones is not None
+    xs = objective.frame.abscissae(objective.n)[:, None]
+    poly = zones.kind != 2
+    idx = np.concatenate([np.arange(a, b) for a, b, p in zip(zones.ptr[:-1], zones.ptr[1:], poly) if p] or
+                         [np.zeros(0, dtype=np.int64)])
+    owner = np.repeat(np.arange(zones.count), np.diff(zones.ptr))[idx]
+    nxt = np.where(idx == zones.ptr[owner + 1] - 1, zones.ptr[owner], idx + 1)
+    m = zones.margin[owner]
+    ax, ay, bx, by = zones.vx[idx], zones.vy[idx], zones.vx[nxt], zones.vy[nxt]
+    ex, ey = bx - ax, by - ay
+    norm = np.hypot(ex, ey)
+    ox, oy = ey / norm * m, -ex / norm * m          # the outward normal, as the table is oriented
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = (xs - (ax + ox)) / ex                          # (n, E) along the offset edge
+        on_edge = np.where((t >= 0) & (t <= 1) & (np.abs(ex) > 1e-12 * norm), ay + oy + t * ey, np.nan)
+    reach = m[None, :] ** 2 - (xs - ax) ** 2
+    root = np.sqrt(np.where(reach >= 0, reach, np.nan))
+    values = np.concatenate([on_edge, ay + root, ay - root], axis=1)
+    return np.concatenate([values + hair, values - hair], axis=1)
 
 
 def edge_matrix(objective: PathObjective, offsets: Array, lo: Array, hi: Array) -> Array:
@@ -183,6 +229,17 @@ def edge_matrix(objective: PathObjective, offsets: Array, lo: Array, hi: Array) 
     spans = np.repeat(np.abs(dx) < r, 2 * len(offsets), axis=1)
     ok = spans & (values >= lo[:, None]) & (values <= hi[:, None])
     values = np.where(ok, values, np.inf)
+    if objective.zones is not None:
+        extra = objective.cached("zone_edges", lambda: zone_edge_ordinates(objective, 1e-6 * objective.frame.length))
+        inside = np.isfinite(extra) & (extra >= lo[:, None]) & (extra <= hi[:, None])
+        # among many zones only the edges nearest the band's middle (where the free path runs):
+        # a grid pass costs the square of its points
+        far = np.where(inside, np.abs(extra - ((lo + hi) / 2)[:, None]), np.inf)
+        nearest = np.argsort(far, axis=1)[:, :ZONE_EDGES_IN_BAND]
+        rows = np.arange(extra.shape[0])[:, None]
+        extra, inside = extra[rows, nearest], inside[rows, nearest]
+        values = np.concatenate([values, np.where(inside, extra, np.inf)], axis=1)
+        ok = np.concatenate([ok, inside], axis=1)
     values.sort(axis=1)
     width = int(ok.sum(axis=1).max()) if ok.size else 0
     values = values[:, :width]
@@ -236,6 +293,11 @@ def dp(objective: PathObjective, bounds: Array, options: DPOptions | None = None
     if opts.edge_offsets:
         for j, extra in enumerate(edge_ordinates(objective, np.array(opts.edge_offsets))):
             extra = extra[(extra >= lo[j]) & (extra <= hi[j])]
+            columns[j] = np.unique(np.concatenate([columns[j], extra]))
+    if objective.zones is not None:
+        edges = objective.cached("zone_edges", lambda: zone_edge_ordinates(objective, 1e-6 * length))
+        for j, extra in enumerate(edges):
+            extra = extra[np.isfinite(extra) & (extra >= lo[j]) & (extra <= hi[j])]
             columns[j] = np.unique(np.concatenate([columns[j], extra]))
     if opts.free_path_points:
         for centre in free_path_centres(objective, opts.free_path_growth):
@@ -300,13 +362,19 @@ def band_seed(objective: PathObjective, bounds: Array, grid: int = 15, max_work:
     efwa-pk's in-band check and seed: (ordinates, feasible, work in path evaluations). A band
     whose coarse grid holds no feasible path returns the objective's grid minimum instead (a second
     pass; with ``fallback=False`` the band's middle, unevaluated). The grid
-    is ``grid`` even points per dimension plus the chord-edge ordinates inside the band. ``None``
+    is ``grid`` even points per dimension (in a world with zones crowding towards the band's
+    middle) plus the chord-edge and zone-edge ordinates inside the band. ``None``
     when the work (G² path evaluations' worth per pass, two passes without a feasible path)
     could exceed ``max_work``.
     """
     lo, hi = as_bounds(bounds)
-    grids = np.concatenate([np.linspace(lo, hi, grid, axis=1),
-                            edge_matrix(objective, np.array(DPOptions().edge_offsets), lo, hi)], axis=1)
+    even = np.linspace(lo, hi, grid, axis=1)
+    if objective.zones is not None:
+        # among zones the passages are narrow and the free path (the band's middle) threads them:
+        # the points crowd towards the middle (quadratically), as many as before
+        u = np.linspace(-1.0, 1.0, grid)
+        even = ((lo + hi) / 2)[:, None] + (np.sign(u) * u * u)[None, :] * ((hi - lo) / 2)[:, None]
+    grids = np.concatenate([even, edge_matrix(objective, np.array(DPOptions().edge_offsets), lo, hi)], axis=1)
     per_pass = grids.shape[1] ** 2
     if per_pass > max_work:
         return None
@@ -317,3 +385,43 @@ def band_seed(objective: PathObjective, bounds: Array, grid: int = 15, max_work:
             return (lo + hi) / 2, False, per_pass
         idx, cost, _, _ = grid_dp(objective, grids, False, objective.backend)
     return grids[np.arange(lo.size), idx], feasible, per_pass * (1 if feasible else 2)
+
+
+def box_seed(objective: PathObjective, bounds: Array, grid: int, max_work: float = np.inf
+             ) -> tuple[Array, bool, int] | None:
+    """The best path on one uniform grid of ``grid`` points per dimension over ``bounds``
+    (feasibility first; a second pass minimises the objective if no grid path is feasible): the
+    box's homotopy classes, where the free-path bands fail. (ordinates, feasible, work), or
+    ``None`` when the work (G² path evaluations a pass) could exceed ``max_work``."""
+    lo, hi = as_bounds(bounds)
+    if grid * grid > max_work:
+        return None
+    grids = np.linspace(lo, hi, grid, axis=1)
+    idx, cost, _, _ = grid_dp(objective, grids, True, objective.backend)
+    feasible = bool(np.isfinite(cost))
+    if not feasible:
+        if 2 * grid * grid > max_work:
+            return (lo + hi) / 2, False, grid * grid
+        idx, cost, _, _ = grid_dp(objective, grids, False, objective.backend)
+    return grids[np.arange(lo.size), idx], feasible, grid * grid * (1 if feasible else 2)
+
+
+def refine_seed(objective: PathObjective, bounds: Array, y: Array, passes: int, points: int, half: float,
+                shrink: float) -> tuple[Array, int]:
+    """``passes`` feasible-first grid passes round the feasible path ``y``: ``points`` values across
+    ±``half`` of each ordinate (inside ``bounds``), plus the ordinate itself, ``half`` shrinking by
+    ``shrink`` each pass; the path never gets worse (it is on every grid). (path, work)."""
+    lo, hi = as_bounds(bounds)
+    best = np.asarray(y, dtype=float).copy()
+    best_cost = float(objective(best[None, :])[0])
+    work = 0
+    u = np.linspace(-1.0, 1.0, points)
+    for _ in range(passes):
+        grids = np.clip(best[:, None] + half * u[None, :], lo[:, None], hi[:, None])
+        grids = np.concatenate([grids, best[:, None]], axis=1)
+        idx, cost, _, _ = grid_dp(objective, grids, True, objective.backend)
+        work += grids.shape[1] ** 2
+        if np.isfinite(cost) and cost < best_cost:
+            best, best_cost = grids[np.arange(lo.size), idx], cost
+        half *= shrink
+    return best, work

@@ -1,4 +1,4 @@
-"""Figures of plans: threat circles, the straight line, the prior-knowledge band and the path.
+"""Figures of plans: threat circles, zones, the straight line, the prior-knowledge band and the path.
 
 What the paper's Figs. 4, 8 and 10 show, in map units. matplotlib runs headless (Agg).
 """
@@ -19,6 +19,7 @@ from matplotlib.patches import Circle, Polygon  # noqa: E402
 from lavlink.plan import PlanResult  # noqa: E402
 from lavlink.plan.geometry import LineFrame  # noqa: E402
 from lavlink.plan.scenario import Scenario, Threat  # noqa: E402
+from lavlink.plan.zones import Zone  # noqa: E402
 
 
 def draw_threats(ax: Axes, threats: Sequence[Threat], *, alpha: float = 0.25, label: bool = True) -> None:
@@ -27,6 +28,29 @@ def draw_threats(ax: Axes, threats: Sequence[Threat], *, alpha: float = 0.25, la
                             alpha=alpha, lw=1))
         if label:
             ax.annotate(str(t.id), t.position, ha="center", va="center", fontsize=8, color="darkred")
+
+
+def draw_zones(ax: Axes, zones: Sequence[Zone], *, label: bool = True) -> None:
+    """No-fly zones filled (their margin as a dashed outline round them would clutter: the planner
+    keeps it), the operating area as a thick outline."""
+    for z in zones:
+        if z.is_circle:
+            assert z.centre is not None
+            patch = Circle(z.centre, z.radius)
+        else:
+            patch = Polygon(np.asarray(z.vertices), closed=True)
+        if z.inclusion:
+            patch.set(fill=False, edgecolor="tab:green", lw=2.0, ls="-")
+        else:
+            patch.set(facecolor="tab:gray", edgecolor="black", alpha=0.45, lw=0.8)
+        ax.add_patch(patch)
+        if label and not z.inclusion and not z.is_circle and len(zones) <= 60:
+            cx, cy = np.mean(np.asarray(z.vertices), axis=0)
+            ax.annotate(str(z.name or z.id), (cx, cy), ha="center", va="center", fontsize=7, color="black")
+    if any(z.inclusion for z in zones):
+        ax.plot([], [], color="tab:green", lw=2.0, label="operating area")
+    if any(not z.inclusion for z in zones):
+        ax.add_patch(Polygon(np.zeros((3, 2)), closed=True, facecolor="tab:gray", alpha=0.45, label="no-fly zone"))
 
 
 def draw_plan(ax: Axes, scenario: Scenario, result: PlanResult, *, band: bool = True,
@@ -61,6 +85,7 @@ def plot_plan(scenario: Scenario, result: PlanResult | Sequence[PlanResult], out
     """Write a PNG of one or several plans on the scenario; returns the path."""
     results = [result] if isinstance(result, PlanResult) else list(result)
     fig, ax = plt.subplots(figsize=(7, 7))
+    draw_zones(ax, scenario.zones)
     draw_threats(ax, scenario.threats)
     colors = ["tab:blue", "tab:orange", "tab:purple", "tab:brown"]
     for i, r in enumerate(results):

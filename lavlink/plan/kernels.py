@@ -96,11 +96,13 @@ def path_parts(y: np.ndarray, xs: np.ndarray, ptr: np.ndarray, thr: np.ndarray, 
 @njit(cache=True)
 def layer_costs(i: int, ga: np.ndarray, gb: np.ndarray, xs: np.ndarray, ptr: np.ndarray,
                 thr: np.ndarray, ca: np.ndarray, cc: np.ndarray, r2: np.ndarray, deg: np.ndarray,
-                k: float, feasible_only: bool, out: np.ndarray) -> None:
+                k: float, feasible_only: bool, out: np.ndarray, extra: np.ndarray, use_extra: bool) -> None:
     """Cost of every segment i from ordinate ``ga[a]`` to ``gb[b]`` into ``out[a, b]``.
 
     With ``feasible_only`` a segment that enters a circle costs +inf and its quadrature is skipped
-    (a feasible path's threat cost is 0, so only the length is needed).
+    (a feasible path's threat cost is 0, so only the length is needed). With ``use_extra``,
+    ``extra[i, a, b]`` is added (what zones add: +inf or their weighted penalty, from
+    :func:`lavlink.plan.zone_kernels.zone_layers`); without it the arithmetic is the threats' alone.
     """
     xa = xs[i]
     dx = xs[i + 1] - xa
@@ -126,13 +128,16 @@ def layer_costs(i: int, ga: np.ndarray, gb: np.ndarray, xs: np.ndarray, ptr: np.
                 out[a, b] = np.inf if gated else (1.0 - k) * seg
             else:
                 out[a, b] = k * (threat / 5.0) + (1.0 - k) * seg
+            if use_extra:
+                out[a, b] += extra[i, a, b]
 
 
 @njit(cache=True)
 def grid_dp(grids: np.ndarray, xs: np.ndarray, ptr: np.ndarray, thr: np.ndarray, ca: np.ndarray,
-            cc: np.ndarray, r2: np.ndarray, deg: np.ndarray, k: float, feasible_only: bool
-            ) -> tuple[np.ndarray, float, np.ndarray, np.ndarray]:
-    """Exact minimum over paths whose ordinate j is one of ``grids[j]`` ((n, G), j = 0..n-1).
+            cc: np.ndarray, r2: np.ndarray, deg: np.ndarray, k: float, feasible_only: bool,
+            extra: np.ndarray, use_extra: bool) -> tuple[np.ndarray, float, np.ndarray, np.ndarray]:
+    """Exact minimum over paths whose ordinate j is one of ``grids[j]`` ((n, G), j = 0..n-1);
+    ``extra``/``use_extra``: what zones add to each layer (see :func:`layer_costs`).
 
     Returns (grid index of each ordinate, optimal cost, forward values (n, G), backward values
     (n, G)): ``forward[j, g] + backward[j, g]`` is the cost of the best grid path through node
@@ -145,11 +150,12 @@ def grid_dp(grids: np.ndarray, xs: np.ndarray, ptr: np.ndarray, thr: np.ndarray,
     back = np.empty((n, g), dtype=np.int64)
     # segment 0: start -> layer 0
     first = np.empty((1, g))
-    layer_costs(0, start, grids[0], xs, ptr, thr, ca, cc, r2, deg, k, feasible_only, first)
+    layer_costs(0, start, grids[0], xs, ptr, thr, ca, cc, r2, deg, k, feasible_only, first, extra, use_extra)
     for b in range(g):
         forward[0, b] = first[0, b]
     for i in range(1, n):
-        layer_costs(i, grids[i - 1], grids[i], xs, ptr, thr, ca, cc, r2, deg, k, feasible_only, costs[i])
+        layer_costs(i, grids[i - 1], grids[i], xs, ptr, thr, ca, cc, r2, deg, k, feasible_only, costs[i], extra,
+                    use_extra)
         for b in range(g):
             best = np.inf
             arg = 0
@@ -161,7 +167,7 @@ def grid_dp(grids: np.ndarray, xs: np.ndarray, ptr: np.ndarray, thr: np.ndarray,
             forward[i, b] = best
             back[i, b] = arg
     last = np.empty((g, 1))
-    layer_costs(n, grids[n - 1], start, xs, ptr, thr, ca, cc, r2, deg, k, feasible_only, last)
+    layer_costs(n, grids[n - 1], start, xs, ptr, thr, ca, cc, r2, deg, k, feasible_only, last, extra, use_extra)
     backward = np.empty((n, g))
     best = np.inf
     arg = 0

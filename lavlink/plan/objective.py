@@ -4,6 +4,14 @@
 ``t_k (R_k / d)^4`` along every segment that enters threat ``k``'s circle. A path is feasible when no
 segment enters any circle. Everything is computed in the line frame, where the abscissae are fixed.
 
+Zones (:mod:`lavlink.plan.zones`: polygon no-fly zones, the operating area) are hard constraints
+checked segment by segment: a segment that enters one makes the path infeasible and adds its
+penalty ``J_z`` (the segment's length times one plus the mean depth of its five samples in the
+zone, in units of its along-track length) to the threat term: ``J = k (J_t + J_z) + (1 - k) J_f``.
+A feasible path has ``J_z = 0``, so the SPEC's objective, its certificate and the feasibility-first
+ranking are unchanged; the penalty only orders infeasible paths by how much they intrude. A world
+without zones runs exactly the threat kernels it ran before.
+
 Two implementations compute the same numbers: the numpy one below (``backend="numpy"``, the test
 oracle) and the numba kernels of :mod:`lavlink.plan.kernels` (``backend="numba"``, the default: the
 populations are small, so per-call overhead dominates numpy's cost).
@@ -11,16 +19,19 @@ populations are small, so per-call overhead dominates numpy's cost).
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from functools import cached_property
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from lavlink.plan import kernels
+from lavlink.plan import kernels, zone_kernels
 from lavlink.plan.geometry import Array, LineFrame
 from lavlink.plan.scenario import Threat
+from lavlink.plan.zone_strips import segment_index
+from lavlink.plan.zones import Zone, ZoneTable, penetration, segment_blocked
 
 SAMPLE_FRACTIONS = np.array([0.1, 0.3, 0.5, 0.7, 0.9])
 DISTANCE_EPS = 1e-9
@@ -35,6 +46,7 @@ class CostParts:
     threat_cost: Array
     fuel_cost: Array
     feasible: NDArray[np.bool_]
+    zone_cost: Array | None = None      # J_z (None: a world without zones)
 
 
 @dataclass(frozen=True, eq=False)
@@ -53,18 +65,44 @@ class PathObjective:
     degrees: Array
     k: float = 0.5
     backend: str = "numba"
+    zones: ZoneTable | None = None      # in the line frame (None: no zones)
 
     @classmethod
     def build(cls, start: ArrayLike, target: ArrayLike, threats: Sequence[Threat], n: int,
-              k: float = 0.5, backend: str = "numba") -> PathObjective:
+              k: float = 0.5, backend: str = "numba", zones: ZoneTable | Sequence[Zone] = ()
+              ) -> PathObjective:
+        """``zones``: polygon zones and operating areas in map units (a table or the zones)."""
         if backend not in BACKENDS:
             raise ValueError(f"unknown backend {backend!r}; expected one of {', '.join(BACKENDS)}")
         frame = LineFrame.between(start, target)
         centres = np.array([t.position for t in threats], dtype=float).reshape(-1, 2)
         along, cross = frame.to_frame(centres)
+        table = zones if isinstance(zones, ZoneTable) else ZoneTable.of(zones)
         return cls(frame=frame, n=n, centres_along=along, centres_cross=cross,
                    radii=np.array([t.radius for t in threats], dtype=float),
-                   degrees=np.array([t.degree for t in threats], dtype=float), k=k, backend=backend)
+                   degrees=np.array([t.degree for t in threats], dtype=float), k=k, backend=backend,
+                   zones=table.transformed(frame.to_frame) if table.count else None)
+
+    @cached_property
+    def zone_segments(self) -> tuple[NDArray[np.int64], Array]:
+        """The zones as the coded segments see them (:func:`lavlink.plan.zone_strips.segment_index`),
+        what the compiled kernels take."""
+        assert self.zones is not None
+        return segment_index(self.zones, self._xs)
+
+    def cached(self, name: str, make: Callable[[], Any]) -> Any:
+        """``make()``, computed once per objective (what the planner derives from the world and the
+        coding alone: the zones' edge ordinates of every band's grid)."""
+        store = self.__dict__.setdefault("_derived", {})
+        if name not in store:
+            store[name] = make()
+        return store[name]
+
+    @cached_property
+    def frame_zones(self) -> list[Zone]:
+        """The zones in the line frame as :class:`Zone`\\ s (the numpy oracle's geometry)."""
+        assert self.zones is not None
+        return self.zones.zones()
 
     @cached_property
     def table(self) -> PairTable:
@@ -87,7 +125,7 @@ class PathObjective:
             # the optimisers' hot path: straight to the kernel, no CostParts
             y = np.ascontiguousarray(np.atleast_2d(ordinates), dtype=float)
             self._check_shape(y)
-            cost, _, _, infeasible = self._kernel_parts(y)
+            cost, _, _, infeasible, _ = self._kernel_parts(y)
             return cost, infeasible
         parts = self.parts(ordinates)
         return parts.cost, ~parts.feasible
@@ -129,36 +167,72 @@ class PathObjective:
         y = np.atleast_2d(np.asarray(ordinates, dtype=float))
         self._check_shape(y)
         if self.backend == "numba":
-            cost, threat, fuel, infeasible = self._kernel_parts(np.ascontiguousarray(y))
-            return CostParts(cost=cost, threat_cost=threat, fuel_cost=fuel, feasible=~infeasible)
+            cost, threat, fuel, infeasible, zone = self._kernel_parts(np.ascontiguousarray(y))
+            return CostParts(cost=cost, threat_cost=threat, fuel_cost=fuel, feasible=~infeasible, zone_cost=zone)
         ys = np.zeros((y.shape[0], self.n + 2))
         ys[:, 1:-1] = y
         threat_cost, length, gated = self._segments(self._all_pairs, ys[:, :-1], ys[:, 1:])
         fuel = length.sum(axis=1)
         threat_total = threat_cost.sum(axis=1)
-        return CostParts(cost=self.k * threat_total + (1 - self.k) * fuel, threat_cost=threat_total,
-                         fuel_cost=fuel, feasible=np.asarray(~gated.any(axis=1)))
+        if self.zones is None:
+            return CostParts(cost=self.k * threat_total + (1 - self.k) * fuel, threat_cost=threat_total,
+                             fuel_cost=fuel, feasible=np.asarray(~gated.any(axis=1)))
+        zone_cost, blocked = self._zone_segments_numpy(np.arange(self.n + 1), ys[:, :-1], ys[:, 1:])
+        zone_total = zone_cost.sum(axis=1)
+        return CostParts(cost=self.k * (threat_total + zone_total) + (1 - self.k) * fuel, threat_cost=threat_total,
+                         fuel_cost=fuel, feasible=np.asarray(~(gated.any(axis=1) | blocked.any(axis=1))),
+                         zone_cost=zone_total)
 
-    def _kernel_parts(self, y: Array) -> tuple[Array, Array, Array, NDArray[np.bool_]]:
-        """(cost, threat cost, fuel, infeasible) of a C-contiguous population, by the compiled kernel."""
+    def _kernel_parts(self, y: Array) -> tuple[Array, Array, Array, NDArray[np.bool_], Array | None]:
+        """(cost, threat cost, fuel, infeasible, zone cost) of a C-contiguous population, by the
+        compiled kernels (the zones' only in a world with zones)."""
         t = self.table
         p = y.shape[0]
         cost, threat, fuel = np.empty(p), np.empty(p), np.empty(p)
         infeasible = np.empty(p, dtype=np.bool_)
         kernels.path_parts(y, t.xs, t.ptr, t.thr, t.ca, t.cc, t.r2, t.deg, t.k, cost, threat, fuel,
                            infeasible)
-        return cost, threat, fuel, infeasible
+        if self.zones is None:
+            return cost, threat, fuel, infeasible, None
+        zone = np.empty(p)
+        zone_kernels.path_zones(y, t.xs, *self.zone_segments, *self.zones.packed, zone, infeasible)
+        cost = self.k * (threat + zone) + (1 - self.k) * fuel
+        return cost, threat, fuel, infeasible, zone
+
+    def _zone_segments_numpy(self, segments: NDArray[np.intp], ya: Array, yb: Array) -> tuple[Array, NDArray[np.bool_]]:
+        """(penalty, blocked) of segments ``segments`` from ``ya`` to ``yb`` ((P, S) each), by the
+        reference geometry of :mod:`lavlink.plan.zones`, leg by leg (the oracle)."""
+        xs = self._xs
+        zones = self.frame_zones
+        cost = np.zeros(ya.shape)
+        blocked = np.zeros(ya.shape, dtype=bool)
+        for p in range(ya.shape[0]):
+            for c, i in enumerate(segments):
+                a = np.array([xs[i], ya[p, c]])
+                b = np.array([xs[i + 1], yb[p, c]])
+                for z in zones:
+                    if segment_blocked(z, a, b):
+                        blocked[p, c] = True
+                        samples = [penetration(z, a + s * (b - a)) for s in SAMPLE_FRACTIONS]
+                        cost[p, c] += float(np.hypot(*(b - a))) * (1 + sum(samples) / (5 * (b[0] - a[0])))
+        return cost, blocked
 
     def segment_parts(self, segments: ArrayLike, y_from: ArrayLike, y_to: ArrayLike
                       ) -> tuple[Array, Array, NDArray[np.bool_]]:
-        """Threat cost, length and gate of segments ``i`` from ordinate ``y_from`` at ``x_i`` to
-        ``y_to`` at ``x_i+1`` (0 and n+1 are start and target, whose ordinate is 0).
+        """Threat cost (zone penalties included), length and gate (zones included) of segments ``i``
+        from ordinate ``y_from`` at ``x_i`` to ``y_to`` at ``x_i+1`` (0 and n+1 are start and
+        target, whose ordinate is 0).
 
         ``y_from`` and ``y_to`` are (P, len(segments)); the objective is the sum over segments of
         ``k threat + (1 - k) length``, which is what the exact dynamic programme exploits.
         """
         pairs = self._pairs_of(np.asarray(segments, dtype=np.intp))
-        return self._segments(pairs, np.asarray(y_from, dtype=float), np.asarray(y_to, dtype=float))
+        ya, yb = np.asarray(y_from, dtype=float), np.asarray(y_to, dtype=float)
+        threat, length, gated = self._segments(pairs, ya, yb)
+        if self.zones is None:
+            return threat, length, gated
+        zone, blocked = self._zone_segments_numpy(np.asarray(segments, dtype=np.intp), ya, yb)
+        return threat + zone, length, gated | blocked
 
     def _segments(self, pairs: _Pairs, ya: Array, yb: Array) -> tuple[Array, Array, NDArray[np.bool_]]:
         p, s_count = ya.shape

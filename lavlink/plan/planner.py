@@ -26,6 +26,11 @@ from lavlink.plan.optimize import SearchResult, StopReason, better
 from lavlink.plan.prior import SearchSpace, ThreatInFrame, free_path_space, prior_space
 from lavlink.plan.visibility import FreePath, shortest_free_paths
 from lavlink.plan.scenario import Scenario, Threat
+from lavlink.plan.zone_graph import ZONE_GROWTH_STEPS, shortest_free_path_zones
+from lavlink.plan.zone_prior import zone_space
+from lavlink.plan.zones import ZoneTable, circle_threats
+
+GROWN_FIRST_BOUND = 1.015
 
 
 #: Evaluation budget when neither the caller nor the scenario names one (see the README's bench table).
@@ -87,16 +92,19 @@ class Certificate:
         return math.isfinite(self.free_path_length)
 
 
-def certificate(scenario: Scenario, k: float, path: FreePath | None = None) -> Certificate:
-    """The certificate of a scenario: one visibility-graph shortest path (about 1 ms), or ``path``
-    when the caller has it already."""
-    path = free_path(scenario) if path is None else path
+def certificate(scenario: Scenario, k: float, path: FreePath | None = None,
+                zones: ZoneTable | None = None) -> Certificate:
+    """The certificate of a scenario: one visibility-graph shortest path (about 1 ms without zones),
+    or ``path`` when the caller has it already."""
+    path = free_path(scenario, zones=zones) if path is None else path
     bound = (1 - k) * path.length if path.exists else math.nan
     return Certificate(free_path_length=path.length, lower_bound=bound, path=path)
 
 
-def free_path(scenario: Scenario, n: int | None = None, grow: float = 1.0) -> FreePath:
-    """The shortest threat-free path; with ``n``, round circles grown by the sagitta of one coded step.
+def free_path(scenario: Scenario, n: int | None = None, grow: float = 1.0,
+              zones: ZoneTable | None = None) -> FreePath:
+    """The shortest threat-free path (round the zones too); with ``n``, round circles grown by the
+    sagitta of one coded step and zones grown by :data:`ZONE_GROWTH_STEPS` of it.
 
     A coded path's segments are chords at least ΔL long: to pass a circle of radius R without
     cutting it, its waypoints must stay about ``ΔL² / (8 R)`` outside it, so a gap narrower than
@@ -104,17 +112,46 @@ def free_path(scenario: Scenario, n: int | None = None, grow: float = 1.0) -> Fr
     gaps (it is prior knowledge for the band; the certificate uses the exact path). ``grow``
     scales the sagitta (a segment tangent to a circle between two waypoints needs no margin there).
     """
-    return free_paths(scenario, n, (None if n is None else grow,))[0]
+    return free_paths(scenario, n, (None if n is None else grow,), zones)[0]
 
 
-def free_paths(scenario: Scenario, n: int | None, growths: tuple[float | None, ...]) -> list[FreePath]:
-    """:func:`free_path` for several growths (``None``: the exact circles) in one graph pass."""
+def free_paths(scenario: Scenario, n: int | None, growths: tuple[float | None, ...],
+               zones: ZoneTable | None = None, first_bound: float | None = None) -> list[FreePath]:
+    """:func:`free_path` for several growths (``None``: the exact circles and zones) in one graph
+    pass (without zones; with zones, one search each, the later ones in the ellipse the first
+    one's length says). ``zones``: the scenario's zone table, if the caller has it;
+    ``first_bound``: the first search's ellipse (a multiple of the straight distance), if known."""
+    scenario = zones_as_planned(scenario)
     centres = np.array([t.position for t in scenario.threats], dtype=float).reshape(-1, 2)
     radii = np.array([t.radius for t in scenario.threats], dtype=float)
     delta = scenario.length / ((n or 1) + 1)
     sets = np.array([radii if g is None else radii + g * delta**2 / (8 * radii) for g in growths]
                     ).reshape(len(growths), -1)
-    return shortest_free_paths(scenario.start, scenario.target, centres, sets)
+    table = zones if zones is not None else ZoneTable.of(scenario.zones)
+    if not table.count:
+        return shortest_free_paths(scenario.start, scenario.target, centres, sets)
+    out: list[FreePath] = []
+    for g, radii_g in zip(growths, sets):
+        grown = table if g is None else table.grown(g * ZONE_GROWTH_STEPS * delta)
+        # a grown path is rarely more than 1.5 % longer than the exact one (tuning worlds: median
+        # 0.4 %, 90th percentile 1.35 % with 200 zones): the search starts in that ellipse
+        known = [p.length for p in out if p.exists]
+        first = max(known) / scenario.length * GROWN_FIRST_BOUND if known else first_bound
+        out.append(shortest_free_path_zones(scenario.start, scenario.target, centres, radii_g, grown,
+                                            **({} if first is None else {"first_bound": first})))
+    return out
+
+
+def zones_as_planned(scenario: Scenario) -> Scenario:
+    """The scenario with its exclusion circles as threats (degree 1: entering one is infeasible, and
+    the radar term grades how far), and only polygons and the operating area left as zones."""
+    circles = [z for z in scenario.zones if z.is_circle and not z.inclusion]
+    if not circles:
+        return scenario
+    first = max((t.id for t in scenario.threats), default=0) + 1
+    extra = tuple(Threat(tid, centre, radius) for tid, centre, radius in circle_threats(circles, first))
+    return replace(scenario, threats=scenario.threats + extra,
+                   zones=tuple(z for z in scenario.zones if not (z.is_circle and not z.inclusion)))
 
 
 def waypoints_to_ordinates(waypoints: ArrayLike, start: ArrayLike, target: ArrayLike, n: int) -> Array:
@@ -165,6 +202,7 @@ class PlanResult:
     free_path_exists: bool = False
     free_path_length: float = math.inf
     history_feasible: NDArray[np.bool_] | None = None   # was each history entry feasible?
+    zone_cost: float = 0.0      # J_z: what entering zones added (0 for a feasible plan)
 
     @property
     def infeasible_but_free_path_exists(self) -> bool:
@@ -198,13 +236,16 @@ def _result(method: str, seed: int, objective: PathObjective, opt: SearchResult,
         history=opt.history, history_nfev=opt.history_nfev + extra_nfev,
         history_seconds=opt.history_seconds + (opt_started - started), reason=opt.reason, space=space,
         lower_bound=cert.lower_bound, gap_to_bound_pct=gap, free_path_exists=cert.free_path_exists,
-        free_path_length=cert.free_path_length, history_feasible=opt.history_feasible)
+        free_path_length=cert.free_path_length, history_feasible=opt.history_feasible,
+        zone_cost=float(parts.zone_cost[0]) if parts.zone_cost is not None else 0.0)
 
 
 def efwa_pk_space(scenario: Scenario, objective: PathObjective, cert: Certificate, pk: PriorOptions,
-                  budget: int | None = None, grown: FreePath | None = None
+                  budget: int | None = None, grown: FreePath | None = None, zones: ZoneTable | None = None
                   ) -> tuple[SearchSpace, Array, int]:
     """efwa-pk's space, its seed fireworks and the work spent choosing them (in evaluations).
+
+    In a world with zones: :func:`lavlink.plan.zone_prior.zone_space`. Otherwise:
 
     Free-path bands (docs/planner-decisions.md, D2): round the free path of grown circles and round
     the exact one, ranked by their coarse in-band optimum (feasibility first); the winner's grid
@@ -219,10 +260,24 @@ def efwa_pk_space(scenario: Scenario, objective: PathObjective, cert: Certificat
     """
     n, length = objective.n, objective.frame.length
     threats = threats_in_frame(objective)
+    if objective.zones is not None and pk.band == "free-path" and pk.seed_grid:
+        def grown_path() -> FreePath | None:
+            if not pk.grow:
+                return None
+            if grown is not None:
+                return grown
+            exact = cert.free_path_length / scenario.length if cert.free_path_exists else None
+            return free_path(scenario, n, zones=zones) if exact is None else \
+                free_paths(scenario, n, (1.0,), zones, first_bound=exact * GROWN_FIRST_BOUND)[0]
+
+        chosen = zone_space(objective, cert.path, grown_path, cert.lower_bound, pk.band_steps, pk.seed_grid, budget,
+                            threats)
+        if chosen is not None:
+            return chosen
     bands: list[SearchSpace] = []
     if pk.band == "free-path":
         if pk.grow and grown is None:
-            grown = free_path(scenario, n)
+            grown = free_path(scenario, n, zones=zones)
         paths = [grown if pk.grow else None, cert.path]
         for path in paths:
             if path is not None and path.exists:
@@ -268,7 +323,7 @@ def efwa_pk_space(scenario: Scenario, objective: PathObjective, cert: Certificat
             best[3] > cert.lower_bound * (1 + pk.suspect_gap_pct / 100):
         # The certificate says the band's best lies unusually far above the bound: the growth may
         # have closed a gap that coded paths can use. Try less growth, then the paper's spaces.
-        for path in free_paths(scenario, n, (0.25, 0.5)):
+        for path in free_paths(scenario, n, (0.25, 0.5), zones):
             space = free_path_space(*objective.frame.to_frame(path.points), length, n, pk.band_steps,
                                     threats) if path.exists else None
             if space is not None:
@@ -276,7 +331,9 @@ def efwa_pk_space(scenario: Scenario, objective: PathObjective, cert: Certificat
         suspect = best[3] > cert.lower_bound * (1 + pk.suspect_gap_pct / 100)
     else:
         suspect = False
-    if best is None or not best[2] or suspect:
+    # the paper's spaces know nothing of zones: among zones they are tried only where no band's
+    # grid holds a feasible path
+    if best is None or not best[2] or (suspect and objective.zones is None):
         _, candidates, mids = prior_space(threats, length, n, objective, rule=pk.rule)
         work += len(candidates)
         for i in np.argsort(mids, kind="stable"):
@@ -292,7 +349,7 @@ def plan(scenario: Scenario, n: int | None = None, method: str | None = None,
          options: EFWAOptions | None = None, x0: ArrayLike | None = None,
          prior_rule: str | None = None, dp_options: DPOptions | None = None,
          warm_start: ArrayLike | None = None, prior: PriorOptions | None = None) -> PlanResult:
-    """Plan a path from ``scenario.start`` to ``scenario.target`` around its threats.
+    """Plan a path from ``scenario.start`` to ``scenario.target`` around its threats and zones.
 
     Unset arguments come from the scenario's ``[planner]`` table. ``method`` is one of
     :data:`METHODS`: ``"efwa-pk"`` searches the prior-knowledge space (SPEC §4) seeded with its
@@ -323,14 +380,17 @@ def plan(scenario: Scenario, n: int | None = None, method: str | None = None,
     budget = evaluations or settings.evaluations or DEFAULT_EVALUATIONS[method]
     rng = np.random.default_rng(seed)
     started = time.perf_counter()
-    objective = PathObjective.build(scenario.start, scenario.target, scenario.threats, n, k)
+    scenario = zones_as_planned(scenario)
+    zones = ZoneTable.of(scenario.zones) if scenario.zones else None
+    objective = PathObjective.build(scenario.start, scenario.target, scenario.threats, n, k, zones=zones or ())
     grown: FreePath | None = None
-    if method == "efwa-pk" and (prior or PRIOR).grow:
-        # the certificate's exact free path and the band's grown one in one graph pass
-        exact, grown = free_paths(scenario, n, (None, 1.0))
+    if method == "efwa-pk" and (prior or PRIOR).grow and zones is None:
+        # the certificate's exact free path and the band's grown one in one graph pass (among
+        # zones the grown one is a search of its own, made only when needed: zone_space)
+        exact, grown = free_paths(scenario, n, (None, 1.0), zones)
         cert = certificate(scenario, k, exact)
     else:
-        cert = certificate(scenario, k)
+        cert = certificate(scenario, k, zones=zones)
     warm: Array | None = None if x0 is None else np.atleast_2d(np.asarray(x0, dtype=float))
     if warm_start is not None:
         previous = waypoints_to_ordinates(warm_start, scenario.start, scenario.target, n)[None, :]
@@ -345,7 +405,7 @@ def plan(scenario: Scenario, n: int | None = None, method: str | None = None,
     extra = 0
     seeds: Array | None
     if method == "efwa-pk":
-        space, seeds, extra = efwa_pk_space(scenario, objective, cert, pk, budget, grown)
+        space, seeds, extra = efwa_pk_space(scenario, objective, cert, pk, budget, grown, zones)
         bounds = space.bounds
         if warm is not None:
             seeds = np.vstack([warm, seeds])

@@ -1,7 +1,8 @@
 """Scenarios: the planning problem as frozen dataclasses, and their TOML files.
 
-A scenario is a start, a target and a set of circular threats in a plane measured in *map units*
-(``units_m`` metres each), plus the planner settings to use on it. ``load_scenario`` refuses a bad file
+A scenario is a start, a target, a set of circular threats and, optionally, zones (polygon no-fly
+zones and an operating area, ``[[zones]]``: :mod:`lavlink.plan.zones`) in a plane measured in
+*map units* (``units_m`` metres each), plus the planner settings to use on it. ``load_scenario`` refuses a bad file
 with one :class:`ScenarioError` that names the file, the field and what was expected: a missing or
 mistyped value, an unknown key or table (``velocty``, ``[plannr]``: a misspelling must not be
 silently ignored), and values outside what the planner can work with (:data:`LIMITS`): every
@@ -19,6 +20,7 @@ from pathlib import Path
 from typing import Any
 
 from lavlink.foundations.settings import ConfigError, read_toml, refuse_unknown
+from lavlink.plan.zones import MAX_VERTICES, Zone, zone_problem
 
 Point = tuple[float, float]
 
@@ -103,6 +105,7 @@ class Scenario:
     origin: Origin | None = None
     altitude_m: float = 100.0
     planner: PlannerSettings = field(default_factory=PlannerSettings)
+    zones: tuple[Zone, ...] = ()          # polygon no-fly zones, the operating area (lavlink.plan.zones)
 
     @property
     def length(self) -> float:
@@ -123,6 +126,14 @@ class Scenario:
                 raise ScenarioError(source, f"threats[{i}]",
                                     f"a threat that does not contain scenario.start {list(self.start)}",
                                     f"id {t.id} at {list(t.position)} radius {t.radius}")
+        for i, z in enumerate(self.zones):
+            for what, point in (("start", self.start), ("target", self.target)):
+                if z.contains(point):
+                    raise ScenarioError(source, f"zones[{i}]", f"a zone that leaves scenario.{what} "
+                                        f"{list(point)} free", f"{z.label}, margin {z.margin:g}")
+        if sum(z.inclusion for z in self.zones) > 1:
+            raise ScenarioError(source, "zones", "at most one operating area (inclusion zone)",
+                                sum(z.inclusion for z in self.zones))
         return self
 
 
@@ -211,7 +222,9 @@ class TableReader:
 _SCENARIO_KEYS = ("name", "start", "target", "units_m", "altitude_m", "origin")
 _THREAT_KEYS = ("id", "position", "radius", "degree", "velocity")
 _PLANNER_KEYS = ("n", "method", "evaluations", "seed", "k")
-_TABLES = ("scenario", "planner", "threats")
+_ZONE_KEYS = ("id", "name", "kind", "vertices", "centre", "radius", "margin")
+_TABLES = ("scenario", "planner", "threats", "zones")
+ZONE_KINDS = ("exclusion", "inclusion")
 
 
 def _bounded_int(reader: TableReader, key: str, default: Any, lo: int, hi: int) -> int:
@@ -234,6 +247,34 @@ def _threat(source: str, index: int, table: Any, extent: float) -> Threat:
     for key, values in (("position", threat.position), ("radius", (threat.radius,)), ("velocity", threat.velocity)):
         _within(f, key, values, extent)
     return threat
+
+
+def _zone(source: str, index: int, table: Any, extent: float) -> Zone:
+    """One ``[[zones]]`` table: ``vertices = [[x, y], ...]`` (a polygon) or ``centre`` and ``radius``
+    (a circle), ``kind`` "exclusion" (default) or "inclusion", ``margin`` (default 0)."""
+    f = TableReader(source, f"zones[{index}]", table)
+    f.check_keys(_ZONE_KEYS)
+    kind = f.string("kind", "exclusion", choices=ZONE_KINDS)
+    margin = f.number("margin", 0.0, minimum=0.0)
+    common = dict(id=_bounded_int(f, "id", index + 1, 0, LIMITS.max_threat_id), inclusion=kind == "inclusion",
+                  margin=margin, name=f.string("name", ""))
+    if "vertices" in f.table and ("centre" in f.table or "radius" in f.table):
+        raise ScenarioError(source, f.name("vertices"), "either vertices (a polygon) or centre and radius (a circle)")
+    if "vertices" in f.table:
+        raw = f.table["vertices"]
+        if not isinstance(raw, list):
+            raise ScenarioError(source, f.name("vertices"), "an array of [x, y] pairs", raw)
+        points = tuple(TableReader(source, f.name("vertices"), {str(i): v for i, v in enumerate(raw)}).point(str(i))
+                       for i in range(len(raw)))
+        zone = Zone(vertices=points, **common)  # type: ignore[arg-type]
+    else:
+        zone = Zone(centre=f.point("centre", REQUIRED), radius=f.number("radius", REQUIRED, positive=True),
+                    **common)  # type: ignore[arg-type]
+    problem = zone_problem(zone, extent, MAX_VERTICES)
+    if problem is not None:
+        raise ScenarioError(source, f"zones[{index}]", "a simple polygon of 3 or more finite vertices within "
+                            "the planning area, or a circle", problem)
+    return zone
 
 
 def _within(reader: TableReader, key: str, values: Sequence[float], extent: float) -> None:
@@ -293,6 +334,10 @@ def parse_scenario(data: Mapping[str, Any], source: str = "<scenario>") -> Scena
     ids = [t.id for t in threats]
     if len(set(ids)) != len(ids):
         raise ScenarioError(source, "threats[].id", "unique ids", ids)
+    zones_raw = data.get("zones", [])
+    if not isinstance(zones_raw, list):
+        raise ScenarioError(source, "zones", "an array of tables [[zones]]", type(zones_raw).__name__)
+    zones = tuple(_zone(source, i, z, extent) for i, z in enumerate(zones_raw))
 
     planner = parse_planner(TableReader(source, "planner", data.get("planner", {})))
     start, target = sc.point("start", REQUIRED), sc.point("target", REQUIRED)
@@ -307,6 +352,7 @@ def parse_scenario(data: Mapping[str, Any], source: str = "<scenario>") -> Scena
         origin=origin,
         altitude_m=sc.number("altitude_m", 100.0, positive=True, maximum=LIMITS.max_altitude_m),
         planner=planner,
+        zones=zones,
     )
     return scenario.check(source)
 
