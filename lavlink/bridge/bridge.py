@@ -62,7 +62,7 @@ from lavlink.bridge.core import (
 from lavlink.bridge.cycle import CycleDone, CycleResult, UploadCycle
 from lavlink.bridge.desk_runtime import DeskRuntime
 from lavlink.bridge.guard import clears_newer_world, cycle_plan
-from lavlink.bridge.ingest import SourceRateLimiter, fence_threats
+from lavlink.bridge.ingest import SourceRateLimiter, fence_update
 from lavlink.bridge.persist import COALESCE_S, WorldFile, kept
 from lavlink.bridge.problem import PlanningProblem, build_problem, route_clear, start_en_m
 from lavlink.bridge.world import World
@@ -269,7 +269,7 @@ class Bridge:
         restored = world_file.load(self.clock(), time.time(), self.config.adsb.stale_s,
                                    self.config.threats.max_count)
         if restored is not None:
-            self.core.restore(restored.threats, restored.target)
+            self.core.restore(restored.threats, restored.target, restored.zones)
             log.warning("restored the threat picture of the last run from %s: %d threats%s%s", world_file.path,
                         len(restored.threats), ", the target" if restored.target else "",
                         f" ({restored.forgotten} stale ADS-B tracks forgotten)" if restored.forgotten else "")
@@ -529,8 +529,7 @@ class Bridge:
             if len(done.items) > len(items):
                 log.warning("fence download: %d items, only the first %d are used (limits.mission_items)",
                             len(done.items), len(items))
-            self._inbox.put(("fence", fence_threats(items, self.config.threats.max_radius_m,
-                                                    self.config.threats.max_count)))
+            self._inbox.put(("fence", fence_update(items, self.world, self.config)))   # circles and zones
         else:
             log.info("fence download: %s", done.result.name)
 

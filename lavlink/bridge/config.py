@@ -105,6 +105,14 @@ class FenceConfig:
 
 
 @dataclass(frozen=True)
+class ZonesConfig:
+    """Polygon no-fly zones and the operating area (:mod:`lavlink.bridge.zones`)."""
+
+    max_count: int = setting(200, ge=1)             # zones held at most (the fence's and the operators')
+    max_vertices: int = setting(100, ge=3, le=1000)  # vertices of one polygon at most
+
+
+@dataclass(frozen=True)
 class DeskConfig:
     """Answers to operator tools (:mod:`lavlink.bridge.desk`)."""
 
@@ -163,6 +171,7 @@ class BridgeConfig:
     limits: LimitsConfig = field(default_factory=LimitsConfig)
     target: TargetConfig | None = None
     desk: DeskConfig = field(default_factory=DeskConfig)
+    zones: ZonesConfig = field(default_factory=ZonesConfig)
 
     def __post_init__(self) -> None:
         if self.planner.watchdog_s <= self.planner.timeout_s:

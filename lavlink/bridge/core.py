@@ -28,6 +28,8 @@ from lavlink.bridge.world import (
     ThreatUpsert,
     Update,
     World,
+    ZoneTrack,
+    ZoneUpsert,
     apply,
     expire,
 )
@@ -145,10 +147,13 @@ class BridgeCore:
             log.warning("vehicle link restored: checking the vehicle's mission")
         return outcome
 
-    def restore(self, threats: tuple[ThreatTrack, ...], target: Target | None) -> None:
+    def restore(self, threats: tuple[ThreatTrack, ...], target: Target | None, zones: tuple[ZoneTrack, ...] = ()
+                ) -> None:
         """The threat picture of an earlier run (see :mod:`lavlink.bridge.persist`)."""
         for track in threats:
             self.world = apply(self.world, ThreatUpsert(track))
+        for zone in zones:
+            self.world = apply(self.world, ZoneUpsert(zone))
         if target is not None:
             self.world = apply(self.world, TargetSet(target))
 
@@ -165,7 +170,7 @@ class BridgeCore:
             return
         if outcome.on_vehicle and outcome.problem is not None and outcome.mission is not None:
             route = np.vstack([start_en_m(outcome.problem), outcome.mission.route_en_m])
-            self.basis = PlanBasis(home=w.home, target=w.target, threats=w.threats, route_en_m=route)
+            self.basis = PlanBasis(home=w.home, target=w.target, threats=w.threats, route_en_m=route, zones=w.zones)
             self._previous = (outcome.problem, outcome.result) if outcome.result is not None else None
         elif self.basis is None and (outcome.state in (PlanState.INFEASIBLE, PlanState.ERROR)
                                      or (outcome.state == PlanState.IDLE and outcome.problem is None)):
@@ -174,7 +179,7 @@ class BridgeCore:
             # else every vehicle fix would start another cycle, and another STATUSTEXT
             route = np.vstack([w.home.point_en(w.vehicle.lat_deg, w.vehicle.lon_deg),
                                w.home.point_en(w.target.lat_deg, w.target.lon_deg)])
-            self.basis = PlanBasis(home=w.home, target=w.target, threats=w.threats, route_en_m=route)
+            self.basis = PlanBasis(home=w.home, target=w.target, threats=w.threats, route_en_m=route, zones=w.zones)
 
     def demand(self, reason: str, now: float) -> None:
         """Plan again now for ``reason``, whatever the triggers say (the vehicle's mission was

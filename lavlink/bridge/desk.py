@@ -35,7 +35,9 @@ from typing import Any
 from lavlink.bridge.config import BridgeConfig
 from lavlink.bridge.ingest import Rejected
 from lavlink.bridge.problem import missing_input
-from lavlink.bridge.world import ThreatTrack, World
+from lavlink.bridge.world import ThreatTrack, World, ZonePartHeld
+from lavlink.bridge.zone_desk import ZoneItem, zone_items
+from lavlink.bridge.zone_desk import command_text as zone_command_text
 from lavlink.mavlink.items import deg_to_e7
 from lavlink.mavlink.lav_codes import (
     ACCEPTED,
@@ -52,6 +54,7 @@ from lavlink.mavlink.lav_codes import (
     MOVE,
     MSG_LAV_TARGET,
     MSG_LAV_THREAT,
+    MSG_LAV_ZONE,
     NO_UPLOAD,
     REASON_CODES,
     REASON_NONE,
@@ -189,7 +192,7 @@ class CounterItem:
     value: int
 
 
-Answer = Ack | CycleReport | ThreatItem | StatusAnswer | CounterItem
+Answer = Ack | CycleReport | ThreatItem | StatusAnswer | CounterItem | ZoneItem
 
 
 @dataclass(frozen=True)
@@ -242,22 +245,26 @@ class Desk:
     # --- commands ----------------------------------------------------------------------------------
 
     def on_command(self, msg: Any, outcome: Any, before: World, after: World, now_s: float) -> list[Answer]:
-        """The answer to LAV_THREAT/LAV_TARGET ``msg`` that ingestion turned into ``outcome``."""
+        """The answer to LAV_THREAT/LAV_TARGET/LAV_ZONE ``msg`` that ingestion turned into ``outcome``."""
         kind = msg.get_type()
-        if kind not in ("LAV_THREAT", "LAV_TARGET"):
+        if kind not in ("LAV_THREAT", "LAV_TARGET", "LAV_ZONE"):
             return []
         src = (msg.get_srcSystem(), msg.get_srcComponent())
-        command = MSG_LAV_THREAT if kind == "LAV_THREAT" else MSG_LAV_TARGET
-        threat_id = int(msg.threat_id) if kind == "LAV_THREAT" else 0
-        action = int(msg.action) if kind == "LAV_THREAT" else 0
+        command = {"LAV_THREAT": MSG_LAV_THREAT, "LAV_TARGET": MSG_LAV_TARGET, "LAV_ZONE": MSG_LAV_ZONE}[kind]
+        threat_id = int(msg.threat_id) if kind == "LAV_THREAT" else int(msg.zone_id) if kind == "LAV_ZONE" else 0
+        action = int(msg.action) if kind != "LAV_TARGET" else 0
         seq = msg.get_seq()
+        if isinstance(outcome, ZonePartHeld):     # a zone's part, its zone not complete: no cycle follows yet
+            return [Ack(src, command, seq, threat_id, action, ACCEPTED, REASON_NONE, False,
+                        zone_command_text(msg, outcome, before, after))]
         if isinstance(outcome, Rejected):
             return [Ack(src, command, seq, threat_id, action, REJECTED,
                         REASON_CODES.get(outcome.reason, REASON_OTHER), False, outcome.reason)]
         if outcome is None:         # e.g. dropped as another system's; nothing to say
             return []
         changed = after.version != before.version
-        text = _command_text(kind, msg, src, before, after)
+        text = zone_command_text(msg, outcome, before, after) if kind == "LAV_ZONE" else \
+            _command_text(kind, msg, src, before, after)
         if kind == "LAV_THREAT":
             self._note_expiry(msg, src, now_s)
         ack = Ack(src, command, seq, threat_id, action, ACCEPTED, REASON_NONE, changed, text)
@@ -345,7 +352,7 @@ class Desk:
     def on_request(self, msg: Any, view: BridgeView, now_s: float) -> list[Answer]:
         """The answer to LAV_THREAT_LIST_REQUEST / LAV_STATUS_REQUEST ``msg`` (empty when throttled)."""
         kind = msg.get_type()
-        if kind not in ("LAV_THREAT_LIST_REQUEST", "LAV_STATUS_REQUEST"):
+        if kind not in ("LAV_THREAT_LIST_REQUEST", "LAV_STATUS_REQUEST", "LAV_ZONE_LIST_REQUEST"):
             return []
         src = (msg.get_srcSystem(), msg.get_srcComponent())
         if not self._may_answer(src, kind, now_s):
@@ -353,6 +360,8 @@ class Desk:
         rid = int(msg.request_id)
         if kind == "LAV_THREAT_LIST_REQUEST":
             return list(self.threat_items(view.world, src, rid, now_s))
+        if kind == "LAV_ZONE_LIST_REQUEST":
+            return list(zone_items(view.world, src, rid))
         return self.status(view, src, rid, now_s)
 
     def _may_answer(self, src: tuple[int, int], kind: str, now_s: float) -> bool:
@@ -550,6 +559,8 @@ def to_mavlink(answer: Answer, mav: Any) -> Any:
     if isinstance(a, CounterItem):
         return mav.MAVLink_lav_counter_message(ts, tc, a.request_id & 0xFFFF, a.index, a.count, a.group,
                                                a.value & 0xFFFFFFFF, _text(a.name, 48))
+    if isinstance(a, ZoneItem):
+        return a.to_mavlink(mav)
     raise TypeError(f"not a desk answer: {a!r}")
 
 

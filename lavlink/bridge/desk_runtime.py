@@ -31,6 +31,7 @@ from lavlink.bridge.desk import (
     to_mavlink,
 )
 from lavlink.bridge.world import ThreatRemove, World
+from lavlink.bridge.zones import fence_changed
 from lavlink.mavlink.link import MavLink, normalise_url
 from lavlink.foundations.settings import ConfigError
 
@@ -39,8 +40,8 @@ if TYPE_CHECKING:
 
 log = logging.getLogger(__name__)
 
-COMMANDS = ("LAV_THREAT", "LAV_TARGET")
-REQUESTS = ("LAV_THREAT_LIST_REQUEST", "LAV_STATUS_REQUEST")
+COMMANDS = ("LAV_THREAT", "LAV_TARGET", "LAV_ZONE")
+REQUESTS = ("LAV_THREAT_LIST_REQUEST", "LAV_STATUS_REQUEST", "LAV_ZONE_LIST_REQUEST")
 LISTEN_TAGS = ("listen", "local")
 MAX_ADDRESSES = 256
 
@@ -132,6 +133,8 @@ class DeskRuntime:
 
     def message(self, tag: str, msg: Any, outcome: Any, before: World, now: float) -> None:
         """A message from link ``tag`` was ingested (``outcome``); ``before`` is the world before it."""
+        if tag == "vehicle" and fence_changed(before, self.bridge.core.world):
+            self.bridge._fence_due.set()        # the autopilot announced another fence: read it now
         if tag not in LISTEN_TAGS:
             return          # commands over the vehicle link are ingested as before, not answered
         kind = msg.get_type()

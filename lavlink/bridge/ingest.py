@@ -38,6 +38,7 @@ from lavlink.bridge.world import (
     VehicleState,
     World,
 )
+from lavlink.bridge.zones import ZoneAssembler, fence_zones
 from lavlink.foundations.geo import LocalFrame
 from lavlink.mavlink.autopilot import detect
 from lavlink.mavlink.dialects.lavlink_v20 import (
@@ -54,8 +55,8 @@ log = logging.getLogger(__name__)
 MAX_TTL_S = 7 * 24 * 3600.0     # LAV_THREAT.ttl (an extension field) at most a week
 MAX_ALTITUDE_M = 20_000.0
 MAX_HEADING_CDEG = 35_999
-#: messages that change threats or the target: these need an allow-listed source
-SOURCED = ("LAV_THREAT", "LAV_TARGET", "ADSB_VEHICLE")
+#: messages that change threats, zones or the target: these need an allow-listed source
+SOURCED = ("LAV_THREAT", "LAV_TARGET", "ADSB_VEHICLE", "LAV_ZONE")
 
 
 @dataclass(frozen=True)
@@ -92,6 +93,8 @@ class Ingestor:
         self.accepted: Counter[str] = Counter()
         self._rejections = CountingLog(log)
         self._sources = frozenset(config.security.sources)
+        z = config.zones
+        self._zones = ZoneAssembler(config.limits.area_km, z.max_count, z.max_vertices)
 
     def ingest(self, msg: Any, world: World, now_s: float) -> Outcome:
         kind = msg.get_type()
@@ -164,7 +167,14 @@ class Ingestor:
         return HomeSet(LocalFrame(pos[0], pos[1], alt))
 
     def _on_mission_current(self, msg: Any, world: World, now_s: float) -> Outcome:
-        return MissionCurrentSet(int(msg.seq), int(msg.total)) if self._from_vehicle(msg) else None
+        if not self._from_vehicle(msg):
+            return None
+        return MissionCurrentSet(int(msg.seq), int(msg.total), int(getattr(msg, "fence_id", 0) or 0))
+
+    def _on_lav_zone(self, msg: Any, world: World, now_s: float) -> Outcome:
+        """An operator's zone part (lavlink.bridge.zones.ZoneAssembler): a reason when refused."""
+        outcome = self._zones.ingest(msg, world, now_s)
+        return Rejected(outcome, "LAV_ZONE") if isinstance(outcome, str) else outcome
 
     # --- threats and the target ----------------------------------------------------------------------
 
@@ -256,6 +266,15 @@ class Ingestor:
         return ThreatUpsert(ThreatTrack(key=key, source="adsb", lat_deg=pos[0], lon_deg=pos[1],
                                         radius_m=cfg.radius_m, degree=cfg.degree, vel_north_mps=vn,
                                         vel_east_mps=ve, stamp_s=now_s - float(msg.tslc)))
+
+
+def fence_update(items: Any, world: World, config: BridgeConfig) -> FenceSet:
+    """A downloaded geofence: its exclusion circles as threats (:func:`fence_threats`) and its
+    polygons and inclusion circle as zones (:func:`lavlink.bridge.zones.fence_zones`)."""
+    circles = fence_threats(items, config.threats.max_radius_m, config.threats.max_count)
+    z = config.zones
+    zones, _ = fence_zones(items, world, config.limits.area_km, z.max_count, z.max_vertices)
+    return FenceSet(circles.tracks, zones)
 
 
 def fence_threats(items: Any, max_radius_m: float, max_count: int | None = None) -> FenceSet:

@@ -1,8 +1,10 @@
 """The threat picture on disk, so that what the bridge was told survives a crash or a restart.
 
 What is kept: every threat a source reported (LAV_THREAT) or an ADS-B receiver tracked, with its
-source, position, radius, degree, velocity and the wall-clock time it was observed, and the target
-(LAV_TARGET). The vehicle's geofence is not kept: it is read from the vehicle at every start.
+source, position, radius, degree, velocity and the wall-clock time it was observed, every zone an
+operator sent (LAV_ZONE: its vertices or centre and radius, no-fly or operating area), and the
+target (LAV_TARGET). The vehicle's geofence — its circles and its polygons — is not kept: it is
+read from the vehicle at every start.
 
 Expiry: a LAV_THREAT has no lifetime — it stays in force until its source removes or clears it, so it
 is restored whatever its age. An ADS-B track expires ``adsb.stale_s`` after it was last heard, on
@@ -25,18 +27,20 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from lavlink.bridge.world import Target, ThreatTrack, World
+from lavlink.bridge.world import Target, ThreatTrack, World, ZoneTrack
 
 log = logging.getLogger(__name__)
 
 FORMAT = 1
 COALESCE_S = 0.2
 KEPT_SOURCES = ("lav", "adsb")
+KEPT_ZONE_SOURCES = ("lav",)
 
 
-def kept(world: World) -> tuple[tuple[ThreatTrack, ...], Target | None]:
+def kept(world: World) -> tuple[tuple[ThreatTrack, ...], Target | None, tuple[ZoneTrack, ...]]:
     """The part of the world the file keeps."""
-    return tuple(t for t in world.threats if t.source in KEPT_SOURCES), world.target
+    return (tuple(t for t in world.threats if t.source in KEPT_SOURCES), world.target,
+            tuple(z for z in world.zones if z.source in KEPT_ZONE_SOURCES))
 
 
 @dataclass(frozen=True)
@@ -44,6 +48,7 @@ class Restored:
     threats: tuple[ThreatTrack, ...]
     target: Target | None
     forgotten: int          # ADS-B tracks too old to restore
+    zones: tuple[ZoneTrack, ...] = ()
 
 
 class WorldFile:
@@ -54,7 +59,7 @@ class WorldFile:
         self.path = Path(path)
 
     def save(self, world: World, now_s: float, wall_s: float) -> None:
-        threats, target = kept(world)
+        threats, target, zones = kept(world)
         data = {
             "format": FORMAT, "saved_wall_s": wall_s,
             "threats": [{"key": t.key, "source": t.source, "lat_deg": t.lat_deg, "lon_deg": t.lon_deg,
@@ -63,6 +68,7 @@ class WorldFile:
                         for t in threats],
             "target": None if target is None else {"lat_deg": target.lat_deg, "lon_deg": target.lon_deg,
                                                    "alt_m": target.alt_m, "loiter_radius_m": target.loiter_radius_m},
+            "zones": [zone_to_json(z) for z in zones],
         }
         self.path.parent.mkdir(parents=True, exist_ok=True)
         tmp = self.path.with_name(f".{self.path.name}.{os.getpid()}.tmp")
@@ -110,4 +116,22 @@ class WorldFile:
         if data.get("target") is not None:
             g = data["target"]
             target = Target(float(g["lat_deg"]), float(g["lon_deg"]), float(g["alt_m"]), float(g["loiter_radius_m"]))
-        return Restored(tuple(threats), target, forgotten)
+        zones = tuple(zone_from_json(z) for z in data.get("zones", [])[:max_count])
+        return Restored(tuple(threats), target, forgotten, tuple(z for z in zones if z.source in KEPT_ZONE_SOURCES))
+
+
+def zone_to_json(zone: ZoneTrack) -> dict[str, Any]:
+    return {"key": zone.key, "source": zone.source, "inclusion": zone.inclusion,
+            "vertices": [list(v) for v in zone.vertices], "centre": None if zone.centre is None else list(zone.centre),
+            "radius_m": zone.radius_m, "name": zone.name}
+
+
+def zone_from_json(z: Any) -> ZoneTrack:
+    """One kept zone (a ValueError when its numbers are not finite: the file is then not used)."""
+    vertices = tuple((float(v[0]), float(v[1])) for v in z["vertices"])
+    centre = None if z.get("centre") is None else (float(z["centre"][0]), float(z["centre"][1]))
+    values = [c for v in vertices for c in v] + (list(centre) if centre else []) + [float(z["radius_m"])]
+    if not all(math.isfinite(v) for v in values) or (centre is None and len(vertices) < 3):
+        raise ValueError(f"zone {z.get('key')!r} has invalid numbers")
+    return ZoneTrack(key=str(z["key"]), source=str(z["source"]), inclusion=bool(z["inclusion"]), vertices=vertices,
+                     centre=centre, radius_m=float(z["radius_m"]), name=str(z.get("name", "")))

@@ -21,6 +21,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from lavlink.bridge.config import BridgeConfig
+from lavlink.bridge.zones import blocked as zone_blocked
+from lavlink.bridge.zones import planned_zones, route_enters_zone, target_problem
+from lavlink.bridge.zones import way_out as zone_way_out
 from lavlink.bridge.world import ThreatTrack, World
 from lavlink.foundations.geo import LocalFrame
 from lavlink.plan import PlanResult
@@ -144,8 +147,17 @@ def build_problem(world: World, config: BridgeConfig, now_s: float) -> PlanningP
     centres = np.array([predicted_en(t, home, vehicle, target, speed, now_s, config.replan.horizon_s)
                         for t in tracks]).reshape(-1, 2)
     radii = np.array([t.radius_m + config.planner.margin_m for t in tracks])
+    # zones (lavlink.bridge.zones): grown by the margin like the threats, in map units
+    zones, _ = planned_zones(world, home, unit, config.planner.margin_m, area_m)
+    if (refused := target_problem(zones, target / unit)) is not None:
+        return refused
     start, escape = vehicle, None
-    if (np.hypot(*(centres - vehicle).T) < radii).any():
+    if zones and ((np.hypot(*(centres - vehicle).T) < radii).any() or zone_blocked(zones, vehicle / unit)):
+        out = zone_way_out(vehicle / unit, centres / unit, radii / unit, zones, target / unit, area_m / unit)
+        if out is None:
+            return "the vehicle is inside threats or zones with no way out"
+        start, escape = out * unit, (float(vehicle[0]), float(vehicle[1]))
+    elif (np.hypot(*(centres - vehicle).T) < radii).any():
         out = way_out(vehicle, centres, radii, target)
         if out is None:
             return "the vehicle is inside overlapping threats with no way out"
@@ -156,7 +168,7 @@ def build_problem(world: World, config: BridgeConfig, now_s: float) -> PlanningP
     scenario = Scenario(name="bridge", start=(start[0] / unit, start[1] / unit),
                         target=(target[0] / unit, target[1] / unit), threats=tuple(threats), units_m=unit,
                         planner=PlannerSettings(n=p.n, method=p.method, evaluations=p.evaluations,
-                                                seed=p.seed, k=p.k))
+                                                seed=p.seed, k=p.k), zones=zones)
     return PlanningProblem(scenario=scenario, home=home, unit_m=unit, keys=tuple(t.key for t in tracks),
                            speed_mps=speed, vehicle_en_m=escape)
 
@@ -174,14 +186,15 @@ def distance_to_polyline(point: np.ndarray, polyline: np.ndarray) -> float:
 
 def route_clear(problem: PlanningProblem, route_en_m: np.ndarray) -> bool:
     """Whether a route (east/north metres, the vehicle's position first) keeps out of every threat
-    as the planner sees them: ``margin_m`` larger, moving ones where the vehicle will meet them.
+    as the planner sees them (``margin_m`` larger, moving ones where the vehicle will meet them)
+    and, leg by leg, out of every no-fly zone and inside the operating area (with the margin).
     Every upload path asks this one question."""
     route = np.atleast_2d(np.asarray(route_en_m, dtype=float))
     for t in problem.scenario.threats:
         centre = np.asarray(t.position, dtype=float) * problem.unit_m
         if distance_to_polyline(centre, route) < t.radius * problem.unit_m:
             return False
-    return True
+    return not problem.scenario.zones or route_enters_zone(problem.scenario.zones, route / problem.unit_m) is None
 
 
 def start_en_m(problem: PlanningProblem) -> np.ndarray:

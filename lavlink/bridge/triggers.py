@@ -3,7 +3,7 @@
 A change matters when it could change the best route: the target or home moved; a threat appeared,
 vanished, moved or grew by more than a threshold within its influence distance (3 R, as the prior
 space uses) of the route or of the straight line to the target; a moving threat is now predicted
-to cross the route; or the vehicle has left its route.
+to cross the route; the zones changed; or the vehicle has left its route.
 """
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ import numpy as np
 
 from lavlink.bridge.config import BridgeConfig
 from lavlink.bridge.problem import distance_to_polyline, ground_speed, predicted_en
-from lavlink.bridge.world import Target, ThreatTrack, World
+from lavlink.bridge.world import Target, ThreatTrack, World, ZoneTrack
 from lavlink.foundations.geo import LocalFrame
 from lavlink.plan.prior import INFLUENCE_RADII   # a threat that cannot shape the search space cannot trigger a replan
 
@@ -27,6 +27,7 @@ class PlanBasis:
     target: Target
     threats: tuple[ThreatTrack, ...]
     route_en_m: np.ndarray        # (k, 2): the vehicle's position when planned, then the route
+    zones: tuple[ZoneTrack, ...] = ()
 
 
 def point_ahead(polyline: np.ndarray, here: np.ndarray, distance_m: float) -> np.ndarray:
@@ -88,4 +89,6 @@ def replan_reasons(basis: PlanBasis | None, world: World, config: BridgeConfig, 
                 break
     if distance_to_polyline(vehicle_en, basis.route_en_m) > config.replan.off_route_m:
         reasons.append("off route")
+    if world.zones != basis.zones:      # zones change seldom, and an operating area reaches everywhere
+        reasons.append("zones changed")
     return reasons

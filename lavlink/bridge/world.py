@@ -1,4 +1,4 @@
-"""The bridge's world model: what it knows of home, the vehicle, the threats and the target.
+"""The bridge's world model: what it knows of home, the vehicle, the threats, the zones and the target.
 
 A :class:`World` is an immutable snapshot; :func:`apply` returns the world after one update. The
 bridge thread owns the current world; readers never mutate it. Positions stay geodetic (they may
@@ -32,6 +32,22 @@ class ThreatTrack:
 
 
 @dataclass(frozen=True)
+class ZoneTrack:
+    """A zone as drawn (:mod:`lavlink.bridge.zones`): a polygon of (lat, lon) vertices or, with
+    ``radius_m > 0``, a circle round ``centre``; ``inclusion``: the operating area, else no-fly.
+    ``key`` is "fence:<seq of its first item>" or "lav:<sysid>:<zone_id>"; shared by every
+    vehicle, like the threats."""
+
+    key: str
+    source: str
+    inclusion: bool = False
+    vertices: tuple[tuple[float, float], ...] = ()
+    centre: tuple[float, float] | None = None
+    radius_m: float = 0.0
+    name: str = ""
+
+
+@dataclass(frozen=True)
 class VehicleState:
     lat_deg: float
     lon_deg: float
@@ -61,9 +77,14 @@ class World:
     vehicle_autopilot: int | None = None         # HEARTBEAT.autopilot (MAV_AUTOPILOT)
     vehicle_mode: int | None = None              # HEARTBEAT.custom_mode
     version: int = 0                              # bumps on every change the planner could care about
+    zones: tuple[ZoneTrack, ...] = ()            # sorted by key, like the threats
+    fence_id: int | None = None                   # MISSION_CURRENT.fence_id (0: not announced)
 
     def threat(self, key: str) -> ThreatTrack | None:
         return next((t for t in self.threats if t.key == key), None)
+
+    def zone(self, key: str) -> ZoneTrack | None:
+        return next((z for z in self.zones if z.key == key), None)
 
 
 # --- updates ---------------------------------------------------------------------------------------
@@ -89,6 +110,7 @@ class HeartbeatSeen:
 class MissionCurrentSet:
     seq: int
     total: int | None = None
+    fence_id: int | None = None                   # the autopilot's fence plan id (PX4 sends it)
 
 
 @dataclass(frozen=True)
@@ -110,6 +132,32 @@ class ThreatsClear:
 @dataclass(frozen=True)
 class FenceSet:
     tracks: tuple[ThreatTrack, ...]
+    zones: tuple[ZoneTrack, ...] = ()             # the fence's polygons and inclusion circle
+
+
+@dataclass(frozen=True)
+class ZoneUpsert:
+    zone: ZoneTrack
+
+
+@dataclass(frozen=True)
+class ZoneRemove:
+    key: str
+
+
+@dataclass(frozen=True)
+class ZonePartHeld:
+    """A LAV_ZONE part taken in: its zone is not complete yet (the world does not change)."""
+
+    key: str
+    have: int
+    count: int
+
+
+@dataclass(frozen=True)
+class ZonesClear:
+    source: str                   # every zone of this source ...
+    key_prefix: str = ""          # ... whose key starts with this (one sender's: "lav:<sysid>:")
 
 
 @dataclass(frozen=True)
@@ -118,7 +166,7 @@ class TargetSet:
 
 
 Update = (HomeSet | VehicleFix | HeartbeatSeen | MissionCurrentSet | ThreatUpsert | ThreatRemove
-          | ThreatsClear | FenceSet | TargetSet)
+          | ThreatsClear | FenceSet | TargetSet | ZoneUpsert | ZoneRemove | ZonesClear | ZonePartHeld)
 
 
 def _with_threats(world: World, threats: list[ThreatTrack]) -> World:
@@ -128,15 +176,23 @@ def _with_threats(world: World, threats: list[ThreatTrack]) -> World:
     return replace(world, threats=ordered, version=world.version + 1)
 
 
+def _with_zones(world: World, zones: list[ZoneTrack]) -> World:
+    ordered = tuple(sorted(zones, key=lambda z: z.key))
+    if ordered == world.zones:
+        return world
+    return replace(world, zones=ordered, version=world.version + 1)
+
+
 def apply(world: World, update: Update) -> World:
-    """The world after ``update``; ``version`` bumps when home, threats or target changed."""
+    """The world after ``update``; ``version`` bumps when home, threats, zones or target changed."""
     match update:
         case VehicleFix(vehicle):
             return replace(world, vehicle=vehicle)
         case HeartbeatSeen(stamp, autopilot, mode):
             return replace(world, heartbeat_s=stamp, vehicle_autopilot=autopilot, vehicle_mode=mode)
-        case MissionCurrentSet(seq, total):
-            return replace(world, mission_current=seq, mission_total=total)
+        case MissionCurrentSet(seq, total, fence_id):
+            return replace(world, mission_current=seq, mission_total=total,
+                           fence_id=world.fence_id if fence_id is None else fence_id)
         case HomeSet(home):
             return world if home == world.home else replace(world, home=home, version=world.version + 1)
         case TargetSet(target):
@@ -149,8 +205,17 @@ def apply(world: World, update: Update) -> World:
         case ThreatsClear(source, prefix):
             return _with_threats(world, [t for t in world.threats
                                          if t.source != source or not t.key.startswith(prefix)])
-        case FenceSet(tracks):
-            return _with_threats(world, [t for t in world.threats if t.source != "fence"] + list(tracks))
+        case FenceSet(tracks, zones):
+            world = _with_threats(world, [t for t in world.threats if t.source != "fence"] + list(tracks))
+            return _with_zones(world, [z for z in world.zones if z.source != "fence"] + list(zones))
+        case ZoneUpsert(zone):
+            return _with_zones(world, [z for z in world.zones if z.key != zone.key] + [zone])
+        case ZoneRemove(key):
+            return _with_zones(world, [z for z in world.zones if z.key != key])
+        case ZonesClear(source, prefix):
+            return _with_zones(world, [z for z in world.zones if z.source != source or not z.key.startswith(prefix)])
+        case ZonePartHeld():
+            return world
     raise TypeError(f"not a world update: {update!r}")
 
 

@@ -140,6 +140,8 @@ def add_operator_parsers(sub: Any, common: argparse.ArgumentParser | None = None
     s.add_argument("--interval", type=_finite("seconds", positive=True), default=1.0, metavar="S")
     s.add_argument("--count", type=int, default=None, metavar="N", help="with --watch: stop after N refreshes")
     s.set_defaults(func=run_status)
+    from lavlink.operator.zone_cli import add_zone_parser, cli_runner     # zones: lavlink.operator.zone_cli
+    add_zone_parser(sub, common, _one_line, cli_runner(_client, _guard, UsageError))
 
 
 # --- shared --------------------------------------------------------------------------------------
@@ -240,8 +242,9 @@ def _threat(args: argparse.Namespace) -> int:
     if c == "load":
         from lavlink.operator.files import load_threats
 
-        threats = load_threats(args.file)     # ConfigError: exit 2 before anything is sent
-        return _run_commands(args, list(threats))
+        from lavlink.operator.zone_cli import run_loaded     # a GeoJSON file's polygons are zones
+
+        return run_loaded(args, load_threats(args.file), _run_commands, _client)   # ConfigError: exit 2 first
     with _client(args) as client:
         threats = client.threats(args.timeout)
     if args.json:

@@ -7,7 +7,9 @@
 - **GeoJSON** (``.geojson``, or ``.json`` holding a FeatureCollection): Point features whose
   properties hold ``radius_m`` (the circle's radius, as many tools write circles) and optionally
   ``id``, ``degree``, ``vel_north``, ``vel_east``, ``ttl_s``; ids default to the feature's position.
-  Coordinates are GeoJSON's ``[lon, lat]``. Other geometries are refused: a polygon is not a circle.
+  Coordinates are GeoJSON's ``[lon, lat]``. ``Polygon`` and ``MultiPolygon`` features are zones
+  (no-fly, or ``"kind": "inclusion"`` for the operating area: :mod:`lavlink.operator.zone_files`);
+  other geometries are refused.
 
 Every value is checked (finite, in range, integer ids) and a bad one is refused with one message
 naming the file, the entry and the field, as :class:`lavlink.foundations.settings.ConfigError`.
@@ -17,13 +19,14 @@ from __future__ import annotations
 
 import csv
 import io
-import json
 import math
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
 from lavlink.operator.protocol import ADD, ThreatCommand
+from lavlink.operator.zone_files import check_unique, geojson_features, geojson_zones, is_area
+from lavlink.operator.zone_protocol import ZoneCommand
 from lavlink.foundations.settings import ConfigError, read_toml
 
 MAX_THREAT_ID = 2**32 - 1
@@ -113,20 +116,19 @@ def _from_csv(path: Path, text: str) -> list[ThreatCommand]:
     return out
 
 
-def _from_geojson(path: Path, text: str) -> list[ThreatCommand]:
-    try:
-        data = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise ConfigError(str(path), f"line {exc.lineno}", "valid JSON", exc.msg) from None
-    features = data.get("features") if isinstance(data, dict) and data.get("type") == "FeatureCollection" else None
-    if not isinstance(features, list) or not features:
-        raise ConfigError(str(path), "features", "a GeoJSON FeatureCollection with Point features")
-    out = []
-    for i, feat in enumerate(features):
+def _from_geojson(path: Path, text: str) -> list[ThreatCommand | ZoneCommand]:
+    out: list[ThreatCommand | ZoneCommand] = []
+    zones = 0
+    for i, feat in enumerate(geojson_features(str(path), text)):
         where = f"features[{i}]"
+        if is_area(feat):                 # a polygon is a zone (lavlink.operator.zone_files)
+            found = geojson_zones(str(path), where, feat, zones + 1)
+            zones += len(found)
+            out += found
+            continue
         geom = feat.get("geometry") if isinstance(feat, dict) else None
         if not isinstance(geom, dict) or geom.get("type") != "Point":
-            raise ConfigError(str(path), f"{where}.geometry", "a Point (a threat is a circle: centre + radius_m)",
+            raise ConfigError(str(path), f"{where}.geometry", "a Point (a threat: centre + radius_m) or a Polygon",
                                 geom.get("type") if isinstance(geom, dict) else geom)
         coords = geom.get("coordinates")
         if not isinstance(coords, list) or len(coords) < 2:
@@ -139,8 +141,9 @@ def _from_geojson(path: Path, text: str) -> list[ThreatCommand]:
     return out
 
 
-def load_threats(path: Path | str) -> list[ThreatCommand]:
-    """The threats in ``path`` (by its suffix: .toml, .csv, .geojson or .json)."""
+def load_threats(path: Path | str) -> list[ThreatCommand | ZoneCommand]:
+    """The threats in ``path`` (by its suffix: .toml, .csv, .geojson or .json); a GeoJSON file's
+    polygons are zones (:class:`lavlink.operator.zone_protocol.ZoneCommand`)."""
     path = Path(path)
     suffix = path.suffix.lower()
     if suffix == ".toml":
@@ -156,8 +159,9 @@ def load_threats(path: Path | str) -> list[ThreatCommand]:
             threats = _from_geojson(path, text)
         else:
             raise ConfigError(str(path), "file", "a .toml, .csv or .geojson file", suffix or "no suffix")
-    ids = [t.threat_id for t in threats]
+    ids = [t.threat_id for t in threats if isinstance(t, ThreatCommand)]
     dup = next((i for i in ids if ids.count(i) > 1), None)
     if dup is not None:
         raise ConfigError(str(path), "id", "ids that are unique in the file", dup)
+    check_unique(str(path), [z for z in threats if isinstance(z, ZoneCommand)])
     return threats

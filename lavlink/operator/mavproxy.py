@@ -9,6 +9,7 @@ Commands (the arguments of ``lavlink threat|target|status``, without the link op
 
     lav threat add ID LAT LON RADIUS_M [--degree D] [--vel N,E] [--ttl S]
     lav threat move ID LAT LON | remove ID | clear | list | load FILE
+    lav zone add ID LAT,LON LAT,LON LAT,LON ... [--inclusion] | remove ID | clear | list | load FILE
     lav target LAT LON [--alt M] [--loiter-radius M]
     lav status
     lav set connect URL | keyfile FILE | sysid N | relay 0/1 | wp_refresh 0/1    (then: lav connect)
@@ -57,6 +58,7 @@ from lavlink.operator.protocol import (
     StatusExchange,
     ThreatInfo,
 )
+from lavlink.operator.zone_cli import ZoneMapLayer, start_in_mavproxy, start_loaded_zones
 
 log = logging.getLogger(__name__)
 
@@ -140,6 +142,7 @@ def _module_class() -> type:
             self._list_due = 0.0
             self._wp_change = None
             self.drawer = MapDrawer(lambda: [m.map for m in self.module_matching("map*") if hasattr(m, "map")])
+            self.zone_layer = ZoneMapLayer()           # the bridge's zones on the map
             self._parser = _parser()
 
         # --- the link to the bridge -----------------------------------------------------------------
@@ -211,6 +214,8 @@ def _module_class() -> type:
             from lavlink.operator.protocol import ADD, CLEAR, MOVE, REMOVE, TargetCommand, ThreatCommand
 
             mav = self.link.mav
+            if ns.command == "zone":                # lav zone ...: lavlink.operator.zone_cli
+                return start_in_mavproxy(self, ns)
             if ns.command == "status":
                 self._add(StatusExchange(mav), lambda ex: self._say(_status_text(ex, self.lav_settings.connect)))
                 return
@@ -232,7 +237,7 @@ def _module_class() -> type:
                 from lavlink.foundations.settings import ConfigError
 
                 try:
-                    cmds = list(load_threats(ns.file))
+                    cmds = start_loaded_zones(self, list(load_threats(ns.file)))   # its polygons are zones
                 except ConfigError as exc:
                     self._say(f"lav: {exc}")
                     return
@@ -315,6 +320,7 @@ def _module_class() -> type:
         def _refresh_map(self, now: float) -> None:
             if not self.drawer.maps():
                 return
+            self.zone_layer.refresh(self, now)
             if now >= self._list_due and not any(isinstance(ex, ListExchange) for ex, _, _ in self._exchanges):
                 self._list_due = now + MAP_REFRESH_S
                 self._exchanges.append((ListExchange(self.link.mav), now + MAP_REFRESH_S,

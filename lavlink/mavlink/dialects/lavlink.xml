@@ -4,7 +4,8 @@
   and operator tools. Message ids 43000-43099 sit in a block that no dialect shipped with pymavlink
   uses (checked against pymavlink's `all` dialect): 43000-43002 are the threat, target and plan status,
   43003-43009 the operator's side (answers to commands, the threat picture and the bridge's
-  status on request); 43010-43099 are kept for later lavlink messages.
+  status on request); 43020-43022 zones (polygon no-fly zones and the operating area, and the
+  zone picture on request); the rest of 43010-43099 is kept for later lavlink messages.
   A peer without this dialect sees these frames as BAD_DATA (CRC) and routers still forward them.
 
   The operator's side, in short (lavlink/bridge/desk.py answers, lavlink/operator/ asks):
@@ -153,6 +154,42 @@
       </entry>
       <entry value="2" name="LAV_COUNTER_GROUP_SIGNING">
         <description>Signature checks on one link ("listen good", "listen wrong_key", ...).</description>
+      </entry>
+    </enum>
+    <enum name="LAV_ZONE_ACTION">
+      <description>What a LAV_ZONE message does to the bridge's zones.</description>
+      <entry value="0" name="LAV_ZONE_ACTION_ADD_PART">
+        <description>One part of a zone (up to 16 vertices): the bridge holds the parts of a zone (sender, zone_id) until it has all its vertices, then adds it or replaces the one with that zone_id. Parts may arrive in any order and be sent again.</description>
+      </entry>
+      <entry value="1" name="LAV_ZONE_ACTION_REMOVE">
+        <description>Remove the zone with this zone_id (reported by this sender); the other fields are ignored.</description>
+      </entry>
+      <entry value="2" name="LAV_ZONE_ACTION_CLEAR_ALL">
+        <description>Remove every zone this sender (system id) reported; the other fields are ignored.</description>
+      </entry>
+    </enum>
+    <enum name="LAV_ZONE_KIND">
+      <description>The shape of a zone and what it forbids.</description>
+      <entry value="0" name="LAV_ZONE_KIND_EXCLUSION_POLYGON">
+        <description>A no-fly polygon: the planner keeps every leg planner.margin_m away from it.</description>
+      </entry>
+      <entry value="1" name="LAV_ZONE_KIND_INCLUSION_POLYGON">
+        <description>The operating area: every leg stays inside it, planner.margin_m from its edge (at most one).</description>
+      </entry>
+      <entry value="2" name="LAV_ZONE_KIND_EXCLUSION_CIRCLE">
+        <description>A no-fly circle (one vertex: its centre; radius), planned as a threat circle.</description>
+      </entry>
+      <entry value="3" name="LAV_ZONE_KIND_INCLUSION_CIRCLE">
+        <description>The operating area as a circle (one vertex: its centre; radius).</description>
+      </entry>
+    </enum>
+    <enum name="LAV_ZONE_SOURCE">
+      <description>Where a zone of the bridge's picture came from (LAV_ZONE_ITEM.source).</description>
+      <entry value="0" name="LAV_ZONE_SOURCE_LAV">
+        <description>LAV_ZONE messages from system source_system.</description>
+      </entry>
+      <entry value="1" name="LAV_ZONE_SOURCE_FENCE">
+        <description>The vehicle's geofence (zone_id is the seq of the zone's first fence item).</description>
       </entry>
     </enum>
   </enums>
@@ -308,6 +345,42 @@
       <field type="uint8_t" name="group" enum="LAV_COUNTER_GROUP">What it counts.</field>
       <field type="uint32_t" name="value">The count.</field>
       <field type="char[48]" name="name">The reason or counter name ("radius out of range", "listen wrong_key").</field>
+    </message>
+    <message id="43020" name="LAV_ZONE">
+      <description>A zone for the planner (a no-fly polygon or circle, or the operating area), sent by a ground station in parts of up to 16 vertices. The bridge answers every part with LAV_ACK (command 43020, threat_id = zone_id, action): accepted ("part held", or the zone added once its last vertex arrived) or rejected with the reason (a self-intersecting polygon, fewer than 3 vertices, too many, a non-finite or out-of-range coordinate, beyond the planning area). The part that completes a zone, and REMOVE and CLEAR_ALL, are then followed by one LAV_CYCLE, as for LAV_THREAT.</description>
+      <field type="uint32_t" name="zone_id">Zone identifier, unique per sender.</field>
+      <field type="uint8_t" name="action" enum="LAV_ZONE_ACTION">What to do.</field>
+      <field type="uint8_t" name="kind" enum="LAV_ZONE_KIND">The zone's shape and what it forbids.</field>
+      <field type="uint16_t" name="count">Vertices of the whole zone (1 for a circle).</field>
+      <field type="uint16_t" name="first">Index of this part's first vertex in the zone (0 .. count-1).</field>
+      <field type="uint8_t" name="points">Vertices in this part (1 .. 16).</field>
+      <field type="int32_t[16]" name="lat" units="degE7">Latitudes of this part's vertices (a circle: its centre).</field>
+      <field type="int32_t[16]" name="lon" units="degE7">Longitudes of this part's vertices.</field>
+      <field type="float" name="radius" units="m">Radius of a circle (0 for a polygon).</field>
+    </message>
+    <message id="43021" name="LAV_ZONE_LIST_REQUEST">
+      <description>Ask the bridge for its zones; answered with LAV_ZONE_ITEMs.</description>
+      <field type="uint8_t" name="target_system">System id of the bridge.</field>
+      <field type="uint8_t" name="target_component">Component id of the bridge.</field>
+      <field type="uint16_t" name="request_id">Chosen by the requester, echoed in the answer.</field>
+    </message>
+    <message id="43022" name="LAV_ZONE_ITEM">
+      <description>One part (up to 16 vertices) of one zone of the bridge's picture, in answer to LAV_ZONE_LIST_REQUEST. No zones: one LAV_ZONE_ITEM with count 0 (its other fields mean nothing).</description>
+      <field type="uint8_t" name="target_system">System id of the requester.</field>
+      <field type="uint8_t" name="target_component">Component id of the requester.</field>
+      <field type="uint16_t" name="request_id">request_id of the request answered.</field>
+      <field type="uint16_t" name="index">Position of this part in the answer (0 .. count-1, zones ordered by source and id).</field>
+      <field type="uint16_t" name="count">Parts in the answer.</field>
+      <field type="uint32_t" name="zone_id">The sender's zone_id (LAV) or the seq of the zone's first fence item (FENCE).</field>
+      <field type="uint8_t" name="source" enum="LAV_ZONE_SOURCE">Where the zone came from.</field>
+      <field type="uint8_t" name="source_system">System id of the LAV_ZONE's sender (0 for the fence).</field>
+      <field type="uint8_t" name="kind" enum="LAV_ZONE_KIND">The zone's shape and what it forbids.</field>
+      <field type="uint16_t" name="vertices">Vertices of the whole zone (1 for a circle).</field>
+      <field type="uint16_t" name="first">Index of this part's first vertex in the zone.</field>
+      <field type="uint8_t" name="points">Vertices in this part.</field>
+      <field type="int32_t[16]" name="lat" units="degE7">Latitudes of this part's vertices.</field>
+      <field type="int32_t[16]" name="lon" units="degE7">Longitudes of this part's vertices.</field>
+      <field type="float" name="radius" units="m">Radius of a circle (0 for a polygon).</field>
     </message>
   </messages>
 </mavlink>
