@@ -11,6 +11,12 @@ the autopilot does with a mission:
   RTL. ``MISSION_CURRENT.total`` leaves home out.
 - ``px4``: PX4's mission manager handles each item on the MAVLink receive thread as it arrives (no
   pacing modelled), switches to a new mission atomically, holds at the last item when done.
+  Its MISSION_CURRENT carries the plans' ids, ``mission_id`` and ``fence_id`` (the CRC32 of each
+  plan: ``MavlinkMissionManager::send_mission_current`` in PX4's ``mavlink_mission.cpp``), so a
+  changed geofence is announced.
+- Fences: ArduPilot announces none. Its ``GCS_MAVLINK::send_mission_current``
+  (``libraries/GCS_MAVLink/GCS_Common.cpp``, master of 2025) fills seq, total, mission_state and
+  mission_mode only: ``fence_id`` stays 0, and a GCS learns of another fence only by reading it.
 - ``ideal``: lavlink's own forgiving vehicle (atomic, immediate, holds at the last item, home at
   seq 0 like ArduPilot): for unit tests of lavlink's own machines only; every end-to-end test,
   bench and the demo use a realistic profile.
@@ -33,6 +39,7 @@ class VehicleProfile:
     tick_s: float = 0.0             # MAVLink input handled once per tick of simulated time (0: at once)
     rtl_at_mission_end: bool = False
     total_excludes_home: bool = False
+    announces_plan_ids: bool = False    # MISSION_CURRENT.mission_id/fence_id (PX4), or 0 (ArduPilot)
 
     @property
     def home_at_seq0(self) -> bool:
@@ -47,6 +54,6 @@ class VehicleProfile:
 PROFILES: dict[str, VehicleProfile] = {
     "ardupilot": VehicleProfile("ardupilot", ARDUPILOT, server.ARDUPILOT, tick_s=0.02, rtl_at_mission_end=True,
                                 total_excludes_home=True),
-    "px4": VehicleProfile("px4", PX4, server.PX4),
+    "px4": VehicleProfile("px4", PX4, server.PX4, announces_plan_ids=True),
     "ideal": VehicleProfile("ideal", ARDUPILOT, server.IDEAL, total_excludes_home=True),
 }

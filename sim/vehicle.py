@@ -24,15 +24,18 @@ import argparse
 import logging
 import math
 import signal
+import struct
 import sys
 import threading
 import time
+import zlib
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from lavlink.foundations.argv import join_option_values
+from lavlink.mavlink.dialect import load as _load_dialect
 from lavlink.mavlink.dialects.lavlink_v20 import (
     MAVLINK_MSG_ID_AUTOPILOT_VERSION,
     MAVLINK_MSG_ID_GLOBAL_POSITION_INT,
@@ -74,6 +77,7 @@ from .flight import STEP_S, FlightModel, FlightSettings
 from .profiles import PROFILES, VehicleProfile
 
 log = logging.getLogger(__name__)
+_DIALECT = _load_dialect()
 
 CAPABILITIES = (MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT | MAV_PROTOCOL_CAPABILITY_MISSION_INT
                 | MAV_PROTOCOL_CAPABILITY_COMMAND_INT | MAV_PROTOCOL_CAPABILITY_MAVLINK2
@@ -329,6 +333,10 @@ class SitlVehicle:
         else:
             state = MISSION_STATE_COMPLETE if m.complete else MISSION_STATE_ACTIVE
         self._last_current = m.current
+        if self.profile.announces_plan_ids:
+            self.link.send(MissionCurrentWithIds(m.current, total, state, 0, plan_id(self.server.plan(MissionType.MISSION)),
+                                                 plan_id(self.server.plan(MissionType.FENCE)), 0))
+            return
         self.link.send(self.mav.MAVLink_mission_current_message(m.current, total, state, 0))
 
     def _heartbeat(self) -> Any:
@@ -452,6 +460,36 @@ class SitlVehicle:
 
     def _autopilot_version(self) -> Any:
         return self.mav.MAVLink_autopilot_version_message(CAPABILITIES, 0, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0, 0, 0)
+
+
+class MissionCurrentWithIds(_DIALECT.MAVLink_mission_current_message):  # type: ignore[misc, name-defined]
+    """MISSION_CURRENT with the MAVLink 2 extension fields mission_id, fence_id and rally_points_id,
+    which PX4 sends and lavlink's pinned pymavlink (2.4.50, whose common.xml predates them) cannot
+    pack: the same message id and CRC extra (extensions do not enter it), three more uint32."""
+
+    fieldnames = ["seq", "total", "mission_state", "mission_mode", "mission_id", "fence_id", "rally_points_id"]
+    ordered_fieldnames = fieldnames
+    unpacker = struct.Struct("<HHBBIII")
+
+    def __init__(self, seq: int, total: int, mission_state: int, mission_mode: int, mission_id: int, fence_id: int,
+                 rally_points_id: int) -> None:
+        super().__init__(seq, total, mission_state, mission_mode)
+        self.mission_id, self.fence_id, self.rally_points_id = mission_id, fence_id, rally_points_id
+
+    def pack(self, mav: Any, force_mavlink1: bool = False) -> bytes:
+        return self._pack(mav, self.crc_extra, self.unpacker.pack(self.seq, self.total, self.mission_state,
+                                                                 self.mission_mode, self.mission_id, self.fence_id,
+                                                                 self.rally_points_id), force_mavlink1=force_mavlink1)
+
+
+def plan_id(items: Sequence[MissionItem]) -> int:
+    """A plan's id as PX4 reports it: a CRC32 of its items (0 for none)."""
+    if not items:
+        return 0
+    data = b"".join(struct.pack("<HiifffffBB", it.command, it.lat_e7, it.lon_e7, float(it.alt_m), float(it.param1),
+                                float(it.param2), float(it.param3), float(it.param4), it.frame, int(it.mission_type))
+                    for it in items)
+    return zlib.crc32(data) or 1
 
 
 def _home(text: str) -> tuple[float, float, float]:

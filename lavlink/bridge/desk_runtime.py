@@ -206,6 +206,7 @@ class FenceMirrorRuntime:
         self.own: tuple[Any, ...] = ()                   # every circle the mirror may have on the vehicle
         self.uploads = 0
         self._threats: Any = None
+        self._zones: Any = None
         self._wake = threading.Event()
         self._stopping = threading.Event()
         self._lock = threading.Lock()
@@ -218,8 +219,8 @@ class FenceMirrorRuntime:
         self._thread.start()
 
     def tick(self, world: World) -> None:
-        if world.threats is not self._threats:
-            self._threats = world.threats
+        if world.threats is not self._threats or world.zones is not self._zones:   # what is mirrored
+            self._threats, self._zones = world.threats, world.zones
             self._wake.set()
 
     def fence_in(self, fence: Any) -> Any:
@@ -255,7 +256,7 @@ class FenceMirrorRuntime:
                     log.warning("fence mirror: the vehicle's fence was changed behind the bridge: its %d "
                                 "items are the operator's fence now", len(theirs))
                     self.uploaded = None
-                elif len(done.items) - len(theirs) != len(self.uploaded or ()):
+                elif len(done.items) - len(theirs) != sum(shape.items for shape in self.uploaded or ()):
                     self.uploaded = None        # our circles are not all there (a reboot?): upload again
                 self.operator_items = theirs
                 next_check = now + check_s

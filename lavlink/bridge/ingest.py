@@ -38,7 +38,7 @@ from lavlink.bridge.world import (
     VehicleState,
     World,
 )
-from lavlink.bridge.zones import ZoneAssembler, fence_zones
+from lavlink.bridge.zones import ZoneAssembler, fence_id_of, fence_zones
 from lavlink.foundations.geo import LocalFrame
 from lavlink.mavlink.autopilot import detect
 from lavlink.mavlink.dialects.lavlink_v20 import (
@@ -169,7 +169,7 @@ class Ingestor:
     def _on_mission_current(self, msg: Any, world: World, now_s: float) -> Outcome:
         if not self._from_vehicle(msg):
             return None
-        return MissionCurrentSet(int(msg.seq), int(msg.total), int(getattr(msg, "fence_id", 0) or 0))
+        return MissionCurrentSet(int(msg.seq), int(msg.total), fence_id_of(msg))
 
     def _on_lav_zone(self, msg: Any, world: World, now_s: float) -> Outcome:
         """An operator's zone part (lavlink.bridge.zones.ZoneAssembler): a reason when refused."""

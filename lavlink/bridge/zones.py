@@ -163,6 +163,26 @@ def fence_zones(items: Sequence[Any], world: World, area_km: float, max_count: i
     return tuple(zones), refused
 
 
+FENCE_ID_OFFSET = 10             # MISSION_CURRENT's payload: seq, total, state, mode, mission_id, then fence_id
+
+
+def fence_id_of(msg: Any) -> int:
+    """MISSION_CURRENT.fence_id, read from the frame's payload: lavlink's pinned pymavlink (2.4.50)
+    predates the field (MAVLink added mission_id, fence_id and rally_points_id as extensions), so its
+    parser drops it. 0 when absent (MAVLink 1, ArduPilot, a truncated payload)."""
+    fence_id = getattr(msg, "fence_id", None)
+    if isinstance(fence_id, int):
+        return fence_id
+    try:
+        buf = bytes(msg.get_msgbuf())
+    except (AttributeError, TypeError):
+        return 0
+    if len(buf) < 10 or buf[0] != 0xFD:
+        return 0
+    payload = buf[10:10 + buf[1]].ljust(FENCE_ID_OFFSET + 4, b"\0")
+    return int.from_bytes(payload[FENCE_ID_OFFSET:FENCE_ID_OFFSET + 4], "little")
+
+
 def fence_changed(before: World, after: World) -> bool:
     """Whether the autopilot announced another geofence (MISSION_CURRENT.fence_id, which PX4
     sends — the CRC32 of its fence — and ArduPilot does not: GCS_MAVLINK::send_mission_current
