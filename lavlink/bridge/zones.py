@@ -135,7 +135,13 @@ def fence_zones(items: Sequence[Any], world: World, area_km: float, max_count: i
         item = items[i]
         if item.command in (MAV_CMD_NAV_FENCE_POLYGON_VERTEX_EXCLUSION, MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION):
             count = int(item.param1) if math.isfinite(item.param1) and item.param1 >= 1 else 0
-            run = [it for it in items[i:i + max(count, 1)] if it.command == item.command]
+            # a polygon's items: consecutive, of one command, each saying the same vertex count
+            # (how ArduPilot's AC_PolyFence_loader::validate_fence tells one polygon from the next)
+            run = []
+            for it in items[i:i + max(count, 1)]:
+                if it.command != item.command or it.param1 != item.param1:
+                    break
+                run.append(it)
             if count < 3 or len(run) != count:
                 refused.append(f"fence items {item.seq}..: a polygon of {count} vertices (param1), "
                                f"{len(run)} consecutive vertex items")

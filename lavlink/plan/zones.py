@@ -75,6 +75,14 @@ class Zone:
 
         return replace(self, margin=margin)
 
+    @cached_property
+    def box(self) -> tuple[float, float, float, float]:
+        """(x0, x1, y0, y1) round the zone, grown by its margin."""
+        pts = np.asarray([self.centre] if self.centre is not None else self.vertices, dtype=float).reshape(-1, 2)
+        grow = self.margin + self.radius
+        return (float(pts[:, 0].min()) - grow, float(pts[:, 0].max()) + grow,
+                float(pts[:, 1].min()) - grow, float(pts[:, 1].max()) + grow)
+
     def contains(self, point: Point) -> bool:
         """True when ``point`` is forbidden by this zone (inside an exclusion zone or within its
         margin; outside an inclusion zone or within its margin of the boundary)."""
@@ -158,12 +166,14 @@ def zone_problem(zone: Zone, extent: float = math.inf, max_vertices: int = MAX_V
         return "beyond the planning area"
     if (np.diff(np.vstack([v, v[:1]]), axis=0) == 0).all(axis=1).any():
         return "two consecutive vertices at the same place"
+    size = float(np.ptp(v, axis=0).max())
+    rel = v - v[0]
+    if np.abs(rel[:, 0, None] * rel[None, :, 1] - rel[:, 1, None] * rel[None, :, 0]).max() <= \
+            MIN_AREA_FRACTION * size * size:
+        return "no area (its vertices lie on a line)"
     hit = self_intersection(v)
     if hit is not None:
         return f"self-intersecting (edges {hit[0]} and {hit[1]} cross)"
-    size = float(np.ptp(v, axis=0).max())
-    if abs(signed_area(v)) <= MIN_AREA_FRACTION * size * size:
-        return "no area (its vertices lie on a line)"
     return None
 
 
@@ -239,6 +249,10 @@ def segment_blocked(zone: Zone, a: Array, b: Array) -> bool:
             limit = zone.radius - zone.margin
             return bool(np.hypot(*(a - c)) > limit or np.hypot(*(b - c)) > limit)
         return _point_segment_d2(c, a, b) < (zone.radius + zone.margin) ** 2
+    if not zone.inclusion:
+        x0, x1, y0, y1 = zone.box
+        if max(a[0], b[0]) <= x0 or min(a[0], b[0]) >= x1 or max(a[1], b[1]) <= y0 or min(a[1], b[1]) >= y1:
+            return False                 # the leg's box misses the zone's (grown) box
     v = np.asarray(zone.vertices, dtype=float)
     m = len(v)
     wrong = (lambda p: not inside_polygon(p, v)) if zone.inclusion else (lambda p: inside_polygon(p, v))
