@@ -1,0 +1,126 @@
+"""Zones end to end over real UDP on 127.0.0.1: a ground station uploads an exclusion polygon and an
+inclusion polygon to the SITL vehicle's geofence; the bridge reads the fence (ArduPilot announces
+no fence change, so by the next mission check; PX4's MISSION_CURRENT.fence_id announces it, so at
+once), plans round it, and the flown track never enters the no-fly polygon nor leaves the area.
+The operator's ``lavlink zone add`` is planned round too, listed, and restored after a restart."""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from lavlink.bridge.bridge import Bridge
+from lavlink.bridge.config import TargetConfig
+from lavlink.cli import main
+from lavlink.mavlink.dialects.lavlink_v20 import (
+    MAV_CMD_NAV_FENCE_POLYGON_VERTEX_EXCLUSION,
+    MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION,
+)
+from lavlink.mavlink.items import MissionItem, MissionType, deg_to_e7
+from lavlink.mavlink.link import MavLink, MissionLink
+from lavlink.mavlink.result import MissionResult
+from lavlink.plan.zones import Zone, route_blocked_by
+from lavlink_sim.vehicle import SitlVehicle, VehicleOptions
+from tests.bridge_helpers import FRAME, HOME, geo, make_config, wait_until
+
+pytestmark = pytest.mark.e2e   # real UDP sockets, the SITL vehicle or child processes
+
+TARGET = (14_000.0, 0.0)
+BLOCK_EN = [(5000.0, -1500.0), (8000.0, -1500.0), (8000.0, 1500.0), (5000.0, 1500.0)]     # across the route
+AREA_EN = [(-4000.0, -6000.0), (18_000.0, -6000.0), (18_000.0, 6000.0), (-4000.0, 6000.0)]
+
+
+def polygon(command: int, points_en: list[tuple[float, float]], first_seq: int) -> list[MissionItem]:
+    return [MissionItem(first_seq + i, command, deg_to_e7(lat), deg_to_e7(lon), 0.0, param1=float(len(points_en)),
+                        frame=5, mission_type=MissionType.FENCE)
+            for i, (lat, lon) in enumerate(geo(e, n) for e, n in points_en)]
+
+
+def fence(block: list[tuple[float, float]]) -> list[MissionItem]:
+    area = polygon(MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION, AREA_EN, 0)
+    return area + polygon(MAV_CMD_NAV_FENCE_POLYGON_VERTEX_EXCLUSION, block, len(area))
+
+
+def planned_with(bridge: Bridge, key: str, vertex: tuple[float, float]) -> bool:
+    good = bridge.last_good
+    zone = good.job.world.zone(key) if good is not None else None
+    return zone is not None and bool(np.allclose(zone.vertices[0], geo(*vertex), atol=1e-6)) and good.on_vehicle
+
+
+def en_zones(block: list[tuple[float, float]], margin_m: float = 0.0) -> list[Zone]:
+    return [Zone(1, tuple(AREA_EN), inclusion=True, margin=margin_m), Zone(2, tuple(block), margin=margin_m)]
+
+
+@pytest.mark.parametrize("autopilot, check_s, within_s", [("ardupilot", 1.0, 8.0), ("px4", 600.0, 2.0)])
+def test_a_fence_polygon_uploaded_by_a_gcs_is_planned_round_and_never_entered(autopilot: str, check_s: float,
+                                                                               within_s: float) -> None:
+    config = make_config()
+    config = replace(config, mission=replace(config.mission, check_interval_s=check_s))
+    with SitlVehicle(VehicleOptions(home=HOME, speed_mps=30.0, speedup=80.0, autopilot=autopilot)) as vehicle:
+        with MavLink(vehicle.url, source_system=254) as gcs:
+            assert MissionLink(gcs).upload(fence(BLOCK_EN), MissionType.FENCE).result is MissionResult.ACCEPTED
+        with Bridge(config, vehicle.url, "udpin:127.0.0.1:0", target=TargetConfig(*geo(*TARGET), 120.0, 300.0)) as bridge:
+            assert wait_until(lambda: planned_with(bridge, "fence:4", BLOCK_EN[0]), 10.0), bridge.world.zones
+            # another ground station moves the no-fly polygon north, onto the new route
+            moved = [(e + 1000.0, n + 1800.0) for e, n in BLOCK_EN]
+            with MavLink(vehicle.url, source_system=253) as gcs:
+                assert MissionLink(gcs).upload(fence(moved), MissionType.FENCE).result is MissionResult.ACCEPTED
+            started = time.monotonic()
+            assert wait_until(lambda: planned_with(bridge, "fence:4", moved[0]), within_s + 5.0)
+            took = time.monotonic() - started
+            if autopilot == "px4":           # announced by fence_id: no mission check is due for 600 s
+                assert took <= within_s, took
+            # fly on past the polygon: the track never enters it and never leaves the area
+            track: list[np.ndarray] = []
+
+            def flown() -> bool:
+                lat, lon, _ = vehicle.position()
+                track.append(np.array([float(c) for c in FRAME.to_enu(lat, lon)]))
+                return track[-1][0] > 9_500.0
+
+            assert wait_until(flown, 40.0, 0.02)
+            zones = en_zones(moved)
+            path = np.array(track)
+            assert route_blocked_by(zones, path) is None
+            assert route_blocked_by(en_zones(moved, 100.0), path) is None       # with room to spare
+
+
+def test_an_operator_zone_is_planned_round_listed_and_restored_after_a_restart(tmp_path: Path,
+                                                                              capsys: pytest.CaptureFixture) -> None:
+    config = make_config()
+    config = replace(config, security=replace(config.security, state_dir=str(tmp_path)))
+    target = TargetConfig(*geo(*TARGET), 120.0, 300.0)
+    vertices = [f"{lat:.7f},{lon:.7f}" for lat, lon in (geo(e, n) for e, n in BLOCK_EN)]
+    with SitlVehicle(VehicleOptions(home=HOME, speed_mps=30.0, speedup=5.0)) as vehicle:
+        with Bridge(config, vehicle.url, "udpin:127.0.0.1:0", target=target) as bridge:
+            assert wait_until(lambda: bridge.snapshot().uploads_accepted >= 1, 10.0)
+            host, port = bridge.listen_link.local_address
+            link = ["--connect", f"udpout:{host}:{port}", "--unsigned", "--timeout", "20"]
+            assert main(["zone", "add", "7", *vertices, *link]) == 0
+            out = capsys.readouterr().out
+            assert "no-fly zone lav:255:7 (4 vertices) added" in out and "ACCEPTED the new plan" in out
+            good = bridge.last_good
+            assert good is not None and good.mission is not None and good.job.world.zone("lav:255:7") is not None
+            route = np.vstack([[0.0, 0.0], [[float(c) for c in FRAME.to_enu(it.lat_deg, it.lon_deg)]
+                                            for it in good.mission.items[1:]]])
+            assert route_blocked_by([Zone(1, tuple(BLOCK_EN), margin=config.planner.margin_m * 0.99)], route) is None
+            assert main(["zone", "add", "8", vertices[0], vertices[2], vertices[1], vertices[3], *link]) == 2   # crossing
+            assert "self-intersecting" in capsys.readouterr().err
+            assert main(["zone", "list", "--json", *link]) == 0
+            assert '"key": "lav:255:7"' in capsys.readouterr().out
+            # a GeoJSON polygon in `lavlink threat load` is a zone too
+            ring = [[lon, lat] for lat, lon in (geo(e, n) for e, n in [(11_000, 3000), (12_000, 3000), (12_000, 4000)])]
+            (tmp_path / "air.geojson").write_text(json.dumps({"type": "FeatureCollection", "features": [
+                {"type": "Feature", "properties": {"id": 9}, "geometry": {"type": "Polygon", "coordinates": [ring]}}]}))
+            assert main(["threat", "load", str(tmp_path / "air.geojson"), *link]) == 0
+            assert bridge.world.zone("lav:255:9") is not None and "lav:255:9" in capsys.readouterr().out
+        with Bridge(config, vehicle.url, "udpin:127.0.0.1:0", target=target) as bridge:
+            assert bridge.world.zone("lav:255:7") is not None          # restored from state_dir
+            host, port = bridge.listen_link.local_address
+            assert main(["zone", "remove", "7", "--connect", f"udpout:{host}:{port}", "--unsigned", "--timeout", "20"]) == 0
+            assert bridge.world.zone("lav:255:7") is None
