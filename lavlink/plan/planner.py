@@ -28,7 +28,7 @@ from lavlink.plan.visibility import FreePath, shortest_free_paths
 from lavlink.plan.scenario import Scenario, Threat
 from lavlink.plan.zone_graph import ZONE_GROWTH_STEPS, shortest_free_path_zones
 from lavlink.plan.zone_prior import zone_space
-from lavlink.plan.zones import ZoneTable, circle_threats
+from lavlink.plan.zones import Zone, ZoneTable, circle_threats
 
 GROWN_FIRST_BOUND = 1.015
 
@@ -435,4 +435,10 @@ def warm_up() -> float:
                         threats=(Threat(1, (20.0, 1.0), 5.0),))
     plan(scenario, n=4, method="efwa-pk", evaluations=200, seed=0)
     plan(scenario, n=4, method="dp", dp_options=DPOptions(grid=11, refine_grid=7, max_passes=2))
+    # the zones' kernels: a no-fly polygon inside an operating area
+    zoned = replace(scenario, zones=(Zone(1, ((25.0, -4.0), (30.0, -4.0), (30.0, 4.0), (25.0, 4.0)), margin=0.5),
+                                     Zone(2, ((-5.0, -20.0), (45.0, -20.0), (45.0, 20.0), (-5.0, 20.0)),
+                                          inclusion=True, margin=0.5)))
+    plan(zoned, n=4, method="efwa-pk", evaluations=200, seed=0)
+    plan(zoned, n=4, method="dp", dp_options=DPOptions(grid=11, refine_grid=7, max_passes=2))
     return time.perf_counter() - started
