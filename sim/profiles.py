@@ -17,6 +17,12 @@ the autopilot does with a mission:
   NO_MISSION, AUTO.MISSION falls back to AUTO.LOITER). ``MISSION_CURRENT.total`` is 65535 without
   a mission; DO_SET_MISSION_CURRENT is UNSUPPORTED, MISSION_SET_CURRENT and an item flagged
   ``current`` in the upload set the current item; parameters are read and set bytewise.
+  Its MISSION_CURRENT carries the plans' ids, ``mission_id`` and ``fence_id`` (the CRC32 of each
+  plan: ``MavlinkMissionManager::send_mission_current`` in PX4's ``mavlink_mission.cpp``), so a
+  changed geofence is announced.
+- Fences: ArduPilot announces none. Its ``GCS_MAVLINK::send_mission_current``
+  (``libraries/GCS_MAVLink/GCS_Common.cpp``, master of 2025) fills seq, total, mission_state and
+  mission_mode only: ``fence_id`` stays 0, and a GCS learns of another fence only by reading it.
 - ``ideal``: lavlink's own forgiving vehicle (atomic, immediate, holds at the last item, home at
   seq 0 like ArduPilot): for unit tests of lavlink's own machines only; every end-to-end test,
   bench and the demo use a realistic profile.
@@ -46,6 +52,7 @@ class VehicleProfile:
     total_excludes_home: bool = False
     validate: Callable[[MissionItem], MissionResult] = check_like_an_autopilot   # per item, at upload
     navigator: bool = False         # checks a mission after the ACK and may refuse it (PX4: sim.px4_navigator)
+    announces_plan_ids: bool = False    # MISSION_CURRENT.mission_id/fence_id (PX4), or 0 (ArduPilot)
 
     @property
     def home_at_seq0(self) -> bool:
@@ -60,6 +67,6 @@ class VehicleProfile:
 PROFILES: dict[str, VehicleProfile] = {
     "ardupilot": VehicleProfile("ardupilot", ARDUPILOT, server.ARDUPILOT, tick_s=0.02, rtl_at_mission_end=True,
                                 total_excludes_home=True),
-    "px4": VehicleProfile("px4", PX4, server.PX4, validate=check_like_px4, navigator=True),
+    "px4": VehicleProfile("px4", PX4, server.PX4, validate=check_like_px4, navigator=True, announces_plan_ids=True),
     "ideal": VehicleProfile("ideal", ARDUPILOT, server.IDEAL, total_excludes_home=True),
 }

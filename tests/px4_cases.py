@@ -15,7 +15,6 @@ Times in a case are the vehicle's seconds: a :class:`Peer` against a sped-up SIT
 from __future__ import annotations
 
 import math
-import struct
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
@@ -27,7 +26,6 @@ from lavlink.mavlink.dialects.lavlink_v20 import (
     MAV_CMD_NAV_LOITER_UNLIM,
     MAV_CMD_NAV_WAYPOINT,
     MAV_FRAME_GLOBAL_INT,
-    MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
     MAV_FRAME_GLOBAL_TERRAIN_ALT_INT,
     MAV_PARAM_TYPE_INT32,
     MAV_TYPE_GCS,

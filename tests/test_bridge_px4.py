@@ -22,7 +22,7 @@ from lavlink.mavlink.dialects.lavlink_v20 import (
 from lavlink.mavlink.link import MavLink, MissionLink
 from lavlink.mavlink.result import MissionResult
 from lavlink.mission.landing import LandingConfig
-from tests.bridge_helpers import HOME, geo, make_config, rig_context, wait_until
+from tests.bridge_helpers import geo, make_config, rig_context, wait_until
 
 pytestmark = pytest.mark.e2e
 TARGET = (6_000.0, 0.0)          # 6 km east: the plans stay short

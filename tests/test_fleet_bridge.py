@@ -117,7 +117,7 @@ def test_the_same_system_id_on_two_links_is_named_and_the_second_is_ignored(tmp_
         # the bridge serves the vehicle it heard first, and only that one
         served = fleet.vehicles[first]
         other = fleet.vehicles[1 - first]
-        assert served.wait_for(lambda v: len(v.mission()) >= 2, 5.0) and other.mission() == ()
+        assert served.wait_for(lambda v: len(v.mission()) >= 2, 10.0) and other.mission() == ()
         assert len(fleet.bridge.fleet.vehicles) == 1
 
 

@@ -45,7 +45,7 @@ def test_toml_csv_and_geojson_give_the_same_threats(tmp_path: Path) -> None:
     ("a.csv", "id,lat,lon,radius_m\n1,47,8,abc\n", "row 1.radius_m"),
     ("a.csv", "id,lat,lon,radius_m\n1,47,8,5\n1,47,8,5\n", "id"),
     ("a.geojson", '{"type": "FeatureCollection", "features": [{"type": "Feature", "geometry": '
-                  '{"type": "Polygon", "coordinates": []}, "properties": {}}]}', "features[0].geometry"),
+                  '{"type": "Polygon", "coordinates": []}, "properties": {}}]}', "features[0].geometry.coordinates"),   # a polygon is a zone: its ring is wrong
     ("a.geojson", "{not json", "line 1"),
     ("a.kml", "<kml/>", "file"),
 ])

@@ -24,7 +24,7 @@ from lavlink.bridge.config import BridgeConfig, TargetConfig
 from lavlink.cli import main
 from lavlink.mavlink.signing import generate_key
 from lavlink.mavlink.transport import LinkError
-from tests.bridge_helpers import make_config, wait_until
+from tests.bridge_helpers import make_config
 
 pytestmark = pytest.mark.e2e   # real UDP sockets and child processes
 

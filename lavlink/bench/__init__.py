@@ -22,6 +22,7 @@ EXPERIMENTS: dict[str, str] = {
     "tune": "tune",
     "fleet": "fleet",
     "replay": "replay",
+    "zones": "zones",
 }
 ALL: tuple[str, ...] = ("table2", "static", "dynamic")
 

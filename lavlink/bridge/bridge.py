@@ -177,9 +177,10 @@ class Bridge:
             if choice.origin == ORIGIN_RESTORED:
                 targets[v.system] = choice.target
         if restored is not None:
-            self.fleet.restore(restored.threats, targets)
+            self.fleet.restore(restored.threats, targets, restored.zones)
         # what the file holds: a picture that differs already (--target won) is written at the first chance
-        self._kept = kept(World(threats=restored.threats), restored.targets) if restored is not None else self._picture()
+        self._kept = kept(World(threats=restored.threats, zones=restored.zones), restored.targets) \
+            if restored is not None else self._picture()
         primary = self._target_choices[self.fleet.primary.system]
         self._restart_lines = restart_lines(folder, world_file.path if world_file is not None else None, restored,
                                             primary, legacy_state(sec, folder), self._target_choices)

@@ -28,16 +28,16 @@ from __future__ import annotations
 import logging
 import math
 from collections import OrderedDict
-from collections.abc import Iterable
 from dataclasses import dataclass, replace
 from typing import Any
 
 from lavlink.bridge.config import BridgeConfig
-from lavlink.bridge.desk_fleet import VehicleItem, VehicleView, vehicle_items, vehicle_message
+from lavlink.bridge.desk_fleet import VehicleItem, VehicleView, vehicle_items
 from lavlink.bridge.ingest import Rejected
 from lavlink.bridge.problem import missing_input
-from lavlink.bridge.world import ThreatTrack, World
-from lavlink.mavlink.items import deg_to_e7
+from lavlink.bridge.world import ThreatTrack, World, ZonePartHeld
+from lavlink.bridge.zone_desk import ZoneItem, zone_items
+from lavlink.bridge.zone_desk import command_text as zone_command_text
 from lavlink.mavlink.lav_codes import (
     ACCEPTED,
     ADD_OR_UPDATE,
@@ -55,6 +55,7 @@ from lavlink.mavlink.lav_codes import (
     ORIGIN_OPERATOR,
     ORIGIN_UNKNOWN,
     MSG_LAV_THREAT,
+    MSG_LAV_ZONE,
     NO_UPLOAD,
     REASON_CODES,
     REASON_NONE,
@@ -198,7 +199,7 @@ class CounterItem:
     value: int
 
 
-Answer = Ack | CycleReport | ThreatItem | StatusAnswer | CounterItem | VehicleItem
+Answer = Ack | CycleReport | ThreatItem | StatusAnswer | CounterItem | VehicleItem | ZoneItem
 
 
 @dataclass(frozen=True)
@@ -258,22 +259,26 @@ class Desk:
     # --- commands ----------------------------------------------------------------------------------
 
     def on_command(self, msg: Any, outcome: Any, before: World, after: World, now_s: float) -> list[Answer]:
-        """The answer to LAV_THREAT/LAV_TARGET ``msg`` that ingestion turned into ``outcome``."""
+        """The answer to LAV_THREAT/LAV_TARGET/LAV_ZONE ``msg`` that ingestion turned into ``outcome``."""
         kind = msg.get_type()
-        if kind not in ("LAV_THREAT", "LAV_TARGET"):
+        if kind not in ("LAV_THREAT", "LAV_TARGET", "LAV_ZONE"):
             return []
         src = (msg.get_srcSystem(), msg.get_srcComponent())
-        command = MSG_LAV_THREAT if kind == "LAV_THREAT" else MSG_LAV_TARGET
-        threat_id = int(msg.threat_id) if kind == "LAV_THREAT" else 0
-        action = int(msg.action) if kind == "LAV_THREAT" else 0
+        command = {"LAV_THREAT": MSG_LAV_THREAT, "LAV_TARGET": MSG_LAV_TARGET, "LAV_ZONE": MSG_LAV_ZONE}[kind]
+        threat_id = int(msg.threat_id) if kind == "LAV_THREAT" else int(msg.zone_id) if kind == "LAV_ZONE" else 0
+        action = int(msg.action) if kind != "LAV_TARGET" else 0
         seq = msg.get_seq()
+        if isinstance(outcome, ZonePartHeld):     # a zone's part, its zone not complete: no cycle follows yet
+            return [Ack(src, command, seq, threat_id, action, ACCEPTED, REASON_NONE, False,
+                        zone_command_text(msg, outcome, before, after))]
         if isinstance(outcome, Rejected):
             return [Ack(src, command, seq, threat_id, action, REJECTED,
                         REASON_CODES.get(outcome.reason, REASON_OTHER), False, outcome.reason, outcome.detail)]
         if outcome is None:         # e.g. dropped as another system's; nothing to say
             return []
         changed = after.version != before.version
-        text = _command_text(kind, msg, src, before, after)
+        text = zone_command_text(msg, outcome, before, after) if kind == "LAV_ZONE" else \
+            _command_text(kind, msg, src, before, after)
         if kind == "LAV_THREAT":
             self._note_expiry(msg, src, now_s)
         elif changed:               # the operator's word replaces wherever the target came from
@@ -363,7 +368,7 @@ class Desk:
     def on_request(self, msg: Any, view: BridgeView, now_s: float) -> list[Answer]:
         """The answer to LAV_THREAT_LIST_REQUEST / LAV_STATUS_REQUEST ``msg`` (empty when throttled)."""
         kind = msg.get_type()
-        if kind not in ("LAV_THREAT_LIST_REQUEST", "LAV_STATUS_REQUEST"):
+        if kind not in ("LAV_THREAT_LIST_REQUEST", "LAV_STATUS_REQUEST", "LAV_ZONE_LIST_REQUEST"):
             return []
         src = (msg.get_srcSystem(), msg.get_srcComponent())
         if not self._may_answer(src, kind, now_s):
@@ -371,6 +376,8 @@ class Desk:
         rid = int(msg.request_id)
         if kind == "LAV_THREAT_LIST_REQUEST":
             return list(self.threat_items(view.world, src, rid, now_s))
+        if kind == "LAV_ZONE_LIST_REQUEST":
+            return list(zone_items(view.world, src, rid))
         return self.status(view, src, rid, now_s)
 
     def _may_answer(self, src: tuple[int, int], kind: str, now_s: float) -> bool:
@@ -537,56 +544,3 @@ def not_ready_reason(world: World, autopilot_known: bool) -> str | None:
         return "no HEARTBEAT of a known autopilot yet"
     missing = missing_input(world)
     return None if missing is None else f"no {missing} yet"
-
-
-# --- to the wire ---------------------------------------------------------------------------------
-
-def _text(text: str, size: int) -> bytes:
-    return text.encode("ascii", "replace")[:size]
-
-
-def _f(value: float) -> float:
-    return float(value)
-
-
-def to_mavlink(answer: Answer, mav: Any) -> Any:
-    """``answer`` as a message of the lavlink dialect module ``mav``."""
-    a = answer
-    ts, tc = a.target
-    if isinstance(a, Ack):
-        return mav.MAVLink_lav_ack_message(ts, tc, a.command, a.seq & 0xFF, a.threat_id, a.action, a.result, a.reason,
-                                           int(a.changed), _text(a.text, 50), _text(a.detail, 100))
-    if isinstance(a, CycleReport):
-        return mav.MAVLink_lav_cycle_message(ts, tc, a.command, a.seq & 0xFF, a.threat_id, a.request_id & 0xFFFF,
-                                             a.index, a.count, a.kind, a.cycle, max(a.state, 0), a.upload,
-                                             int(a.on_vehicle), min(a.items, 0xFFFF), min(a.threats, 0xFFFF),
-                                             _f(a.cost), _f(a.planning_ms), _f(a.upload_ms), _f(a.age_s),
-                                             _text(a.text, 80))
-    if isinstance(a, ThreatItem):
-        return mav.MAVLink_lav_threat_item_message(ts, tc, a.request_id & 0xFFFF, a.index, a.count, a.threat_id,
-                                                   a.source, a.source_system, deg_to_e7(a.lat_deg),
-                                                   deg_to_e7(a.lon_deg), _f(a.radius_m), _f(a.degree),
-                                                   _f(a.vel_north_mps), _f(a.vel_east_mps), _f(a.age_s),
-                                                   _f(a.expires_in_s))
-    if isinstance(a, StatusAnswer):
-        return mav.MAVLink_lav_status_message(
-            ts, tc, a.request_id & 0xFFFF, _f(a.uptime_s), a.state, a.cycles, a.uploads_accepted, a.uploads_failed,
-            a.infeasible, a.errors, a.holds, a.mission_restores, min(a.threats, 0xFFFF), int(a.vehicle_lost),
-            _f(a.heartbeat_age_s), a.autopilot & 0xFF, a.custom_mode & 0xFFFFFFFF, deg_to_e7(a.lat_deg),
-            deg_to_e7(a.lon_deg), _f(a.rel_alt_m), int(a.position_valid), _f(a.position_age_s),
-            max(-1, min(a.mission_current, 0x7FFF)), deg_to_e7(a.target_lat_deg), deg_to_e7(a.target_lon_deg),
-            int(a.target_valid), a.plan_cycle, min(a.plan_items, 0xFFFF), _f(a.plan_cost),
-            a.rejected & 0xFFFFFFFF, a.dropped & 0xFFFFFFFF, a.signing_rejected & 0xFFFFFFFF, int(a.listen_signed),
-            int(a.vehicle_signed), int(a.fence_mirror), a.cycles_sent, a.counters_sent, a.vehicles_sent,
-            a.target_origin, deg_to_e7(a.saved_target_lat_deg), deg_to_e7(a.saved_target_lon_deg),
-            int(a.saved_target_unused))
-    if isinstance(a, VehicleItem):
-        return vehicle_message(a, mav)
-    if isinstance(a, CounterItem):
-        return mav.MAVLink_lav_counter_message(ts, tc, a.request_id & 0xFFFF, a.index, a.count, a.group,
-                                               a.value & 0xFFFFFFFF, _text(a.name, 48))
-    raise TypeError(f"not a desk answer: {a!r}")
-
-
-def answers_for(answers: Iterable[Answer], mav: Any) -> list[Any]:
-    return [to_mavlink(a, mav) for a in answers]

@@ -41,14 +41,15 @@ from lavlink.bridge.config import BridgeConfig, TargetConfig, VehicleConfig
 from lavlink.bridge.core import BridgeCore, CycleOutcome, Job, vehicle_autopilot
 from lavlink.bridge.ingest import Ingestor, Outcome, Rejected
 from lavlink.bridge.intent import Intent, Separation, boxes_meet, closest, intent_of, reach_box
-from lavlink.bridge.world import Target, TargetSet, ThreatTrack, ThreatUpsert, Update, World, apply, expire
+from lavlink.bridge.world import (Target, TargetSet, ThreatTrack, ThreatUpsert, Update, World, ZoneTrack, ZoneUpsert,
+                                  apply, expire)
 from lavlink.foundations.ratelog import CountingLog
 from lavlink.mavlink.dialects.lavlink_v20 import MAV_AUTOPILOT_INVALID, MAV_TYPE_GCS
 from lavlink.mission.route import Mission
 
 log = logging.getLogger(__name__)
 
-SHARED = ("LAV_THREAT", "LAV_TARGET", "ADSB_VEHICLE")
+SHARED = ("LAV_THREAT", "LAV_TARGET", "ADSB_VEHICLE", "LAV_ZONE")
 GIVE_WAY_AGAIN_S = 3.0        # a vehicle that gave way is not asked again sooner (its new plan is on its way)
 NO_WORSE_M = 50.0             # a known shortfall is not replanned for unless it grows by more than this
 
@@ -123,7 +124,7 @@ class FleetCore:
         self.target = target or config.target
         self.links = tuple(links)
         self.shared = Ingestor(config)
-        self.picture = World()           # the shared threats (and nothing else)
+        self.picture = World()           # the shared threats and zones (and nothing else)
         self.vehicles: dict[int, FleetVehicle] = {}
         self._cycles = itertools.count(1)
         self._version = 0
@@ -144,8 +145,8 @@ class FleetCore:
     def _add(self, declared: VehicleConfig, link: int | None) -> FleetVehicle:
         config = vehicle_settings(self.config, declared)
         core = BridgeCore(config, _target(self.target, declared, self.config), cycles=self._cycles)
-        if self.picture.threats:       # a vehicle found later sees the picture as it stands
-            core.world = replace(core.world, threats=self.picture.threats)
+        if self.picture.threats or self.picture.zones:   # a vehicle found later sees the picture as it stands
+            core.world = replace(core.world, threats=self.picture.threats, zones=self.picture.zones)
         vehicle = FleetVehicle(declared, config, core, link)
         self.vehicles[declared.system] = vehicle
         self._stamp([vehicle], -1)
@@ -261,10 +262,13 @@ class FleetCore:
                 v.core.on_update(update)
         self._stamp(list(self.vehicles.values()), before)
 
-    def restore(self, threats: tuple[ThreatTrack, ...], targets: dict[int, Target]) -> None:
-        """The threat picture and the targets of an earlier run (see :mod:`lavlink.bridge.persist`)."""
+    def restore(self, threats: tuple[ThreatTrack, ...], targets: dict[int, Target],
+                zones: tuple[ZoneTrack, ...] = ()) -> None:
+        """The threat picture, zones and targets of an earlier run (see :mod:`lavlink.bridge.persist`)."""
         for track in threats:
             self.on_update(ThreatUpsert(track))
+        for zone in zones:
+            self.on_update(ZoneUpsert(zone))
         for system, target in targets.items():
             self.on_update(TargetSet(target, system))
 

@@ -41,6 +41,7 @@ from lavlink.bridge.world import (
     VehicleState,
     World,
 )
+from lavlink.bridge.zones import ZoneAssembler, fence_id_of, fence_zones
 from lavlink.foundations.geo import LocalFrame
 from lavlink.mavlink.autopilot import PX4, detect
 from lavlink.mavlink.dialects.lavlink_v20 import (
@@ -59,8 +60,8 @@ MAX_TTL_S = 7 * 24 * 3600.0     # LAV_THREAT.ttl (an extension field) at most a 
 MAX_ALTITUDE_M = 20_000.0
 MAX_HEADING_CDEG = 35_999
 HOME_JITTER_M = 2.0             # a HOME_POSITION closer than this to the known home is the same home
-#: messages that change threats or the target: these need an allow-listed source
-SOURCED = ("LAV_THREAT", "LAV_TARGET", "ADSB_VEHICLE")
+#: messages that change threats, zones or the target: these need an allow-listed source
+SOURCED = ("LAV_THREAT", "LAV_TARGET", "ADSB_VEHICLE", "LAV_ZONE")
 
 
 @dataclass(frozen=True)
@@ -100,6 +101,8 @@ class Ingestor:
         self._rejections = CountingLog(log)
         self._sources = frozenset(config.security.sources)
         self._homes: Sequence[LocalFrame] | None = None
+        z = config.zones
+        self._zones = ZoneAssembler(config.limits.area_km, z.max_count, z.max_vertices)
 
     def ingest(self, msg: Any, world: World, now_s: float, homes: Sequence[LocalFrame] | None = None) -> Outcome:
         """What ``msg`` does to ``world``. ``homes``: the homes of every vehicle a threat or target
@@ -193,7 +196,14 @@ class Ingestor:
         return HomeSet(LocalFrame(pos[0], pos[1], alt))
 
     def _on_mission_current(self, msg: Any, world: World, now_s: float) -> Outcome:
-        return MissionCurrentSet(int(msg.seq), int(msg.total)) if self._from_vehicle(msg) else None
+        if not self._from_vehicle(msg):
+            return None
+        return MissionCurrentSet(int(msg.seq), int(msg.total), fence_id_of(msg))
+
+    def _on_lav_zone(self, msg: Any, world: World, now_s: float) -> Outcome:
+        """An operator's zone part (lavlink.bridge.zones.ZoneAssembler): a reason when refused."""
+        outcome = self._zones.ingest(msg, world, now_s)
+        return Rejected(outcome, "LAV_ZONE") if isinstance(outcome, str) else outcome
 
     def _on_param_value(self, msg: Any, world: World, now_s: float) -> Outcome:
         """A parameter of the vehicle's: PX4 sends an INT32 bytewise in the float
@@ -311,6 +321,16 @@ class Ingestor:
                                         vel_east_mps=ve, stamp_s=now_s - float(msg.tslc)))
 
 
+def fence_update(items: Any, world: World, config: BridgeConfig, owner: int = 0) -> FenceSet:
+    """Vehicle ``owner``'s downloaded geofence: its exclusion circles as threats (:func:`fence_threats`)
+    and its polygons and inclusion circle as zones (:func:`lavlink.bridge.zones.fence_zones`), keyed
+    ``fence:<owner>:<seq>`` so that one vehicle's fence never replaces another's."""
+    circles = fence_threats(items, config.threats.max_radius_m, config.threats.max_count, owner)
+    z = config.zones
+    zones, _ = fence_zones(items, world, config.limits.area_km, z.max_count, z.max_vertices, owner)
+    return FenceSet(circles.tracks, zones, owner)
+
+
 def fence_threats(items: Any, max_radius_m: float, max_count: int | None = None, owner: int = 0) -> FenceSet:
     """The exclusion circles of vehicle ``owner``'s downloaded geofence as threats (other fence
     items are kept out), at most ``max_count`` of them (the rest is logged and ignored).
@@ -330,7 +350,7 @@ def fence_threats(items: Any, max_radius_m: float, max_count: int | None = None,
             continue
         tracks.append(ThreatTrack(key=f"fence:{owner}:{item.seq}", source="fence", lat_deg=pos[0], lon_deg=pos[1],
                                   radius_m=float(item.param1)))
-    return FenceSet(tuple(tracks), owner)
+    return FenceSet(tuple(tracks), owner=owner)
 
 
 class SourceRateLimiter:

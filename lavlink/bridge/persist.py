@@ -1,10 +1,11 @@
 """The threat picture on disk, so that what the bridge was told survives a crash or a restart.
 
 What is kept: every threat a source reported (LAV_THREAT) or an ADS-B receiver tracked, with its
-source, position, radius, degree, velocity and the wall-clock time it was observed, and each
-vehicle's target (LAV_TARGET), by system id. The vehicles' geofences are not kept: they are read from
-the vehicles at every start. A file of format 1 (one vehicle) holds one target: it is restored for
-every vehicle.
+source, position, radius, degree, velocity and the wall-clock time it was observed, every zone an
+operator sent (LAV_ZONE: its vertices or centre and radius, no-fly or operating area), and each
+vehicle's target (LAV_TARGET), by system id. The vehicles' geofences — circles and polygons — are
+not kept: they are read from the vehicles at every start. A file of format 1 (one vehicle) holds one
+target: it is restored for every vehicle.
 
 Expiry: a LAV_THREAT has no lifetime — it stays in force until its source removes or clears it, so it
 is restored whatever its age. An ADS-B track expires ``adsb.stale_s`` after it was last heard, on
@@ -33,7 +34,7 @@ from pathlib import Path
 from collections.abc import Mapping
 from typing import Any
 
-from lavlink.bridge.world import Target, ThreatTrack, World
+from lavlink.bridge.world import Target, ThreatTrack, World, ZoneTrack
 from lavlink.mavlink.lav_codes import ORIGIN_COMMAND_LINE, ORIGIN_CONFIG, ORIGIN_RESTORED, ORIGIN_UNKNOWN
 
 log = logging.getLogger(__name__)
@@ -42,15 +43,18 @@ FORMAT = 2
 READABLE = (1, 2)
 COALESCE_S = 0.2
 KEPT_SOURCES = ("lav", "adsb")
+KEPT_ZONE_SOURCES = ("lav",)
 
 
-Picture = tuple[tuple[ThreatTrack, ...], tuple[tuple[int, Target], ...]]
+Picture = tuple[tuple[ThreatTrack, ...], tuple[tuple[int, Target], ...], tuple[ZoneTrack, ...]]
 
 
 def kept(picture: World, targets: Mapping[int, Target | None]) -> Picture:
-    """The part of the fleet's world the file keeps: the kept threats, and the targets by system id."""
+    """The part of the fleet's world the file keeps: the kept threats, the targets by system id and
+    the operators' zones."""
     return (tuple(t for t in picture.threats if t.source in KEPT_SOURCES),
-            tuple(sorted((s, g) for s, g in targets.items() if g is not None)))
+            tuple(sorted((s, g) for s, g in targets.items() if g is not None)),
+            tuple(z for z in picture.zones if z.source in KEPT_ZONE_SOURCES))
 
 
 @dataclass(frozen=True)
@@ -58,6 +62,7 @@ class Restored:
     threats: tuple[ThreatTrack, ...]
     targets: dict[int, Target]     # by system id; 0: every vehicle (a file of format 1)
     forgotten: int                 # ADS-B tracks too old to restore
+    zones: tuple[ZoneTrack, ...] = ()
 
 
 class WorldFile:
@@ -68,7 +73,7 @@ class WorldFile:
         self.path = Path(path)
 
     def save(self, picture: World, targets: Mapping[int, Target | None], now_s: float, wall_s: float) -> None:
-        threats, by_system = kept(picture, targets)
+        threats, by_system, zones = kept(picture, targets)
         data = {
             "format": FORMAT, "saved_wall_s": wall_s,
             "threats": [{"key": t.key, "source": t.source, "lat_deg": t.lat_deg, "lon_deg": t.lon_deg,
@@ -77,6 +82,7 @@ class WorldFile:
                         for t in threats],
             "targets": {str(s): {"lat_deg": g.lat_deg, "lon_deg": g.lon_deg, "alt_m": g.alt_m,
                                  "loiter_radius_m": g.loiter_radius_m} for s, g in by_system},
+            "zones": [zone_to_json(z) for z in zones],
         }
         self.path.parent.mkdir(parents=True, exist_ok=True)
         tmp = self.path.with_name(f".{self.path.name}.{os.getpid()}.tmp")
@@ -127,7 +133,8 @@ class WorldFile:
             if not all(math.isfinite(v) for v in values) or not 0 <= int(system) <= 255:
                 raise ValueError(f"target of vehicle {system!r} has invalid numbers")
             targets[int(system)] = Target(*values)
-        return Restored(tuple(threats), targets, forgotten)
+        zones = tuple(zone_from_json(z) for z in data.get("zones", [])[:max_count])
+        return Restored(tuple(threats), targets, forgotten, tuple(z for z in zones if z.source in KEPT_ZONE_SOURCES))
 
 
 @dataclass(frozen=True)
@@ -167,3 +174,20 @@ def legacy_state(security: Any, folder: str) -> Path | None:
     if any((old / n).exists() for n in names) and not any((new / n).exists() for n in names):
         return old
     return None
+
+
+def zone_to_json(zone: ZoneTrack) -> dict[str, Any]:
+    return {"key": zone.key, "source": zone.source, "inclusion": zone.inclusion,
+            "vertices": [list(v) for v in zone.vertices], "centre": None if zone.centre is None else list(zone.centre),
+            "radius_m": zone.radius_m, "name": zone.name}
+
+
+def zone_from_json(z: Any) -> ZoneTrack:
+    """One kept zone (a ValueError when its numbers are not finite: the file is then not used)."""
+    vertices = tuple((float(v[0]), float(v[1])) for v in z["vertices"])
+    centre = None if z.get("centre") is None else (float(z["centre"][0]), float(z["centre"][1]))
+    values = [c for v in vertices for c in v] + (list(centre) if centre else []) + [float(z["radius_m"])]
+    if not all(math.isfinite(v) for v in values) or (centre is None and len(vertices) < 3):
+        raise ValueError(f"zone {z.get('key')!r} has invalid numbers")
+    return ZoneTrack(key=str(z["key"]), source=str(z["source"]), inclusion=bool(z["inclusion"]), vertices=vertices,
+                     centre=centre, radius_m=float(z["radius_m"]), name=str(z.get("name", "")))

@@ -37,7 +37,7 @@ from lavlink.bridge.config import BridgeConfig
 from lavlink.bridge.core import CycleOutcome, Job, PlanState, vehicle_autopilot
 from lavlink.bridge.cycle import CycleDone, CycleResult, UploadCycle
 from lavlink.bridge.guard import clears_newer_world, cycle_plan
-from lavlink.bridge.ingest import fence_threats
+from lavlink.bridge.ingest import fence_update
 from lavlink.bridge.planning import Planned
 from lavlink.bridge.problem import PlanningProblem, build_problem, route_clear, start_en_m
 from lavlink.bridge.px4_rules import param_requests, refusal_before_upload, refusal_note, refused, requirement_notice
@@ -156,6 +156,7 @@ class VehicleRuntime:
         interval = m.check_interval_s
         self._next_check = hooks.clock() + interval if interval > 0 else math.inf
         self._autopilot_seen: Autopilot | None = None
+        self._fence_id: int | None = None      # the vehicle's last announced MISSION_CURRENT.fence_id
         self._params_said: dict[str, float] | None = None   # the parameters last told to the operator
         self._text_id = itertools.count(1)
         self._worker = Worker(self._loop, f"bridge-vehicle-{system}")
@@ -216,6 +217,10 @@ class VehicleRuntime:
         kind = msg.get_type()
         if kind == "MISSION_CURRENT":
             self._watch_mission(msg, now, in_flight)
+            fence_id = self.hooks.world().fence_id
+            if fence_id not in (None, 0) and fence_id != self._fence_id:   # PX4 announced another fence
+                self._fence_id = fence_id
+                self._fence_due.set()
         elif kind == "HEARTBEAT":
             self._note_autopilot()
         elif kind == "PARAM_VALUE":
@@ -487,7 +492,7 @@ class VehicleRuntime:
         return nav[i].seq
 
     def _fetch_fence(self, stopping: threading.Event) -> None:
-        """Download the vehicle's geofence; its exclusion circles become threats for the fleet."""
+        """Download the vehicle's geofence; its exclusion circles and polygons are kept clear of by the fleet."""
         self._fence_due.clear()
         if not self.config.fence.enabled:
             return
@@ -497,8 +502,8 @@ class VehicleRuntime:
             if len(done.items) > len(items):
                 log.warning("fence download: %d items, only the first %d are used (limits.mission_items)",
                             len(done.items), len(items))
-            self.hooks.post("fence", fence_threats(items, self.config.threats.max_radius_m,
-                                                   self.config.threats.max_count, owner=self.system))
+            # circles and zones
+            self.hooks.post("fence", fence_update(items, self.hooks.world(), self.config, owner=self.system))
         else:
             log.info("%sfence download: %s", self.hooks.label(), done.result.name)
 

@@ -184,6 +184,8 @@ def add_operator_parsers(sub: Any, common: argparse.ArgumentParser | None = None
     s.add_argument("--count", type=_count, default=None, metavar="N",
                    help="with --watch: stop after N refreshes (default: until Ctrl-C)")
     s.set_defaults(func=run_status)
+    from lavlink.operator.zone_cli import add_zone_parser, cli_runner     # zones: lavlink.operator.zone_cli
+    add_zone_parser(sub, common, _one_line, cli_runner(_client, _guard, UsageError))
 
 
 # --- shared --------------------------------------------------------------------------------------
@@ -317,7 +319,11 @@ def _threat(args: argparse.Namespace) -> int:
     if c == "clear":
         return _run_commands(args, [ThreatCommand(CLEAR)])
     if c == "load":
-        return _load(args)
+        from lavlink.operator.files import load_threats
+
+        from lavlink.operator.zone_cli import run_loaded     # a GeoJSON file's polygons are zones
+
+        return run_loaded(args, load_threats(args.file), _load, _client)   # ConfigError: exit 2 first
     with _client(args) as client:
         waiting = _Waiting(client.url)
         try:
@@ -333,10 +339,10 @@ def _threat(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-def _load(args: argparse.Namespace) -> int:
-    from lavlink.operator.files import load_threats, number_threats, unnumbered
+def _load(args: argparse.Namespace, threats: list[Any]) -> int:
+    """A loaded file's threats, those without an id numbered first."""
+    from lavlink.operator.files import number_threats, unnumbered
 
-    threats = load_threats(args.file)     # ConfigError: exit 2 before anything is sent
     with _client(args) as client:
         if unnumbered(threats):
             # ids the file does not give are chosen among those this sender does not use at the

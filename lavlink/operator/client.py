@@ -174,6 +174,10 @@ class OperatorClient:
     def command(self, command: Command, timeout_s: float) -> CommandResult:
         return self.commands([command], timeout_s)[0]
 
+    def no_answer(self, timeout_s: float) -> str:
+        """What to say when an exchange the bridge has begun to answer did not end within ``timeout_s``."""
+        return f"the bridge at {self.url} answers, but not all of this within {timeout_s:g} s (frames lost on the way?)"
+
     def threats(self, timeout_s: float, on_tick: Callable[[float], None] | None = None) -> list[ThreatInfo]:
         ex = ListExchange(self.mav, resend_s=self.resend_s)
         if not self.run([ex], timeout_s, on_tick=on_tick):
