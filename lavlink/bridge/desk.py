@@ -32,7 +32,7 @@ from dataclasses import dataclass, replace
 from typing import Any
 
 from lavlink.bridge.config import BridgeConfig
-from lavlink.bridge.desk_fleet import VehicleItem, VehicleView, vehicle_items
+from lavlink.bridge.desk_fleet import PlanPointItem, VehicleItem, VehicleView, plan_points, vehicle_items
 from lavlink.bridge.ingest import Rejected
 from lavlink.bridge.problem import missing_input
 from lavlink.bridge.world import ThreatTrack, World, ZonePartHeld
@@ -199,7 +199,9 @@ class CounterItem:
     value: int
 
 
-Answer = Ack | CycleReport | ThreatItem | StatusAnswer | CounterItem | VehicleItem | ZoneItem
+Answer = Ack | CycleReport | ThreatItem | StatusAnswer | CounterItem | VehicleItem | ZoneItem | PlanPointItem
+#: the requests the desk answers
+REQUESTS = ("LAV_THREAT_LIST_REQUEST", "LAV_STATUS_REQUEST", "LAV_ZONE_LIST_REQUEST", "LAV_PLAN_REQUEST")
 
 
 @dataclass(frozen=True)
@@ -366,9 +368,9 @@ class Desk:
     # --- requests ----------------------------------------------------------------------------------
 
     def on_request(self, msg: Any, view: BridgeView, now_s: float) -> list[Answer]:
-        """The answer to LAV_THREAT_LIST_REQUEST / LAV_STATUS_REQUEST ``msg`` (empty when throttled)."""
+        """The answer to one of :data:`REQUESTS` ``msg`` (empty when throttled)."""
         kind = msg.get_type()
-        if kind not in ("LAV_THREAT_LIST_REQUEST", "LAV_STATUS_REQUEST", "LAV_ZONE_LIST_REQUEST"):
+        if kind not in REQUESTS:
             return []
         src = (msg.get_srcSystem(), msg.get_srcComponent())
         if not self._may_answer(src, kind, now_s):
@@ -378,6 +380,8 @@ class Desk:
             return list(self.threat_items(view.world, src, rid, now_s))
         if kind == "LAV_ZONE_LIST_REQUEST":
             return list(zone_items(view.world, src, rid))
+        if kind == "LAV_PLAN_REQUEST":
+            return list(plan_points(list(view.vehicles), src, rid, int(msg.vehicle)))
         return self.status(view, src, rid, now_s)
 
     def _may_answer(self, src: tuple[int, int], kind: str, now_s: float) -> bool:

@@ -5,6 +5,9 @@ its first vehicle), then one :class:`VehicleItem` per vehicle by system id, then
 and the counters. Each item is what an operator of several vehicles scans first: which autopilot, which
 mode, how old its position is, the plan it flies, its last cycle, and the smallest predicted
 separation of its plan to another vehicle.
+
+A plan request (LAV_PLAN_REQUEST) is answered with each vehicle's route as LAV_PLAN_POINTs
+(:func:`plan_points`): what the MAVProxy module draws, one line per vehicle.
 """
 
 from __future__ import annotations
@@ -17,6 +20,7 @@ from lavlink.bridge.reports import nearest, separation_fields
 from lavlink.bridge.world import World
 from lavlink.mavlink.items import deg_to_e7
 from lavlink.mavlink.lav_codes import AUTOPILOT_UNKNOWN
+from lavlink.mission.landing import route_items
 
 
 @dataclass(frozen=True)
@@ -124,3 +128,50 @@ def vehicle_message(a: VehicleItem, mav: Any) -> Any:
         f(a.separation_s), f(a.separation_required_m), max(-0x8000, min(a.priority, 0x7FFF)), f(a.altitude_m),
         int(a.target_valid), deg_to_e7(a.target_lat_deg), deg_to_e7(a.target_lon_deg), a.cycles & 0xFFFFFFFF,
         a.uploads_accepted & 0xFFFFFFFF, a.uploads_failed & 0xFFFFFFFF, a.mission_restores & 0xFFFFFFFF)
+
+
+@dataclass(frozen=True)
+class PlanPointItem:
+    """LAV_PLAN_POINT: one point of one vehicle's route (count 0: no vehicle has a plan)."""
+
+    target: tuple[int, int]
+    request_id: int
+    index: int
+    count: int
+    vehicle: int = 0
+    cycle: int = 0
+    seq: int = 0
+    points: int = 0
+    lat_deg: float = 0.0
+    lon_deg: float = 0.0
+
+    def to_mavlink(self, mav: Any) -> Any:
+        return mav.MAVLink_lav_plan_point_message(*self.target, self.request_id & 0xFFFF, self.index, self.count,
+                                                  self.vehicle, self.cycle & 0xFFFFFFFF, self.seq, self.points,
+                                                  deg_to_e7(self.lat_deg), deg_to_e7(self.lon_deg))
+
+
+def route_of(good: Any) -> list[tuple[float, float]]:
+    """(lat, lon) of a plan in force: the vehicle where it was planned, then its route's items."""
+    if good is None or good.mission is None or not good.on_vehicle:
+        return []
+    vehicle = good.job.world.vehicle
+    start = [(vehicle.lat_deg, vehicle.lon_deg)] if vehicle is not None else []
+    return start + [(it.lat_deg, it.lon_deg) for it in route_items(good.mission)]
+
+
+def plan_points(views: list[VehicleView], target: tuple[int, int], request_id: int,
+                vehicle: int = 0) -> list[PlanPointItem]:
+    """The answer to a LAV_PLAN_REQUEST for ``vehicle`` (0: every vehicle), by system id."""
+    routes = [(v.system, v.last_good.job.cycle, route_of(v.last_good))
+              for v in sorted(views, key=lambda v: v.system) if vehicle in (0, v.system) and v.last_good is not None]
+    routes = [(system, cycle, pts) for system, cycle, pts in routes if pts]
+    count = sum(len(pts) for _, _, pts in routes)
+    if not count:
+        return [PlanPointItem(target, request_id, 0, 0)]
+    out: list[PlanPointItem] = []
+    for system, cycle, pts in routes:
+        first = len(out)
+        out += [PlanPointItem(target, request_id, first + i, count, system, cycle, i, len(pts), lat, lon)
+                for i, (lat, lon) in enumerate(pts)]
+    return out

@@ -27,6 +27,7 @@ from lavlink.bridge.desk import (
     BridgeView,
     CoreView,
     Desk,
+    REQUESTS,
     not_ready_reason,
 )
 from lavlink.bridge.desk_wire import to_mavlink
@@ -37,7 +38,6 @@ from lavlink.foundations.settings import ConfigError
 log = logging.getLogger(__name__)
 
 COMMANDS = ("LAV_THREAT", "LAV_TARGET", "LAV_ZONE")
-REQUESTS = ("LAV_THREAT_LIST_REQUEST", "LAV_STATUS_REQUEST", "LAV_ZONE_LIST_REQUEST")
 LISTEN_TAGS = ("listen", "local")
 MAX_ADDRESSES = 256
 

@@ -10,7 +10,7 @@ from collections.abc import Iterable
 from typing import Any
 
 from lavlink.bridge.desk import Ack, Answer, CounterItem, CycleReport, StatusAnswer, ThreatItem
-from lavlink.bridge.desk_fleet import VehicleItem, vehicle_message
+from lavlink.bridge.desk_fleet import PlanPointItem, VehicleItem, vehicle_message
 from lavlink.bridge.zone_desk import ZoneItem
 from lavlink.mavlink.items import deg_to_e7
 
@@ -59,7 +59,7 @@ def to_mavlink(answer: Answer, mav: Any) -> Any:
     if isinstance(a, CounterItem):
         return mav.MAVLink_lav_counter_message(ts, tc, a.request_id & 0xFFFF, a.index, a.count, a.group,
                                                a.value & 0xFFFFFFFF, _text(a.name, 48))
-    if isinstance(a, ZoneItem):
+    if isinstance(a, (ZoneItem, PlanPointItem)):
         return a.to_mavlink(mav)
     raise TypeError(f"not a desk answer: {a!r}")
 

@@ -34,8 +34,9 @@ examples:
 The bridge keys threats by sender: lav:SYSID:ID (--sysid, default 255). An ID already in force is
 replaced, so new threats need new ids."""
 TARGET_EPILOG = """\
-example:
-  lavlink target 47.45 8.70 --alt 150 --key bridge.key"""
+examples:
+  lavlink target 47.45 8.70 --alt 150 --key bridge.key      # every vehicle of the bridge
+  lavlink target 47.45 8.70 --vehicle 2 --key bridge.key    # vehicle 2 only"""
 STATUS_EPILOG = """\
 examples:
   lavlink status --key bridge.key
@@ -91,6 +92,12 @@ def _threat_id(text: str) -> int:
 def _count(text: str) -> int:
     if not text.isdigit() or int(text) < 1:
         raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}")
+    return int(text)
+
+
+def _system_id(text: str) -> int:
+    if not text.isdigit() or not 1 <= int(text) <= 255:
+        raise argparse.ArgumentTypeError(f"expected a vehicle's system id in 1..255, got {text!r}")
     return int(text)
 
 
@@ -165,12 +172,14 @@ def add_operator_parsers(sub: Any, common: argparse.ArgumentParser | None = None
     load.add_argument("file", type=Path, metavar="FILE", help="a .toml, .csv, .geojson or .json file")
     t.set_defaults(func=run_threat)
 
-    g = _add(sub, "target", common, "set the target the vehicle flies to and loiters at", TARGET_EPILOG)
+    g = _add(sub, "target", common, "set the target the vehicles fly to and loiter at", TARGET_EPILOG)
     _position(g, "the target")
     g.add_argument("--alt", type=_finite("an altitude in metres", positive=True), default=120.0, metavar="M",
                    help="altitude above home, metres (default 120)")
     g.add_argument("--loiter-radius", type=_finite("a radius in metres", 0.0, 50_000.0), default=0.0, metavar="M",
                    help="loiter radius at the target, metres (default 0: the bridge's mission.loiter_radius_m)")
+    g.add_argument("--vehicle", type=_system_id, default=0, metavar="SYSID",
+                   help="the system id of the one vehicle to send there (default: every vehicle)")
     g.set_defaults(func=run_target)
 
     s = _add(sub, "status", common, "the bridge at a glance: links, vehicle, target, plan, cycles, counters",
@@ -362,7 +371,7 @@ def run_target(args: argparse.Namespace) -> int:
     def target(a: argparse.Namespace) -> int:
         from lavlink.operator.protocol import TargetCommand
 
-        return _run_commands(a, [TargetCommand(a.lat, a.lon, a.alt, a.loiter_radius)])
+        return _run_commands(a, [TargetCommand(a.lat, a.lon, a.alt, a.loiter_radius, a.vehicle)])
 
     return _guard(target, args)
 

@@ -72,6 +72,7 @@ from lavlink.operator.reachability import Reachability, Seen, host_of, probe_for
 from lavlink.operator.protocol import (
     CommandExchange,
     ListExchange,
+    PlanExchange,
     StatusExchange,
     ThreatInfo,
 )
@@ -82,6 +83,8 @@ log = logging.getLogger(__name__)
 MODULE_COMPID = 191            # the module's link: another component than the CLI's (190)
 THREAT_LAYER, PLAN_LAYER = "LavlinkThreats", "LavlinkPlan"
 THREAT_COLOUR, PLAN_COLOUR = (255, 64, 0), (255, 0, 255)
+#: one colour per vehicle of a fleet (by system id, in turn)
+ROUTE_COLOURS = ((255, 0, 255), (0, 200, 255), (255, 200, 0), (0, 255, 100), (255, 120, 120), (160, 120, 255))
 MAP_REFRESH_S = 2.0            # the threat picture is asked for this often while a map is loaded
 EXCHANGE_TIMEOUT_S = 30.0
 GUARD_EVERY_S = 0.5            # how often the forwarding guard looks at MAVProxy's signing
@@ -105,6 +108,7 @@ class MapDrawer:
         self.maps = maps
         self._threats: dict[str, tuple[float, float, float]] = {}
         self._plan: tuple[tuple[float, float], ...] = ()
+        self._routes: dict[int, tuple[tuple[float, float], ...]] = {}
 
     def draw_threats(self, threats: Sequence[ThreatInfo]) -> None:
         from MAVProxy.modules.mavproxy_map.mp_slipmap_util import SlipCircle
@@ -130,6 +134,21 @@ class MapDrawer:
             else:
                 m.remove_object("lav-plan")
         self._plan = points
+
+    def draw_routes(self, routes: dict[int, tuple[int, list[tuple[float, float]]]]) -> None:
+        """Every vehicle's plan (:class:`lavlink.operator.protocol.PlanExchange`'s routes) as one line
+        each, ``lav-plan:<system>``, in the vehicle's colour; a vehicle without a plan loses its line."""
+        from MAVProxy.modules.mavproxy_map.mp_slipmap_util import SlipPolygon
+
+        want = {s: tuple(pts) for s, (_, pts) in routes.items() if len(pts) >= 2}
+        for m in self.maps():
+            for s in self._routes.keys() - want.keys():
+                m.remove_object(f"lav-plan:{s}")
+            for s, pts in want.items():
+                if self._routes.get(s) != pts:
+                    colour = ROUTE_COLOURS[(s - 1) % len(ROUTE_COLOURS)]
+                    m.add_object(SlipPolygon(f"lav-plan:{s}", list(pts), PLAN_LAYER, colour, 2, arrow=True))
+        self._routes = want
 
 
 def plan_points(wploader: Any, home_at_seq0: bool = True) -> list[tuple[float, float]]:
@@ -172,6 +191,7 @@ def _module_class() -> type:
             self._texts = StatusTextAssembler()
             self._last_plan: tuple[int, int] | None = None
             self._last_cycle = 0
+            self._plan_vehicles: set[int] = set()     # the vehicles LAV_PLAN_STATUS named: several is a fleet
             self._list_due = 0.0
             self._wp_change = None
             self.drawer = MapDrawer(lambda: [m.map for m in self.module_matching("map*") if hasattr(m, "map")])
@@ -417,12 +437,22 @@ def _module_class() -> type:
                     name = PLAN_STATES[state] if state < len(PLAN_STATES) else str(state)
                     cost = f"cost {msg.cost:.1f}, " if math.isfinite(msg.cost) else ""
                     self._say(f"lavlink plan: cycle {msg.replan_count} {name}, {cost}{msg.items} items")
+                    self._plan_vehicles.add(int(getattr(msg, "vehicle", 0) or 0))
                     if state in (LAV_PLAN_STATE_ACTIVE, LAV_PLAN_STATE_HOLDING) and msg.replan_count > self._last_cycle:
                         self._last_cycle = msg.replan_count
                         self._plan_changed()
 
+        @property
+        def _fleet(self) -> bool:
+            return len(self._plan_vehicles - {0}) > 1
+
         def _plan_changed(self) -> None:
             self._list_due = 0.0            # redraw the threats now
+            if self._fleet:
+                # MAVProxy's wp module holds one vehicle's mission: the bridge gives every vehicle's route
+                if not any(isinstance(ex, PlanExchange) for ex, _, _ in self._exchanges):
+                    self._add(PlanExchange(self.link.mav), lambda ex: self.drawer.draw_routes(ex.routes))
+                return
             if self.lav_settings.wp_refresh and self.mpstate.master() is not None and self.module("wp") is not None:
                 self.mpstate.functions.process_stdin("wp list")
 
@@ -447,8 +477,13 @@ def _module_class() -> type:
                 self._map_list = ListExchange(self.link.mav)
                 self._exchanges.append((self._map_list, now + MAP_REFRESH_S,
                                         lambda ex: self.drawer.draw_threats(ex.threats)))
+                if self._fleet:               # and every vehicle's route, in case a cycle's news was missed
+                    self._exchanges.append((PlanExchange(self.link.mav), now + MAP_REFRESH_S,
+                                            lambda ex: self.drawer.draw_routes(ex.routes)))
             wp = self.module("wp")
-            if wp is not None and getattr(wp.wploader, "last_change", None) != self._wp_change:
+            if self._fleet:
+                self.drawer.draw_plan([])       # the routes are drawn per vehicle (_plan_changed)
+            elif wp is not None and getattr(wp.wploader, "last_change", None) != self._wp_change:
                 self._wp_change = wp.wploader.last_change
                 self.drawer.draw_plan(plan_points(wp.wploader))
 

@@ -33,6 +33,7 @@ from lavlink.mavlink.dialects.lavlink_v20 import (
     MAV_AUTOPILOT_PX4,
 )
 from lavlink.mavlink.items import deg_to_e7
+from lavlink.operator.fleet_status import VehicleInfo
 from lavlink.mavlink.result import MissionResult
 from lavlink.mavlink.lav_codes import (
     ACCEPTED,
@@ -117,16 +118,18 @@ class TargetCommand:
     lon_deg: float
     alt_m: float = 120.0
     loiter_radius_m: float = 0.0
+    vehicle: int = 0            # the vehicle's system id; 0: every vehicle of the bridge
 
     def message(self, mav: Any) -> Any:
         return mav.MAVLink_lav_target_message(deg_to_e7(self.lat_deg), deg_to_e7(self.lon_deg), self.alt_m,
-                                              self.loiter_radius_m)
+                                              self.loiter_radius_m, self.vehicle)
 
     def matches(self, command: int, threat_id: int, action: int) -> bool:
         return command == MSG_LAV_TARGET
 
     def describe(self) -> str:
-        return f"target {self.lat_deg:.6f},{self.lon_deg:.6f} alt {self.alt_m:g} m"
+        who = f" for vehicle {self.vehicle}" if self.vehicle else ""
+        return f"target {self.lat_deg:.6f},{self.lon_deg:.6f} alt {self.alt_m:g} m{who}"
 
 
 Command = ThreatCommand | TargetCommand
@@ -253,13 +256,15 @@ class StatusInfo:
     cycles: tuple[CycleInfo, ...]
     counters: tuple[CounterInfo, ...]
     threats: tuple[ThreatInfo, ...] | None
+    vehicles: tuple[VehicleInfo, ...] = ()      # one per vehicle of the bridge (none from version-3 bridges)
 
     @classmethod
     def of(cls, msg: Any, cycles: list[CycleInfo], counters: list[CounterInfo],
-           threats: list[ThreatInfo] | None) -> StatusInfo:
+           threats: list[ThreatInfo] | None, vehicles: list[VehicleInfo] | None = None) -> StatusInfo:
         f = {name: getattr(msg, name) for name in msg.get_fieldnames()
              if name not in ("target_system", "target_component", "request_id")}
-        return cls(f, tuple(cycles), tuple(counters), None if threats is None else tuple(threats))
+        return cls(f, tuple(cycles), tuple(counters), None if threats is None else tuple(threats),
+                   tuple(vehicles or ()))
 
 
 def vehicle_json(f: dict[str, Any]) -> dict[str, Any]:
@@ -304,6 +309,7 @@ def status_json(info: StatusInfo, connect: str) -> dict[str, Any]:
         "threats": [t.to_json() for t in info.threats] if info.threats is not None else None,
         "recent_cycles": [c.to_json() for c in info.cycles],
         "counters": {g: {c.name: c.value for c in info.counters if c.group == g} for g in GROUP_NAMES},
+        "vehicles": [v.to_json() for v in sorted(info.vehicles, key=lambda v: v.system)],
     }
 
 
@@ -417,6 +423,51 @@ class ListExchange:
         return Step(done=self.done)
 
 
+class PlanExchange:
+    """Each vehicle's route (LAV_PLAN_REQUEST, then every LAV_PLAN_POINT of one answer): what a map
+    draws, one line per vehicle. ``vehicle`` 0 asks for every vehicle."""
+
+    def __init__(self, mav: Any, vehicle: int = 0, *, target: tuple[int, int] = (0, 0),
+                 resend_s: float = RESEND_S) -> None:
+        self.mav, self.vehicle, self.target, self.resend_s = mav, vehicle, target, resend_s
+        self.request_id = 0
+        self._points: dict[int, tuple[int, int, float, float]] = {}
+        self._count: int | None = None
+        self._next_send = -math.inf
+
+    @property
+    def done(self) -> bool:
+        return self._count is not None and len(self._points) >= self._count
+
+    @property
+    def deadline(self) -> float:
+        return math.inf if self.done else self._next_send
+
+    @property
+    def routes(self) -> dict[int, tuple[int, list[tuple[float, float]]]]:
+        """(cycle, [(lat, lon), ...]) by vehicle system id, once done."""
+        out: dict[int, tuple[int, list[tuple[float, float]]]] = {}
+        for i in sorted(self._points):
+            vehicle, cycle, lat, lon = self._points[i]
+            out.setdefault(vehicle, (cycle, []))[1].append((lat, lon))
+        return out
+
+    def poll(self, now: float) -> Step:
+        if self.done or now < self._next_send:
+            return Step(done=self.done)
+        self._next_send = now + self.resend_s
+        self.request_id = next(_request_ids) % 65535 + 1
+        self._points, self._count = {}, None
+        return Step([self.mav.MAVLink_lav_plan_request_message(*self.target, self.request_id, self.vehicle)])
+
+    def receive(self, msg: Any, now: float) -> Step:
+        if msg.get_type() == "LAV_PLAN_POINT" and msg.request_id == self.request_id:
+            self._count = int(msg.count)
+            if msg.count:
+                self._points[int(msg.index)] = (int(msg.vehicle), int(msg.cycle), msg.lat / 1e7, msg.lon / 1e7)
+        return Step(done=self.done)
+
+
 class StatusExchange:
     """LAV_STATUS, its LAV_CYCLEs and LAV_COUNTERs, and (``with_threats``) the threat picture."""
 
@@ -428,12 +479,14 @@ class StatusExchange:
         self._status: Any = None
         self._cycles: dict[int, CycleInfo] = {}
         self._counters: dict[int, CounterInfo] = {}
+        self._vehicles: dict[int, VehicleInfo] = {}
         self._next_send = -math.inf
 
     @property
     def _mine_done(self) -> bool:
         s = self._status
-        return s is not None and len(self._cycles) >= s.cycles_sent and len(self._counters) >= s.counters_sent
+        return (s is not None and len(self._cycles) >= s.cycles_sent and len(self._counters) >= s.counters_sent
+                and len(self._vehicles) >= int(getattr(s, "vehicles_sent", 0) or 0))
 
     @property
     def done(self) -> bool:
@@ -450,14 +503,15 @@ class StatusExchange:
             return None
         return StatusInfo.of(self._status, [self._cycles[i] for i in sorted(self._cycles)],
                              [self._counters[i] for i in sorted(self._counters)],
-                             self.threat_list.threats if self.threat_list is not None else None)
+                             self.threat_list.threats if self.threat_list is not None else None,
+                             [self._vehicles[i] for i in sorted(self._vehicles)])
 
     def poll(self, now: float) -> Step:
         step = self.threat_list.poll(now) if self.threat_list is not None else Step()
         if not self._mine_done and now >= self._next_send:
             self._next_send = now + self.resend_s
             self.request_id = next(_request_ids) % 65535 + 1
-            self._status, self._cycles, self._counters = None, {}, {}
+            self._status, self._cycles, self._counters, self._vehicles = None, {}, {}, {}
             step.send.append(self.mav.MAVLink_lav_status_request_message(*self.target, self.request_id))
         step.done = self.done
         return step
@@ -471,10 +525,12 @@ class StatusExchange:
                 self._status = msg
             elif kind == "LAV_CYCLE":
                 self._cycles[int(msg.index)] = CycleInfo.of(msg)
+            elif kind == "LAV_VEHICLE_STATUS":
+                self._vehicles[int(msg.index)] = VehicleInfo.of(msg)
             elif kind == "LAV_COUNTER":
                 self._counters[int(msg.index)] = CounterInfo(GROUP_NAMES[msg.group] if msg.group < len(GROUP_NAMES)
                                                              else str(msg.group), _str(msg.name), int(msg.value))
         return Step(done=self.done)
 
 
-Exchange = CommandExchange | ListExchange | StatusExchange
+Exchange = CommandExchange | ListExchange | StatusExchange | PlanExchange

@@ -19,11 +19,9 @@ import time
 from collections.abc import Sequence
 from typing import Any
 
-from lavlink.mavlink.dialects.lavlink_v20 import MAV_AUTOPILOT_ARDUPILOTMEGA
+from lavlink.operator.fleet_status import mode_name, vehicle_table
 from lavlink.operator.protocol import AUTOPILOTS, StatusInfo, ThreatInfo, status_json
 
-#: HEARTBEAT.custom_mode names by autopilot (ArduPlane's mode numbers: not in the common dialect)
-MODES = {MAV_AUTOPILOT_ARDUPILOTMEGA: {0: "MANUAL", 5: "FBWA", 10: "AUTO", 11: "RTL", 12: "LOITER", 15: "GUIDED"}}
 REFRESH_WAIT_S = 2.0            # a refresh unanswered this long marks the figures shown stale
 ORIGINS = {"--target": "from --target", "config": "from the config's [target]",
            "restored": "restored from the last run", "operator": "set by lavlink target"}
@@ -65,7 +63,7 @@ def target_line(t: dict[str, Any] | None) -> str:
 def vehicle_lines(v: dict[str, Any], links: dict[str, Any], target: dict[str, Any] | None,
                   plan: dict[str, Any] | None, autopilot: int, custom_mode: int) -> list[str]:
     """One vehicle's lines: its link, position, target and the plan it holds."""
-    mode = MODES.get(autopilot, {}).get(custom_mode, f"mode {custom_mode}")
+    mode = mode_name(autopilot, custom_mode)
     age = links["heartbeat_age_s"]
     lines = [f"vehicle   link {'signed' if links['vehicle_signed'] else 'unsigned'}; heartbeat "
              + ("none yet" if age is None else f"{age:.1f} s ago") + ("  VEHICLE LOST" if links["vehicle_lost"] else "")]
@@ -89,6 +87,9 @@ def status_text(info: StatusInfo, connect: str) -> str:
     lines = [f"bridge    {connect}: up {b['uptime_s']:.0f} s, {b['state']}, listen link "
              f"{'signed' if j['links']['listen_signed'] else 'UNSIGNED'}"
              f"{', mirroring threats into the fence' if b['fence_mirror'] else ''}"]
+    if len(info.vehicles) > 1:          # a fleet: every vehicle, then the first one's details
+        lines.append(f"vehicles  {len(info.vehicles)}")
+        lines += ["  " + row for row in vehicle_table(info.vehicles).splitlines()]
     lines += vehicle_lines(j["vehicle"], j["links"], j["target"], j["plan"], int(f["autopilot"]), int(f["custom_mode"]))
     threats = info.threats or ()
     lines.append(f"threats   {len(threats)}")

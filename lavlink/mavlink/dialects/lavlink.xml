@@ -3,11 +3,11 @@
   The lavlink dialect: common.xml plus the messages the lavlink bridge exchanges with ground stations
   and operator tools. Message ids 43000-43099 sit in a block that no dialect shipped with pymavlink
   uses (checked against pymavlink's `all` dialect): 43000-43002 are the threat, target and plan status,
-  43003-43010 the operator's side (answers to commands, the threat picture and the bridge's status
-  on request, one LAV_VEHICLE_STATUS per vehicle of a fleet); 43020-43022 zones (polygon no-fly zones
-  and the operating area, and the zone picture on request); the rest of 43011-43099 is kept for later
-  lavlink messages. Version 4 added the fleet: LAV_TARGET.vehicle, LAV_PLAN_STATUS.vehicle and its
-  separation certificate, LAV_STATUS.vehicles_sent, LAV_VEHICLE_STATUS (all extensions or new:
+  43003-43012 the operator's side (answers to commands, the threat picture and the bridge's status
+  on request, one LAV_VEHICLE_STATUS per vehicle of a fleet, each vehicle's route on request);
+  43020-43022 zones (polygon no-fly zones and the operating area, and the zone picture on request);
+  the rest of 43013-43099 is kept for later lavlink messages. Version 4 added the fleet: LAV_TARGET.vehicle, LAV_PLAN_STATUS.vehicle and its
+  separation certificate, LAV_STATUS.vehicles_sent, LAV_VEHICLE_STATUS, LAV_PLAN_REQUEST/POINT (all extensions or new:
   version-3 peers still parse every frame), and the zones.
   A peer without this dialect sees these frames as BAD_DATA (CRC) and routers still forward them.
 
@@ -425,6 +425,27 @@
       <field type="uint32_t" name="uploads_accepted">Its uploads ACCEPTED.</field>
       <field type="uint32_t" name="uploads_failed">Its uploads that failed.</field>
       <field type="uint32_t" name="mission_restores">Times the bridge restored its plan on it.</field>
+    </message>
+    <message id="43011" name="LAV_PLAN_REQUEST">
+      <description>Ask the bridge for the route of each vehicle's plan in force (what a map draws); answered with LAV_PLAN_POINTs.</description>
+      <field type="uint8_t" name="target_system">System id of the bridge.</field>
+      <field type="uint8_t" name="target_component">Component id of the bridge.</field>
+      <field type="uint16_t" name="request_id">Chosen by the requester, echoed in the answer.</field>
+      <field type="uint8_t" name="vehicle">System id of the one vehicle asked for (0: every vehicle).</field>
+    </message>
+    <message id="43012" name="LAV_PLAN_POINT">
+      <description>One point of one vehicle's route (its plan in force, from the vehicle's position when planned to the target), in answer to LAV_PLAN_REQUEST. No plan: one LAV_PLAN_POINT with count 0 (its other fields mean nothing).</description>
+      <field type="uint8_t" name="target_system">System id of the requester.</field>
+      <field type="uint8_t" name="target_component">Component id of the requester.</field>
+      <field type="uint16_t" name="request_id">request_id of the request answered.</field>
+      <field type="uint16_t" name="index">Position in the answer (0 .. count-1: vehicles by system id, each route in order).</field>
+      <field type="uint16_t" name="count">Points in the answer.</field>
+      <field type="uint8_t" name="vehicle">System id of the vehicle whose route this point is on.</field>
+      <field type="uint32_t" name="cycle">The cycle of that vehicle's plan in force.</field>
+      <field type="uint16_t" name="seq">The point's place on the vehicle's route (0 .. points-1).</field>
+      <field type="uint16_t" name="points">Points of the vehicle's route.</field>
+      <field type="int32_t" name="lat" units="degE7">Latitude.</field>
+      <field type="int32_t" name="lon" units="degE7">Longitude.</field>
     </message>
     <message id="43020" name="LAV_ZONE">
       <description>A zone for the planner (a no-fly polygon or circle, or the operating area), sent by a ground station in parts of up to 16 vertices. The bridge answers every part with LAV_ACK (command 43020, threat_id = zone_id, action): accepted ("part held", or the zone added once its last vertex arrived) or rejected with the reason (a self-intersecting polygon, fewer than 3 vertices, too many, a non-finite or out-of-range coordinate, beyond the planning area). The part that completes a zone, and REMOVE and CLEAR_ALL, are then followed by one LAV_CYCLE, as for LAV_THREAT.</description>
