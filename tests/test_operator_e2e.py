@@ -160,7 +160,9 @@ def test_status_json_has_the_documented_fields_and_watch_refreshes(signed: Signe
                                                                   capsys: pytest.CaptureFixture[str]) -> None:
     assert main(signed.args("status", "--json")) == 0
     j = json.loads(capsys.readouterr().out)
-    assert set(j) == {"bridge", "links", "vehicle", "target", "plan", "counts", "threats", "recent_cycles", "counters"}
+    assert set(j) == {"bridge", "links", "vehicle", "target", "plan", "counts", "threats", "recent_cycles", "counters",
+                      "vehicles"}
+    assert [v["system"] for v in j["vehicles"]] == [1]          # a single-vehicle bridge: its one vehicle
     assert j["bridge"]["state"] == "active" and j["links"]["listen_signed"] is True
     assert j["vehicle"]["autopilot"] == "ArduPilot" and j["vehicle"]["lat_deg"] == pytest.approx(HOME[0], abs=0.1)
     assert j["plan"]["items"] >= 2 and j["counts"]["uploads_accepted"] >= 1

@@ -57,15 +57,15 @@ class LocalFrame:
     def to_geodetic(self, east_m: ArrayLike, north_m: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
         """(lat_deg, lon_deg) whose :meth:`to_enu` is (east_m, north_m).
 
-        ``enu2geodetic`` of a tangent-plane point lands above the surface (785 m at 100 km), whose
-        projection back is 12 m short; two fixed-point corrections make the pair exact to a millimetre.
+        A tangent-plane point lies above the surface (785 m at 100 km): started from the drop of a
+        sphere of the earth's mean radius, d^2 / 2R, one fixed-point correction makes the pair exact
+        to a millimetre (the drop alone leaves centimetres: the ellipsoid is no sphere).
         """
         e_goal = np.asarray(east_m, dtype=float)
         n_goal = np.asarray(north_m, dtype=float)
-        e, n = e_goal, n_goal
-        for _ in range(3):
-            lat, lon, _ = pymap3d.enu2geodetic(e, n, 0.0, self.lat_deg, self.lon_deg, self.alt_m)
-            e_got, n_got = self.to_enu(lat, lon)
-            e, n = e + (e_goal - e_got), n + (n_goal - n_got)
-        lat, lon, _ = pymap3d.enu2geodetic(e, n, 0.0, self.lat_deg, self.lon_deg, self.alt_m)
+        down = -(e_goal**2 + n_goal**2) / (2.0 * (EARTH_RADIUS_M + self.alt_m))
+        lat, lon, _ = pymap3d.enu2geodetic(e_goal, n_goal, down, self.lat_deg, self.lon_deg, self.alt_m)
+        e_got, n_got = self.to_enu(lat, lon)
+        e, n = e_goal + (e_goal - e_got), n_goal + (n_goal - n_got)
+        lat, lon, _ = pymap3d.enu2geodetic(e, n, down, self.lat_deg, self.lon_deg, self.alt_m)
         return np.asarray(lat, dtype=float), np.asarray(lon, dtype=float)
