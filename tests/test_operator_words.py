@@ -250,3 +250,15 @@ def test_the_demo_track_labels_missions_moved_threats_and_events() -> None:
         assert len(missions) == 2 and all(ln.get_alpha() >= 0.7 for ln in missions)      # not faint
     finally:
         plt.close(fig)
+
+
+def test_building_the_command_line_imports_no_mavlink_code() -> None:
+    """``lavlink --help`` and ``lavlink threat --help`` must start at once: the parser (every
+    subcommand, zones included) is built without the 1.8 MB generated dialect or pymavlink."""
+    import subprocess
+    import sys
+
+    code = ("import sys; from lavlink.cli import build_parser; build_parser(); "
+            "print(sorted(m for m in sys.modules if 'dialects' in m or m.startswith('pymavlink')))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60, check=True)
+    assert out.stdout.strip() == "[]", out.stdout

@@ -193,8 +193,8 @@ def add_operator_parsers(sub: Any, common: argparse.ArgumentParser | None = None
     s.add_argument("--count", type=_count, default=None, metavar="N",
                    help="with --watch: stop after N refreshes (default: until Ctrl-C)")
     s.set_defaults(func=run_status)
-    from lavlink.operator.zone_cli import add_zone_parser, cli_runner     # zones: lavlink.operator.zone_cli
-    add_zone_parser(sub, common, _one_line, cli_runner(_client, _guard, UsageError))
+    from lavlink.operator.zone_args import add_zone_parser, zone_runner     # zones: lavlink.operator.zone_cli
+    add_zone_parser(sub, common, _one_line, zone_runner(_client, _guard, UsageError))
 
 
 # --- shared --------------------------------------------------------------------------------------

@@ -24,7 +24,8 @@ from pathlib import Path
 from typing import Any
 
 from lavlink.foundations.settings import ConfigError, read_toml
-from lavlink.operator.zone_protocol import ADD, MAX_ZONE_ID, ZoneCommand
+from lavlink.operator.zone_args import MAX_ZONE_ID
+from lavlink.operator.zone_protocol import ADD, ZoneCommand
 from lavlink.plan.zones import Zone, zone_problem
 
 MAX_VERTICES = 1000              # the bridge's own limit (zones.max_vertices, default 100) is checked there

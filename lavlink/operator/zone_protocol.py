@@ -37,7 +37,6 @@ from lavlink.operator.protocol import RESEND_S, AckInfo, CycleInfo, Step, _reque
 
 PART_POINTS = 16
 ADD, REMOVE, CLEAR = LAV_ZONE_ACTION_ADD_PART, LAV_ZONE_ACTION_REMOVE, LAV_ZONE_ACTION_CLEAR_ALL
-MAX_ZONE_ID = 2**32 - 1
 
 
 def zone_kind(inclusion: bool, circle: bool) -> int:
