@@ -193,8 +193,14 @@ def add_operator_parsers(sub: Any, common: argparse.ArgumentParser | None = None
     s.add_argument("--count", type=_count, default=None, metavar="N",
                    help="with --watch: stop after N refreshes (default: until Ctrl-C)")
     s.set_defaults(func=run_status)
-    from lavlink.operator.zone_args import add_zone_parser, zone_runner     # zones: lavlink.operator.zone_cli
-    add_zone_parser(sub, common, _one_line, zone_runner(_client, _guard, UsageError))
+    from lavlink.operator.zone_args import add_zone_parser     # zones: lavlink.operator.zone_cli
+    add_zone_parser(sub, common, _one_line, run_zone)
+
+
+def run_zone(args: argparse.Namespace) -> int:
+    from lavlink.operator.zone_cli import cli_runner     # the MAVLink side, only when a zone command runs
+
+    return cli_runner(_client, _guard, UsageError)(args)
 
 
 # --- shared --------------------------------------------------------------------------------------

@@ -1,7 +1,7 @@
 """The ``lavlink zone`` command line: its arguments, checked as they are parsed.
 
-Apart from :mod:`lavlink.operator.zone_cli` (which runs the commands) so that building the CLI's
-parser imports no MAVLink code: ``lavlink --help`` and ``lavlink threat --help`` start in a tenth
+Apart from :mod:`lavlink.operator.zone_cli` (which runs the commands, imported by the CLI only when
+one runs) so that building the CLI's parser imports no MAVLink code: ``lavlink --help`` and ``lavlink threat --help`` start in a tenth
 of a second, not after the 1.8 MB generated dialect.
 """
 
@@ -62,14 +62,3 @@ def add_zone_parser(sub: Any, common: argparse.ArgumentParser, one_line: Callabl
     load = one_line(zsub.add_parser("load", parents=[common], help="add the zones of a GeoJSON or TOML file"))
     load.add_argument("file", metavar="FILE")
     z.set_defaults(func=run)
-
-
-def zone_runner(client: Callable[[argparse.Namespace], Any], guard: Callable[[Any, argparse.Namespace], int],
-                usage_error: type[Exception]) -> Callable[[argparse.Namespace], int]:
-    """What ``lavlink zone`` runs (:func:`lavlink.operator.zone_cli.cli_runner`), imported only when
-    a zone command runs."""
-    def run(args: argparse.Namespace) -> int:
-        from lavlink.operator.zone_cli import cli_runner
-
-        return cli_runner(client, guard, usage_error)(args)
-    return run
