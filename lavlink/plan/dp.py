@@ -235,7 +235,8 @@ def edge_matrix(objective: PathObjective, offsets: Array, lo: Array, hi: Array) 
         # among many zones only the edges nearest the band's middle (where the free path runs):
         # a grid pass costs the square of its points
         far = np.where(inside, np.abs(extra - ((lo + hi) / 2)[:, None]), np.inf)
-        nearest = np.argsort(far, axis=1)[:, :ZONE_EDGES_IN_BAND]
+        nearest = np.argpartition(far, ZONE_EDGES_IN_BAND - 1, axis=1)[:, :ZONE_EDGES_IN_BAND] \
+            if far.shape[1] > ZONE_EDGES_IN_BAND else np.arange(far.shape[1])[None, :].repeat(far.shape[0], 0)
         rows = np.arange(extra.shape[0])[:, None]
         extra, inside = extra[rows, nearest], inside[rows, nearest]
         values = np.concatenate([values, np.where(inside, extra, np.inf)], axis=1)

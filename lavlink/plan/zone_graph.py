@@ -95,18 +95,19 @@ def _sample(chain: list[int], nx: Array, ny: Array, nd: Array, discs: Array) -> 
     """The path through ``chain``'s nodes: straight legs, and arcs sampled every ~2 degrees. The
     search walks round a disc node by node; a run of nodes on one disc is one arc (each step the
     short way: consecutive tangent points are less than a half turn apart)."""
-    out = [np.array([[nx[chain[0]], ny[chain[0]]]])]
+    at = np.asarray(chain, dtype=np.int64)
+    px, py, pd = nx[at].tolist(), ny[at].tolist(), nd[at].tolist()       # the chain's nodes, in order
+    out = [np.array([[px[0], py[0]]])]
     q = 1
     while q < len(chain):
-        u, v = chain[q - 1], chain[q]
-        d = nd[u]
-        if d >= 0 and nd[v] == d and discs[d, 2] > 0:
-            c, r = discs[d, :2], discs[d, 2]
-            a0 = math.atan2(ny[u] - c[1], nx[u] - c[0])
+        d = pd[q - 1]
+        if d >= 0 and pd[q] == d and discs[d, 2] > 0:
+            c, r = discs[d, :2], float(discs[d, 2])
+            cx, cy = float(c[0]), float(c[1])
+            a0 = math.atan2(py[q - 1] - cy, px[q - 1] - cx)
             span, prev = 0.0, a0
-            while q < len(chain) and nd[chain[q]] == d:
-                w = chain[q]
-                ang = math.atan2(ny[w] - c[1], nx[w] - c[0])
+            while q < len(chain) and pd[q] == d:
+                ang = math.atan2(py[q] - cy, px[q] - cx)
                 span += (ang - prev + math.pi) % (2 * math.pi) - math.pi
                 prev = ang
                 q += 1
@@ -114,6 +115,6 @@ def _sample(chain: list[int], nx: Array, ny: Array, nd: Array, discs: Array) -> 
             th = a0 + np.linspace(0.0, span, steps)[1:]
             out.append(c + r * np.column_stack([np.cos(th), np.sin(th)]))
             continue
-        out.append(np.array([[nx[v], ny[v]]]))
+        out.append(np.array([[px[q], py[q]]]))
         q += 1
     return np.vstack(out)

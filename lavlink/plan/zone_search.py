@@ -293,6 +293,10 @@ def free_path_search(ps: np.ndarray, pf: np.ndarray, discs: np.ndarray, tc: np.n
     for d in range(k):
         reach[d, 0] = _dist(ps[0], ps[1], discs[d, 0], discs[d, 1]) - 2.0 * discs[d, 2]
         reach[d, 1] = _dist(discs[d, 0], discs[d, 1], pf[0], pf[1]) - 2.0 * discs[d, 2]
+    # the discs a leg within the bound can touch: |ps c| + |c pf| - 2 r - 2 r' <= bound (the pair's test
+    # in _activate, through the triangle inequality); the others are never looked at again
+    r_max = discs[:, 2].max() if k else 0.0
+    near = np.nonzero(reach[:, 0] + reach[:, 1] <= bound + 2.0 * r_max)[0]
     fl = np.empty((256, 5))
     it = np.empty((256, 7), dtype=np.int64)
     fl, it, count = _node(fl, it, 0, head, ps[0], ps[1], -1, 0.0, -1, 0.0)
@@ -337,7 +341,7 @@ def free_path_search(ps: np.ndarray, pf: np.ndarray, discs: np.ndarray, tc: np.n
             break
         d = it[v, ID]
         if d >= 0 and not active[d]:
-            fl, it, count = _activate(d, fl, it, count, head, active, discs, reach, ps, pf, bound)
+            fl, it, count = _activate(d, fl, it, count, head, active, discs, reach, near, ps, pf, bound)
         g = fl[v, FG]
         p = it[v, IP]
         if p >= 0 and it[p, ICLOSED] == 0:
@@ -369,14 +373,15 @@ def free_path_search(ps: np.ndarray, pf: np.ndarray, discs: np.ndarray, tc: np.n
 
 @njit(cache=True)
 def _activate(d: int, fl: np.ndarray, it: np.ndarray, count: int, head: np.ndarray, active: np.ndarray,
-              discs: np.ndarray, reach: np.ndarray, ps: np.ndarray, pf: np.ndarray, bound: float
+              discs: np.ndarray, reach: np.ndarray, near: np.ndarray, ps: np.ndarray, pf: np.ndarray, bound: float
               ) -> tuple[np.ndarray, np.ndarray, int]:
     """The search reached disc ``d``: make its bitangents to every disc not reached yet (a reached
-    one made them already), its tangents to the target, and its arcs (angular neighbours)."""
+    one made them already) among those ``near`` the ellipse, its tangents to the target, and its arcs
+    (angular neighbours)."""
     c1x, c1y, r1 = discs[d, 0], discs[d, 1], discs[d, 2]
     f1, a1x, a1y, b1x, b1y = discs[d, 3], discs[d, 4], discs[d, 5], discs[d, 6], discs[d, 7]
     s1, e1 = reach[d, 0], reach[d, 1]
-    for e in range(discs.shape[0]):
+    for e in near:
         if e == d or active[e]:
             continue
         # |ps u| + |u w| + |w pf| >= |ps c1| - 2 r1 + |c1 c2| + |c2 pf| - 2 r2 (and the other way)

@@ -20,8 +20,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from lavlink.plan.geometry import Array
-from lavlink.plan.zone_kernels import SI_HEADER
-from lavlink.plan.zones import EXCLUSION_POLYGON, INCLUSION_CIRCLE, ZoneTable, inside_polygon
+from lavlink.plan.zone_kernels import SI_HEADER, _inside
+from lavlink.plan.zones import EXCLUSION_POLYGON, INCLUSION_CIRCLE, ZoneTable
 
 Index = tuple[NDArray[np.int64], ...]
 
@@ -136,6 +136,7 @@ def _safe(table: ZoneTable, z: int, xa: float, xb: float, edges: NDArray[np.int6
     over the strip (grown by the margin) whose middle is inside."""
     m = float(table.margin[z])
     lo_v, hi_v = int(table.ptr[z]), int(table.ptr[z + 1])
+    tf = table.packed[1]
     vx, vy = table.vx[lo_v:hi_v], table.vy[lo_v:hi_v]
     if int(table.kind[z]) == INCLUSION_CIRCLE:
         r = float(table.radius[z]) - m
@@ -145,8 +146,9 @@ def _safe(table: ZoneTable, z: int, xa: float, xb: float, edges: NDArray[np.int6
         half = float(np.sqrt(r * r - far * far))
         return float(vy[0]) - half, float(vy[0]) + half
     cuts = []
-    for j in edges:
-        x0, y0, x1, y1 = table.vx[j], table.vy[j], table.vx[nxt[j]], table.vy[nxt[j]]
+    ends = nxt[edges]
+    for x0, y0, x1, y1 in zip(table.vx[edges].tolist(), table.vy[edges].tolist(), table.vx[ends].tolist(),
+                              table.vy[ends].tolist()):
         a, b = xa - m, xb + m
         t0, t1 = (0.0, 1.0) if x1 == x0 else sorted(((a - x0) / (x1 - x0), (b - x0) / (x1 - x0)))
         t0, t1 = min(max(t0, 0.0), 1.0), min(max(t1, 0.0), 1.0)
@@ -156,7 +158,7 @@ def _safe(table: ZoneTable, z: int, xa: float, xb: float, edges: NDArray[np.int6
     top = -np.inf
     for a, b in sorted(cuts) + [(np.inf, np.inf)]:
         if np.isfinite(top) and a > top and np.isfinite(a) and a - top > best[1] - best[0] and \
-                inside_polygon(np.array([(xa + xb) / 2, (top + a) / 2]), np.column_stack([vx, vy])):
+                _inside((xa + xb) / 2, (top + a) / 2, tf, table.vx.size, lo_v, hi_v):
             best = (float(top), float(a))
         top = max(top, b)
     return best
