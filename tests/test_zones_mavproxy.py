@@ -50,7 +50,7 @@ def test_zones_are_drawn_with_mavproxys_map_objects() -> None:
     layer.draw([fake], zones)
     drawn: Any = fake.objects["lav-zone:lav:255:3"]
     assert isinstance(drawn, SlipPolygon) and drawn.points[0] == drawn.points[-1] == square[0]
-    area: Any = fake.objects["lav-zone:fence:0"]
+    area: Any = fake.objects["lav-zone:fence:0:0"]
     assert len(area.points) == 49 and area.colour != drawn.colour
     layer.draw([fake], zones[1:])
-    assert fake.removed == ["lav-zone:lav:255:3"] and "lav-zone:fence:0" in fake.objects
+    assert fake.removed == ["lav-zone:lav:255:3"] and "lav-zone:fence:0:0" in fake.objects

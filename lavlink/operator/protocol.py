@@ -384,13 +384,18 @@ def _action(command: Command) -> int:
     return command.action if isinstance(command, ThreatCommand) else 0
 
 
-class ListExchange:
-    """The threat picture: LAV_THREAT_LIST_REQUEST, then every LAV_THREAT_ITEM of one answer."""
+class PartsExchange:
+    """A request answered in parts (one message per item, each with ``index`` and ``count``): the
+    request again every ``resend_s``, with a new request_id, until every part of one answer arrived
+    (a lost part: the whole answer again; parts of an older one are dropped). Subclasses name the
+    answer's message (:attr:`answer`), build the request and read a part."""
+
+    answer = ""
 
     def __init__(self, mav: Any, *, target: tuple[int, int] = (0, 0), resend_s: float = RESEND_S) -> None:
         self.mav, self.target, self.resend_s = mav, target, resend_s
         self.request_id = next(_request_ids) % 65535 + 1
-        self._items: dict[int, ThreatInfo] = {}
+        self._items: dict[int, Any] = {}
         self._count: int | None = None
         self._next_send = -math.inf
 
@@ -399,73 +404,75 @@ class ListExchange:
         return self._count is not None and len(self._items) >= self._count
 
     @property
-    def threats(self) -> list[ThreatInfo]:
-        return [self._items[i] for i in sorted(self._items)]
-
-    @property
     def deadline(self) -> float:
         return math.inf if self.done else self._next_send
+
+    def items(self) -> list[Any]:
+        """The parts of the answer, in order."""
+        return [self._items[i] for i in sorted(self._items)]
+
+    def request(self) -> Any:
+        raise NotImplementedError
+
+    def take(self, msg: Any) -> Any:
+        return msg
 
     def poll(self, now: float) -> Step:
         if self.done or now < self._next_send:
             return Step(done=self.done)
         self._next_send = now + self.resend_s
-        # a lost item: ask for the whole picture again (a new answer; items of the old one are dropped)
         self.request_id = next(_request_ids) % 65535 + 1
         self._items, self._count = {}, None
-        return Step([self.mav.MAVLink_lav_threat_list_request_message(*self.target, self.request_id)])
+        return Step([self.request()])
 
     def receive(self, msg: Any, now: float) -> Step:
-        if msg.get_type() == "LAV_THREAT_ITEM" and msg.request_id == self.request_id:
+        if msg.get_type() == self.answer and msg.request_id == self.request_id:
             self._count = int(msg.count)
             if msg.count:
-                self._items[int(msg.index)] = ThreatInfo.of(msg)
+                self._items[int(msg.index)] = self.take(msg)
         return Step(done=self.done)
 
 
-class PlanExchange:
+class ListExchange(PartsExchange):
+    """The threat picture: LAV_THREAT_LIST_REQUEST, then every LAV_THREAT_ITEM of one answer."""
+
+    answer = "LAV_THREAT_ITEM"
+
+    @property
+    def threats(self) -> list[ThreatInfo]:
+        return self.items()
+
+    def request(self) -> Any:
+        return self.mav.MAVLink_lav_threat_list_request_message(*self.target, self.request_id)
+
+    def take(self, msg: Any) -> ThreatInfo:
+        return ThreatInfo.of(msg)
+
+
+class PlanExchange(PartsExchange):
     """Each vehicle's route (LAV_PLAN_REQUEST, then every LAV_PLAN_POINT of one answer): what a map
     draws, one line per vehicle. ``vehicle`` 0 asks for every vehicle."""
 
+    answer = "LAV_PLAN_POINT"
+
     def __init__(self, mav: Any, vehicle: int = 0, *, target: tuple[int, int] = (0, 0),
                  resend_s: float = RESEND_S) -> None:
-        self.mav, self.vehicle, self.target, self.resend_s = mav, vehicle, target, resend_s
-        self.request_id = 0
-        self._points: dict[int, tuple[int, int, float, float]] = {}
-        self._count: int | None = None
-        self._next_send = -math.inf
-
-    @property
-    def done(self) -> bool:
-        return self._count is not None and len(self._points) >= self._count
-
-    @property
-    def deadline(self) -> float:
-        return math.inf if self.done else self._next_send
+        super().__init__(mav, target=target, resend_s=resend_s)
+        self.vehicle = vehicle
 
     @property
     def routes(self) -> dict[int, tuple[int, list[tuple[float, float]]]]:
         """(cycle, [(lat, lon), ...]) by vehicle system id, once done."""
         out: dict[int, tuple[int, list[tuple[float, float]]]] = {}
-        for i in sorted(self._points):
-            vehicle, cycle, lat, lon = self._points[i]
+        for vehicle, cycle, lat, lon in self.items():
             out.setdefault(vehicle, (cycle, []))[1].append((lat, lon))
         return out
 
-    def poll(self, now: float) -> Step:
-        if self.done or now < self._next_send:
-            return Step(done=self.done)
-        self._next_send = now + self.resend_s
-        self.request_id = next(_request_ids) % 65535 + 1
-        self._points, self._count = {}, None
-        return Step([self.mav.MAVLink_lav_plan_request_message(*self.target, self.request_id, self.vehicle)])
+    def request(self) -> Any:
+        return self.mav.MAVLink_lav_plan_request_message(*self.target, self.request_id, self.vehicle)
 
-    def receive(self, msg: Any, now: float) -> Step:
-        if msg.get_type() == "LAV_PLAN_POINT" and msg.request_id == self.request_id:
-            self._count = int(msg.count)
-            if msg.count:
-                self._points[int(msg.index)] = (int(msg.vehicle), int(msg.cycle), msg.lat / 1e7, msg.lon / 1e7)
-        return Step(done=self.done)
+    def take(self, msg: Any) -> tuple[int, int, float, float]:
+        return int(msg.vehicle), int(msg.cycle), msg.lat / 1e7, msg.lon / 1e7
 
 
 class StatusExchange:

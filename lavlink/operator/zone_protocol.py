@@ -33,7 +33,7 @@ from lavlink.mavlink.dialects.lavlink_v20 import (
     LAV_ZONE_SOURCE_FENCE,
 )
 from lavlink.mavlink.lav_codes import MSG_LAV_ZONE
-from lavlink.operator.protocol import RESEND_S, AckInfo, CycleInfo, Step, _request_ids
+from lavlink.operator.protocol import RESEND_S, AckInfo, CycleInfo, PartsExchange, Step
 
 PART_POINTS = 16
 ADD, REMOVE, CLEAR = LAV_ZONE_ACTION_ADD_PART, LAV_ZONE_ACTION_REMOVE, LAV_ZONE_ACTION_CLEAR_ALL
@@ -159,7 +159,8 @@ class ZoneInfo:
 
     @property
     def key(self) -> str:
-        return f"fence:{self.zone_id}" if self.source == "fence" else f"lav:{self.source_system}:{self.zone_id}"
+        # a fence's zones are keyed by their vehicle, as the bridge keys them
+        return f"{'fence' if self.source == 'fence' else 'lav'}:{self.source_system}:{self.zone_id}"
 
     def to_json(self) -> dict[str, Any]:
         d = asdict(self)
@@ -169,29 +170,15 @@ class ZoneInfo:
         return d
 
 
-class ZoneListExchange:
+class ZoneListExchange(PartsExchange):
     """The zone picture: LAV_ZONE_LIST_REQUEST, then every LAV_ZONE_ITEM of one answer."""
 
-    def __init__(self, mav: Any, *, target: tuple[int, int] = (0, 0), resend_s: float = RESEND_S) -> None:
-        self.mav, self.target, self.resend_s = mav, target, resend_s
-        self.request_id = 0
-        self._items: dict[int, Any] = {}
-        self._count: int | None = None
-        self._next_send = -math.inf
-
-    @property
-    def done(self) -> bool:
-        return self._count is not None and len(self._items) >= self._count
-
-    @property
-    def deadline(self) -> float:
-        return math.inf if self.done else self._next_send
+    answer = "LAV_ZONE_ITEM"
 
     @property
     def zones(self) -> list[ZoneInfo]:
         parts: dict[tuple[int, int, int], list[Any]] = {}
-        for i in sorted(self._items):
-            m = self._items[i]
+        for m in self.items():
             parts.setdefault((int(m.source), int(m.source_system), int(m.zone_id)), []).append(m)
         out = []
         for (source, system, zid), items in parts.items():
@@ -208,20 +195,8 @@ class ZoneListExchange:
                                 float(first.radius)))
         return out
 
-    def poll(self, now: float) -> Step:
-        if self.done or now < self._next_send:
-            return Step(done=self.done)
-        self._next_send = now + self.resend_s
-        self.request_id = next(_request_ids) % 65535 + 1
-        self._items, self._count = {}, None
-        return Step([self.mav.MAVLink_lav_zone_list_request_message(*self.target, self.request_id)])
-
-    def receive(self, msg: Any, now: float) -> Step:
-        if msg.get_type() == "LAV_ZONE_ITEM" and msg.request_id == self.request_id:
-            self._count = int(msg.count)
-            if msg.count:
-                self._items[int(msg.index)] = msg
-        return Step(done=self.done)
+    def request(self) -> Any:
+        return self.mav.MAVLink_lav_zone_list_request_message(*self.target, self.request_id)
 
 
 def zone_table(zones: list[ZoneInfo]) -> str:
