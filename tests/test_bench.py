@@ -14,6 +14,7 @@ REQUIRED = {"experiment", "method", "n", "seeds", "cost_median", "gap_median_pct
             "seconds_median", "nfev_median"}
 
 
+@pytest.mark.slow      # seconds: the whole bench / a long log (make test, not make test-fast)
 def test_bench_all_writes_results_and_figures(tmp_path: Path, capsys) -> None:  # type: ignore[no-untyped-def]
     out = tmp_path / "bench"
     assert main(["bench", "all", "--quick", "--seeds", "1", "--evals", "300", "--steps", "2",
@@ -48,6 +49,7 @@ def test_bench_all_writes_results_and_figures(tmp_path: Path, capsys) -> None:  
     assert "table2" in capsys.readouterr().out
 
 
+@pytest.mark.slow      # seconds: the whole bench / a long log (make test, not make test-fast)
 def test_bench_tune_reproduces_its_tables_on_tuning_seeds(tmp_path: Path) -> None:
     out = tmp_path / "tune"
     assert main(["bench", "tune", "--quick", "--seeds", "1", "--evals", "300", "--out", str(out)]) == 0

@@ -21,6 +21,8 @@ from lavlink.mavlink.dialect import load
 from lavlink.mavlink.items import MissionItem
 from lavlink.mavlink.link import Heartbeat, LinkAddress, LinkError, MavLink, MissionLink, parse_url
 
+pytestmark = pytest.mark.e2e       # real UDP sockets on 127.0.0.1: part of `make test`, not of `make test-fast`
+
 MAV = load()
 REPO = Path(__file__).resolve().parent.parent
 

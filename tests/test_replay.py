@@ -176,6 +176,7 @@ def test_held_back_telemetry_gives_the_plans_of_decoding_every_frame(flight, tmp
         assert held.stats.decoded < 0.6 * every.stats.decoded
 
 
+@pytest.mark.slow      # seconds: the whole bench / a long log (make test, not make test-fast)
 def test_a_long_log_replays_in_memory_that_does_not_grow_with_it(flight, tmp_path: Path, monkeypatch) -> None:  # type: ignore[no-untyped-def]
     """The flight, then a long stretch of the vehicle's telemetry with nothing to plan: the
     replay's peak of Python memory (tracemalloc: numpy's arrays included) stays put when that

@@ -40,6 +40,8 @@ from lavlink.mavlink.signing import (
     wall_ticks,
 )
 
+pytestmark = pytest.mark.e2e       # real UDP sockets on 127.0.0.1: part of `make test`, not of `make test-fast`
+
 MAV = load()
 KEY = bytes(range(32))
 DAY = 86_400 * TICKS_PER_S
@@ -66,6 +68,7 @@ import json, sys, time
 from pathlib import Path
 from lavlink.mavlink.link import MavLink
 from lavlink.mavlink.signing import SigningConfig
+
 link = MavLink("udpin:127.0.0.1:0", source_system=1, source_component=195, heartbeat=None,
                signing=SigningConfig(bytes(range(32)), state_file=Path(sys.argv[1]))).start()
 sub = link.subscribe()

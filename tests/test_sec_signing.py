@@ -25,6 +25,8 @@ from lavlink_sim.feed import ThreatFeed
 from tests.bridge_helpers import wait_until
 from tests.bridge_helpers import MAV
 
+pytestmark = pytest.mark.e2e       # real UDP sockets on 127.0.0.1: part of `make test`, not of `make test-fast`
+
 LAT, LON = 47.5, 8.6
 
 
