@@ -25,10 +25,7 @@ README_MAX_LINES = 260
 
 #: links known to be broken in pages this file's owner does not edit: (page, target) -> reason.
 #: Such a page's test is marked xfail while the link is broken, and passes once it resolves.
-KNOWN_BROKEN: dict[tuple[str, str], str] = {
-    ("docs/replay-streaming.md", "figures/replay-stream.png"):
-        "the replay-streaming page's figure is not committed yet (its 'Measured' section is a placeholder)",
-}
+KNOWN_BROKEN: dict[tuple[str, str], str] = {}
 
 FENCE = re.compile(r"^\s*(```|~~~)")
 CODE_SPAN = re.compile(r"(`+)(.+?)\1")
