@@ -1,6 +1,7 @@
 """``lavlink replay``: re-run planning on recorded tlogs and compare methods.
 
-One log: its report as before (``replans.jsonl``, ``summary.md``, ``replay.png``). Several logs or
+One log: its report as before (``replans.jsonl``, ``summary.md``, ``replay.png``; a fleet bridge's
+log also ``vehicles.json``, its replans grouped by vehicle). Several logs or
 a folder: a fleet replay on Dask (:mod:`lavlink.replay.fleet`), one report merging every log.
 """
 
@@ -124,6 +125,14 @@ def _replay_one(args: argparse.Namespace, config: Any, methods: list[str], targe
               f"({row['speed_x']:.0f}x real time)")
         print(f"{'':>8}  reading and filtering {row['reading_s']:.2f} s ({row['frames_per_s']:,.0f} frames/s), "
               f"planning cycles {row['planning_s']:.2f} s")
+    if runs[0].fleet:
+        from lavlink.replay.vehicles_report import vehicle_rows
+
+        for run in runs:
+            for row in vehicle_rows(run):
+                print(f"{run.method:>8}: vehicle {row['vehicle']}: {row['replans']} replans, {row['same_mission']} "
+                      f"with the live mission, {row['cost_within_tolerance']} with the live cost, "
+                      f"{row['separation_matches']} with the live separation certificate")
     st = runs[0].stats
     print(f"log: {st.frames} frames, {st.corrupt} corrupt, {st.unknown} unknown, {st.garbage_bytes} garbage "
           f"bytes, {st.truncated_bytes} truncated bytes")

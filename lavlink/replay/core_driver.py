@@ -18,8 +18,11 @@ whether the vehicle's telemetry must reach the core frame by frame right now, or
 state (:meth:`~CoreDriver.telemetry_matters`), and whether one of the bridge's messages must find
 the world as it was live (:meth:`~CoreDriver.needs_world`: a job mark).
 
-A fleet replay would hold one driver per vehicle (each its own core, job marks and live cycles) and
-route each vehicle's messages to its own; the held-back telemetry is already kept per source.
+A fleet replay (:mod:`lavlink.replay.fleet_driver`) holds one driver per vehicle, each with its
+vehicle's core of a :class:`~lavlink.bridge.fleet.FleetCore`, its own job marks and live cycles: it
+overrides how a job is planned (:meth:`CoreDriver._plan`: given way to the vehicles before it) and
+where an outcome goes (:meth:`CoreDriver._hand_outcome`: through the fleet). The held-back telemetry
+is kept per source.
 """
 
 from __future__ import annotations
@@ -36,6 +39,7 @@ import numpy as np
 from lavlink.bridge.config import BridgeConfig, TargetConfig
 from lavlink.bridge.core import HOUSEKEEPING_S, BridgeCore, CycleOutcome, Job, PlanState, job_mission, plan_job
 from lavlink.bridge.problem import PlanningProblem
+from lavlink.bridge.reports import nearest
 from lavlink.bridge.world import HomeSet
 from lavlink.foundations.geo import LocalFrame
 from lavlink.mavlink.dialects.lavlink_v20 import MAV_MISSION_TYPE_MISSION
@@ -111,14 +115,18 @@ class CoreDriver:
     """
 
     def __init__(self, config: BridgeConfig, target: TargetConfig | None, *, aligned: bool,
-                 on_replan: Callable[[Replan], None] | None = None, profile: bool = False) -> None:
+                 on_replan: Callable[[Replan], None] | None = None, profile: bool = False,
+                 core: BridgeCore | None = None, replans: ReplanStore | None = None) -> None:
         self.config = config
         self.aligned = aligned
-        self.core = BridgeCore(config, target)
+        # a fleet replay hands in its vehicle's core and one store for every vehicle's replans
+        self.core = core if core is not None else BridgeCore(config, target)
         self.on_replan = on_replan
         self.profile = profile
         self.own = (config.ids.system, config.ids.component)
-        self.replans = ReplanStore()
+        self.replans = replans if replans is not None else ReplanStore()
+        self.vehicle: int | None = None   # the vehicle of a fleet replay (None: the one vehicle of a log)
+        self.queued_busy = False          # a fleet's: the job being planned was marked while the live planner was busy
         self.track = Track()
         self.sessions = 1
         self.first_t: float | None = None
@@ -130,7 +138,7 @@ class CoreDriver:
         self._texts = StatusTextAssembler()
         self._live: dict[int, LiveCycle] = {}
         self._open: list[Replan] = []  # replans not settled yet, in order
-        self._open_jobs: dict[int, tuple[Job, PlanningProblem | None, Any, Mission | None]] = {}
+        self._open_jobs: dict[int, tuple[Job, PlanningProblem | None, Any, Mission | None, tuple[Any, ...]]] = {}
         self._last_mark: LiveCycle | None = None
         self._upload = LiveCycle(-1, 0.0)       # the mission the bridge is uploading, until its outcome
 
@@ -222,14 +230,27 @@ class CoreDriver:
             else:
                 self._upload.add_item(MissionItem.from_message(msg))
 
-    def _mark(self, count: int, t: float) -> None:
-        """The bridge began job ``count`` here: plan what the replay's world holds now."""
+    def repeated_mark(self, count: int, t: float) -> bool:
+        """Whether the mark of job ``count`` at ``t`` is one already seen, sent on the bridge's other link."""
+        last = self._last_mark
+        restarted = last is not None and (count < last.cycle or (count == last.cycle and t - last.marked_s > SAME_MARK_S))
+        return not restarted and count in self._live
+
+    def open_mark(self, count: int, t: float) -> bool:
+        """Book the mark of job ``count`` (a new session if the bridge restarted); False if it is
+        a repeat, sent on the other link too."""
         last = self._last_mark
         if last is not None and (count < last.cycle or (count == last.cycle and t - last.marked_s > SAME_MARK_S)):
             self._new_session(t)
         elif count in self._live:
-            return                  # the same mark, sent on the other link too
+            return False
         self._last_mark = self._live[count] = LiveCycle(count, t)
+        return True
+
+    def _mark(self, count: int, t: float) -> None:
+        """The bridge began job ``count`` here: plan what the replay's world holds now."""
+        if not self.open_mark(count, t):
+            return
         # the cycle begins here: asking the triggers whether there is a job is part of its time
         started = (time.perf_counter(), time.process_time())
         job = self.core.poll(t, force=True)
@@ -254,10 +275,14 @@ class CoreDriver:
         if uploaded:
             self._upload = LiveCycle(-1, t)
         pending_job = self._open_jobs.pop(count, None)
+        if cycle is not None and self.vehicle is not None:
+            cycle.separation = (float(msg.separation), int(msg.separation_system), float(msg.separation_time),
+                                float(msg.separation_required))
         if pending_job is not None:
-            job, problem, result, built = pending_job
-            self.core.on_outcome(CycleOutcome(job=job, state=msg.state, problem=problem, result=result,
-                                              mission=built, on_vehicle=msg.state == PlanState.ACTIVE))
+            job, problem, result, built, separation = pending_job
+            self._hand_outcome(CycleOutcome(job=job, state=msg.state, problem=problem, result=result,
+                                            mission=built, on_vehicle=msg.state == PlanState.ACTIVE,
+                                            separation=separation))
         if cycle is not None:
             # everything about the cycles before this one is in the log now
             self._settle(before=count)
@@ -276,27 +301,44 @@ class CoreDriver:
         self.planning_s += time.perf_counter() - started[0]
         self.planning_cpu_s += time.process_time() - started[1]
 
+    def _hand_outcome(self, outcome: CycleOutcome) -> None:
+        """A cycle's outcome to the core (a fleet's vehicle: through the fleet, which keeps its intents)."""
+        self.core.on_outcome(outcome)
+
+    def _plan(self, job: Job, now: float) -> tuple[PlanningProblem | str, Any, Mission | None, tuple[Any, ...]]:
+        """(problem or why none, result, mission, separation certificate) of ``job``, as live."""
+        cfg = self.config
+        planned, result = plan_job(job, cfg, now)
+        built = None
+        if not isinstance(planned, str) and result is not None and result.feasible:
+            built = job_mission(job, planned, result, cfg)
+        return planned, result, built, ()
+
+    def _next_index(self) -> int:
+        """The next replan's index (a fleet numbers its vehicles' replans together)."""
+        self.count += 1
+        return self.count
+
     def _run(self, job: Job, now: float, live_cycle: int | None, started: tuple[float, float] | None = None) -> None:
         """Plan ``job`` as live; ``started`` is when its cycle began (wall, CPU; now by default)."""
         cfg = self.config
         planning = time.perf_counter()
         started = (planning, time.process_time()) if started is None else started
-        planned, result = plan_job(job, cfg, now)
+        planned, result, built, separation = self._plan(job, now)
         ms = 1000 * (time.perf_counter() - planning)
         problem = None if isinstance(planned, str) else planned
-        built = None
-        if problem is not None and result is not None and result.feasible:
-            built = job_mission(job, problem, result, cfg)
         mission = compact_mission(built.items) if built is not None else None
         if result is not None:
             result = lean_result(result)      # a long log keeps thousands of results
-        self.count += 1
-        record = Replan(method=cfg.planner.method, index=self.count, log_time_s=now - self._t0(now),
+        sep = nearest(separation)
+        record = Replan(method=cfg.planner.method, index=self._next_index(), log_time_s=now - self._t0(now),
                         reasons=job.reasons, threats=tuple(t.key for t in job.world.threats),
                         problem=problem, result=result, mission=mission, planning_ms=ms,
                         note=planned if isinstance(planned, str) else "",
                         live=self._live.get(live_cycle) if live_cycle is not None else None,
-                        unit_m=problem.unit_m if problem is not None else None)
+                        unit_m=problem.unit_m if problem is not None else None, vehicle=self.vehicle,
+                        separation=(sep.distance_m, sep.system, sep.at_s, sep.required_m) if sep is not None else None,
+                        origin_en_m=self._origin(job), queued_busy=self.queued_busy)
         self._open.append(record)
         self._planned(started)
         if self.on_replan is not None:
@@ -304,12 +346,16 @@ class CoreDriver:
         if not self.aligned:
             self._settle()                # nothing in the log will be compared with it
         if self.aligned and live_cycle is not None:
-            self._open_jobs[live_cycle] = (job, problem, result, built)   # its outcome comes with the live one
+            self._open_jobs[live_cycle] = (job, problem, result, built, separation)   # its outcome comes with the live one
         else:
             state = (PlanState.IDLE if problem is None or result is None else
-                     PlanState.ACTIVE if result.feasible else PlanState.INFEASIBLE)
-            self.core.on_outcome(CycleOutcome(job=job, state=state, problem=problem, result=result, mission=built,
-                                              on_vehicle=state == PlanState.ACTIVE))
+                     PlanState.ACTIVE if built is not None else PlanState.INFEASIBLE)
+            self._hand_outcome(CycleOutcome(job=job, state=state, problem=problem, result=result, mission=built,
+                                            on_vehicle=state == PlanState.ACTIVE, separation=separation))
+
+    def _origin(self, job: Job) -> tuple[float, float] | None:
+        """Where the job's planning frame lies in a fleet figure's frame (None: one vehicle, one frame)."""
+        return None
 
     def _settle(self, before: int | None = None) -> None:
         """The replans whose live cycle is over are final: those of the cycles before ``before``

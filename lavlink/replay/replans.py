@@ -26,7 +26,13 @@ if TYPE_CHECKING:
     from lavlink.bridge.problem import PlanningProblem
     from lavlink.plan import PlanResult
 
-IN_MEMORY = 2000        # settled replans a store holds as objects before it writes them to its file
+IN_MEMORY = 2000
+# LAV_PLAN_STATUS carries the cost as a float32: the live cost as the log has it is this close
+COST_TOLERANCE = 1e-6
+# the certificate is made against the other vehicles' intents predicted from their fixes, which the
+# log stamps when the world thread wrote them, a few ms (tens of ms of a sped-up clock) from the
+# clock reading the live bridge stamped them with: at 25 m/s a metre or two
+SEPARATION_TOLERANCE_M = 5.0        # settled replans a store holds as objects before it writes them to its file
 
 _EMPTY = np.zeros(0)
 _EMPTY.setflags(write=False)
@@ -65,6 +71,9 @@ class LiveCycle:
     items: dict[int, MissionItem] = field(default_factory=dict)
     count: int | None = None
     _complete: CompactMission | None = None
+    # the live plan's separation certificate, its tightest entry: (distance m, to system, at +s,
+    # required m), from LAV_PLAN_STATUS (a fleet's cycles only)
+    separation: tuple[float, int, float, float] | None = None
 
     def add_item(self, item: MissionItem) -> None:
         self.items[item.seq] = item
@@ -105,6 +114,29 @@ class Replan:
     live: LiveCycle | None = None
     unit_m: float | None = None           # metres per map unit of the problem (waypoints are in map units)
     match: str | None = None              # live_match, fixed once the live cycle is over (settled)
+    vehicle: int | None = None            # a fleet's vehicle (None: the one vehicle of a log)
+    separation: tuple[float, int, float, float] | None = None   # the replayed certificate's tightest entry, as LiveCycle's
+    origin_en_m: tuple[float, float] | None = None   # the planning frame's origin in a fleet figure's frame
+    # a fleet's job marked while the live planner was busy: the world thread's clock reading for it
+    # may precede its mark (see lavlink.replay.fleet_driver), so its plan may differ slightly
+    queued_busy: bool = False
+
+    def cost_matches(self, tolerance: float = COST_TOLERANCE) -> bool:
+        """The replayed plan's cost is the live one's, within ``tolerance`` (relative)."""
+        r, live = self.result, self.live
+        if r is None or live is None or not math.isfinite(live.cost) or not math.isfinite(r.cost):
+            return False
+        return abs(r.cost - live.cost) <= tolerance * max(1.0, abs(live.cost))
+
+    def separation_matches(self, tolerance_m: float = SEPARATION_TOLERANCE_M) -> bool:
+        """The replayed certificate names the live one's vehicle at the live distance (within
+        ``tolerance_m``); both empty (no other vehicle near) matches too."""
+        live = self.live.separation if self.live is not None else None
+        mine = self.separation
+        live_none = live is None or not math.isfinite(live[0])
+        if mine is None or live_none:
+            return mine is None and live_none
+        return mine[1] == live[1] and abs(mine[0] - live[0]) <= tolerance_m
 
     @property
     def live_match(self) -> str:
@@ -160,7 +192,20 @@ class Replan:
             "live_match": self.live_match,
             "cost_diff": (r.cost - live_cost) if r is not None and math.isfinite(live_cost) else None,
             "waypoints_m": (r.waypoints * self.unit_m).tolist() if r and self.unit_m else None,
-        }
+        } | (self._fleet_json() if self.vehicle is not None else {})
+
+    def _fleet_json(self) -> dict[str, Any]:
+        """A fleet replan's own columns: its vehicle and both separation certificates."""
+        def sep(s: tuple[float, int, float, float] | None) -> dict[str, Any] | None:
+            if s is None or not math.isfinite(s[0]):
+                return None
+            return {"distance_m": s[0], "to": s[1], "at_s": s[2], "required_m": s[3]}
+
+        return {"vehicle": self.vehicle, "separation": sep(self.separation),
+                "live_separation": sep(self.live.separation if self.live is not None else None),
+                "cost_matches": self.cost_matches(), "separation_matches": self.separation_matches(),
+                "queued_busy": self.queued_busy,
+                "origin_en_m": list(self.origin_en_m) if self.origin_en_m is not None else None}
 
 
 class ReplanStore(Sequence[Replan]):

@@ -33,6 +33,12 @@ unaligned replay): its comparison with the live plan is fixed and its problem an
 and beyond a few thousand the settled replans wait in a temporary file
 (:class:`~lavlink.replay.replans.ReplanStore`). A bridge that restarted within one log (its cycle
 count begins again) is a new session: its job marks are compared with its own cycles.
+
+A fleet bridge's log (the config declares several vehicles, or the job marks name several) is
+driven by a :class:`~lavlink.replay.fleet_driver.FleetDriver` instead: one fleet core for every
+vehicle's frames, one driver per vehicle, its rounds planned in the fleet's order. It is read the
+same way; each received frame also tells the fleet driver that the round of job marks before it is
+over.
 """
 
 from __future__ import annotations
@@ -46,6 +52,7 @@ from typing import Any
 
 from lavlink.bridge.config import BridgeConfig, TargetConfig
 from lavlink.bridge.core import PlanState
+from lavlink.bridge.fleet import declared_vehicles
 from lavlink.replay.core_driver import CoreDriver
 from lavlink.replay.core_driver import Track as _Track  # noqa: F401  (the replay's track, as tests know it)
 from lavlink.replay.replans import (  # noqa: F401  (where they were defined before)
@@ -59,6 +66,7 @@ from lavlink.replay.fast_decode import V2_PLAIN
 from lavlink.replay.tlog_reader import STX_V2, Frame, ReadStats, TlogReader
 
 COALESCE_S = 0.5
+FLEET_SCAN_S = 120.0    # how long after the first job mark the scan looks for a second vehicle's marks
 COALESCED = ("GLOBAL_POSITION_INT", "HEARTBEAT", "MISSION_CURRENT")
 INGESTED = ("HEARTBEAT", "GLOBAL_POSITION_INT", "HOME_POSITION", "MISSION_CURRENT", "LAV_THREAT",
             "LAV_TARGET", "ADSB_VEHICLE")
@@ -111,6 +119,12 @@ class ReplayRun:
     track_en_m: tuple[tuple[float, float, float], ...]   # (t, east, north) of the vehicle
     threats_seen: tuple[tuple[str, float, float, float], ...]  # (key, east, north, radius) as last seen
     timing: ReplayTiming | None = None
+    vehicles: tuple[int, ...] = ()       # a fleet's vehicles (empty: a single vehicle's log)
+    tracks_en_m: dict[int, tuple[tuple[float, float, float], ...]] | None = None   # a fleet's, per vehicle
+
+    @property
+    def fleet(self) -> bool:
+        return bool(self.vehicles)
 
     @property
     def speed(self) -> float:
@@ -139,6 +153,12 @@ class LogScan:
     aligned: bool          # written by a lavlink bridge: it marks each job with LAV_PLAN_STATUS(planning)
     has_target: bool       # a LAV_TARGET from outside the bridge, before the first job mark
     has_frames: bool       # at least one frame that decodes (valid CRC)
+    vehicles: frozenset[int] = frozenset()   # the vehicles the job marks name (0: a dialect without the field)
+
+    @property
+    def fleet(self) -> bool:
+        """The marks name more than one vehicle: a fleet bridge's log."""
+        return len(self.vehicles - {0}) > 1
 
 
 def scan_log(path: Path | str, config: BridgeConfig) -> LogScan:
@@ -152,15 +172,25 @@ def scan_log(path: Path | str, config: BridgeConfig) -> LogScan:
     target_id = reader.ids(["LAV_TARGET"])
     own = (config.ids.system, config.ids.component)
     has_target = False
+    first_mark_s: float | None = None
+    vehicles: set[int] = set()
     for frame in reader.frames(only=status_id | target_id):
         mine = frame.source == own
+        if first_mark_s is not None and frame.timestamp_s - first_mark_s > FLEET_SCAN_S:
+            break
         if frame.msg_id in status_id and mine:
             msg = reader.decode(frame)
             if msg is not None and msg.state == PlanState.PLANNING:
-                return LogScan(aligned=True, has_target=has_target, has_frames=True)
-        elif frame.msg_id in target_id and not mine and not has_target:
+                # the marks name their vehicles: a few more of them tell a fleet's log from one
+                # vehicle's (a fleet's vehicles all plan soon after the start)
+                first_mark_s = frame.timestamp_s if first_mark_s is None else first_mark_s
+                vehicles.add(int(getattr(msg, "vehicle", 0) or 0))
+                if len(vehicles - {0}) > 1:
+                    break
+        elif frame.msg_id in target_id and not mine and not has_target and first_mark_s is None:
             has_target = reader.decode(frame) is not None
-    return LogScan(aligned=False, has_target=has_target, has_frames=True)
+    return LogScan(aligned=first_mark_s is not None, has_target=has_target, has_frames=True,
+                   vehicles=frozenset(vehicles))
 
 
 def has_markers(path: Path | str, config: BridgeConfig) -> bool:
@@ -171,13 +201,15 @@ def has_markers(path: Path | str, config: BridgeConfig) -> bool:
 def replay_log(path: Path | str, config: BridgeConfig, *, method: str | None = None, seed: int | None = None,
                target: TargetConfig | None = None, realtime: bool = False,
                on_replan: Callable[[Replan], None] | None = None, profile: bool = False,
-               progress: Callable[[str], None] | None = None) -> ReplayRun:
+               progress: Callable[[str], None] | None = None, fleet: bool | None = None) -> ReplayRun:
     """Replay one log with one planning method (default: the config's).
 
     ``target`` stands in for a LAV_TARGET the log does not hold (a bridge started with
     ``--target``): a log whose own LAV_TARGET comes before its first job mark is replayed with that.
     ``profile`` also times decoding and ingestion (:class:`ReplayTiming`); ``progress`` is told
-    how far the replay has got after every MiB of the log.
+    how far the replay has got after every MiB of the log. ``fleet``: drive a fleet core, one
+    driver per vehicle (:mod:`lavlink.replay.fleet_driver`); by default when the config declares
+    several vehicles or the log's job marks name several.
     Raises :class:`LogUnreadable` for a file without a single MAVLink frame.
 
     This function is the reading half of a replay: frames in file order, which of them to decode
@@ -204,7 +236,14 @@ def replay_log(path: Path | str, config: BridgeConfig, *, method: str | None = N
     ingest_ids = frozenset(reader.ids(INGESTED))
     bridge_ids = frozenset(reader.ids(FROM_BRIDGE))
     coalesced = frozenset(reader.ids(COALESCED))
-    driver = CoreDriver(cfg, target, aligned=aligned, on_replan=on_replan, profile=profile)
+    if fleet is None:
+        fleet = len(declared_vehicles(cfg)) > 1 or scan.fleet
+    if fleet:
+        from lavlink.replay.fleet_driver import FleetDriver
+
+        driver: Any = FleetDriver(cfg, target, aligned=aligned, on_replan=on_replan, profile=profile)
+    else:
+        driver = CoreDriver(cfg, target, aligned=aligned, on_replan=on_replan, profile=profile)
     own = driver.own[0] << 8 | driver.own[1]
     decode, skip, stats = reader.decode, reader.skip, reader.stats
     crc, extras = reader.crc_check()
@@ -256,6 +295,8 @@ def replay_log(path: Path | str, config: BridgeConfig, *, method: str | None = N
         last_t = t
         source = data[5] << 8 | data[6] if data[0] == STX_V2 else data[3] << 8 | data[4]
         from_bridge = source == own
+        if fleet and not from_bridge:
+            driver.received(t)        # the world thread took it in: the round of marks before it is over
         if t >= next_tick:
             # the core's housekeeping sees the world as it was live at its tick: everything before
             if pending:
@@ -320,8 +361,14 @@ def replay_log(path: Path | str, config: BridgeConfig, *, method: str | None = N
                           cpu_s=time.process_time() - cpu_started, planning_cpu_s=driver.planning_cpu_s,
                           decode_s=decode_s if profile else math.nan,
                           ingest_s=driver.ingest_s if profile else math.nan)
+    span = (last_t - first_t) if first_t is not None else 0.0
+    if fleet:
+        return ReplayRun(method=cfg.planner.method, seed=cfg.planner.seed, aligned=aligned, replans=replans,
+                         seconds=timing.total_s, log_span_s=span, stats=reader.stats, rejected=driver.rejected(),
+                         track_en_m=(), threats_seen=driver.threats_seen(), timing=timing,
+                         vehicles=tuple(sorted(driver.drivers)), tracks_en_m=driver.tracks())
     return ReplayRun(method=cfg.planner.method, seed=cfg.planner.seed, aligned=aligned, replans=replans,
-                     seconds=timing.total_s, log_span_s=(last_t - first_t) if first_t is not None else 0.0,
+                     seconds=timing.total_s, log_span_s=span,
                      stats=reader.stats, rejected=dict(driver.core.ingestor.rejected),
                      track_en_m=driver.track.en_points(), threats_seen=driver.threats_seen(), timing=timing)
 

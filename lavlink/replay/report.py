@@ -2,7 +2,9 @@
 
 ``summary.md`` reports the two kinds of a replay's time apart: reading and filtering the log's
 frames (with the frames per second of that), and the planning cycles themselves. matplotlib is
-imported when the figure is drawn, after the replay: a replay does not carry it.
+imported when the figure is drawn, after the replay: a replay does not carry it. A fleet log's
+report also groups the replans by vehicle (:mod:`lavlink.replay.vehicles_report`: ``vehicles.json``,
+a *Vehicles* section, every vehicle in the figure).
 """
 
 from __future__ import annotations
@@ -155,8 +157,16 @@ def write_report(out: Path, log_path: Path, runs: Sequence[ReplayRun]) -> dict[s
         lines += ["## Replan by replan", "", markdown_table(comp, cols), ""]
         if count > TABLE_ROWS:
             lines += [f"… and {count - TABLE_ROWS} more replans, every one in {paths['replans'].name}.", ""]
+    if first.fleet:
+        from lavlink.replay.vehicles_report import fleet_figure, vehicles_markdown, write_vehicles
+
+        lines += vehicles_markdown(runs, TABLE_ROWS)
+        paths["vehicles"] = write_vehicles(out, runs)
     paths["summary"].write_text("\n".join(lines))
-    _figure(runs, digests, paths["figure"])
+    if first.fleet:
+        fleet_figure(runs, paths["figure"])
+    else:
+        _figure(runs, digests, paths["figure"])
     return paths
 
 
