@@ -262,3 +262,22 @@ def test_building_the_command_line_imports_no_mavlink_code() -> None:
             "print(sorted(m for m in sys.modules if 'dialects' in m or m.startswith('pymavlink')))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60, check=True)
     assert out.stdout.strip() == "[]", out.stdout
+
+
+@pytest.mark.slow          # a whole replay: seconds
+def test_the_replay_figure_does_not_give_its_cost_in_km(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """replay.png's cost axis is the planner's objective, which is not a length."""
+    import matplotlib.figure
+
+    labels: list[str] = []
+    save = matplotlib.figure.Figure.savefig
+
+    def spy(fig: Any, *args: Any, **kwargs: Any) -> None:
+        labels.extend(ax.get_ylabel() for ax in fig.axes)
+        save(fig, *args, **kwargs)
+
+    monkeypatch.setattr(matplotlib.figure.Figure, "savefig", spy)
+    log = Path(__file__).parent / "data" / "mavproxy-sitl.tlog"
+    assert main(["replay", str(log), "--target", "47.8,9.0", "--out", str(tmp_path / "out")]) == 0
+    cost = [label for label in labels if "cost" in label]
+    assert cost and all("km" not in label and "objective" in label for label in cost), labels

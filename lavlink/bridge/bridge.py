@@ -434,7 +434,9 @@ class Bridge:
                 rt.request_home()
             rt.set_state(PlanState.PLANNING)
             # the marker that ties this job to the messages before it in the tlog
-            mark = PlanStatus(job.cycle, PlanState.PLANNING, math.nan, 0.0, 0, False, vehicle=job.system)
+            # (and when the job was queued: the moment its plan is for, which a replay must plan at)
+            mark = PlanStatus(job.cycle, PlanState.PLANNING, math.nan, 0.0, 0, False, vehicle=job.system,
+                              queued_age_s=self.clock() - job.queued_s)
             self._send_on(rt, [mark.message(self.listen_link.mav)])
         vehicles = self.fleet.ordered()
         intents = self.fleet.intents()

@@ -42,13 +42,15 @@ class PlanStatus:
     separation_s: float = math.nan
     separation_required_m: float = math.nan
     refused: bool = False
+    queued_age_s: float = math.nan      # a PLANNING mark: how long ago its job was queued
 
     def message(self, mav: Any) -> Any:
         return mav.MAVLink_lav_plan_status_message(
             self.cycle, self.state, float(self.cost), float(self.planning_ms), self.items, int(self.feasible),
             float(self.lower_bound), float(self.gap_pct), int(self.free_path), self.vehicle,
             float(self.separation_m), self.separation_system, float(self.separation_s),
-            float(self.separation_required_m), int(self.refused))
+            float(self.separation_required_m), int(self.refused),
+            float(self.queued_age_s))
 
 
 def nearest(separation: tuple[Any, ...]) -> Any | None:

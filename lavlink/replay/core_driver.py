@@ -107,6 +107,20 @@ class Track:
         return tuple(out)
 
 
+#: a mark's queued_age beyond this is not believed (a damaged frame): the mark's own time is used
+MAX_QUEUED_AGE_S = 5.0
+
+
+def queued_at(mark: Any, t: float) -> float | None:
+    """When a PLANNING mark's job was queued, on the log's clock: the mark's time ``t`` less its
+    ``queued_age`` (dialect 4); None for marks without it (older logs: MAVLink 2 reads an absent
+    extension as 0, and a job is never queued at the very moment of its mark)."""
+    age = getattr(mark, "queued_age", None)
+    if age is None or not math.isfinite(age) or not 0.0 < age <= MAX_QUEUED_AGE_S:
+        return None
+    return t - float(age)
+
+
 class CoreDriver:
     """One bridge core driven by a log (see the module docstring).
 
@@ -216,7 +230,7 @@ class CoreDriver:
         if kind == "LAV_PLAN_STATUS":
             if msg.state == PlanState.PLANNING:
                 if self.aligned:
-                    self._mark(msg.replan_count, t)
+                    self._mark(msg.replan_count, t, queued_at(msg, t))
             else:
                 self._outcome(msg, t)
         elif kind == "STATUSTEXT":
@@ -247,13 +261,14 @@ class CoreDriver:
         self._last_mark = self._live[count] = LiveCycle(count, t)
         return True
 
-    def _mark(self, count: int, t: float) -> None:
-        """The bridge began job ``count`` here: plan what the replay's world holds now."""
+    def _mark(self, count: int, t: float, at: float | None = None) -> None:
+        """The bridge began job ``count`` here (queued at ``at``, when the mark says): plan what the
+        replay's world holds now."""
         if not self.open_mark(count, t):
             return
         # the cycle begins here: asking the triggers whether there is a job is part of its time
         started = (time.perf_counter(), time.process_time())
-        job = self.core.poll(t, force=True)
+        job = self.core.poll(t if at is None else at, force=True)
         if job is not None:
             self._run(job, t, count, started)
         else:

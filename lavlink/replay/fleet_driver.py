@@ -72,12 +72,15 @@ from lavlink.mavlink.dialects.lavlink_v20 import (
 )
 from lavlink.mavlink.statustext import StatusTextAssembler
 from lavlink.mission.route import Mission
-from lavlink.replay.core_driver import CoreDriver, Track
+from lavlink.replay.core_driver import CoreDriver, Track, queued_at
 from lavlink.replay.replans import Replan, ReplanStore
 
 log = logging.getLogger(__name__)
 
 QUEUED_WITHIN_S = 0.5
+#: a mark this soon (log time) after the log last showed the planner done, or took it to be done at
+#: once, may have found the live planner still busy: whether its round merged is a guess (flagged)
+MERGE_UNSURE_S = 0.25
 _REPLAN = re.compile(r"^replan (\d+): ")
 
 
@@ -174,7 +177,9 @@ class FleetDriver:
         self._planning: dict[int, int] = {}      # vehicle -> live cycle the planner has not shown done with
         self._uploading: set[int] = set()        # vehicles whose upload has begun and not ended
         self.superseded = 0                      # live jobs replaced in a wait, never planned
-        self.busy_marks: set[int] = set()        # live cycles marked while the planner was busy
+        self.busy_marks: set[int] = set()        # live cycles marked while the planner was (maybe) busy
+        self._now_t = -math.inf                  # the log time of the frame being read
+        self._idle_t = -math.inf                 # when the planner was last taken to be done
         self._deferred: list[tuple[Any, float]] = []
         self._fresh: dict[int, Intent] = {}      # the round's plans made so far
         self._texts = StatusTextAssembler()
@@ -297,6 +302,7 @@ class FleetDriver:
     def from_bridge(self, msg: Any, t: float) -> None:
         """One of the bridge's messages, routed to its vehicle's driver."""
         kind = msg._type
+        self._now_t = t
         if kind == "LAV_PLAN_STATUS" and msg.state == PlanState.PLANNING:
             if self.aligned:
                 self._mark(msg, t)
@@ -345,10 +351,12 @@ class FleetDriver:
             self.close_round()       # a round has one job per vehicle, in cycle order
         if not d.open_mark(count, t):
             return
-        if self._planning:
+        if self._planning or t - self._idle_t < MERGE_UNSURE_S:
             self.busy_marks.add(count)
         started = (time.perf_counter(), time.process_time())
-        at = self._received_t if self._received_t is not None and t - self._received_t < QUEUED_WITHIN_S else t
+        at = queued_at(msg, t)           # the mark says when its job was queued (logs of dialect 4)
+        if at is None:                   # older logs: the world thread's turn began with the last frame
+            at = self._received_t if self._received_t is not None and t - self._received_t < QUEUED_WITHIN_S else t
         job = d.core.poll(at)
         if job is None:
             job = d.core.poll(at, force=True)
@@ -400,6 +408,8 @@ class FleetDriver:
         self.plan_round(entries, inputs)
         # the planner is busy until the log shows it done with each job (see the module docstring)
         self._planning = {job.system: count for _, job, count, _ in entries if job.system not in self._uploading}
+        if not self._planning:
+            self._idle_t = self._now_t       # taken to be done at once: a guess
 
     def _planned_sign(self, system: int, cycle: int | None) -> None:
         """The log shows the live planner done with vehicle ``system``'s job (its upload began:
@@ -407,6 +417,7 @@ class FleetDriver:
         if system in self._planning and (cycle is None or cycle >= self._planning[system]):
             del self._planning[system]
             if not self._planning:
+                self._idle_t = self._now_t
                 self._take()
 
     def plan_round(self, entries: list[tuple[VehicleDriver, Job, int | None, tuple[float, float] | None]],

@@ -16,6 +16,7 @@ import numpy as np  # noqa: E402
 
 from lavlink.bench.report import markdown_table  # noqa: E402
 from lavlink.replay.fleet import FleetReplay, log_rows, method_rows, overall  # noqa: E402
+from lavlink.replay.replans import COST_LABEL  # noqa: E402
 
 METHOD_COLUMNS = ["method", "logs", "replans", "identical_to_live", "nearly_identical", "different_from_live",
                   "not_compared", "feasible_rate", "cost_p5", "cost_median", "cost_p95", "cost_diff_median",
@@ -91,7 +92,7 @@ def figure(fleet: FleetReplay, out: Path) -> None:
     times = [[r["planning_ms"] for r in rows] or [np.nan] for rows in per_method.values()]
     cost_ax.boxplot(costs, showfliers=True)
     cost_ax.set_xticks(range(1, len(labels) + 1), labels)
-    cost_ax.set_ylabel("plan cost (map units)")
+    cost_ax.set_ylabel(COST_LABEL)
     cost_ax.set_title(f"cost of every replan, {sum(len(c) for c in costs)} plans")
     ms_ax.boxplot(times, showfliers=True)
     ms_ax.set_xticks(range(1, len(labels) + 1), labels)

@@ -277,3 +277,6 @@ class ReplanStore(Sequence[Replan]):
             self._file.close()
             self._file = None
             self._offsets = array("q")
+
+#: the cost axis of the replay figures: the planner's objective, which is not a length
+COST_LABEL = "plan cost J (the planner's objective: k·threat + (1−k)·length)"

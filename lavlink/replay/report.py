@@ -19,6 +19,7 @@ import numpy as np
 
 from lavlink.bench.report import markdown_table
 from lavlink.replay.replay import ReplayRun
+from lavlink.replay.replans import COST_LABEL
 
 TABLE_ROWS = 500        # replans listed one by one in summary.md (all of them are in replans.jsonl)
 FIGURE_ROUTES = 300     # routes drawn per method
@@ -196,7 +197,7 @@ def _figure(runs: Sequence[ReplayRun], digests: Sequence[_Digest], out: Path) ->
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     tl.set_xlabel("log time (s)")
-    tl.set_ylabel("plan cost (km)")
+    tl.set_ylabel(COST_LABEL)
     tl.grid(alpha=0.3)
     ms = tl.twinx()
     for run, d, color in zip(runs, digests, ["tab:blue", "tab:orange", "tab:green", "tab:purple"]):

@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 
 from lavlink.bench.report import markdown_table
-from lavlink.replay.replans import Replan
+from lavlink.replay.replans import COST_LABEL, Replan
 from lavlink.replay.replay import ReplayRun
 
 SAME_MISSION = ("identical", "nearly identical")
@@ -144,7 +144,7 @@ def fleet_figure(runs: Sequence[ReplayRun], out: Path) -> None:
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     tl.set_xlabel("log time (s)")
-    tl.set_ylabel("plan cost (km)")
+    tl.set_ylabel(COST_LABEL)
     tl.set_title(f"cost per replan, replayed ({first.method}) and live")
     tl.grid(alpha=0.3)
     tl.legend(fontsize=8)

@@ -259,6 +259,7 @@
       <field type="float" name="separation_time" units="s">When that smallest distance is predicted, seconds after the cycle planned (NaN: none).</field>
       <field type="float" name="separation_required" units="m">The separation required at that moment: fleet.separation_m plus the buffer that grows with look-ahead (NaN: none).</field>
       <field type="uint8_t" name="refused">1 if the vehicle stored this cycle's plan but refuses to fly it (PX4's navigator, after its mission manager ACCEPTED the upload), or the bridge did not upload a plan the vehicle's parameters say it would refuse; the reason is in the cycle's STATUSTEXT. 0 otherwise.</field>
+      <field type="float" name="queued_age" units="s">On a PLANNING mark: how long before the mark the bridge queued the job, the moment its plan is made for (a replay plans it at the mark's time less this). NaN otherwise.</field>
     </message>
     <message id="43003" name="LAV_ACK">
       <description>The bridge's immediate answer to a LAV_THREAT or LAV_TARGET that passed its signature check: accepted or rejected (with the reason). An accepted command is followed by one LAV_CYCLE with the same command, seq and threat_id.</description>
