@@ -135,7 +135,8 @@ class Session:
         out = Output(proc)
         assert out.wait_for("plan      cycle", 30.0), (text, out.text())
         proc.send_signal(signal.SIGINT)
-        assert proc.wait(timeout=10) == 0 and "Traceback" not in out.text(), (text, out.text())
+        # how fast Ctrl-C ends it is test_operator_trust's: here only that it ends cleanly
+        assert proc.wait(timeout=30) == 0 and "Traceback" not in out.text(), (text, out.text())
         return out.text()
 
     def stop(self) -> None:

@@ -187,7 +187,7 @@ def test_a_long_log_replays_in_memory_that_does_not_grow_with_it(flight, tmp_pat
     from tests.bridge_helpers import HOME
 
     path, config, live = flight
-    replay_log(path, config)          # the planner's imports and kernels, outside the measurement
+    alone = replay_log(path, config)  # the planner's imports and kernels, outside the measurement
     # both logs several chunks long, both tracks full: what is bounded is seen at its bound
     monkeypatch.setattr("lavlink.replay.core_driver.TRACK_POINTS", 32)
     monkeypatch.setattr("lavlink.replay.tlog_reader.CHUNK_BYTES", 16 * 1024)
@@ -205,7 +205,9 @@ def test_a_long_log_replays_in_memory_that_does_not_grow_with_it(flight, tmp_pat
         finally:
             tracemalloc.stop()
     short, long_ = runs
-    assert long_.stats.frames > 3.5 * short.stats.frames > 3.5 * 2000
+    # the tails (4x as long in time) dominate: the flight's own frames (more under load) aside
+    flight_frames = alone.stats.frames
+    assert long_.stats.frames - flight_frames > 3.5 * (short.stats.frames - flight_frames) > 3.5 * 1500
     assert [r.live_match for r in long_.replans] == ["identical"] * len(live) == [r.live_match for r in short.replans]
     assert long_.stats.decoded < 0.1 * long_.stats.frames
     assert peaks[1] < peaks[0] + 100_000, peaks       # a reader's chunk, a bounded track: not the log

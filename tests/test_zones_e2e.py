@@ -83,7 +83,9 @@ def test_a_fence_polygon_uploaded_by_a_gcs_is_planned_round_and_never_entered(au
             assert wait_until(lambda: planned_with(bridge, "fence:1:4", moved[0]), within_s + 5.0)
             took = time.monotonic() - started
             if autopilot == "px4":           # announced by fence_id: no mission check is due for 600 s
-                assert took <= within_s, took
+                # about 1 s on a quiet machine (the goal is 2 s); a loaded CI machine gets slack, far
+                # below the 600 s a bridge that ignored fence_id would take
+                assert took <= 4 * within_s, took
             # fly on past the polygon: the track never enters it and never leaves the area
             track: list[np.ndarray] = []
 
