@@ -38,7 +38,8 @@ def test_status_lists_every_vehicle_and_target_vehicle_moves_one(tmp_path: Path,
         vehicles = j["vehicles"]
         assert [v["system"] for v in vehicles] == [1, 2]
         for v in vehicles:
-            assert v["autopilot"] == "ArduPilot" and v["mode"] == "AUTO" and v["position"] is not None
+            # AUTO, or LOITER while a new plan is written (the profile holds an ArduPlane for the write)
+            assert v["autopilot"] == "ArduPilot" and v["mode"] in ("AUTO", "LOITER") and v["position"] is not None
             assert v["plan"] is not None and v["plan"]["items"] >= 2 and v["last_cycle"] is not None
             assert v["link"] == v["system"]                              # one link each, in order
             sep = v["separation"]
@@ -49,7 +50,8 @@ def test_status_lists_every_vehicle_and_target_vehicle_moves_one(tmp_path: Path,
         text = capsys.readouterr().out
         assert "vehicles  2" in text
         rows = [line.split() for line in text.splitlines() if line.startswith("  ") and line.split()[:1] in (["1"], ["2"])]
-        assert [r[0] for r in rows] == ["1", "2"] and all(r[1] == "ArduPilot" and r[2] == "AUTO" for r in rows), text
+        assert [r[0] for r in rows] == ["1", "2"] and all(r[1] == "ArduPilot" and r[2] in ("AUTO", "LOITER")
+                                                          for r in rows), text
 
         # each vehicle's route, for the map: from where it was planned to its own target
         with OperatorClient(link(fleet)[1], None) as client:
