@@ -182,7 +182,8 @@ def test_duplicated_and_reordered_packets() -> None:
         assert rig.wait_accepted(2, 10.0)
         rig.assert_vehicle_flies_the_last_plan()
         st = rig.proxy.up.stats
-        assert st.duplicated > 10 and st.reordered > 10          # the impairment really happened
+        # the impairment really happened: about 30 % of what went up each way (half of that at least)
+        assert st.sent >= 20 and st.duplicated >= 0.15 * st.sent and st.reordered >= 0.15 * st.sent, st
 
 
 def test_thirty_percent_loss_each_way() -> None:

@@ -100,8 +100,11 @@ def test_every_vehicle_replays_to_its_own_live_plans(fleet_flight, tmp_path: Pat
             continue
         if (v, c) in exact:
             assert abs(r.result.cost - cost) <= 1e-6 * cost, (v, c, r.result.cost, cost)
-            # its certificate names another vehicle (its distance depends on the others' plans)
-            assert r.separation is not None and r.separation[1] != v
+            # a certificate where live had one (none before any other vehicle planned), naming another
+            # vehicle (its distance depends on the others' plans)
+            live_none = r.live.separation is None or r.live.separation[1] == 0      # (NaN, 0, ...) on the wire
+            assert (r.separation is None) == live_none, (v, c, r.separation, r.live.separation)
+            assert r.separation is None or r.separation[1] != v
         else:          # planned from inputs the log holds only to a bound: a neighbour of the live plan
             assert abs(r.result.cost - cost) <= 0.25 * cost, (v, c, r.result.cost, cost)
     # the same missions, item for item, each against its own vehicle's upload; every mission ends at
