@@ -30,8 +30,30 @@ PX4_MAIN_AUTO = 4
 PX4_SUB_LOITER, PX4_SUB_MISSION, PX4_SUB_RTL = 3, 4, 5
 
 
+#: every mode's name, for what a vehicle reports (the bridge itself selects only auto, hold and rtl)
+PLANE_MODE_NAMES = {0: "MANUAL", 5: "FBWA", 6: "FBWB", 7: "CRUISE", PLANE_AUTO: "AUTO", PLANE_RTL: "RTL",
+                    PLANE_LOITER: "LOITER", 15: "GUIDED"}
+PX4_MAIN_NAMES = {1: "MANUAL", 2: "ALTCTL", 3: "POSCTL", PX4_MAIN_AUTO: "AUTO", 5: "ACRO", 6: "OFFBOARD",
+                  7: "STABILIZED"}
+PX4_AUTO_NAMES = {1: "READY", 2: "TAKEOFF", PX4_SUB_LOITER: "LOITER", PX4_SUB_MISSION: "MISSION",
+                  PX4_SUB_RTL: "RTL", 6: "LAND", 8: "FOLLOW_TARGET", 9: "PRECLAND"}
+
+
 def px4_custom_mode(main: int, sub: int) -> int:
     return (main << 16) | (sub << 24)
+
+
+def mode_name(mav_autopilot: int, custom_mode: int) -> str:
+    """HEARTBEAT.custom_mode as the autopilot's own name ("AUTO", "AUTO.MISSION"), else "mode N"."""
+    if mav_autopilot == MAV_AUTOPILOT_ARDUPILOTMEGA and custom_mode in PLANE_MODE_NAMES:
+        return PLANE_MODE_NAMES[custom_mode]
+    if mav_autopilot == MAV_AUTOPILOT_PX4:
+        main, sub = (custom_mode >> 16) & 0xFF, (custom_mode >> 24) & 0xFF
+        if main == PX4_MAIN_AUTO and sub in PX4_AUTO_NAMES:
+            return f"AUTO.{PX4_AUTO_NAMES[sub]}"
+        if main in PX4_MAIN_NAMES:
+            return PX4_MAIN_NAMES[main]
+    return f"mode {custom_mode}"
 
 
 @dataclass(frozen=True)

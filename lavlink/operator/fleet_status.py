@@ -1,6 +1,6 @@
 """The vehicles of a fleet bridge as the operator sees them: each LAV_VEHICLE_STATUS of a status
-answer read into a :class:`VehicleInfo`, its ``lavlink status --json`` entry, its mode's name and
-the table ``lavlink status`` prints (one row per vehicle).
+answer read into a :class:`VehicleInfo`, its ``lavlink status --json`` entry and the table
+``lavlink status`` prints (one row per vehicle).
 
 A bridge of one vehicle sends one LAV_VEHICLE_STATUS too; a bridge of dialect version 3 sends
 none (``LAV_STATUS.vehicles_sent`` is then 0 and the list is empty).
@@ -13,31 +13,19 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from lavlink.mavlink.dialects.lavlink_v20 import MAV_AUTOPILOT_ARDUPILOTMEGA, MAV_AUTOPILOT_INVALID, MAV_AUTOPILOT_PX4
-from lavlink.mavlink.lav_codes import PLAN_STATES
+from lavlink.mavlink.autopilot import mode_name
+from lavlink.mavlink.dialects.lavlink_v20 import (
+    MAV_AUTOPILOT_ARDUPILOTMEGA,
+    MAV_AUTOPILOT_GENERIC,
+    MAV_AUTOPILOT_INVALID,
+    MAV_AUTOPILOT_PX4,
+)
+from lavlink.mavlink.lav_codes import AUTOPILOT_UNKNOWN, PLAN_STATES
 
-#: ArduPlane's mode numbers (HEARTBEAT.custom_mode; they are not in the common dialect)
-ARDUPLANE_MODES = {0: "MANUAL", 5: "FBWA", 6: "FBWB", 7: "CRUISE", 10: "AUTO", 11: "RTL", 12: "LOITER",
-                   15: "GUIDED"}
-#: PX4's main modes and its AUTO sub-modes (custom_mode bytes 2 and 3: px4_custom_mode.h)
-PX4_MAIN = {1: "MANUAL", 2: "ALTCTL", 3: "POSCTL", 4: "AUTO", 5: "ACRO", 6: "OFFBOARD", 7: "STABILIZED"}
-PX4_AUTO = {1: "READY", 2: "TAKEOFF", 3: "LOITER", 4: "MISSION", 5: "RTL", 6: "LAND", 8: "FOLLOW_TARGET",
-            9: "PRECLAND"}
-AUTOPILOT_NAMES = {MAV_AUTOPILOT_ARDUPILOTMEGA: "ArduPilot", MAV_AUTOPILOT_PX4: "PX4", MAV_AUTOPILOT_INVALID: "none"}
+#: HEARTBEAT.autopilot as the operator reads it (lavlink.operator.protocol's status uses it too)
+AUTOPILOTS = {MAV_AUTOPILOT_GENERIC: "generic", MAV_AUTOPILOT_ARDUPILOTMEGA: "ArduPilot", MAV_AUTOPILOT_INVALID: "none",
+              MAV_AUTOPILOT_PX4: "PX4", AUTOPILOT_UNKNOWN: "unknown"}
 _NOT_FIELDS = ("target_system", "target_component", "request_id", "index", "count")
-
-
-def mode_name(autopilot: int, custom_mode: int) -> str:
-    """HEARTBEAT.custom_mode as the autopilot's own name ("AUTO", "AUTO.MISSION"), else "mode N"."""
-    if autopilot == MAV_AUTOPILOT_ARDUPILOTMEGA and custom_mode in ARDUPLANE_MODES:
-        return ARDUPLANE_MODES[custom_mode]
-    if autopilot == MAV_AUTOPILOT_PX4:
-        main, sub = (custom_mode >> 16) & 0xFF, (custom_mode >> 24) & 0xFF
-        if main == 4 and sub in PX4_AUTO:
-            return f"AUTO.{PX4_AUTO[sub]}"
-        if main in PX4_MAIN:
-            return PX4_MAIN[main]
-    return f"mode {custom_mode}"
 
 
 def _nan(value: float) -> float | None:
@@ -68,7 +56,7 @@ class VehicleInfo:
         return {
             "system": self.system,
             "link": int(f["link"]) or None,
-            "autopilot": AUTOPILOT_NAMES.get(autopilot, "unknown" if autopilot == 255 else str(autopilot)),
+            "autopilot": AUTOPILOTS.get(autopilot, str(autopilot)),
             "mode": mode_name(autopilot, custom),
             "custom_mode": custom,
             "lost": bool(f["lost"]),

@@ -26,19 +26,12 @@ from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
-from lavlink.mavlink.dialects.lavlink_v20 import (
-    MAV_AUTOPILOT_ARDUPILOTMEGA,
-    MAV_AUTOPILOT_GENERIC,
-    MAV_AUTOPILOT_INVALID,
-    MAV_AUTOPILOT_PX4,
-)
 from lavlink.mavlink.items import deg_to_e7
-from lavlink.operator.fleet_status import VehicleInfo
+from lavlink.operator.fleet_status import AUTOPILOTS, VehicleInfo
 from lavlink.mavlink.result import MissionResult
 from lavlink.mavlink.lav_codes import (
     ACCEPTED,
     ADD_OR_UPDATE,
-    AUTOPILOT_UNKNOWN,
     CLEAR_ALL,
     GROUP_NAMES,
     KIND_CYCLE,
@@ -59,8 +52,6 @@ from lavlink.mavlink.lav_codes import (
 ADD, CLEAR = ADD_OR_UPDATE, CLEAR_ALL       # the LAV_THREAT_ACTIONs as the operator's commands name them
 #: LAV_CYCLE.upload (MAV_MISSION_RESULT) by name
 MISSION_RESULTS = {int(r): r.name for r in MissionResult}   # LAV_CYCLE.upload carries lavlink's own outcomes too
-AUTOPILOTS = {MAV_AUTOPILOT_GENERIC: "generic", MAV_AUTOPILOT_ARDUPILOTMEGA: "ArduPilot", MAV_AUTOPILOT_INVALID: "none",
-              MAV_AUTOPILOT_PX4: "PX4", AUTOPILOT_UNKNOWN: "unknown"}
 RESEND_S = 1.0
 _request_ids = itertools.count(int(time.time() * 1000) % 60000 + 1)
 

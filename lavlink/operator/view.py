@@ -19,7 +19,8 @@ import time
 from collections.abc import Sequence
 from typing import Any
 
-from lavlink.operator.fleet_status import mode_name, vehicle_table
+from lavlink.mavlink.autopilot import mode_name
+from lavlink.operator.fleet_status import vehicle_table
 from lavlink.operator.protocol import AUTOPILOTS, StatusInfo, ThreatInfo, status_json
 
 REFRESH_WAIT_S = 2.0            # a refresh unanswered this long marks the figures shown stale
