@@ -100,6 +100,22 @@ def test_the_separation_check_makes_the_later_vehicle_give_way() -> None:
     assert fleet.separation_check(0.5) and not fleet.vehicles[1].core.busy()     # asked once
 
 
+def test_the_separation_check_leaves_each_vehicle_its_re_predicted_approach_to_the_other() -> None:
+    fleet = crossing_fleet()
+    assert fleet.vehicles[1].predicted_s is None
+    fleet.separation_check(2.0)
+    one, two = fleet.vehicles[1], fleet.vehicles[2]
+    assert one.predicted_s == two.predicted_s == 2.0
+    assert [s.system for s in one.predicted] == [2] and [s.system for s in two.predicted] == [1]
+    assert one.predicted[0].distance_m == two.predicted[0].distance_m < 50.0 and not one.predicted[0].kept
+    # far apart now: the next check names nobody (nothing shares their reach), never the old figure
+    from lavlink.bridge.world import VehicleFix, VehicleState
+    two.core.plan_in_force = None
+    two.core.on_update(VehicleFix(VehicleState(*geo(0.0, 60000.0), 120.0, 0.0, 0.0, 0.0)))
+    fleet.separation_check(3.0)
+    assert one.predicted == () and one.predicted_s == 3.0
+
+
 def test_a_vehicle_that_found_no_way_round_makes_the_other_keep_clear_of_it() -> None:
     margin = crossing_fleet().separation_check(0.0)[0][2].margin_m
     fleet = crossing_fleet()

@@ -30,8 +30,11 @@ def test_status_lists_every_vehicle_and_target_vehicle_moves_one(tmp_path: Path,
     homes, targets = crossing(2)
     with fleet_context(fleet_config(targets), homes, tmp_path / "op.tlog") as fleet:
         b = fleet.bridge
-        assert wait_until(lambda: all((rt := b.vehicle(s)) is not None and rt.last_good is not None for s in (1, 2)),
-                          15.0), b.snapshot().outcomes
+        # a plan each, and the drift check has re-predicted the pair (the first vehicle's own plan
+        # may have been made before the second was heard: its certificate then names nobody)
+        assert wait_until(lambda: all((rt := b.vehicle(s)) is not None and rt.last_good is not None
+                                      and [p.system for p in b.fleet.vehicles[s].predicted] == [3 - s]
+                                      for s in (1, 2)), 15.0), b.snapshot().outcomes
         capsys.readouterr()
         assert main(["status", "--json", *link(fleet)]) == 0
         j = json.loads(capsys.readouterr().out)

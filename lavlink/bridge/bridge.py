@@ -331,7 +331,7 @@ class Bridge:
             rt = self.vehicle(v.system)
             out.append(VehicleView(v.system, v.link, v.core.world, rt.snapshot() if rt else BridgeStats(),
                                    rt.last_good if rt else None, v.core.vehicle_lost, v.declared.priority,
-                                   v.config.mission.altitude_m))
+                                   v.config.mission.altitude_m, v.predicted, v.predicted_s))
         return tuple(out)
 
     # --- the listen link's reader thread -------------------------------------------------------------

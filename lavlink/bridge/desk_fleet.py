@@ -35,6 +35,8 @@ class VehicleView:
     lost: bool
     priority: int
     altitude_m: float
+    predicted: tuple[Any, ...] = ()          # the world thread's latest re-prediction (Separations) ...
+    predicted_s: float | None = None         # ... made then (None: not yet)
 
 
 @dataclass(frozen=True)
@@ -88,11 +90,14 @@ def vehicle_items(views: list[VehicleView], target: tuple[int, int], request_id:
         w, s, good = view.world, view.stats, view.last_good
         v = w.vehicle
         last = s.outcomes[-1] if s.outcomes else None
-        # the plan in force's certificate, its times counted from now
-        sep = nearest(good.separation) if good is not None else None
+        # the latest re-prediction from the fixes (fresher than the plan, and it covers vehicles
+        # that planned after this plan was made); else the plan in force's certificate. Times from now
+        sep, made_s = nearest(view.predicted), view.predicted_s
+        if sep is None and good is not None:
+            sep, made_s = nearest(good.separation), good.job.queued_s
         dist, system, at, required = separation_fields(sep)
-        if sep is not None:
-            at = max(0.0, at - (now_s - good.job.queued_s))
+        if sep is not None and made_s is not None:
+            at = max(0.0, at - (now_s - made_s))
         out.append(VehicleItem(
             target=target, request_id=request_id, index=i, count=len(views), system=view.system,
             link=view.link + 1 if view.link is not None else 0,

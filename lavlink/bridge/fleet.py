@@ -83,6 +83,9 @@ class FleetVehicle:
     gave_way_s: float = -math.inf
     known_short: dict[int, float] = field(default_factory=dict)   # its plan in force is this short of each (m)
     yields_to: set[int] = field(default_factory=set)   # later vehicles it keeps clear of: they found no way round it
+    # the latest re-prediction of its approach to every vehicle whose reach it shares, and when it was made
+    predicted: tuple[Separation, ...] = ()
+    predicted_s: float | None = None
 
     @property
     def system(self) -> int:
@@ -337,6 +340,7 @@ class FleetCore:
             return []
         frame = homes[0]        # one frame for every pair: each intent is projected once
         boxes = {s: reach_box(i, frame, now, self.config) for s, i in intents.items()}
+        predicted: dict[int, list[Separation]] = {v.system: [] for v in order}
         broken = []
         for i, first in enumerate(order):
             a = intents.get(first.system)
@@ -347,6 +351,8 @@ class FleetCore:
                 if b is None or not boxes_meet(boxes[first.system], boxes[later.system]):
                     continue
                 s = closest(b, a, self.config, frame, now)
+                predicted[later.system].append(s)
+                predicted[first.system].append(replace(s, system=later.system))
                 if s.kept:
                     continue
                 gives, to = (first, later) if later.stuck(b) and not first.stuck(a) else (later, first)
@@ -364,6 +370,8 @@ class FleetCore:
                         and gives.core.plan_in_force is not None:
                     gives.gave_way_s = now
                     gives.core.demand(f"separation from vehicle {to.system}", now)
+        for v in order:
+            v.predicted, v.predicted_s = tuple(predicted[v.system]), now
         return broken
 
     def yields(self) -> dict[int, frozenset[int]]:
