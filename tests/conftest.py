@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import signal
 from pathlib import Path
 
 import pytest
@@ -12,6 +13,15 @@ CONFIGS = Path(__file__).resolve().parent.parent / "configs"
 
 #: SPEC §6 reference optimum of paper-table1 (exact DP over an ordinate grid, polished).
 J_STAR = {10: 73.610, 15: 73.544, 20: 73.540, 30: 73.484}
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    """Tests press Ctrl-C on child processes as an operator's terminal does. A shell starts a
+    background job (`make test &`, a script run with `&`) with SIGINT ignored, and a child inherits
+    an ignored signal through exec: every such child would then shrug Ctrl-C off. A handler of our
+    own is reset to the default by exec, so the children get the terminal's behaviour."""
+    if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
 @pytest.fixture(scope="session")
