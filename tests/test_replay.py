@@ -82,14 +82,16 @@ def test_truncated_and_corrupted_log_replays_and_reports_the_damage(flight, tmp_
     path, config, live = flight
     data = bytearray(path.read_bytes())
     whole = TlogReader(path)
-    intact = sum(1 for _ in whole.frames())
+    intact, last_record = 0, 0
+    for frame in whole.frames():
+        intact, last_record = intact + 1, 8 + len(frame.data)
     rng = np.random.default_rng(0)
     # one flipped byte per 40 frames: each can spoil a frame or two, however long the flight ran
     for at in rng.integers(1000, len(data) - 1000, size=max(3, intact // 40)):
         data[at] ^= 0xFF                                   # flipped bytes: bad CRCs, broken headers
     data[5000:5000] = b"\x00garbage\xfd\xfe" * 20           # junk between frames
     damaged = tmp_path / "damaged.tlog"
-    damaged.write_bytes(bytes(data[: len(data) - 37]))   # cut mid-frame
+    damaged.write_bytes(bytes(data[: len(data) - last_record // 2]))   # cut in the middle of the last record
     run = replay_log(damaged, config)
     d = run.stats.damage()
     assert d["corrupt_frames"] > 0 and d["garbage_bytes"] > 0 and d["truncated_bytes"] > 0
