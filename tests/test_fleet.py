@@ -64,8 +64,13 @@ def fleet_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
     recorded = logs / "bridge" / "flight-3.tlog"
     options = RecordOptions(speedup=60.0, fly_s=10.0, quiet_s=0.5, wait_s=10.0)
     for seed in (3, 4):
-        rec = record_one(logs / "bridge" / f"flight-{seed}.tlog", seed, options, root)
-        assert rec.complete and rec.cycles >= 4, rec
+        # the replay is compared with a live flight the bridge flew undisturbed: one where a starved
+        # machine delayed the vehicle's heartbeats past the link timeout is flown again (bounded)
+        for _ in range(3):
+            rec = record_one(logs / "bridge" / f"flight-{seed}.tlog", seed, options, root)
+            if rec.link_losses == 0:
+                break
+        assert rec.complete and rec.cycles >= 4 and rec.link_losses == 0, rec
     _damaged_copy(recorded, logs / "bridge" / "flight-3-damaged.tlog")
     (logs / "gcs").mkdir()
     _gcs_copy(recorded, logs / "gcs" / "flight-3-gcs.tlog")

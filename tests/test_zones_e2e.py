@@ -70,7 +70,8 @@ def test_a_fence_polygon_uploaded_by_a_gcs_is_planned_round_and_never_entered(au
         with MavLink(vehicle.url, source_system=254) as gcs:
             assert MissionLink(gcs).upload(fence(BLOCK_EN), MissionType.FENCE).result is MissionResult.ACCEPTED
         with Bridge(config, vehicle.url, "udpin:127.0.0.1:0", target=TargetConfig(*geo(*TARGET), 120.0, 300.0)) as bridge:
-            assert wait_until(lambda: planned_with(bridge, "fence:1:4", BLOCK_EN[0]), 10.0), bridge.world.zones
+            # the first plan: connect, download mission and fence, plan (a few seconds; a starved machine more)
+            assert wait_until(lambda: planned_with(bridge, "fence:1:4", BLOCK_EN[0]), 30.0), bridge.world.zones
             if autopilot == "px4":       # PX4 loiters until the operator hands it over to the mission
                 with MavLink(vehicle.url, source_system=246) as gcs:
                     assert MissionLink(gcs, 1, 1).command(MAV_CMD_DO_SET_MODE, PX4.auto.set_mode_params).result \

@@ -85,6 +85,7 @@ class RecordedLog:
     bytes: int
     waits_timed_out: tuple[str, ...] = field(default_factory=tuple)
     no_replan: tuple[str, ...] = field(default_factory=tuple)     # changes the bridge planned nothing for
+    link_losses: int = 0         # times the bridge lost the vehicle's heartbeat (a starved machine, mostly)
 
 
 def flight_script(seed: int) -> FlightScript:
@@ -239,7 +240,7 @@ def record_one(path: Path, seed: int, options: RecordOptions, key_dir: Path) -> 
                        accepted=snap.uploads_accepted, states=tuple(PlanState.name(o.state) for o in snap.outcomes),
                        complete=complete, wall_s=round(time.monotonic() - started, 2), sim_s=round(sim_s, 1),
                        bytes=path.stat().st_size, waits_timed_out=tuple(timed_out),
-                       no_replan=tuple(no_replan))
+                       no_replan=tuple(no_replan), link_losses=snap.link_losses)
 
 
 def damaged_copy(src: Path, dst: Path, seed: int) -> dict[str, Any]:
