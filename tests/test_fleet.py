@@ -103,9 +103,11 @@ def test_fleet_report_merges_every_log_and_reports_the_unreadable(sequential: Fl
     clean = by_name["bridge/flight-3.tlog"]
     rows = clean.methods[0].replans
     assert clean.aligned and len(rows) >= 4
-    # same seed, same plans (a moving threat's prediction time may move a coordinate by 1e-7 deg)
+    # same seed, same plans. A moving threat is predicted to the moment its cycle began, which the
+    # replay takes from the log and the live bridge from its clock: the later plans may differ by
+    # 1e-7 deg, more often on a loaded machine. The first, before any moving threat, is exact
     assert {r["live_match"] for r in rows} <= {"identical", "nearly identical"}
-    assert sum(r["live_match"] == "identical" for r in rows) >= len(rows) - 1
+    assert rows[0]["trigger"] == ["initial"] and rows[0]["live_match"] == "identical"
     damaged = by_name["bridge/flight-3-damaged.tlog"]
     assert damaged.ok and damaged.damage["corrupt_frames"] + damaged.damage["garbage_bytes"] > 0
     assert damaged.damage["truncated_bytes"] > 0

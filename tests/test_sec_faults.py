@@ -125,13 +125,14 @@ def test_a_frame_accepted_just_before_kill_9_is_a_replay_after_the_restart(tmp_p
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
         try:
             s.sendto(frame, ("127.0.0.1", first.port))
-            first.next(lambda d: d.get("accepted") == 5, 10.0)
+            # a stream's first frame waits for its reservation to be fsynced: seconds on a busy disk
+            first.next(lambda d: d.get("accepted") == 5, 30.0)
         finally:
             first.kill()                        # at once: well inside any periodic save interval
         second = Receiver(state)
         try:
             s.sendto(frame, ("127.0.0.1", second.port))     # the attacker replays the captured frame
-            second.next(lambda d: d.get("replayed", 0) >= 1, 10.0)
+            second.next(lambda d: d.get("replayed", 0) >= 1, 30.0)
             assert not any("accepted" in d for d in second.lines)
         finally:
             second.kill()

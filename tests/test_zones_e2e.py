@@ -95,7 +95,11 @@ def test_a_fence_polygon_uploaded_by_a_gcs_is_planned_round_and_never_entered(au
                 track.append(np.array([float(c) for c in FRAME.to_enu(lat, lon)]))
                 return track[-1][0] > 9_500.0
 
-            assert wait_until(flown, 40.0, 0.02)
+            # bounded in simulated time (about 330 s to fly there): a starved machine slows the
+            # simulation, not the verdict; the wall bound only catches a simulation that stopped
+            give_up_s = vehicle.sim_time_s + 900.0
+            assert wait_until(lambda: flown() or vehicle.sim_time_s > give_up_s, 180.0, 0.02) and track[-1][0] > 9_500.0, \
+                (track[-1], vehicle.sim_time_s, vehicle.mode, vehicle.current_seq())
             zones = en_zones(moved)
             path = np.array(track)
             assert route_blocked_by(zones, path) is None
