@@ -413,7 +413,7 @@
       <field type="float" name="plan_cost">Cost of its plan in force (NaN: none).</field>
       <field type="uint32_t" name="last_cycle">Its last cycle (0: none).</field>
       <field type="float" name="last_cycle_age" units="s">How long ago its last cycle ended (NaN: none).</field>
-      <field type="float" name="separation" units="m">Smallest predicted distance of its plan in force to another vehicle (NaN: none).</field>
+      <field type="float" name="separation" units="m">Smallest predicted distance to another vehicle: the bridge's latest re-prediction from the vehicles' fixes (every second), or its plan in force's certificate before the first (NaN: none, or no other vehicle within reach).</field>
       <field type="uint8_t" name="separation_system">The vehicle at that distance (0: none).</field>
       <field type="float" name="separation_time" units="s">When, seconds from now (NaN: none).</field>
       <field type="float" name="separation_required" units="m">The separation required then (NaN: none).</field>
