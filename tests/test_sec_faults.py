@@ -90,25 +90,32 @@ class Receiver:
 
     def __init__(self, state: Path) -> None:
         self.proc = subprocess.Popen([sys.executable, "-c", RECEIVER, str(state)], stdout=subprocess.PIPE,
-                                     text=True, cwd=Path(__file__).resolve().parent.parent)
+                                     bufsize=0, cwd=Path(__file__).resolve().parent.parent)
         self.lines: list[dict[str, int]] = []
+        self._pending = b""
         self.port = int(self.next(lambda d: "port" in d, 30.0)["port"])
 
     def next(self, predicate, timeout_s: float) -> dict[str, int]:  # type: ignore[no-untyped-def]
-        """The first stdout line (from now on) for which ``predicate`` holds."""
+        """The first stdout line (from now on) for which ``predicate`` holds. The pipe is read here,
+        unbuffered: lines that arrive together are all seen (a buffered reader would keep the later
+        ones where select cannot see them)."""
         assert self.proc.stdout is not None
+        fd = self.proc.stdout.fileno()
         deadline = time.monotonic() + timeout_s
-        while (left := deadline - time.monotonic()) > 0:
-            ready, _, _ = select.select([self.proc.stdout], [], [], left)
-            if not ready:
+        while True:
+            while b"\n" in self._pending:
+                line, self._pending = self._pending.split(b"\n", 1)
+                data = json.loads(line)
+                self.lines.append(data)
+                if predicate(data):
+                    return data
+            left = deadline - time.monotonic()
+            if left <= 0 or not select.select([fd], [], [], left)[0]:
                 break
-            line = self.proc.stdout.readline()
-            if not line:
+            chunk = os.read(fd, 65536)
+            if not chunk:
                 break
-            data = json.loads(line)
-            self.lines.append(data)
-            if predicate(data):
-                return data
+            self._pending += chunk
         raise AssertionError(f"no such line within {timeout_s} s; saw {self.lines[-5:]}")
 
     def kill(self) -> None:
@@ -125,14 +132,13 @@ def test_a_frame_accepted_just_before_kill_9_is_a_replay_after_the_restart(tmp_p
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
         try:
             s.sendto(frame, ("127.0.0.1", first.port))
-            # a stream's first frame waits for its reservation to be fsynced: seconds on a busy disk
-            first.next(lambda d: d.get("accepted") == 5, 30.0)
+            first.next(lambda d: d.get("accepted") == 5, 10.0)
         finally:
             first.kill()                        # at once: well inside any periodic save interval
         second = Receiver(state)
         try:
             s.sendto(frame, ("127.0.0.1", second.port))     # the attacker replays the captured frame
-            second.next(lambda d: d.get("replayed", 0) >= 1, 30.0)
+            second.next(lambda d: d.get("replayed", 0) >= 1, 10.0)
             assert not any("accepted" in d for d in second.lines)
         finally:
             second.kill()

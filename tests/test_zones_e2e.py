@@ -58,17 +58,30 @@ def en_zones(block: list[tuple[float, float]], margin_m: float = 0.0) -> list[Zo
     return [Zone(1, tuple(AREA_EN), inclusion=True, margin=margin_m), Zone(2, tuple(block), margin=margin_m)]
 
 
-@pytest.mark.parametrize("autopilot, check_s, within_s", [("ardupilot", 1.0, 8.0), ("px4", 600.0, 2.0)])
-def test_a_fence_polygon_uploaded_by_a_gcs_is_planned_round_and_never_entered(autopilot: str, check_s: float,
-                                                                               within_s: float) -> None:
+def upload_fence(url: str, sysid: int, items: list[MissionItem]) -> MissionResult:
+    """A ground station's fence upload, sent again (a few times) when PX4 answers ERROR: it refuses a
+    count while it serves the bridge's download, as a real PX4 does, and an operator retries."""
+    with MavLink(url, source_system=sysid) as gcs:
+        for _ in range(5):
+            result = MissionLink(gcs).upload(items, MissionType.FENCE).result
+            if result is not MissionResult.ERROR:
+                break
+            time.sleep(0.3)       # back off; the bridge's download ends within its timeouts
+    return result
+
+
+def fly_round_a_moved_fence(autopilot: str, check_s: float, within_s: float,
+                            speedup: float) -> tuple[np.ndarray, list[tuple[float, float]]]:
+    """The vehicle flies the bridge's plan round a fence polygon; a ground station moves the polygon
+    onto the new route; returns the track flown from the moment the plan round the moved polygon is
+    on the vehicle, and the moved polygon."""
     config = make_config()
     config = replace(config, mission=replace(config.mission, check_interval_s=check_s))
     # a PX4 set to fly missions without a landing (its fixed-wing default demands one: test_bridge_px4)
     params = (("MIS_TKO_LAND_REQ", 0.0),) if autopilot == "px4" else ()
-    with SitlVehicle(VehicleOptions(home=HOME, speed_mps=30.0, speedup=80.0, autopilot=autopilot,
+    with SitlVehicle(VehicleOptions(home=HOME, speed_mps=30.0, speedup=speedup, autopilot=autopilot,
                                     params=params)) as vehicle:
-        with MavLink(vehicle.url, source_system=254) as gcs:
-            assert MissionLink(gcs).upload(fence(BLOCK_EN), MissionType.FENCE).result is MissionResult.ACCEPTED
+        assert upload_fence(vehicle.url, 254, fence(BLOCK_EN)) is MissionResult.ACCEPTED
         with Bridge(config, vehicle.url, "udpin:127.0.0.1:0", target=TargetConfig(*geo(*TARGET), 120.0, 300.0)) as bridge:
             # the first plan: connect, download mission and fence, plan (a few seconds; a starved machine more)
             assert wait_until(lambda: planned_with(bridge, "fence:1:4", BLOCK_EN[0]), 30.0), bridge.world.zones
@@ -78,8 +91,7 @@ def test_a_fence_polygon_uploaded_by_a_gcs_is_planned_round_and_never_entered(au
                         is MissionResult.ACCEPTED
             # another ground station moves the no-fly polygon north, onto the new route
             moved = [(e + 1000.0, n + 1800.0) for e, n in BLOCK_EN]
-            with MavLink(vehicle.url, source_system=253) as gcs:
-                assert MissionLink(gcs).upload(fence(moved), MissionType.FENCE).result is MissionResult.ACCEPTED
+            assert upload_fence(vehicle.url, 253, fence(moved)) is MissionResult.ACCEPTED
             started = time.monotonic()
             assert wait_until(lambda: planned_with(bridge, "fence:1:4", moved[0]), within_s + 5.0)
             took = time.monotonic() - started
@@ -87,7 +99,7 @@ def test_a_fence_polygon_uploaded_by_a_gcs_is_planned_round_and_never_entered(au
                 # about 1 s on a quiet machine (the goal is 2 s); a loaded CI machine gets slack, far
                 # below the 600 s a bridge that ignored fence_id would take
                 assert took <= 4 * within_s, took
-            # fly on past the polygon: the track never enters it and never leaves the area
+            # fly on past the polygon
             track: list[np.ndarray] = []
 
             def flown() -> bool:
@@ -95,15 +107,29 @@ def test_a_fence_polygon_uploaded_by_a_gcs_is_planned_round_and_never_entered(au
                 track.append(np.array([float(c) for c in FRAME.to_enu(lat, lon)]))
                 return track[-1][0] > 9_500.0
 
-            # bounded in simulated time (about 330 s to fly there): a starved machine slows the
-            # simulation, not the verdict; the wall bound only catches a simulation that stopped
+            # about 330 simulated seconds to fly there; give up after 900 (the vehicle went elsewhere)
             give_up_s = vehicle.sim_time_s + 900.0
-            assert wait_until(lambda: flown() or vehicle.sim_time_s > give_up_s, 180.0, 0.02) and track[-1][0] > 9_500.0, \
+            assert wait_until(lambda: flown() or vehicle.sim_time_s > give_up_s, 60.0, 0.02) and track[-1][0] > 9_500.0, \
                 (track[-1], vehicle.sim_time_s, vehicle.mode, vehicle.current_seq())
-            zones = en_zones(moved)
-            path = np.array(track)
-            assert route_blocked_by(zones, path) is None
-            assert route_blocked_by(en_zones(moved, 100.0), path) is None       # with room to spare
+    return np.array(track), moved
+
+
+@pytest.mark.parametrize("autopilot, check_s, within_s", [("ardupilot", 1.0, 8.0), ("px4", 600.0, 2.0)])
+def test_a_fence_polygon_uploaded_by_a_gcs_is_planned_round_and_never_entered(autopilot: str, check_s: float,
+                                                                               within_s: float) -> None:
+    # Simulated time runs `speedup` times the wall clock whatever the machine's load, so a bridge
+    # slowed down by a starved machine lets the vehicle fly on along the old route: at 80x a second
+    # is 2.4 km, and the vehicle may already be at the polygon's new place when the plan round it
+    # arrives. Then the flight is flown again at 20x, where the same delay is a quarter of the way.
+    for speedup in (80.0, 20.0):
+        path, moved = fly_round_a_moved_fence(autopilot, check_s, within_s, speedup)
+        if route_blocked_by(en_zones(moved, 500.0), path[:1]) is None:     # room to turn away
+            break
+    else:
+        pytest.fail(f"the vehicle was at the moved polygon when the plan round it arrived, even at 20x: {path[0]}")
+    # the track never enters the polygon and never leaves the area, with room to spare
+    assert route_blocked_by(en_zones(moved), path) is None
+    assert route_blocked_by(en_zones(moved, 100.0), path) is None
 
 
 def test_an_operator_zone_is_planned_round_listed_and_restored_after_a_restart(tmp_path: Path,
