@@ -71,10 +71,11 @@ def upload_fence(url: str, sysid: int, items: list[MissionItem]) -> MissionResul
 
 
 def fly_round_a_moved_fence(autopilot: str, check_s: float, within_s: float,
-                            speedup: float) -> tuple[np.ndarray, list[tuple[float, float]]]:
+                            speedup: float) -> tuple[np.ndarray, list[tuple[float, float]], str, str]:
     """The vehicle flies the bridge's plan round a fence polygon; a ground station moves the polygon
     onto the new route; returns the track flown from the moment the plan round the moved polygon is
-    on the vehicle, and the moved polygon."""
+    on the vehicle (until it passes the polygon, or gives up), the moved polygon and the vehicle's
+    mode then and at the end."""
     config = make_config()
     config = replace(config, mission=replace(config.mission, check_interval_s=check_s))
     # a PX4 set to fly missions without a landing (its fixed-wing default demands one: test_bridge_px4)
@@ -101,17 +102,19 @@ def fly_round_a_moved_fence(autopilot: str, check_s: float, within_s: float,
                 assert took <= 4 * within_s, took
             # fly on past the polygon
             track: list[np.ndarray] = []
+            mode_then = vehicle.mode
 
             def flown() -> bool:
                 lat, lon, _ = vehicle.position()
                 track.append(np.array([float(c) for c in FRAME.to_enu(lat, lon)]))
                 return track[-1][0] > 9_500.0
 
-            # about 330 simulated seconds to fly there; give up after 900 (the vehicle went elsewhere)
+            # about 330 simulated seconds to fly there; give up after 900 (the vehicle went elsewhere:
+            # a breach of the fence makes an ArduPlane return to launch)
             give_up_s = vehicle.sim_time_s + 900.0
-            assert wait_until(lambda: flown() or vehicle.sim_time_s > give_up_s, 60.0, 0.02) and track[-1][0] > 9_500.0, \
-                (track[-1], vehicle.sim_time_s, vehicle.mode, vehicle.current_seq())
-    return np.array(track), moved
+            wait_until(lambda: flown() or vehicle.sim_time_s > give_up_s, 60.0, 0.02)
+            mode = vehicle.mode
+    return np.array(track), moved, mode_then, mode
 
 
 @pytest.mark.parametrize("autopilot, check_s, within_s", [("ardupilot", 1.0, 8.0), ("px4", 600.0, 2.0)])
@@ -120,13 +123,17 @@ def test_a_fence_polygon_uploaded_by_a_gcs_is_planned_round_and_never_entered(au
     # Simulated time runs `speedup` times the wall clock whatever the machine's load, so a bridge
     # slowed down by a starved machine lets the vehicle fly on along the old route: at 80x a second
     # is 2.4 km, and the vehicle may already be at the polygon's new place when the plan round it
-    # arrives. Then the flight is flown again at 20x, where the same delay is a quarter of the way.
+    # arrives (or past it, at the target, its mission complete). Then the flight is flown again at
+    # 20x, where the same delay is a quarter of the way.
     for speedup in (80.0, 20.0):
-        path, moved = fly_round_a_moved_fence(autopilot, check_s, within_s, speedup)
-        if route_blocked_by(en_zones(moved, 500.0), path[:1]) is None:     # room to turn away
+        path, moved, mode_then, mode = fly_round_a_moved_fence(autopilot, check_s, within_s, speedup)
+        on_its_way = mode_then == "auto" and path[0][0] < 9_500.0
+        if on_its_way and route_blocked_by(en_zones(moved, 500.0), path[:1]) is None:   # room to turn away
             break
     else:
-        pytest.fail(f"the vehicle was at the moved polygon when the plan round it arrived, even at 20x: {path[0]}")
+        pytest.fail(f"the vehicle was not on its way clear of the moved polygon when the plan round it arrived, "
+                    f"even at 20x: at {path[0]} in {mode_then}")
+    assert path[-1][0] > 9_500.0, (path[-1], mode)                        # it flew on past the polygon
     # the track never enters the polygon and never leaves the area, with room to spare
     assert route_blocked_by(en_zones(moved), path) is None
     assert route_blocked_by(en_zones(moved, 100.0), path) is None
