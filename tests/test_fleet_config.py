@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
@@ -134,3 +136,30 @@ def test_a_vehicle_that_cannot_give_way_is_given_way_to() -> None:
     core.on_update(VehicleFix(VehicleState(*geo(300.0, 0.0), 120.0, 0.0, 0.0, 0.0)))   # on vehicle 1's route
     broken = fleet.separation_check(0.0)
     assert broken and broken[0][:2] == (1, 2) and fleet.vehicles[1].core.busy()
+
+
+def test_a_status_answer_reports_the_latest_re_prediction_and_the_certificate_only_before_it() -> None:
+    from types import SimpleNamespace
+
+    from lavlink.bridge.bridge import BridgeStats
+    from lavlink.bridge.desk_fleet import VehicleView, vehicle_items
+    from lavlink.bridge.intent import Separation
+    from lavlink.bridge.world import World
+
+    # a plan in force made at t = 4 s, whose certificate named vehicle 2
+    good = SimpleNamespace(job=SimpleNamespace(cycle=3, queued_s=4.0), mission=None, result=None,
+                           separation=(Separation(2, 700.0, 20.0, 340.0, 360.0),))
+
+    def item(**kw):  # type: ignore[no-untyped-def]
+        view = VehicleView(1, 0, World(), BridgeStats(), good, False, 0, 120.0, **kw)
+        return vehicle_items([view], (255, 190), 1, 10.0, {})[0]
+
+    before = item()                                                   # no check yet: the certificate
+    assert (before.separation_m, before.separation_system, before.separation_s) == (700.0, 2, 14.0)
+    seen = item(predicted=(Separation(2, 900.0, 30.0, 350.0, 550.0), Separation(3, 400.0, 12.0, 320.0, 80.0)),
+                predicted_s=8.0)
+    # the tightest (smallest margin), its time counted from now (the check ran 2 s ago)
+    assert (seen.separation_m, seen.separation_system, seen.separation_s, seen.separation_required_m) == \
+        (400.0, 3, 10.0, 320.0)
+    nobody = item(predicted=(), predicted_s=8.0)      # the check found nobody within reach: not the old figure
+    assert math.isnan(nobody.separation_m) and nobody.separation_system == 0

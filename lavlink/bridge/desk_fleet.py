@@ -91,9 +91,12 @@ def vehicle_items(views: list[VehicleView], target: tuple[int, int], request_id:
         v = w.vehicle
         last = s.outcomes[-1] if s.outcomes else None
         # the latest re-prediction from the fixes (fresher than the plan, and it covers vehicles
-        # that planned after this plan was made); else the plan in force's certificate. Times from now
-        sep, made_s = nearest(view.predicted), view.predicted_s
-        if sep is None and good is not None:
+        # that planned after this plan was made: none when no vehicle is within reach); before the
+        # first, the plan in force's certificate. Times from now
+        sep, made_s = None, None
+        if view.predicted_s is not None:
+            sep, made_s = nearest(view.predicted), view.predicted_s
+        elif good is not None:
             sep, made_s = nearest(good.separation), good.job.queued_s
         dist, system, at, required = separation_fields(sep)
         if sep is not None and made_s is not None:
