@@ -121,7 +121,8 @@ def figure(fleet: FleetReplay, out: Path) -> None:
                              color="darkred")
     live_ax.set_title(f"{first} replans per log, compared with the live plan")
     live_ax.set_ylabel("replans")
-    live_ax.legend(fontsize=8)
+    # beside the axes, never over a bar: and "best" costs seconds on a fleet of many logs
+    live_ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.0, 1.0))
     width = 0.27
     for k, (key, label) in enumerate((("corrupt_frames", "corrupt frames"), ("unknown_frames", "unknown ids"),
                                       ("garbage_bytes", "garbage bytes"))):
@@ -133,7 +134,7 @@ def figure(fleet: FleetReplay, out: Path) -> None:
         dmg_ax.set_ylim(0, 1)
         dmg_ax.text(0.5, 0.5, "no damage in any log", transform=dmg_ax.transAxes, ha="center")
     dmg_ax.set_title("damage found per log")
-    dmg_ax.legend(fontsize=8)
+    dmg_ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.0, 1.0))
     for ax in (live_ax, dmg_ax):
         ax.set_xticks(x, names, rotation=90, fontsize=7)
         ax.grid(alpha=0.3, axis="y")
