@@ -57,6 +57,8 @@ def test_status_lists_every_vehicle_and_target_vehicle_moves_one(tmp_path: Path,
                                                           for r in rows), text
 
         # each vehicle's route, for the map: from where it was planned to its own target
+        # (a vehicle may give way and plan again meanwhile: the route is a plan in force during the exchange)
+        before = {s: b.vehicle(s).last_good.job.cycle for s in (1, 2)}
         with OperatorClient(link(fleet)[1], None) as client:
             ex = PlanExchange(client.mav)
             assert client.run([ex], 10.0)
@@ -64,7 +66,7 @@ def test_status_lists_every_vehicle_and_target_vehicle_moves_one(tmp_path: Path,
         assert sorted(routes) == [1, 2]
         for system, (cycle, points) in routes.items():
             good = b.vehicle(system).last_good
-            assert cycle == good.job.cycle and len(points) >= 2
+            assert before[system] <= cycle <= good.job.cycle and len(points) >= 2
             lat, lon = geo(*targets[system - 1])
             assert points[-1] == (pytest.approx(lat, abs=1e-6), pytest.approx(lon, abs=1e-6))
 
