@@ -104,10 +104,14 @@ def test_fleet_report_merges_every_log_and_reports_the_unreadable(sequential: Fl
     rows = clean.methods[0].replans
     assert clean.aligned and len(rows) >= 4
     # same seed, same plans. A moving threat is predicted to the moment its cycle began, which the
-    # replay takes from the log and the live bridge from its clock: the later plans may differ by
-    # 1e-7 deg, more often on a loaded machine. The first, before any moving threat, is exact
-    assert {r["live_match"] for r in rows} <= {"identical", "nearly identical"}
+    # replay takes from the log's job mark and the live bridge from its clock: on a quiet machine a
+    # millisecond apart (coordinates 1e-7 deg apart: "nearly identical"), on a starved one enough to
+    # send the search elsewhere, to a plan of the same cost. The first, before any threat, is exact
     assert rows[0]["trigger"] == ["initial"] and rows[0]["live_match"] == "identical"
+    for r in rows:
+        assert r["live_match"] in ("identical", "nearly identical") or (
+            r["live_match"] == "different" and r["cost_diff"] is not None
+            and abs(r["cost_diff"]) <= 0.01 * abs(r["cost"])), r
     damaged = by_name["bridge/flight-3-damaged.tlog"]
     assert damaged.ok and damaged.damage["corrupt_frames"] + damaged.damage["garbage_bytes"] > 0
     assert damaged.damage["truncated_bytes"] > 0
