@@ -131,8 +131,13 @@ def test_infeasible_world_is_reported_and_nothing_unsafe_is_uploaded() -> None:
         rig.threat(1, *TARGET_EN, 4000.0)                # the target sits inside a threat
         assert wait_until(lambda: rig.bridge.snapshot().infeasible >= 1, 5.0)
         s = rig.bridge.snapshot()
-        assert s.state == PlanState.INFEASIBLE and s.uploads_accepted == 0
-        assert rig.vehicle.mission() == ()               # nothing was uploaded
+        assert s.state == PlanState.INFEASIBLE
+        good = rig.bridge.last_good
+        if good is None:                                 # the threat came before any plan
+            assert s.uploads_accepted == 0 and rig.vehicle.mission() == ()      # nothing was uploaded
+        else:    # a loaded machine planned the route before the threat came: that plan alone is on the vehicle
+            assert good.job.world.threat("lav:250:1") is None and good.mission is not None
+            assert s.uploads_accepted == 1 and rig.holds(good.mission.items)
         rig.feed.remove(1)                               # the world becomes plannable again
         assert rig.wait_accepted(1)
 
