@@ -127,11 +127,15 @@ def test_a_vehicle_beyond_max_vehicles_is_refused_in_one_line_and_the_rest_is_se
     config = fleet_config(targets[:1], shared_link=True)          # vehicle 1 declared; 2 and 3 found
     config = replace(config, fleet=replace(config.fleet, max_vehicles=2))
     with fleet_context(config, homes, tmp_path / "max.tlog", shared_link=True) as fleet:
+        def refused() -> list[str]:      # the world thread logs it just after it counts it
+            return [r.getMessage() for r in list(caplog.records) if "fleet.max_vehicles = 2" in r.getMessage()]
+
         assert wait_until(lambda: "more vehicles than fleet.max_vehicles" in fleet.bridge.snapshot().rejected, 10.0)
+        assert wait_until(lambda: bool(refused()), 10.0)
         assert sorted(fleet.bridge.fleet.vehicles) in ([1, 2], [1, 3])
-        refused = [r.getMessage() for r in caplog.records if "fleet.max_vehicles = 2" in r.getMessage()]
-        assert len(refused) == 1 and "refused" in refused[0]          # one line, however many heartbeats
         assert wait_until(lambda: (rt := fleet.bridge.vehicle(1)) is not None and rt.last_good is not None, 10.0)
+        lines = refused()                 # by now many more of its heartbeats have come: still one line
+        assert len(lines) == 1 and "refused" in lines[0], lines
 
 
 def test_a_target_beyond_the_planning_area_is_one_clear_line_and_the_other_vehicles_fly(tmp_path: Path) -> None:
