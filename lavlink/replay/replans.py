@@ -26,13 +26,15 @@ if TYPE_CHECKING:
     from lavlink.bridge.problem import PlanningProblem
     from lavlink.plan import PlanResult
 
-IN_MEMORY = 2000
+IN_MEMORY = 2000                    # settled replans a store holds as objects before it writes them to its file
 # LAV_PLAN_STATUS carries the cost as a float32: the live cost as the log has it is this close
 COST_TOLERANCE = 1e-6
 # the certificate is made against the other vehicles' intents predicted from their fixes, which the
 # log stamps when the world thread wrote them, a few ms (tens of ms of a sped-up clock) from the
 # clock reading the live bridge stamped them with: at 25 m/s a metre or two
-SEPARATION_TOLERANCE_M = 5.0        # settled replans a store holds as objects before it writes them to its file
+SEPARATION_TOLERANCE_M = 5.0
+#: the cost axis of the replay figures: the planner's objective, which is not a length
+COST_LABEL = "plan cost J (the planner's objective: k·threat + (1−k)·length)"
 
 _EMPTY = np.zeros(0)
 _EMPTY.setflags(write=False)
@@ -277,6 +279,3 @@ class ReplanStore(Sequence[Replan]):
             self._file.close()
             self._file = None
             self._offsets = array("q")
-
-#: the cost axis of the replay figures: the planner's objective, which is not a length
-COST_LABEL = "plan cost J (the planner's objective: k·threat + (1−k)·length)"
