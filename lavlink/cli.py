@@ -19,6 +19,7 @@ from pathlib import Path
 
 from lavlink import __version__
 from lavlink.foundations.argv import join_option_values
+from lavlink.foundations.interrupts import interrupted
 
 log = logging.getLogger("lavlink")
 
@@ -216,6 +217,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     except BrokenPipeError:
         _quiet_stdout()
         return EXIT_PIPE
+    except Exception as exc:
+        if not interrupted(exc):
+            raise
+        _say("lavlink: interrupted")
+        return EXIT_INTERRUPTED
 
 
 def _main(words: list[str]) -> int:

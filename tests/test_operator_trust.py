@@ -8,10 +8,12 @@ from __future__ import annotations
 import json
 import logging
 import os
+import queue
 import signal
 import socket
 import subprocess
 import sys
+import threading
 import time
 from collections.abc import Iterator
 from dataclasses import replace
@@ -21,6 +23,7 @@ import pytest
 
 from lavlink.bridge.bridge import Bridge
 from lavlink.bridge.config import BridgeConfig, TargetConfig
+from lavlink import cli
 from lavlink.cli import main
 from lavlink.mavlink.signing import generate_key
 from lavlink.mavlink.transport import LinkError
@@ -229,6 +232,56 @@ def test_another_key_is_named_when_the_bridges_frames_show_it_and_suspected_when
 
 
 # --- 6. Ctrl-C and closed pipes ------------------------------------------------------------------
+
+def _interrupted_inside_a_queue_wait() -> None:
+    """What Ctrl-C does to ``queue.Queue.get`` when it lands while the wait takes its lock again: the
+    ``with`` block's exit releases a lock it does not hold (the traceback of the field)."""
+    waiting: queue.Queue[int] = queue.Queue()
+    with waiting.not_empty:
+        waiting.mutex.release()           # the wait let the lock go ...
+        raise KeyboardInterrupt           # ... and Ctrl-C came before it had it again
+
+
+def test_a_ctrl_c_that_lands_in_a_locks_wait_ends_in_the_one_line_of_any_ctrl_c(
+        monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(RuntimeError, match="release unlocked lock") as raised:
+        _interrupted_inside_a_queue_wait()
+    assert isinstance(raised.value.__context__, KeyboardInterrupt)     # the shape main() must recognise
+    monkeypatch.setattr(cli, "_main", lambda words: _interrupted_inside_a_queue_wait())
+    assert main(["status"]) == 130
+    assert capsys.readouterr().err == "lavlink: interrupted\n"
+    # an error of our own, with no Ctrl-C behind it, is still a traceback for a bug report
+    monkeypatch.setattr(cli, "_main", lambda words: threading.Lock().release())
+    with pytest.raises(RuntimeError, match="release unlocked lock"):
+        main(["status"])
+
+
+class _AnswersOnceThenInterrupted:
+    """A bridge client for the watch: one status answer, then Ctrl-C inside the wait for the next."""
+    url = "udpout:127.0.0.1:9"
+
+    def __init__(self, first: object) -> None:
+        self._first = first
+
+    def retry(self) -> None:
+        pass
+
+    def status(self, timeout_s: float) -> object:
+        if self._first is None:
+            _interrupted_inside_a_queue_wait()
+        first, self._first = self._first, None
+        return first
+
+
+def test_a_watch_ended_by_a_ctrl_c_inside_a_locks_wait_ends_as_after_any_ctrl_c(
+        monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]) -> None:
+    from lavlink.operator import view
+
+    shown = iter(["first answer", "second answer"])
+    monkeypatch.setattr(view, "status_text", lambda info, connect: next(shown))
+    assert view.watch(_AnswersOnceThenInterrupted(first=object()), 0.0, 1.0) == 0    # it had answered
+    out = capsys.readouterr().out
+    assert "first answer" in out and "second answer" not in out
 
 def test_ctrl_c_during_a_wait_and_a_closed_pipe_end_in_one_line_without_a_traceback(
         bridge: tuple[Bridge, str], key: Path) -> None:

@@ -19,6 +19,7 @@ import time
 from collections.abc import Sequence
 from typing import Any
 
+from lavlink.foundations.interrupts import interrupted
 from lavlink.mavlink.autopilot import mode_name
 from lavlink.operator.fleet_status import vehicle_table
 from lavlink.operator.protocol import AUTOPILOTS, StatusInfo, ThreatInfo, status_json
@@ -180,7 +181,9 @@ def watch(client: Any, interval_s: float, timeout_s: float, *, count: int | None
             if count is not None and refreshed >= count:
                 break
             time.sleep(max(0.0, interval_s - (time.monotonic() - started)))
-    except KeyboardInterrupt:
+    except (KeyboardInterrupt, RuntimeError) as exc:     # Ctrl-C, also inside a lock's wait
+        if not interrupted(exc):
+            raise
         if last is None:
             if live is not None:
                 live[0].stop()
