@@ -14,7 +14,8 @@ import numpy as np
 from lavlink.bridge.bridge import PlanState
 from lavlink.bridge.triggers import point_ahead
 from lavlink.mavlink.items import MissionItem, same_mission
-from lavlink.mavlink.link import MavLink, MissionLink
+from lavlink.mavlink.link import MavLink
+from lavlink.mavlink.operations import MissionLink
 from lavlink.mavlink.result import MissionResult
 from lavlink_sim.lossy import CutAfter, DropNth, LossConfig, LossyProxy
 from lavlink_sim.vehicle import SitlVehicle, VehicleOptions

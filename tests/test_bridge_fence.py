@@ -13,7 +13,8 @@ from lavlink.bridge.config import TargetConfig
 from lavlink.bridge.triggers import distance_to_polyline
 from lavlink.mavlink.dialects.lavlink_v20 import MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION
 from lavlink.mavlink.items import MissionItem, MissionType, deg_to_e7
-from lavlink.mavlink.link import MavLink, MissionLink
+from lavlink.mavlink.link import MavLink
+from lavlink.mavlink.operations import MissionLink
 from lavlink.mavlink.result import MissionResult
 from lavlink_sim.vehicle import SitlVehicle, VehicleOptions
 from tests.bridge_helpers import FRAME, HOME, geo

@@ -19,7 +19,8 @@ from lavlink.mavlink.dialects.lavlink_v20 import (
     MISSION_STATE_ACTIVE,
     MISSION_STATE_NOT_STARTED,
 )
-from lavlink.mavlink.link import MavLink, MissionLink
+from lavlink.mavlink.link import MavLink
+from lavlink.mavlink.operations import MissionLink
 from lavlink.mavlink.result import MissionResult
 from lavlink.mission.landing import LandingConfig
 from tests.bridge_helpers import geo, make_config, rig_context, wait_until

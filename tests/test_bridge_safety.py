@@ -25,7 +25,8 @@ from lavlink.bridge.persist import WorldFile
 from lavlink.bridge.problem import build_problem, route_clear, way_out
 from lavlink.bridge.world import HomeSet, TargetSet, ThreatTrack, ThreatUpsert, VehicleFix, VehicleState, World, apply, Target
 from lavlink.foundations.geo import LocalFrame
-from lavlink.mavlink.link import MavLink, MissionLink
+from lavlink.mavlink.link import MavLink
+from lavlink.mavlink.operations import MissionLink
 from lavlink.mavlink.result import MissionResult
 from lavlink.mission.route import mission_from_route
 from lavlink_sim.lossy import LossConfig, LossyProxy

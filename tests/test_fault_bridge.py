@@ -17,8 +17,10 @@ from lavlink.bridge.bridge import Bridge, PlanState
 from lavlink.bridge.config import BridgeConfig, TargetConfig, unsigned_config
 from lavlink.mavlink.dialects.lavlink_v20 import MAV_CMD_NAV_WAYPOINT, MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
 from lavlink.mavlink.items import MissionItem, deg_to_e7, same_mission
-from lavlink.mavlink.link import MavLink, MissionLink
+from lavlink.mavlink.link import MavLink
+from lavlink.mavlink.operations import MissionLink
 from lavlink.mavlink.result import MissionResult
+from lavlink.mavlink.transfer import TransferDone
 from lavlink_sim.feed import ThreatFeed
 from lavlink_sim.lossy import LossConfig, LossyProxy
 from lavlink_sim.vehicle import SitlVehicle, VehicleOptions
@@ -71,11 +73,18 @@ class FaultRig:
         assert wait_until(settled, timeout_s), "the vehicle does not fly the bridge's last plan"
         good = self.bridge.last_good
         assert good is not None and good.mission is not None
-        for _ in range(3):      # a download can fail on a lossy link; the plan must not change meanwhile
-            done = self.bridge.missions.download()
-            if done.result == MissionResult.ACCEPTED:
-                break
-        assert done.result == MissionResult.ACCEPTED
+        # A download can fail on a lossy link; the plan must not change meanwhile. On a duplicating
+        # link the vehicle answers the late copies of the upload's items with MISSION_ACK ERROR (as
+        # ArduPilot does when it is not receiving), and each such answer ends a download begun at
+        # once: attempts are paced so that those answers are spent on fewer than all of them.
+        downloads: list[TransferDone] = []
+
+        def downloaded() -> bool:
+            downloads.append(self.bridge.missions.download())
+            return downloads[-1].result == MissionResult.ACCEPTED
+
+        assert wait_until(downloaded, 10.0, poll_s=0.25), [d.result.name for d in downloads]
+        done = downloads[-1]
         assert same_mission(done.items, good.mission.items, home_at_seq0=True)
         assert self.bridge.last_good.mission is good.mission  # type: ignore[union-attr]
         assert self.vehicle.mission()[-1].command == 17          # a complete mission: ends loitering at the target

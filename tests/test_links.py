@@ -19,7 +19,8 @@ import pytest
 from lavlink.cli import main
 from lavlink.mavlink.dialect import load
 from lavlink.mavlink.items import MissionItem
-from lavlink.mavlink.link import Heartbeat, LinkAddress, LinkError, MavLink, MissionLink, parse_url
+from lavlink.mavlink.link import Heartbeat, LinkAddress, LinkError, MavLink, parse_url
+from lavlink.mavlink.operations import MissionLink
 
 pytestmark = pytest.mark.e2e       # real UDP sockets on 127.0.0.1: part of `make test`, not of `make test-fast`
 

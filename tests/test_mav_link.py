@@ -10,7 +10,8 @@ import time
 from concurrent.futures import ThreadPoolExecutor
 
 from lavlink.mavlink.items import MissionItem
-from lavlink.mavlink.link import MavLink, MissionLink, normalise_url
+from lavlink.mavlink.link import MavLink, normalise_url
+from lavlink.mavlink.operations import MissionLink
 from lavlink.mavlink.result import MissionResult
 from lavlink.mavlink.transfer import TransferConfig
 

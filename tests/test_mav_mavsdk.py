@@ -18,7 +18,8 @@ from mavsdk.plugins.mission_raw.mission_raw import MissionRaw
 from mavsdk.plugins.mission_raw_server.mission_raw_server import MissionRawServer, MissionRawServerResult
 
 from lavlink.mavlink.items import MissionItem, MissionType, same_mission
-from lavlink.mavlink.link import MavLink, MissionLink
+from lavlink.mavlink.link import MavLink
+from lavlink.mavlink.operations import MissionLink
 from lavlink.mavlink.result import MissionResult
 from lavlink.replay.tlog_reader import TlogReader
 from lavlink.mavlink.transfer import TransferConfig

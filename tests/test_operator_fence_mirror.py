@@ -14,7 +14,8 @@ from lavlink.bridge.ingest import fence_threats
 from lavlink.bridge.world import ThreatTrack, ThreatUpsert, VehicleFix, VehicleState, World, apply
 from lavlink.mavlink.dialects.lavlink_v20 import MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION
 from lavlink.mavlink.items import MissionItem, MissionType, deg_to_e7
-from lavlink.mavlink.link import MavLink, MissionLink
+from lavlink.mavlink.link import MavLink
+from lavlink.mavlink.operations import MissionLink
 from lavlink.mavlink.result import MissionResult
 from lavlink_sim.vehicle import SitlVehicle, VehicleOptions
 from tests.bridge_helpers import HOME, geo, make_config, wait_until

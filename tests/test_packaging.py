@@ -66,7 +66,8 @@ def test_1_before():
 
 def test_2_with_the_fixture(sitl_vehicle):
     from lavlink.mavlink.items import MissionItem
-    from lavlink.mavlink.link import MavLink, MissionLink
+    from lavlink.mavlink.link import MavLink
+    from lavlink.mavlink.operations import MissionLink
     with MavLink(sitl_vehicle.url) as link:
         items = [MissionItem.waypoint(i, 47.40 + 0.001 * i, 8.55, 100.0) for i in range(3)]
         assert MissionLink(link).upload(items).result.name == "ACCEPTED"

@@ -35,7 +35,8 @@ from lavlink.mavlink.dialects.lavlink_v20 import (
     MAVLINK_MSG_ID_HOME_POSITION,
 )
 from lavlink.mavlink.items import MissionItem, same_mission
-from lavlink.mavlink.link import MavLink, MissionLink
+from lavlink.mavlink.link import MavLink
+from lavlink.mavlink.operations import MissionLink
 from lavlink.mavlink.result import MissionResult
 from lavlink.foundations.polling import wait_until
 

@@ -34,7 +34,7 @@ from lavlink.mavlink.dialects.lavlink_v20 import (
     MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
 )
 from lavlink.mavlink.items import MissionItem
-from lavlink.mavlink.link import MissionLink
+from lavlink.mavlink.operations import MissionLink
 from lavlink.mavlink.result import MissionResult
 from lavlink.replay.flown import closest_flown, distance_to, flown_tracks
 from tests.test_real_arduplane import OUT, START, _connect

@@ -55,7 +55,8 @@ from lavlink.mavlink.dialects.lavlink_v20 import (
     MISSION_STATE_ACTIVE,
 )
 from lavlink.mavlink.items import MissionItem, deg_to_e7, same_mission
-from lavlink.mavlink.link import MavLink, MissionLink
+from lavlink.mavlink.link import MavLink
+from lavlink.mavlink.operations import MissionLink
 from lavlink.mavlink.result import MissionResult
 from lavlink.mission.landing import LandingConfig, landing_items
 from tests.px4_cases import CASES, REAL, Peer, set_params

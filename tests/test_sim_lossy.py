@@ -8,7 +8,8 @@ from collections.abc import Iterator
 import pytest
 
 from lavlink.mavlink.items import MissionItem, same_mission
-from lavlink.mavlink.link import MavLink, MissionLink
+from lavlink.mavlink.link import MavLink
+from lavlink.mavlink.operations import SETTLE_S, MissionLink
 from lavlink.mavlink.result import MissionResult
 from lavlink.mavlink.transfer import TransferConfig
 from lavlink_sim.lossy import Impairment, LossConfig, LossyProxy
@@ -123,6 +124,33 @@ def test_repeated_uploads_at_20_percent_loss_each_way(sitl_vehicle: SitlVehicle)
             in_force = list(held)
         assert proxy.up.stats.dropped > 0 and proxy.down.stats.dropped > 0
     assert results.count(MissionResult.ACCEPTED) >= 3  # the protocol's retries work at 20 %
+
+
+def test_back_to_back_operations_over_a_duplicating_link_are_not_ended_by_the_last_ones_answers() -> None:
+    """A link that duplicates and reorders (two radios, a routing loop): ArduPilot answers each late
+    copy of an upload's last item with MISSION_ACK ERROR, and a download begun at once would read
+    that answer as its own. The pause between operations lets those answers go by. Without it, 5 to
+    11 of 40 such downloads were accepted, and 14 to 21 of the uploads (``SETTLE_S`` has the
+    figures); the bounds here leave room for a loaded machine."""
+    accepted = MissionResult.ACCEPTED
+    loss = LossConfig(duplicate=0.3, reorder=0.3, reorder_delay_s=0.03)
+    vehicle = SitlVehicle(VehicleOptions()).start()
+    try:
+        with LossyProxy(("127.0.0.1", vehicle.port), loss, seed=5) as proxy, MavLink(proxy.url) as link:
+            assert link.wait_heartbeat(10.0) is not None
+            gcs = MissionLink(link, 1, 1)
+            assert gcs.settle_s == SETTLE_S > 0
+            uploads = downloads = 0
+            for k in range(12):
+                uploads += gcs.upload(mission(k % 3)).result is accepted
+                down = gcs.download()                                   # at once
+                if down.result is accepted:
+                    downloads += 1
+                    assert same_mission(down.items, vehicle.mission())
+            assert proxy.up.stats.duplicated > 0 and proxy.down.stats.duplicated > 0
+    finally:
+        vehicle.stop()
+    assert downloads >= 10 and uploads >= 8, (uploads, downloads)
 
 
 HARSH = TransferConfig(timeout_s=0.3, item_timeout_s=0.05, retries=1)

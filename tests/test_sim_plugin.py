@@ -14,7 +14,8 @@ pytestmark = pytest.mark.e2e   # real UDP sockets, the SITL vehicle or child pro
 
 README_EXAMPLE = '''
 from lavlink.mavlink.items import MissionItem
-from lavlink.mavlink.link import MavLink, MissionLink
+from lavlink.mavlink.link import MavLink
+from lavlink.mavlink.operations import MissionLink
 
 def test_upload(sitl_vehicle):
     with MavLink(sitl_vehicle.url) as link:
@@ -54,7 +55,8 @@ def test_plugin_import_is_cheap() -> None:
 def test_sitl_tlog_reads_with_pymavlink_mavlogdump(tmp_path: Path) -> None:
     """An independent reader of the vehicle's tlog: pymavlink's mavlogdump tool."""
     from lavlink.mavlink.items import MissionItem
-    from lavlink.mavlink.link import MavLink, MissionLink
+    from lavlink.mavlink.link import MavLink
+    from lavlink.mavlink.operations import MissionLink
     from lavlink.replay.tlog_reader import TlogReader
     from lavlink_sim.vehicle import SitlVehicle, VehicleOptions
 

@@ -16,7 +16,8 @@ import pytest
 from lavlink.mavlink.autopilot import PX4
 from lavlink.mavlink.dialects.lavlink_v20 import MAV_CMD_DO_SET_MODE
 from lavlink.mavlink.items import MissionItem, MissionType, same_mission
-from lavlink.mavlink.link import MavLink, MissionLink
+from lavlink.mavlink.link import MavLink
+from lavlink.mavlink.operations import MissionLink
 from lavlink.mavlink.result import MissionResult
 from lavlink.mavlink.transfer import TransferConfig, TransferProgress as Progress
 from lavlink_sim.flight import FlightModel, FlightSettings
@@ -319,8 +320,9 @@ def test_ardupilot_profile_reports_total_without_home_modes_and_refuses_nan_comm
         current = sub.wait(lambda m: m.get_type() == "MISSION_CURRENT", 5.0)
         assert current is not None and current.total == len(plan) - 1
         assert gcs.command(176, (1, 12)).result is MissionResult.ACCEPTED          # LOITER
-        hb = sub.wait(lambda m: m.get_type() == "HEARTBEAT" and m.get_srcComponent() == 1, 5.0)
-        assert hb is not None and hb.custom_mode == 12 and sitl_vehicle.mode == "hold"
+        # heartbeats queued before the command still say AUTO: the next ones must say LOITER
+        hb = sub.wait(lambda m: m.get_type() == "HEARTBEAT" and m.get_srcComponent() == 1 and m.custom_mode == 12, 5.0)
+        assert hb is not None and sitl_vehicle.mode == "hold"
     assert gcs.command(176, (1, 10)).result is MissionResult.ACCEPTED and sitl_vehicle.mode == "auto"
     assert gcs.command(224, (math.nan,)).result is MissionResult.ERROR            # MAV_RESULT_FAILED
     assert gcs.command(176, (1, 99)).result is MissionResult.DENIED               # no such mode

@@ -24,7 +24,8 @@ from lavlink.mavlink.dialects.lavlink_v20 import (
     MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION,
 )
 from lavlink.mavlink.items import MissionItem, MissionType, deg_to_e7
-from lavlink.mavlink.link import MavLink, MissionLink
+from lavlink.mavlink.link import MavLink
+from lavlink.mavlink.operations import MissionLink
 from lavlink.mavlink.result import MissionResult
 from lavlink.plan.zones import Zone, route_blocked_by
 from lavlink_sim.vehicle import SitlVehicle, VehicleOptions

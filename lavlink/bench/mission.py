@@ -30,7 +30,8 @@ from lavlink.bench import BenchOptions
 from lavlink.bench.report import markdown_table, write_results
 from lavlink.mavlink.autopilot import Autopilot, detect
 from lavlink.mavlink.items import MissionItem, same_mission
-from lavlink.mavlink.link import MavLink, MissionLink
+from lavlink.mavlink.link import MavLink
+from lavlink.mavlink.operations import MissionLink
 from lavlink.mavlink.result import MissionResult
 from lavlink.mavlink.transfer import TransferConfig
 from lavlink.mavlink.transport import parse_url
@@ -62,6 +63,7 @@ def _trials(gcs: MissionLink, vehicle: SitlVehicle, n: int, first: int, items: i
     seq0 = vehicle.options.home_seq0
     for k in range(first, first + n):
         plan = mission(k, vehicle.options.home, items, seq0)
+        gcs.wait_settled()                # the pause after the last check is not the upload's time
         t0 = time.perf_counter()
         result = gcs.upload(plan).result
         seconds = time.perf_counter() - t0
@@ -116,6 +118,7 @@ def _external_trials(gcs: MissionLink, home: tuple[float, float, float], home_se
     out, unverified = [], 0
     for k in range(first, first + n):
         plan = mission(k, home, items, home_seq0)
+        gcs.wait_settled()                # the pause after the last check is not the upload's time
         t0 = time.perf_counter()
         result = gcs.upload(plan).result
         seconds = time.perf_counter() - t0

@@ -55,7 +55,8 @@ from lavlink.mavlink.dialects.lavlink_v20 import (
     MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
 )
 from lavlink.mavlink.items import MissionItem, deg_to_e7, same_mission
-from lavlink.mavlink.link import Heartbeat, MavLink, MissionLink
+from lavlink.mavlink.link import Heartbeat, MavLink
+from lavlink.mavlink.operations import MissionLink
 from lavlink.mavlink.result import MissionResult
 from lavlink.foundations.polling import wait_until
 from lavlink.foundations.progress import StatusLine

@@ -52,7 +52,7 @@ from lavlink.bridge.vehicle import BridgeStats, VehicleHooks, VehicleRuntime
 from lavlink.bridge.world import World
 from lavlink.foundations.ratelog import CountingLog
 from lavlink.mavlink.dialects.lavlink_v20 import MAV_SEVERITY_WARNING
-from lavlink.mavlink.link import MissionLink
+from lavlink.mavlink.operations import MissionLink
 from lavlink.mavlink.statustext import statustext_chunks
 from lavlink.mavlink.tlog import TlogWriter
 from lavlink.mavlink.worker import Worker

@@ -47,7 +47,8 @@ from lavlink.bridge.world import World
 from lavlink.mavlink.autopilot import Autopilot
 from lavlink.mavlink.dialects.lavlink_v20 import MAV_CMD_REQUEST_MESSAGE, MAVLINK_MSG_ID_HOME_POSITION
 from lavlink.mavlink.items import MissionType, same_mission
-from lavlink.mavlink.link import MavLink, MissionLink
+from lavlink.mavlink.link import MavLink
+from lavlink.mavlink.operations import MissionLink
 from lavlink.mavlink.result import MissionResult
 from lavlink.mavlink.statustext import statustext_chunks
 from lavlink.mavlink.transfer import TransferConfig

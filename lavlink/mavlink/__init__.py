@@ -10,7 +10,8 @@ dialect, mission items and WPL files, and tlogs.
 - :mod:`~lavlink.mavlink.px4_items`: the items PX4's mission manager takes, and what it hands back
 - :mod:`~lavlink.mavlink.server`: :class:`MissionServer`, the vehicle's side, with ArduPilot/PX4 behaviours
 - :mod:`~lavlink.mavlink.autopilot`: what differs between ArduPilot and PX4 (modes, home at seq 0)
-- :mod:`~lavlink.mavlink.link`: :class:`MavLink` (a transport + its reader thread), :class:`MissionLink`
+- :mod:`~lavlink.mavlink.link`: :class:`MavLink` (a transport + its reader thread)
+- :mod:`~lavlink.mavlink.operations`: :func:`drive` (a machine over a link), :class:`MissionLink`
 - :mod:`~lavlink.mavlink.transport`: UDP, TCP and serial transports; :class:`LinkError`
 - :mod:`~lavlink.mavlink.items`: :class:`MissionItem`, :class:`MissionType`, QGC WPL 110
 - :mod:`~lavlink.mavlink.result`: :class:`MissionResult`

@@ -14,12 +14,8 @@ of its frames passed the signature check, plus the configured ``answer`` address
 a :class:`Subscription` (a queue fed by the reader thread, optionally filtered there) and do their
 work on their own thread, so the reader never blocks.
 
-:func:`drive` pumps any sans-IO machine (``receive``/``poll``/``deadline``/``cancel``) over a link:
-it sends what the machine says, feeds it what arrives and its deadlines, and returns the event that
-ends it. :class:`MissionLink` uses it for the :class:`~lavlink.mavlink.client.MissionClient` of one
-target vehicle: blocking ``upload``, ``download``, ``clear``, ``set_current``, ``command``, and
-``run`` for a composite machine (the bridge's upload cycle), one at a time (transfers to one
-vehicle must never interleave).
+Operations on one vehicle over a link (:func:`~lavlink.mavlink.operations.drive`,
+:class:`~lavlink.mavlink.operations.MissionLink`) live in :mod:`lavlink.mavlink.operations`.
 """
 
 from __future__ import annotations
@@ -30,23 +26,18 @@ import select
 import threading
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Protocol
+from typing import Any
 
 from lavlink.mavlink.dialect import load
 from lavlink.mavlink.dialects.lavlink_v20 import (
     MAV_AUTOPILOT_INVALID,
-    MAV_COMP_ID_AUTOPILOT1,
     MAV_COMP_ID_MISSIONPLANNER,
     MAV_STATE_ACTIVE,
     MAV_TYPE_GCS,
 )
-from lavlink.mavlink.items import MissionItem, MissionType
-from lavlink.mavlink.result import MissionResult
 from lavlink.mavlink.tlog import TlogWriter
-from lavlink.mavlink.client import MissionClient
-from lavlink.mavlink.transfer import Step, TransferConfig, TransferDone, TransferProgress
 from lavlink.mavlink.transport import (LinkAddress, LinkError, Transport, UdpIn, normalise_url, open_transport,
                                        parse_host_port, parse_url)
 from lavlink.mavlink.worker import Worker
@@ -56,11 +47,9 @@ log = logging.getLogger(__name__)
 
 _READ_WAIT_S = 0.05  # reader select() timeout: bounds how long close() waits for the thread
 MAX_PEERS = 16  # udpin: addresses a link answers at most (pymavlink would keep every sender forever)
-_CANCEL_POLL_S = 0.05  # a machine without a deadline is still polled this often, and cancels noticed
 _REOPEN_S = 1.0  # an ended TCP or serial stream is reopened this often
 
-__all__ = ["Heartbeat", "LinkAddress", "LinkError", "MavLink", "MissionLink", "Subscription", "drive",
-           "normalise_url", "parse_url"]
+__all__ = ["Heartbeat", "LinkAddress", "LinkError", "MavLink", "Subscription", "normalise_url", "parse_url"]
 
 
 @dataclass(frozen=True)
@@ -462,125 +451,3 @@ class MavLink:
         for sub in subs:
             sub._put(msg)
         return True
-
-
-class Machine(Protocol):
-    """What :func:`drive` needs of a sans-IO machine."""
-
-    @property
-    def deadline(self) -> float | None: ...
-
-    def receive(self, msg: Any, now: float) -> Step: ...
-
-    def poll(self, now: float) -> Step: ...
-
-    def cancel(self, now: float) -> Step: ...
-
-
-def drive(link: MavLink, machine: Machine, start: Callable[[float], Step], finished: Callable[[Any], bool], *,
-          limit_s: float, cancel: threading.Event | None = None,
-          on_event: Callable[[Any], None] | None = None) -> Any:
-    """Run ``machine`` over ``link`` until one of its events satisfies ``finished``; return that event.
-
-    ``start(now)`` gives the first step (called once the link is subscribed, so no answer is
-    missed). ``cancel`` being set, or ``limit_s`` passing (a hard bound, whatever the peer does),
-    cancels the machine, whose cancel step must contain a finishing event. Every other event goes to
-    ``on_event``.
-    """
-    with link.subscribe() as sub:
-        now = time.monotonic()
-        hard_stop = now + limit_s
-        step = start(now)
-        for _ in range(10_000_000):  # bounded by hard_stop in practice
-            link.send_all(step.send)
-            for event in step.events:
-                if finished(event):
-                    return event
-                if on_event is not None:
-                    on_event(event)
-            now = time.monotonic()
-            if (cancel is not None and cancel.is_set()) or now >= hard_stop:
-                if now >= hard_stop:
-                    log.warning("%s: operation stopped at its hard limit of %.0f s", link.name, limit_s)
-                step = machine.cancel(now)
-                if not any(finished(e) for e in step.events):
-                    raise RuntimeError("a cancelled machine must finish")
-                continue
-            deadline = machine.deadline if machine.deadline is not None else now + _CANCEL_POLL_S
-            wait = min(deadline, hard_stop) - now
-            if cancel is not None:
-                wait = min(wait, _CANCEL_POLL_S)  # notice a cancel request promptly
-            msg = sub.get(max(wait, 0.0))
-            now = time.monotonic()
-            step = machine.receive(msg, now) if msg is not None else Step()
-            step = step + machine.poll(now)
-    raise RuntimeError("unreachable: machine loop exceeded its bound")
-
-
-class MissionLink:
-    """Mission operations on one target vehicle over a :class:`MavLink` (blocking, one at a time)."""
-
-    def __init__(self, link: MavLink, target_system: int = 1, target_component: int = MAV_COMP_ID_AUTOPILOT1,
-                 config: TransferConfig | None = None) -> None:
-        self.link = link
-        self.target_system = target_system
-        self.target_component = target_component
-        self.config = config or TransferConfig()
-        self._op_lock = threading.Lock()
-
-    def client(self) -> MissionClient:
-        """A fresh transfer client for this vehicle (for composite machines run with :meth:`run`)."""
-        return MissionClient(self.target_system, self.target_component, config=self.config, mav=self.link.mav)
-
-    def limit_s(self, items: int) -> float:
-        """A hard bound on one operation of ``items`` items, whatever the peer does (a peer could
-        keep re-requesting for ever): every item may use the whole retry budget."""
-        cfg = self.config
-        return (cfg.retries + 2) * (cfg.timeout_s * (items + 2) + cfg.item_timeout_s * items)
-
-    def upload(
-        self,
-        items: Sequence[MissionItem],
-        mission_type: MissionType | None = None,
-        *,
-        on_progress: Callable[[TransferProgress], None] | None = None,
-        cancel: threading.Event | None = None,
-    ) -> TransferDone:
-        items = tuple(items)
-        return self._op(lambda c, now: c.upload(items, now, mission_type), len(items), on_progress, cancel)
-
-    def download(self, mission_type: MissionType = MissionType.MISSION, *, on_progress: Callable[[TransferProgress], None] | None = None, cancel: threading.Event | None = None) -> TransferDone:
-        return self._op(lambda c, now: c.download(mission_type, now), 1000, on_progress, cancel)
-
-    def clear(self, mission_type: MissionType = MissionType.MISSION) -> TransferDone:
-        return self._op(lambda c, now: c.clear(mission_type, now), 0, None, None)
-
-    def set_current(self, seq: int) -> TransferDone:
-        return self._op(lambda c, now: c.set_current(seq, now), 0, None, None)
-
-    def command(self, command: int, params: Sequence[float]) -> TransferDone:
-        """One COMMAND_LONG to the vehicle, until its COMMAND_ACK (result ACCEPTED, DENIED, …)."""
-        return self._op(lambda c, now: c.command(command, params, now), 0, None, None)
-
-    def run(self, machine: Machine, start: Callable[[float], Step], finished: Callable[[Any], bool], *,
-            limit_s: float, cancel: threading.Event | None = None,
-            on_event: Callable[[Any], None] | None = None) -> Any:
-        """:func:`drive` a composite machine that talks to this vehicle, serialised with the other
-        operations."""
-        with self._op_lock:
-            return drive(self.link, machine, start, finished, limit_s=limit_s, cancel=cancel, on_event=on_event)
-
-    def _op(self, start: Callable[[MissionClient, float], Step], items: int,
-            on_progress: Callable[[TransferProgress], None] | None, cancel: threading.Event | None) -> TransferDone:
-        client = self.client()
-
-        def progress(event: Any) -> None:
-            if isinstance(event, TransferProgress) and on_progress is not None:
-                on_progress(event)
-
-        done = self.run(client, lambda now: start(client, now), lambda e: isinstance(e, TransferDone),
-                        limit_s=self.limit_s(items), cancel=cancel, on_event=progress)
-        assert isinstance(done, TransferDone)
-        if done.result is MissionResult.CANCELLED and not (cancel is not None and cancel.is_set()):
-            return replace(done, result=MissionResult.TIMEOUT)   # stopped at the hard limit
-        return done

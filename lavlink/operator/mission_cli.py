@@ -63,7 +63,8 @@ def _defaults(args: argparse.Namespace) -> None:
 
 def run_mission_command(args: argparse.Namespace) -> int:
     from lavlink.mavlink.items import MissionType, WplError, format_wpl, read_wpl
-    from lavlink.mavlink.link import MavLink, MissionLink
+    from lavlink.mavlink.link import MavLink
+    from lavlink.mavlink.operations import MissionLink
     from lavlink.mavlink.result import MissionResult
     from lavlink.mavlink.transfer import TransferConfig
 
