@@ -22,16 +22,12 @@ from lavlink.mavlink.dialects.lavlink_v20 import MAV_COMP_ID_AUTOPILOT1
 from lavlink.mavlink.items import MissionItem, MissionType
 from lavlink.mavlink.link import MavLink
 from lavlink.mavlink.result import MissionResult
-from lavlink.mavlink.transfer import (
-    Step,
-    TransferConfig,
-    TransferDone,
-    TransferProgress,
-)
+from lavlink.mavlink.transfer import Step, TransferConfig, TransferDone, TransferProgress
 
 log = logging.getLogger(__name__)
 
 _CANCEL_POLL_S = 0.05  # a machine without a deadline is still polled this often, and cancels noticed
+
 #: The pause between two operations on one vehicle. The mission protocol has no transaction id, so
 #: the vehicle's late answers to the last operation (to duplicated or reordered frames: ArduPilot
 #: answers a late copy of an upload's last item with MISSION_ACK ERROR) would be read as answers to
