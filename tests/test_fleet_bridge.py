@@ -109,8 +109,12 @@ def test_the_same_system_id_on_two_links_is_named_and_the_second_is_ignored(tmp_
     config = fleet_config(targets[:1], systems=[2])
     config = replace(config, vehicle=(replace(config.vehicle[0], link=0),))        # system 2 on any link
     with fleet_context(config, homes, tmp_path / "dup.tlog", systems=[2, 2]) as fleet:
+        def named() -> list[str]:        # the world thread logs it just after it counts it
+            return [r.getMessage() for r in list(caplog.records) if "two autopilots with one system id" in r.getMessage()]
+
         assert wait_until(lambda: "system id on two links" in fleet.bridge.snapshot().rejected, 10.0)
-        line = next(r.getMessage() for r in caplog.records if "two autopilots with one system id" in r.getMessage())
+        assert wait_until(lambda: bool(named()), 10.0)
+        line = named()[0]
         assert "vehicle 2 is heard on link" in line and "SYSID_THISMAV" in line
         first = fleet.bridge.fleet.vehicles[2].link
         assert wait_until(lambda: (rt := fleet.bridge.vehicle(2)) is not None and rt.last_good is not None, 10.0)

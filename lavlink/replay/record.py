@@ -147,6 +147,7 @@ def record_one(path: Path, seed: int, options: RecordOptions, key_dir: Path) -> 
                      security=replace(base.security, key_file=str(key), state_dir=str(key_dir)))
     timed_out: list[str] = []
     no_replan: list[str] = []
+    busy = (PlanState.PLANNING, PlanState.UPLOADING)      # a cycle under way
 
     def geo(e: float, n: float) -> tuple[float, float]:
         lat, lon = frame.to_geodetic(e, n)
@@ -174,8 +175,9 @@ def record_one(path: Path, seed: int, options: RecordOptions, key_dir: Path) -> 
             timed_out.append(what)
             log.warning("seed %d: the bridge did not see %s within %.0f s", seed, what, options.wait_s)
             return
-        if not wait_until(lambda: bridge.snapshot().cycles > before or bridge.snapshot().state == PlanState.PLANNING,
-                     options.quiet_s):
+        # a cycle may pass through planning between two looks (a starved machine): uploading counts too
+        if not wait_until(lambda: bridge.snapshot().cycles > before or bridge.snapshot().state in busy,
+                          options.quiet_s):
             no_replan.append(what)
             return
         if not wait_until(lambda: bridge.snapshot().cycles > before, options.wait_s):
@@ -219,6 +221,9 @@ def record_one(path: Path, seed: int, options: RecordOptions, key_dir: Path) -> 
               has(tid, moved))
         fly(options.fly_s)
         after(f"remove {script.remove_id}", lambda: feed.remove(script.remove_id), has(script.remove_id, None))
+        # the cycle counted may be the one before the last change's: the log ends when none is under way
+        if not wait_until(lambda: bridge.snapshot().state not in busy, options.wait_s):
+            timed_out.append("the last cycle")
         # the last outcome's status reaches the log just after the cycle is counted: wait for it there
         snap = bridge.snapshot()
         wanted = {o.job.cycle for o in snap.outcomes if o.state != PlanState.SUPERSEDED}
