@@ -7,6 +7,8 @@ measured on the GLOBAL_POSITION_INTs the bridge received (its tlog).
 
 from __future__ import annotations
 
+import logging
+import time
 from dataclasses import replace
 from pathlib import Path
 
@@ -15,6 +17,7 @@ import pytest
 
 from lavlink.bridge.core import PlanState
 from lavlink.foundations.polling import wait_until
+from lavlink.foundations.ratelog import LOG_EVERY_S
 from lavlink.replay.flown import distance_to
 from tests.fleet_helpers import crossing, fleet_config, fleet_context
 
@@ -131,15 +134,23 @@ def test_a_vehicle_beyond_max_vehicles_is_refused_in_one_line_and_the_rest_is_se
     config = fleet_config(targets[:1], shared_link=True)          # vehicle 1 declared; 2 and 3 found
     config = replace(config, fleet=replace(config.fleet, max_vehicles=2))
     with fleet_context(config, homes, tmp_path / "max.tlog", shared_link=True) as fleet:
-        def refused() -> list[str]:      # the world thread logs it just after it counts it
-            return [r.getMessage() for r in list(caplog.records) if "fleet.max_vehicles = 2" in r.getMessage()]
+        def refused_records() -> list[logging.LogRecord]:      # logged just after it is counted
+            return [r for r in list(caplog.records) if "fleet.max_vehicles = 2" in r.getMessage()]
+
+        def refused() -> list[str]:
+            return [r.getMessage() for r in refused_records()]
 
         assert wait_until(lambda: "more vehicles than fleet.max_vehicles" in fleet.bridge.snapshot().rejected, 10.0)
         assert wait_until(lambda: bool(refused()), 10.0)
         assert sorted(fleet.bridge.fleet.vehicles) in ([1, 2], [1, 3])
         assert wait_until(lambda: (rt := fleet.bridge.vehicle(1)) is not None and rt.last_good is not None, 10.0)
-        lines = refused()                 # by now many more of its heartbeats have come: still one line
-        assert len(lines) == 1 and "refused" in lines[0], lines
+        # by now many more of its heartbeats have come: one line, then at most one every LOG_EVERY_S
+        # saying how many went unlogged (a starved machine can take that long to get here)
+        records = refused_records()
+        lines = [r.getMessage() for r in records]
+        assert "refused" in lines[0] and "more since the last report" not in lines[0], lines
+        assert all("more since the last report" in line for line in lines[1:]), lines
+        assert len(lines) <= 1 + (time.time() - records[0].created) / LOG_EVERY_S, lines
 
 
 def test_a_target_beyond_the_planning_area_is_one_clear_line_and_the_other_vehicles_fly(tmp_path: Path) -> None:
