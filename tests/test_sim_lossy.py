@@ -185,7 +185,11 @@ def test_timeouts_at_heavy_loss_leave_a_whole_mission_or_one_marked_partial(auto
                     assert whole and vehicle.mission_complete()
             assert proxy.up.stats.dropped > 0 and proxy.down.stats.dropped > 0
             says_cancelled = vehicle.server.behaviour.cancel_on_give_up
+            idle_nack = vehicle.server.behaviour.idle_item_nack
     # a vehicle that gives up by itself (ArduPilot after 8 s without an item, the ideal one after
-    # its config's patience) may say so with OPERATION_CANCELLED; PX4 gives up silently
+    # its config's patience) may say so with OPERATION_CANCELLED; PX4 gives up silently. When that
+    # word is lost, our answer to its last request reaches a vehicle no longer receiving, which
+    # NACKs a stray item (ArduPilot and PX4: ERROR)
     ends = {MissionResult.ACCEPTED, MissionResult.TIMEOUT} | ({MissionResult.OPERATION_CANCELLED} if says_cancelled else set())
+    ends |= {idle_nack} if idle_nack is not None else set()
     assert set(results) <= ends, results

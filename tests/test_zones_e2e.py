@@ -95,7 +95,10 @@ def fly_round_a_moved_fence(autopilot: str, check_s: float, within_s: float,
             moved = [(e + 1000.0, n + 1800.0) for e, n in BLOCK_EN]
             assert upload_fence(vehicle.url, 253, fence(moved)) is MissionResult.ACCEPTED
             started = time.monotonic()
-            assert wait_until(lambda: planned_with(bridge, "fence:1:4", moved[0]), within_s + 5.0)
+            if not wait_until(lambda: planned_with(bridge, "fence:1:4", moved[0]), within_s + 5.0):
+                # no plan round the moved polygon in time: at a high speed-up on a starved machine the
+                # vehicle may be past it already (the caller flies again slower); at the last, a failure
+                return np.empty((0, 2)), moved, f"no plan within {within_s + 5.0:g} s", vehicle.mode
             took = time.monotonic() - started
             if autopilot == "px4":           # announced by fence_id: no mission check is due for 600 s
                 # about 1 s on a quiet machine (the goal is 2 s); a loaded CI machine gets slack, far
@@ -128,12 +131,12 @@ def test_a_fence_polygon_uploaded_by_a_gcs_is_planned_round_and_never_entered(au
     # 20x, where the same delay is a quarter of the way.
     for speedup in (80.0, 20.0):
         path, moved, mode_then, mode = fly_round_a_moved_fence(autopilot, check_s, within_s, speedup)
-        on_its_way = mode_then == "auto" and path[0][0] < 9_500.0
+        on_its_way = mode_then == "auto" and len(path) > 0 and path[0][0] < 9_500.0
         if on_its_way and route_blocked_by(en_zones(moved, 500.0), path[:1]) is None:   # room to turn away
             break
     else:
         pytest.fail(f"the vehicle was not on its way clear of the moved polygon when the plan round it arrived, "
-                    f"even at 20x: at {path[0]} in {mode_then}")
+                    f"even at 20x: at {path[0] if len(path) else '-'} in {mode_then}")
     assert path[-1][0] > 9_500.0, (path[-1], mode)                        # it flew on past the polygon
     # the track never enters the polygon and never leaves the area, with room to spare
     assert route_blocked_by(en_zones(moved), path) is None

@@ -5,7 +5,7 @@ it sends what the machine says, feeds it what arrives and its deadlines, and ret
 ends it. :class:`MissionLink` uses it for the :class:`~lavlink.mavlink.client.MissionClient` of one
 target vehicle: blocking ``upload``, ``download``, ``clear``, ``set_current``, ``command``, and
 ``run`` for a composite machine (the bridge's upload cycle), one at a time (transfers to one
-vehicle must never interleave), with a short pause between them (:data:`SETTLE_S`).
+vehicle must never interleave), with a short pause between two transfers (:data:`SETTLE_S`).
 """
 
 from __future__ import annotations
@@ -28,10 +28,10 @@ log = logging.getLogger(__name__)
 
 _CANCEL_POLL_S = 0.05  # a machine without a deadline is still polled this often, and cancels noticed
 
-#: The pause between two operations on one vehicle. The mission protocol has no transaction id, so
-#: the vehicle's late answers to the last operation (to duplicated or reordered frames: ArduPilot
-#: answers a late copy of an upload's last item with MISSION_ACK ERROR) would be read as answers to
-#: the next one and end it. What arrives in the pause reaches no operation. Measured on the SITL
+#: The pause between two mission transfers to one vehicle. The mission protocol has no transaction
+#: id, so the vehicle's late answers to the last transfer (to duplicated or reordered frames:
+#: ArduPilot answers a late copy of an upload's last item with MISSION_ACK ERROR) would be read as
+#: answers to the next one and end it. What arrives in the pause reaches no operation. Measured on the SITL
 #: behind a proxy that duplicates and reorders 30 % of frames (30 ms), 40 uploads each followed at
 #: once by a download: without the pause 14 to 21 uploads and 5 to 11 downloads were accepted, with
 #: it 37 and 40.
@@ -102,7 +102,7 @@ class MissionLink:
         self.config = config or TransferConfig()
         self.settle_s = settle_s
         self._op_lock = threading.Lock()
-        self._ended: float | None = None      # when the last operation ended (monotonic), under _op_lock
+        self._ended: float | None = None      # when the last transfer ended (monotonic), under _op_lock
 
     def client(self) -> MissionClient:
         """A fresh transfer client for this vehicle (for composite machines run with :meth:`run`)."""
@@ -132,27 +132,31 @@ class MissionLink:
         return self._op(lambda c, now: c.clear(mission_type, now), 0, None, None)
 
     def set_current(self, seq: int) -> TransferDone:
-        return self._op(lambda c, now: c.set_current(seq, now), 0, None, None)
+        return self._op(lambda c, now: c.set_current(seq, now), 0, None, None, transfer=False)
 
     def command(self, command: int, params: Sequence[float]) -> TransferDone:
         """One COMMAND_LONG to the vehicle, until its COMMAND_ACK (result ACCEPTED, DENIED, …)."""
-        return self._op(lambda c, now: c.command(command, params, now), 0, None, None)
+        return self._op(lambda c, now: c.command(command, params, now), 0, None, None, transfer=False)
 
     def run(self, machine: Machine, start: Callable[[float], Step], finished: Callable[[Any], bool], *,
             limit_s: float, cancel: threading.Event | None = None,
-            on_event: Callable[[Any], None] | None = None) -> Any:
+            on_event: Callable[[Any], None] | None = None, transfer: bool = True) -> Any:
         """:func:`drive` a composite machine that talks to this vehicle, serialised with the other
-        operations."""
+        operations. A ``transfer`` (one that reads MISSION_* answers) waits out the pause after the
+        last one; a command, answered by its own COMMAND_ACK or MISSION_CURRENT, need not."""
         with self._op_lock:
-            self._settle(cancel)
+            if transfer:
+                self._settle(cancel)
             try:
-                return drive(self.link, machine, start, finished, limit_s=limit_s, cancel=cancel, on_event=on_event)
+                return drive(self.link, machine, start, finished, limit_s=limit_s, cancel=cancel,
+                             on_event=on_event)
             finally:
-                self._ended = time.monotonic()
+                if transfer:
+                    self._ended = time.monotonic()
 
     def wait_settled(self) -> None:
-        """Return once the pause after the last operation (:data:`SETTLE_S`) is over: for a caller
-        that times the next operation and wants its own time alone."""
+        """Return once the pause after the last transfer (:data:`SETTLE_S`) is over: for a caller
+        that times the next one and wants its own time alone."""
         with self._op_lock:
             self._settle(None)
 
@@ -168,7 +172,8 @@ class MissionLink:
             cancel.wait(pause)
 
     def _op(self, start: Callable[[MissionClient, float], Step], items: int,
-            on_progress: Callable[[TransferProgress], None] | None, cancel: threading.Event | None) -> TransferDone:
+            on_progress: Callable[[TransferProgress], None] | None, cancel: threading.Event | None,
+            transfer: bool = True) -> TransferDone:
         client = self.client()
 
         def progress(event: Any) -> None:
@@ -176,7 +181,7 @@ class MissionLink:
                 on_progress(event)
 
         done = self.run(client, lambda now: start(client, now), lambda e: isinstance(e, TransferDone),
-                        limit_s=self.limit_s(items), cancel=cancel, on_event=progress)
+                        limit_s=self.limit_s(items), cancel=cancel, on_event=progress, transfer=transfer)
         assert isinstance(done, TransferDone)
         if done.result is MissionResult.CANCELLED and not (cancel is not None and cancel.is_set()):
             return replace(done, result=MissionResult.TIMEOUT)   # stopped at the hard limit
