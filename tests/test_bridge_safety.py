@@ -346,7 +346,8 @@ def test_sigterm_mid_upload_stops_within_2_s_and_leaves_the_vehicle_held(tmp_pat
             if proc.poll() is None:
                 proc.kill()
                 proc.wait(5)
-        # within 2 s on a quiet machine; a machine kept busy by two CPU hogs took 2.1 s: slack there,
-        # far below the transfer's own timeouts (5 retries of 1.5 s) that an exit must not wait out
-        assert took < (2.0 if os.getloadavg()[0] < 2 * (os.cpu_count() or 1) else 3.0), took
+        # within 2 s on a quiet machine (0.7 to 1.1 s measured); two CPU hogs took 2.1 s, and a
+        # machine at load 5 to 7 on 2 cores 3.4 s: slack there, still below the transfer's own
+        # timeouts (5 retries of 1.5 s) that an exit must not wait out
+        assert took < (2.0 if os.getloadavg()[0] < 2 * (os.cpu_count() or 1) else 5.0), took
         assert vehicle.wait_for(lambda v: v.mode == "hold", 2.0)      # not flying the half-written mission
