@@ -75,8 +75,9 @@ class FaultRig:
         assert good is not None and good.mission is not None
         # A download can fail on a lossy link; the plan must not change meanwhile. On a duplicating
         # link the vehicle answers the late copies of the upload's items with MISSION_ACK ERROR (as
-        # ArduPilot does when it is not receiving), and each such answer ends a download begun at
-        # once: attempts are paced so that those answers are spent on fewer than all of them.
+        # ArduPilot does when it is not receiving), and such an answer ends the download it reaches.
+        # The link's pause after a transfer lets most go by; a starved machine delivers some later,
+        # so attempts are paced so that those answers are spent on fewer than all of them.
         downloads: list[TransferDone] = []
 
         def downloaded() -> bool:

@@ -129,7 +129,7 @@ def test_repeated_uploads_at_20_percent_loss_each_way(sitl_vehicle: SitlVehicle)
 def test_back_to_back_operations_over_a_duplicating_link_are_not_ended_by_the_last_ones_answers() -> None:
     """A link that duplicates and reorders (two radios, a routing loop): ArduPilot answers each late
     copy of an upload's last item with MISSION_ACK ERROR, and a download begun at once would read
-    that answer as its own. The pause between operations lets those answers go by. Without it, 5 to
+    that answer as its own. The pause between two transfers lets those answers go by. Without it, 5 to
     11 of 40 such downloads were accepted, and 14 to 21 of the uploads (``SETTLE_S`` has the
     figures); the bounds here leave room for a loaded machine."""
     accepted = MissionResult.ACCEPTED

@@ -31,10 +31,10 @@ _CANCEL_POLL_S = 0.05  # a machine without a deadline is still polled this often
 #: The pause between two mission transfers to one vehicle. The mission protocol has no transaction
 #: id, so the vehicle's late answers to the last transfer (to duplicated or reordered frames:
 #: ArduPilot answers a late copy of an upload's last item with MISSION_ACK ERROR) would be read as
-#: answers to the next one and end it. What arrives in the pause reaches no operation. Measured on the SITL
-#: behind a proxy that duplicates and reorders 30 % of frames (30 ms), 40 uploads each followed at
-#: once by a download: without the pause 14 to 21 uploads and 5 to 11 downloads were accepted, with
-#: it 37 and 40.
+#: answers to the next one and end it. What arrives in the pause reaches no operation. Measured on
+#: the SITL behind a proxy that duplicates and reorders 30 % of frames (30 ms), 40 uploads each
+#: followed at once by a download: without the pause 14 to 21 uploads and 5 to 11 downloads were
+#: accepted, with it 37 and 40.
 SETTLE_S = 0.2
 
 
