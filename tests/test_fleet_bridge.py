@@ -27,6 +27,12 @@ THREAT = (350.0, -700.0, 250.0)          # east, north, radius: on vehicle 1's s
 LOITER_M = 300.0
 
 
+def logged(caplog: pytest.LogCaptureFixture, phrase: str) -> list[logging.LogRecord]:
+    """The records logged so far that contain ``phrase``. The world thread logs a refusal just
+    after it counts it, so a test that saw the count waits for the line."""
+    return [r for r in list(caplog.records) if phrase in r.getMessage()]
+
+
 def arrived(fleet, targets) -> bool:  # type: ignore[no-untyped-def]
     tracks = fleet.tracks()
     return all(s in tracks and distance_to(tracks[s], targets[s - 1]) < LOITER_M + 60.0 for s in (1, 2, 3))
@@ -112,12 +118,10 @@ def test_the_same_system_id_on_two_links_is_named_and_the_second_is_ignored(tmp_
     config = fleet_config(targets[:1], systems=[2])
     config = replace(config, vehicle=(replace(config.vehicle[0], link=0),))        # system 2 on any link
     with fleet_context(config, homes, tmp_path / "dup.tlog", systems=[2, 2]) as fleet:
-        def named() -> list[str]:        # the world thread logs it just after it counts it
-            return [r.getMessage() for r in list(caplog.records) if "two autopilots with one system id" in r.getMessage()]
-
+        phrase = "two autopilots with one system id"
         assert wait_until(lambda: "system id on two links" in fleet.bridge.snapshot().rejected, 10.0)
-        assert wait_until(lambda: bool(named()), 10.0)
-        line = named()[0]
+        assert wait_until(lambda: bool(logged(caplog, phrase)), 10.0)
+        line = logged(caplog, phrase)[0].getMessage()
         assert "vehicle 2 is heard on link" in line and "SYSID_THISMAV" in line
         first = fleet.bridge.fleet.vehicles[2].link
         assert wait_until(lambda: (rt := fleet.bridge.vehicle(2)) is not None and rt.last_good is not None, 10.0)
@@ -134,19 +138,14 @@ def test_a_vehicle_beyond_max_vehicles_is_refused_in_one_line_and_the_rest_is_se
     config = fleet_config(targets[:1], shared_link=True)          # vehicle 1 declared; 2 and 3 found
     config = replace(config, fleet=replace(config.fleet, max_vehicles=2))
     with fleet_context(config, homes, tmp_path / "max.tlog", shared_link=True) as fleet:
-        def refused_records() -> list[logging.LogRecord]:      # logged just after it is counted
-            return [r for r in list(caplog.records) if "fleet.max_vehicles = 2" in r.getMessage()]
-
-        def refused() -> list[str]:
-            return [r.getMessage() for r in refused_records()]
-
+        phrase = "fleet.max_vehicles = 2"
         assert wait_until(lambda: "more vehicles than fleet.max_vehicles" in fleet.bridge.snapshot().rejected, 10.0)
-        assert wait_until(lambda: bool(refused()), 10.0)
+        assert wait_until(lambda: bool(logged(caplog, phrase)), 10.0)
         assert sorted(fleet.bridge.fleet.vehicles) in ([1, 2], [1, 3])
         assert wait_until(lambda: (rt := fleet.bridge.vehicle(1)) is not None and rt.last_good is not None, 10.0)
         # by now many more of its heartbeats have come: one line, then at most one every LOG_EVERY_S
         # saying how many went unlogged (a starved machine can take that long to get here)
-        records = refused_records()
+        records = logged(caplog, phrase)
         lines = [r.getMessage() for r in records]
         assert "refused" in lines[0] and "more since the last report" not in lines[0], lines
         assert all("more since the last report" in line for line in lines[1:]), lines
